@@ -1,0 +1,3 @@
+from hgtool.cli import main
+
+main()

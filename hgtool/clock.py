@@ -1,0 +1,52 @@
+"""The loop's sense of time: the wall clock with hardware, virtual time in simulation.
+
+The loop and the simulated devices never call ``time`` themselves: they ask a clock, so a
+simulated recording runs as fast as the computer allows, or paced like hardware, with the
+same code. Times are seconds since the Unix epoch (log times are those, in ns).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Protocol
+
+
+class Clock(Protocol):
+    virtual: bool
+
+    def now(self) -> float: ...
+
+    def sleep_until(self, t: float) -> None: ...
+
+
+class WallClock:
+    """Epoch time that never steps backwards (monotonic, anchored to the epoch at start)."""
+
+    virtual = False
+
+    def __init__(self) -> None:
+        self._epoch0 = time.time()
+        self._mono0 = time.monotonic()
+
+    def now(self) -> float:
+        return self._epoch0 + (time.monotonic() - self._mono0)
+
+    def sleep_until(self, t: float) -> None:
+        delay = t - self.now()
+        if delay > 0:
+            time.sleep(delay)
+
+
+class VirtualClock:
+    """Time that moves only when the loop waits: waiting is instant."""
+
+    virtual = True
+
+    def __init__(self, start: float | None = None) -> None:
+        self._t = float(round(time.time())) if start is None else float(start)
+
+    def now(self) -> float:
+        return self._t
+
+    def sleep_until(self, t: float) -> None:
+        self._t = max(self._t, t)

@@ -1,0 +1,1 @@
+"""Devices: the camera, the force-feedback joystick and the arm, behind small protocols."""

@@ -1,0 +1,87 @@
+"""Teleoperation mapping: stick deflection → arm motion, joint limits always held.
+
+- ``planar``: the paper's centring task with one plane constrained. Stick x turns the base
+  (right: the camera moves right), stick y changes the camera's reach (forward: away from
+  the base), at constant camera height with the camera kept looking straight down,
+  through :func:`hgtool.arm_model.planar_ik`.
+- ``joint``: each configured axis drives one joint's rate.
+
+Deflections inside the deadzone are zero; beyond it they are rescaled to start from zero,
+so that there is no jump at its edge.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hgtool.arm_model import CameraMount, JointLimits, PlanarPose, planar_ik, planar_pose
+from hgtool.drivers.base import JoystickState
+from hgtool.rig import MappingCfg
+
+
+def deadzone(value: float, width: float) -> float:
+    if abs(value) <= width:
+        return 0.0
+    return math.copysign((abs(value) - width) / (1.0 - width), value)
+
+
+class PlanarMapping:
+    def __init__(self, cfg: MappingCfg, mount: CameraMount, limits: JointLimits) -> None:
+        self.cfg = cfg
+        self.mount = mount
+        self.limits = limits
+        self.pose = PlanarPose(0.0, 0.0, 0.0)
+        self.q = np.zeros(5)
+
+    def reset(self, q: np.ndarray) -> None:
+        """Start from pose ``q`` (rad): its camera height is kept from here on."""
+        self.pose = planar_pose(q, self.mount)
+        self.q = np.asarray(q, dtype=float).copy()
+
+    def _solve(self, pose: PlanarPose) -> np.ndarray | None:
+        q = planar_ik(pose, self.mount)
+        return q if q is not None and self.limits.contains(q) else None
+
+    def step(self, js: JoystickState, dt: float) -> np.ndarray:
+        cfg = self.cfg
+        dx, dy = deadzone(js.x, cfg.deadzone), deadzone(js.y, cfg.deadzone)
+        if dx == 0.0 and dy == 0.0:
+            return self.q
+        yaw = self.pose.yaw - dx * math.radians(cfg.yaw_rate_deg_s) * dt
+        yaw = min(max(yaw, self.limits.low[0]), self.limits.high[0])
+        reach = min(max(self.pose.reach + dy * cfg.reach_rate_m_s * dt, cfg.reach_min_m),
+                    cfg.reach_max_m)
+        # take the whole move if it is allowed, else whichever single axis is
+        for pose in (PlanarPose(yaw, reach, self.pose.height),
+                     PlanarPose(yaw, self.pose.reach, self.pose.height),
+                     PlanarPose(self.pose.yaw, reach, self.pose.height)):
+            q = self._solve(pose)
+            if q is not None:
+                self.pose, self.q = pose, q
+                break
+        return self.q
+
+
+class JointMapping:
+    def __init__(self, cfg: MappingCfg, limits: JointLimits) -> None:
+        self.cfg = cfg
+        self.limits = limits
+        self.q = np.zeros(5)
+
+    def reset(self, q: np.ndarray) -> None:
+        self.q = np.asarray(q, dtype=float).copy()
+
+    def step(self, js: JoystickState, dt: float) -> np.ndarray:
+        rate = math.radians(self.cfg.joint_rate_deg_s) * dt
+        q = self.q.copy()
+        for axis, joint in self.cfg.joint_axes.items():
+            q[joint - 1] += deadzone(getattr(js, axis), self.cfg.deadzone) * rate
+        self.q = self.limits.clamp(q)
+        return self.q
+
+
+def make_mapping(cfg: MappingCfg, mount: CameraMount,
+                 limits: JointLimits) -> PlanarMapping | JointMapping:
+    return PlanarMapping(cfg, mount, limits) if cfg.mode == "planar" else JointMapping(cfg, limits)

@@ -1,0 +1,97 @@
+"""Find the brightly coloured object by colour thresholding.
+
+HSV threshold (the range wraps around hue 180 when low > high, for reds), a morphological
+opening against sensor noise, and the largest connected blob. Works the same on rendered
+and real webcam frames.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hgtool.pinhole import Intrinsics
+
+NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class Target:
+    """The object as seen in one frame. Pixel coordinates from the top-left corner."""
+
+    detected: bool
+    u: float = NAN
+    v: float = NAN
+    offset_u: float = NAN  # u - W/2 (right positive)
+    offset_v: float = NAN  # v - H/2 (down positive)
+    width: float = 0.0  # bounding box, px
+    height: float = 0.0
+    area: float = 0.0  # px
+    depth_m: float = NAN  # from the known object size; NaN when the object is cut by the border
+    clipped: bool = False  # touches the image border: only part of it is in view
+
+    @property
+    def size_px(self) -> float:
+        """The object's side in pixels: √area when whole, its longest visible extent when cut."""
+        if not self.detected:
+            return NAN
+        return max(self.width, self.height) if self.clipped else math.sqrt(self.area)
+
+    def inside(self, half_side_px: float) -> bool:
+        """Whether the object's centre lies inside the centre square '□' of that half side."""
+        return (
+            self.detected
+            and abs(self.offset_u) <= half_side_px
+            and abs(self.offset_v) <= half_side_px
+        )
+
+
+NOT_FOUND = Target(detected=False)
+
+
+class Detector:
+    def __init__(self, intrinsics: Intrinsics, hsv_low: tuple[int, int, int],
+                 hsv_high: tuple[int, int, int], object_size_m: tuple[float, float],
+                 min_area_px: int = 20, open_kernel_px: int = 3) -> None:
+        self.intrinsics = intrinsics
+        self.low = tuple(int(c) for c in hsv_low)
+        self.high = tuple(int(c) for c in hsv_high)
+        self.object_area_m2 = object_size_m[0] * object_size_m[1]
+        self.min_area_px = min_area_px
+        self.kernel = (
+            cv2.getStructuringElement(cv2.MORPH_RECT, (open_kernel_px, open_kernel_px))
+            if open_kernel_px > 1
+            else None
+        )
+
+    def mask(self, image_bgr: np.ndarray) -> np.ndarray:
+        hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
+        lo, hi = self.low, self.high
+        if lo[0] <= hi[0]:
+            mask = cv2.inRange(hsv, lo, hi)
+        else:  # the hue range wraps around 180
+            mask = cv2.inRange(hsv, lo, (179, hi[1], hi[2]))
+            mask |= cv2.inRange(hsv, (0, lo[1], lo[2]), hi)
+        if self.kernel is not None:
+            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self.kernel)
+        return mask
+
+    def detect(self, image_bgr: np.ndarray) -> Target:
+        mask = self.mask(image_bgr)
+        count, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if count < 2:
+            return NOT_FOUND
+        best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        x, y, w, h, area = (int(s) for s in stats[best])
+        if area < self.min_area_px:
+            return NOT_FOUND
+        img_h, img_w = mask.shape
+        clipped = x == 0 or y == 0 or x + w == img_w or y + h == img_h
+        u, v = float(centroids[best][0]) + 0.5, float(centroids[best][1]) + 0.5
+        cx, cy = self.intrinsics.center
+        # a flat object seen from above covers f²·A/Z² pixels
+        depth = NAN if clipped else self.intrinsics.f * math.sqrt(self.object_area_m2 / area)
+        return Target(True, u, v, u - cx, v - cy, float(w), float(h), float(area), depth, clipped)

@@ -1,0 +1,1 @@
+"""Recordings: MCAP files with a fixed set of topics (see ``schemas``)."""

@@ -1,0 +1,174 @@
+"""The recording's contract: topics, their schemas (JSON Schema), and message builders.
+
+Foxglove's well-known schemas are registered under their own names with JSON encoding, so
+the Foxglove app shows images, overlays, transforms and plots without custom code. Times
+are ``{"sec", "nsec"}``; NaN is written as null (JSON has no NaN).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+_TIME = {
+    "type": "object",
+    "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+}
+_NUM = {"type": ["number", "null"]}
+_POINT2 = {"type": "object", "properties": {"x": {"type": "number"}, "y": {"type": "number"}}}
+_VEC3 = {
+    "type": "object",
+    "properties": {k: {"type": "number"} for k in ("x", "y", "z")},
+}
+_QUAT = {
+    "type": "object",
+    "properties": {k: {"type": "number"} for k in ("x", "y", "z", "w")},
+}
+_COLOR = {
+    "type": "object",
+    "properties": {k: {"type": "number"} for k in ("r", "g", "b", "a")},
+}
+
+
+def _obj(title: str, props: dict[str, Any]) -> dict[str, Any]:
+    return {"title": title, "type": "object", "properties": props}
+
+
+def _arr(item: dict[str, Any]) -> dict[str, Any]:
+    return {"type": "array", "items": item}
+
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "foxglove.CompressedImage": _obj("foxglove.CompressedImage", {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "data": {"type": "string", "contentEncoding": "base64"},
+        "format": {"type": "string"},
+    }),
+    "foxglove.ImageAnnotations": _obj("foxglove.ImageAnnotations", {
+        "circles": _arr({"type": "object", "properties": {
+            "timestamp": _TIME, "position": _POINT2, "diameter": {"type": "number"},
+            "thickness": {"type": "number"}, "fill_color": _COLOR, "outline_color": _COLOR}}),
+        "points": _arr({"type": "object", "properties": {
+            "timestamp": _TIME,
+            "type": {"type": "integer", "description": "0 unknown, 1 points, 2 line loop, "
+                     "3 line strip, 4 line list"},
+            "points": _arr(_POINT2), "outline_color": _COLOR, "outline_colors": _arr(_COLOR),
+            "fill_color": _COLOR, "thickness": {"type": "number"}}}),
+        "texts": _arr({"type": "object", "properties": {
+            "timestamp": _TIME, "position": _POINT2, "text": {"type": "string"},
+            "font_size": {"type": "number"}, "text_color": _COLOR,
+            "background_color": _COLOR}}),
+    }),
+    "foxglove.JointStates": _obj("foxglove.JointStates", {
+        "timestamp": _TIME,
+        "joints": _arr({"type": "object", "properties": {
+            "name": {"type": "string"}, "position": _NUM, "velocity": _NUM, "effort": _NUM}}),
+    }),
+    "foxglove.FrameTransforms": _obj("foxglove.FrameTransforms", {
+        "transforms": _arr({"type": "object", "properties": {
+            "timestamp": _TIME, "parent_frame_id": {"type": "string"},
+            "child_frame_id": {"type": "string"}, "translation": _VEC3, "rotation": _QUAT}}),
+    }),
+    "foxglove.Log": _obj("foxglove.Log", {
+        "timestamp": _TIME,
+        "level": {"type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal"},
+        "message": {"type": "string"}, "name": {"type": "string"},
+        "file": {"type": "string"}, "line": {"type": "integer"},
+    }),
+    "hgtool.Target": _obj("hgtool.Target", {
+        "detected": {"type": "boolean"}, "u": _NUM, "v": _NUM,
+        "offset_u": _NUM, "offset_v": _NUM, "width": _NUM, "height": _NUM, "area": _NUM,
+        "depth_m": _NUM, "clipped": {"type": "boolean"},
+        "category": {"enum": ["far", "near", "too_close", "centered", "none"]},
+    }),
+    "hgtool.GuidanceForce": _obj("hgtool.GuidanceForce", {
+        "enabled": {"type": "boolean"}, "fx": _NUM, "fy": _NUM,
+        "k_x": _NUM, "k_y": _NUM, "waypoint_x": _NUM, "waypoint_y": _NUM, "sigma": _NUM,
+        "category": {"type": "string"},
+    }),
+    "hgtool.JoystickState": _obj("hgtool.JoystickState", {
+        "x": _NUM, "y": _NUM, "twist": _NUM, "throttle": _NUM,
+        "buttons": _arr({"type": "string"}),
+    }),
+    "hgtool.TrialEvent": _obj("hgtool.TrialEvent", {
+        "trial": {"type": "integer"}, "place": {"type": "integer"},
+        "guidance": {"type": "boolean"},
+        "event": {"enum": ["start", "centered", "timeout", "abort"]},
+        "elapsed_ms": _NUM,
+    }),
+    "hgtool.LoopTiming": _obj("hgtool.LoopTiming", {
+        "stages_us": {"type": "object", "additionalProperties": {"type": "number"}},
+        "work_us": _NUM, "frame_age_us": _NUM, "frame_seq": {"type": "integer"},
+    }),
+    "hgtool.SimTruth": _obj("hgtool.SimTruth", {
+        "object": _arr({"type": "number"}), "end_effector": _arr({"type": "number"}),
+        "camera": _arr({"type": "number"}),
+    }),
+}
+
+TOPICS: dict[str, str] = {
+    "/camera/image": "foxglove.CompressedImage",
+    "/camera/annotations": "foxglove.ImageAnnotations",
+    "/vision/target": "hgtool.Target",
+    "/guidance/force": "hgtool.GuidanceForce",
+    "/joystick/state": "hgtool.JoystickState",
+    "/arm/command": "foxglove.JointStates",
+    "/arm/state": "foxglove.JointStates",
+    "/tf": "foxglove.FrameTransforms",
+    "/trial": "hgtool.TrialEvent",
+    "/loop/timing": "hgtool.LoopTiming",
+    "/sim/truth": "hgtool.SimTruth",
+    "/log": "foxglove.Log",
+}
+
+LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
+
+
+def stamp(t_ns: int) -> dict[str, int]:
+    return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+
+def num(x: float) -> float | None:
+    """A float for JSON: NaN and infinities become null."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def joint_states(t_ns: int, names: tuple[str, ...], positions: Any) -> dict[str, Any]:
+    return {
+        "timestamp": stamp(t_ns),
+        "joints": [{"name": n, "position": num(p)} for n, p in zip(names, positions, strict=False)],
+    }
+
+
+def log_message(t_ns: int, level: str, message: str, name: str = "hgtool") -> dict[str, Any]:
+    return {"timestamp": stamp(t_ns), "level": LOG_LEVELS[level], "message": message,
+            "name": name, "file": "", "line": 0}
+
+
+def _color(r: float, g: float, b: float, a: float = 1.0) -> dict[str, float]:
+    return {"r": r, "g": g, "b": b, "a": a}
+
+
+GREEN = _color(0.1, 0.9, 0.2)
+YELLOW = _color(1.0, 0.85, 0.1)
+
+
+def view_annotations(t_ns: int, center: tuple[float, float], half_side: float,
+                     target: Any) -> dict[str, Any]:
+    """The paper's view: '□' the centre area, '+' at the object sized by the object."""
+    ts = stamp(t_ns)
+    cx, cy = center
+    box = [{"x": cx - half_side, "y": cy - half_side}, {"x": cx + half_side, "y": cy - half_side},
+           {"x": cx + half_side, "y": cy + half_side}, {"x": cx - half_side, "y": cy + half_side}]
+    points = [{"timestamp": ts, "type": 2, "points": box, "outline_color": YELLOW,
+               "outline_colors": [], "fill_color": _color(0, 0, 0, 0), "thickness": 1.0}]
+    if target.detected:
+        u, v, hw, hh = target.u, target.v, target.width / 2, target.height / 2
+        cross = [{"x": u - hw, "y": v}, {"x": u + hw, "y": v},
+                 {"x": u, "y": v - hh}, {"x": u, "y": v + hh}]
+        points.append({"timestamp": ts, "type": 4, "points": cross, "outline_color": GREEN,
+                       "outline_colors": [], "fill_color": _color(0, 0, 0, 0),
+                       "thickness": 2.0})
+    return {"circles": [], "points": points, "texts": []}

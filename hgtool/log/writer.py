@@ -1,0 +1,145 @@
+"""The recording: a queue and a writer thread in front of an MCAP file.
+
+The loop only puts Python objects on a queue; JPEG and JSON encoding, compression and disk
+writes happen on the writer thread, so a slow disk never delays the force. With hardware
+the queue never blocks the loop (what does not fit is counted as dropped); in virtual
+time, where nothing is real-time, the loop waits for the writer instead, and no message
+is lost. Chunks are zstd-compressed and flushed at least every ``flush_s`` seconds, so a
+crash loses at most about that much.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+
+from hgtool import __version__
+from hgtool.log.schemas import SCHEMAS, TOPICS, stamp
+
+log = logging.getLogger(__name__)
+
+CHUNK_SIZE = 1024 * 1024
+JPEG_QUALITY = 85
+
+
+@dataclass(frozen=True)
+class Image:
+    """A frame to be logged as JPEG on ``/camera/image`` (encoded on the writer thread)."""
+
+    bgr: np.ndarray
+    frame_id: str = "camera"
+
+
+Payload = dict[str, Any] | Image | Callable[[], dict[str, Any]]
+Item = tuple[str, int, Payload]
+_STOP = object()
+
+
+def encode(t_ns: int, payload: Payload) -> bytes:
+    if isinstance(payload, Image):
+        ok, jpeg = cv2.imencode(".jpg", payload.bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        if not ok:
+            raise ValueError("JPEG encoding failed")
+        payload = {"timestamp": stamp(t_ns), "frame_id": payload.frame_id,
+                   "data": base64.b64encode(jpeg.tobytes()).decode("ascii"), "format": "jpeg"}
+    elif callable(payload):
+        payload = payload()
+    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+
+
+class McapLog:
+    def __init__(self, path: Path, metadata: dict[str, str], *, blocking: bool,
+                 flush_s: float = 1.0, max_queue: int = 4096) -> None:
+        self.path = path
+        self._file = open(path, "xb")  # never overwrite a recording  # noqa: SIM115
+        self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library=f"hgtool {__version__}")
+        self._channels: dict[str, int] = {}
+        schema_ids = {
+            name: self._writer.register_schema(name, SchemaEncoding.JSONSchema,
+                                               json.dumps(schema).encode())
+            for name, schema in SCHEMAS.items()
+        }
+        for topic, schema in TOPICS.items():
+            self._channels[topic] = self._writer.register_channel(
+                topic, MessageEncoding.JSON, schema_ids[schema])
+        self._writer.add_metadata("hgtool", metadata)
+        self._sequence = dict.fromkeys(self._channels, 0)
+        self._queue: queue.Queue[Any] = queue.Queue(maxsize=max_queue)
+        self._blocking = blocking
+        self._flush_s = flush_s
+        self.dropped = 0
+        self.written = 0
+        self.error: BaseException | None = None
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
+        self._thread.start()
+
+    def put(self, items: Iterable[Item]) -> None:
+        """Queue one tick's messages (never blocks with hardware; see the module docs)."""
+        batch = list(items)
+        if self._blocking:
+            self._queue.put(batch)
+            return
+        try:
+            self._queue.put_nowait(batch)
+        except queue.Full:
+            self.dropped += len(batch)
+
+    def _run(self) -> None:
+        last_flush = time.monotonic()
+        while True:
+            try:
+                batch = self._queue.get(timeout=self._flush_s / 2)
+            except queue.Empty:
+                batch = None
+            if batch is _STOP:
+                return
+            if self.error is not None:
+                continue  # keep draining so that the loop never blocks on a dead writer
+            try:
+                if batch is not None:
+                    for topic, t_ns, payload in batch:
+                        self._write(topic, t_ns, payload)
+                if time.monotonic() - last_flush >= self._flush_s:
+                    self._writer.flush()
+                    self._file.flush()
+                    last_flush = time.monotonic()
+            except BaseException as exc:  # the disk, or a bad message: the loop decides
+                self.error = exc
+                log.error("recording failed: %s", exc)
+
+    def _write(self, topic: str, t_ns: int, payload: Payload) -> None:
+        channel = self._channels[topic]
+        seq = self._sequence[topic]
+        self._sequence[topic] = seq + 1
+        self._writer.add_message(channel, log_time=t_ns, data=encode(t_ns, payload),
+                                 publish_time=t_ns, sequence=seq)
+        self.written += 1
+
+    def close(self) -> None:
+        """Write what is queued, then the summary and footer: a complete, indexed file."""
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(_STOP)
+        self._thread.join()
+        try:
+            self._writer.finish()
+        except BaseException as exc:
+            self.error = self.error or exc
+        finally:
+            self._file.close()

@@ -1,0 +1,185 @@
+"""One tick of the real-time loop: frame → detect → guidance → force → joystick → arm → log.
+
+Paced by the camera: a tick starts when a frame arrives. Everything after that is the
+tick's *work*, timed per stage with ``perf_counter`` (wall time, also in virtual-time
+runs, since it is the computer's cost); waiting for the frame is not work. Logging only
+queues Python objects: encoding happens on the writer thread (see ``log.writer``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hgtool.arm_model import CameraMount, JointLimits, LINKS, link_frames, rotation_to_quaternion
+from hgtool.clock import Clock
+from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickState
+from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
+from hgtool.guidance.mapping import make_mapping
+from hgtool.guidance.vision import Detector, Target
+from hgtool.log.schemas import joint_states, num, stamp, view_annotations
+from hgtool.log.writer import Image, Item, McapLog
+from hgtool.pinhole import Intrinsics
+from hgtool.rig import Rig
+
+STAGES = ("capture", "detect", "guidance", "force_write", "joystick_read", "arm_write", "log")
+WORK_STAGES = STAGES[1:]
+
+
+@dataclass(frozen=True)
+class Tick:
+    frame: Frame
+    target: Target
+    force: GuidanceForce
+    joystick: JoystickState
+    command: np.ndarray  # rad, j1..j5 and the gripper
+    arm: ArmState
+    stages_us: dict[str, float]
+
+    @property
+    def work_us(self) -> float:
+        return sum(self.stages_us[s] for s in WORK_STAGES)
+
+
+def tf_message(t_ns: int, q: np.ndarray, mount: CameraMount) -> dict[str, Any]:
+    """/tf: base → link1 … gripper → camera, from the arm's reported joint angles."""
+    ts = stamp(t_ns)
+    transforms = []
+    parent, parent_pose = "base", np.eye(4)
+    frames = link_frames(q[:5])
+    for name, pose in zip(LINKS, frames, strict=True):
+        rel = np.linalg.solve(parent_pose, pose)
+        transforms.append(_transform(ts, parent, name, rel))
+        parent, parent_pose = name, pose
+    transforms.append(_transform(ts, "gripper", "camera", mount.in_gripper()))
+    return {"transforms": transforms}
+
+
+def _transform(ts: dict[str, int], parent: str, child: str, pose: np.ndarray) -> dict[str, Any]:
+    x, y, z, w = rotation_to_quaternion(pose[:3, :3])
+    tx, ty, tz = (float(v) for v in pose[:3, 3])
+    return {"timestamp": ts, "parent_frame_id": parent, "child_frame_id": child,
+            "translation": {"x": tx, "y": ty, "z": tz},
+            "rotation": {"x": x, "y": y, "z": z, "w": w}}
+
+
+def target_message(target: Target, category: str) -> dict[str, Any]:
+    return {
+        "detected": target.detected, "u": num(target.u), "v": num(target.v),
+        "offset_u": num(target.offset_u), "offset_v": num(target.offset_v),
+        "width": target.width, "height": target.height, "area": target.area,
+        "depth_m": num(target.depth_m), "clipped": target.clipped, "category": category,
+    }
+
+
+def force_message(force: GuidanceForce) -> dict[str, Any]:
+    return {
+        "enabled": force.enabled, "fx": force.fx, "fy": force.fy,
+        "k_x": force.k[0], "k_y": force.k[1],
+        "waypoint_x": force.waypoint[0], "waypoint_y": force.waypoint[1],
+        "sigma": force.sigma, "category": force.category,
+    }
+
+
+class Loop:
+    """The devices, the maths and the log, wired into one tick."""
+
+    def __init__(self, rig: Rig, camera: Camera, haptics: Haptics, arm: Arm, clock: Clock,
+                 log: McapLog, intrinsics: Intrinsics, mount: CameraMount, limits: JointLimits,
+                 gripper_rad: float, truth: Callable[[], dict[str, Any]] | None = None) -> None:
+        self.rig, self.camera, self.haptics, self.arm, self.clock = rig, camera, haptics, arm, clock
+        self.log, self.intrinsics, self.mount, self.truth = log, intrinsics, mount, truth
+        v = rig.vision
+        self.detector = Detector(intrinsics, tuple(v.hsv_low), tuple(v.hsv_high),
+                                 (v.object_size_mm[0] / 1000, v.object_size_mm[1] / 1000),
+                                 v.min_area_px, v.open_kernel_px)
+        self.guidance = DividedForceGuidance(rig.guidance, intrinsics.center, v.center_area_px)
+        self.mapping = make_mapping(rig.mapping, mount, limits)
+        self.gripper_rad = gripper_rad
+        self.guided = True  # guidance force on in this trial
+        self.teleop = False  # the person drives the arm (False: the arm is held at `hold_q`)
+        self.hold_q = np.zeros(5)
+        self.joystick = JoystickState()
+        self.last_t: float | None = None
+        self.work_us: list[float] = []
+        self.ticks = 0
+
+    def start_teleop(self, q: np.ndarray, guided: bool) -> None:
+        self.mapping.reset(q)
+        self.guidance.reset((self.joystick.x, self.joystick.y))
+        self.guided, self.teleop = guided, True
+
+    def hold(self, q: np.ndarray) -> None:
+        """Stop teleoperation and command the arm to ``q`` (e.g. home)."""
+        self.teleop, self.hold_q = False, np.asarray(q, dtype=float)
+
+    def log_event(self, t: float, topic: str, message: dict[str, Any]) -> None:
+        self.log.put([(topic, int(round(t * 1e9)), message)])
+
+    def tick(self) -> Tick:
+        pc = time.perf_counter_ns
+        c0 = pc()
+        frame = self.camera.read()
+        t0 = pc()
+        target = self.detector.detect(frame.image)
+        t1 = pc()
+        dt = 1.0 / self.rig.camera.fps if self.last_t is None else frame.t - self.last_t
+        self.last_t = frame.t
+        joy_xy = (self.joystick.x, self.joystick.y)
+        force = self.guidance.step(target, joy_xy, dt, enabled=self.guided and self.teleop)
+        t2 = pc()
+        self.haptics.set_force(force.fx, force.fy)
+        t3 = pc()
+        self.joystick = self.haptics.read()
+        t4 = pc()
+        q = self.mapping.step(self.joystick, dt) if self.teleop else self.hold_q
+        command = np.append(q, self.gripper_rad)
+        self.arm.command(command)
+        arm_state = self.arm.state()
+        t5 = pc()
+        t_ns = int(round(frame.t * 1e9))
+        items = self._messages(t_ns, frame, target, force, command, arm_state)
+        t6 = pc()
+        stages = {"capture": (t0 - c0) / 1e3, "detect": (t1 - t0) / 1e3,
+                  "guidance": (t2 - t1) / 1e3, "force_write": (t3 - t2) / 1e3,
+                  "joystick_read": (t4 - t3) / 1e3, "arm_write": (t5 - t4) / 1e3,
+                  "log": (t6 - t5) / 1e3}
+        tick = Tick(frame, target, force, self.joystick, command, arm_state, stages)
+        age_us = max(0.0, (self.clock.now() - frame.t) * 1e6) if not self.clock.virtual else 0.0
+        items.append(("/loop/timing", t_ns, {"stages_us": stages, "work_us": tick.work_us,
+                                             "frame_age_us": age_us, "frame_seq": frame.seq}))
+        self.log.put(items)
+        self.work_us.append(tick.work_us)
+        self.ticks += 1
+        return tick
+
+    def _messages(self, t_ns: int, frame: Frame, target: Target, force: GuidanceForce,
+                  command: np.ndarray, arm_state: ArmState) -> list[Item]:
+        names = self.arm.joint_names
+        joy = self.joystick
+        center, half = self.intrinsics.center, self.rig.vision.center_area_px
+        state_q = np.asarray(arm_state.positions)
+        mount = self.mount
+        items: list[Item] = [
+            ("/camera/image", t_ns, Image(frame.image)),
+            ("/camera/annotations", t_ns, lambda: view_annotations(t_ns, center, half, target)),
+            ("/vision/target", t_ns, lambda: target_message(target, force.category)),
+            ("/guidance/force", t_ns, lambda: force_message(force)),
+            ("/joystick/state", t_ns, {"x": joy.x, "y": joy.y, "twist": joy.twist,
+                                       "throttle": joy.throttle, "buttons": list(joy.buttons)}),
+            ("/arm/command", t_ns, lambda: joint_states(t_ns, names, command)),
+            ("/arm/state", t_ns, lambda: joint_states(t_ns, names, state_q)),
+            ("/tf", t_ns, lambda: tf_message(t_ns, state_q, mount)),
+        ]
+        if self.truth is not None:
+            items.append(("/sim/truth", t_ns, self.truth()))
+        return items
+
+
+def percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else math.nan

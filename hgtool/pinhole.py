@@ -1,0 +1,53 @@
+"""The pinhole camera: intrinsics from the diagonal field of view, and projection.
+
+Pixel coordinates are continuous with the origin at the top-left corner of the image
+(pixel (i, j) covers [i, i+1) × [j, j+1)), so the image centre is (W/2, H/2).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    width: int
+    height: int
+    f: float  # focal length, px
+
+    @classmethod
+    def from_fov(cls, width: int, height: int, fov_diag_deg: float) -> Intrinsics:
+        """f = (diagonal / 2) / tan(fov / 2): 392 px for 320×240 at 54°."""
+        half_diag = math.hypot(width, height) / 2
+        return cls(width, height, half_diag / math.tan(math.radians(fov_diag_deg) / 2))
+
+    @property
+    def center(self) -> tuple[float, float]:
+        return (self.width / 2, self.height / 2)
+
+    def project(self, points_cam: np.ndarray) -> np.ndarray:
+        """Pixel coordinates (N×2) of camera-frame points (N×3, z > 0)."""
+        z = points_cam[:, 2:3]
+        cx, cy = self.center
+        return points_cam[:, :2] * (self.f / z) + np.array([cx, cy])
+
+
+def to_camera(points_base: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
+    """Base-frame points (N×3) in the camera frame of ``camera_pose`` (4×4)."""
+    r, t = camera_pose[:3, :3], camera_pose[:3, 3]
+    return (points_base - t) @ r
+
+
+def backproject_to_plane(u: float, v: float, intrinsics: Intrinsics, camera_pose: np.ndarray,
+                         z: float) -> np.ndarray | None:
+    """The base-frame point (x, y, z) on the horizontal plane at ``z`` seen at pixel (u, v)."""
+    cx, cy = intrinsics.center
+    ray = camera_pose[:3, :3] @ np.array([(u - cx) / intrinsics.f, (v - cy) / intrinsics.f, 1.0])
+    origin = camera_pose[:3, 3]
+    if abs(ray[2]) < 1e-9:
+        return None
+    s = (z - origin[2]) / ray[2]
+    return origin + s * ray if s > 0 else None

@@ -1,0 +1,330 @@
+"""The rig file: one TOML file that describes a rig, validated key by key.
+
+Every section has built-in defaults: those of the simulated rig, so that an empty file (or
+none) is the simulated rig. A bad file is reported as one line naming the file, the key and
+what was expected (see :func:`load_rig`).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from hgtool.errors import BadInput
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on 3.10 only
+    import tomli as tomllib
+
+Byte = Annotated[int, Field(ge=0, le=255)]
+Hue = Annotated[int, Field(ge=0, le=179)]  # OpenCV's 8-bit hue is 0..179
+Sign = Annotated[float, Field(ge=-1.0, le=1.0)]
+
+
+class Section(BaseModel):
+    # strict: a TOML string is never taken for a number; extra='forbid': typos are errors.
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class CameraCfg(Section):
+    source: str = "sim"
+    """"sim", a device index ("0"), a V4L2 node ("/dev/video0") or a video file."""
+    width: int = Field(320, ge=16, le=4096)
+    height: int = Field(240, ge=16, le=4096)
+    fps: float = Field(30.0, gt=0, le=240)
+    fov_diag_deg: float = Field(54.0, gt=10, lt=170)
+    timeout_s: float = Field(1.0, gt=0, le=60)
+
+
+class JoystickCfg(Section):
+    device: str = "sim"
+    """"sim", "auto" (find the force-feedback stick) or "/dev/input/eventN"."""
+    axis_signs: list[Sign] = Field(default_factory=lambda: [1.0, 1.0], min_length=2, max_length=2)
+    force_signs: list[Sign] = Field(default_factory=lambda: [1.0, 1.0], min_length=2, max_length=2)
+    gain: float = Field(1.0, ge=0, le=1)
+    autocenter_off: bool = True
+    max_update_hz: float = Field(100.0, gt=0, le=1000)
+    watchdog_ms: float = Field(100.0, gt=0, le=1000)
+
+
+class JointCfg(Section):
+    """One joint as the controller knows it (the P2OS ARMINFOpac fields)."""
+
+    name: str
+    center: Byte = 128
+    ticks_per_90: int = Field(105, ge=1, le=255)
+    min: Byte = 23
+    max: Byte = 233
+    speed_ms: int = Field(20, ge=1, le=127)
+    sign: Literal[-1, 1] = 1
+
+    @model_validator(mode="after")
+    def _ordered(self) -> JointCfg:
+        if not self.min <= self.center <= self.max:
+            raise ValueError(f"expected min <= center <= max, got {self.min}, {self.center}, {self.max}")
+        return self
+
+
+def _default_joints() -> list[JointCfg]:
+    # Documented simulated values (no public default table exists): a symmetric ±90° range
+    # on every joint, 105 ticks per 90° (0.857°/tick), one tick per 20 ms (43°/s). Joints
+    # 1-3 count ticks against the angle, as ARIA and Player convert them.
+    signs = (-1, -1, -1, 1, 1)
+    joints = [JointCfg(name=f"j{i + 1}", sign=s) for i, s in enumerate(signs)]
+    # The elbow folds further down than up (-130°..+50°), so that the camera can come
+    # close to the base while it looks straight down.
+    joints[2] = JointCfg(name="j3", sign=-1, center=81)
+    return [*joints, JointCfg(name="gripper", min=40, max=200, center=120)]
+
+
+class ArmCfg(Section):
+    protocol: Literal["sim", "p2os", "ssc32"] = "sim"
+    port: str = ""
+    baud: Literal[9600, 19200, 38400, 57600, 115200] = 9600
+    joints: list[JointCfg] = Field(default_factory=_default_joints, min_length=6, max_length=6)
+    home_deg: list[float] = Field(
+        # camera 0.34 m out, 0.25 m above the table, looking straight down (see arm_model)
+        default_factory=lambda: [0.0, 15.8339, -69.1349, 0.0, -36.699],
+        min_length=5,
+        max_length=5,
+    )
+    camera_offset_m: list[float] = Field(
+        # camera on top of the gripper: 3 cm behind its tip, 3.5 cm above the jaws' axis
+        default_factory=lambda: [-0.03, 0.035, 0.0],
+        min_length=3,
+        max_length=3,
+    )
+    at_exit: Literal["park", "stop", "home"] = "park"
+    home_timeout_s: float = Field(5.0, gt=0, le=60)
+
+    @model_validator(mode="after")
+    def _home_in_limits(self) -> ArmCfg:
+        from hgtool.joints import limits_deg
+
+        for i, (deg, joint) in enumerate(zip(self.home_deg, self.joints, strict=False)):
+            lo, hi = limits_deg(joint)
+            if not lo <= deg <= hi:
+                raise ValueError(
+                    f"home_deg[{i}] expected within {joint.name}'s limits "
+                    f"[{lo:.1f}, {hi:.1f}], got {deg}"
+                )
+        return self
+
+
+class VisionCfg(Section):
+    # A saturated red-orange; when low hue > high hue the range wraps around 180 (reds).
+    hsv_low: list[Byte] = Field(default_factory=lambda: [170, 120, 70], min_length=3, max_length=3)
+    hsv_high: list[Byte] = Field(default_factory=lambda: [12, 255, 255], min_length=3, max_length=3)
+    min_area_px: int = Field(20, ge=1)
+    open_kernel_px: int = Field(3, ge=1, le=15)
+    object_size_mm: list[float] = Field(
+        default_factory=lambda: [25.0, 30.0], min_length=2, max_length=2
+    )
+    center_area_px: float = Field(10.0, gt=0, le=200)
+    """Half the side of the '□' centre area (px): inside it the object counts as centred."""
+
+    @model_validator(mode="after")
+    def _hues(self) -> VisionCfg:
+        for name in ("hsv_low", "hsv_high"):
+            if getattr(self, name)[0] > 179:
+                raise ValueError(f"{name}[0] (hue) expected 0..179, got {getattr(self, name)[0]}")
+        return self
+
+
+class GainPair(Section):
+    """The paper's k_pc (positive) and k_nc (negative) coefficients for one category."""
+
+    k_pc: float = Field(gt=0)
+    k_nc: float = Field(lt=0)
+
+
+class GuidanceCfg(Section):
+    sigma: float = Field(0.5, gt=0, lt=1)
+    """The approach ratio σ; the paper used 0.5."""
+    scale_per_px: float = Field(0.01, gt=0, le=1)
+    """T_Cam→Joy's scale: force (fraction of the device's maximum) per pixel."""
+    axis_signs: list[Sign] = Field(default_factory=lambda: [1.0, -1.0], min_length=2, max_length=2)
+    """T_Cam→Joy's signs: image u → stick x (right), image v (down) → stick y (forward)."""
+    rotation_deg: float = Field(0.0, ge=-180, le=180)
+    far_sizes: float = Field(3.0, gt=0)
+    """Offsets over this many object sizes are 'far'."""
+    too_close_sizes: float = Field(1.0, gt=0)
+    """Offsets under this many object sizes (but outside the centre area) are 'too close'."""
+    far: GainPair = GainPair(k_pc=0.6, k_nc=-0.9)
+    near: GainPair = GainPair(k_pc=1.2, k_nc=-1.6)
+    too_close: GainPair = GainPair(k_pc=0.8, k_nc=-1.0)
+    min_force: float = Field(0.15, ge=0, le=1)
+    """Smallest force the hand notices (fraction of maximum): smaller non-zero forces are raised to it."""
+    max_force: float = Field(0.8, gt=0, le=1)
+    waypoint_rate_hz: float = Field(3.0, gt=0, le=100)
+    """How fast the waypoint (x_offset, y_offset) closes on its goal (1/time constant)."""
+    waypoint_per_px: float = Field(0.012, gt=0, le=1)
+    """Goal stick deflection per pixel of offset, for the waypoints."""
+
+    @model_validator(mode="after")
+    def _thresholds(self) -> GuidanceCfg:
+        if self.too_close_sizes >= self.far_sizes:
+            raise ValueError(
+                f"too_close_sizes expected below far_sizes ({self.far_sizes}), "
+                f"got {self.too_close_sizes}"
+            )
+        return self
+
+
+class MappingCfg(Section):
+    mode: Literal["planar", "joint"] = "planar"
+    deadzone: float = Field(0.06, ge=0, lt=1)
+    yaw_rate_deg_s: float = Field(16.0, gt=0, le=180)
+    reach_rate_m_s: float = Field(0.08, gt=0, le=1)
+    reach_min_m: float = Field(0.27, gt=0)
+    reach_max_m: float = Field(0.385, gt=0)
+    joint_axes: dict[Literal["x", "y", "twist", "throttle"], Annotated[int, Field(ge=1, le=5)]] = (
+        Field(default_factory=lambda: {"x": 1, "y": 2})
+    )
+    joint_rate_deg_s: float = Field(30.0, gt=0, le=180)
+
+    @model_validator(mode="after")
+    def _reach(self) -> MappingCfg:
+        if self.reach_min_m >= self.reach_max_m:
+            raise ValueError(
+                f"reach_min_m expected below reach_max_m ({self.reach_max_m}), got {self.reach_min_m}"
+            )
+        return self
+
+
+class PlaceCfg(Section):
+    """Where the object lies on the table, in the arm's base frame."""
+
+    x_m: float
+    y_m: float
+    yaw_deg: float = 0.0
+
+
+def _default_places() -> list[PlaceCfg]:
+    # Five places in view at the home pose (whose view centre is at x = 0.34 m, y = 0),
+    # off centre at different distances and in different directions.
+    return [
+        PlaceCfg(x_m=0.375, y_m=-0.045, yaw_deg=10.0),
+        PlaceCfg(x_m=0.310, y_m=0.055, yaw_deg=-20.0),
+        PlaceCfg(x_m=0.372, y_m=0.040, yaw_deg=35.0),
+        PlaceCfg(x_m=0.300, y_m=-0.030, yaw_deg=0.0),
+        PlaceCfg(x_m=0.345, y_m=0.080, yaw_deg=60.0),
+    ]
+
+
+class TrialsCfg(Section):
+    hold_s: float = Field(0.1, ge=0, le=10)
+    timeout_s: float = Field(10.0, gt=0, le=600)
+    home_tolerance_deg: float = Field(1.0, gt=0, le=20)
+    place_margin_px: float = Field(30.0, ge=0, le=200)
+    """Drawn places keep the whole object this far inside the image at the start."""
+    places: list[PlaceCfg] = Field(default_factory=_default_places, min_length=1)
+
+
+class OperatorCfg(Section):
+    """The simulated person. Where each default comes from is said in sim/operator.py."""
+
+    reaction_s: float = Field(0.2, ge=0, le=2)
+    haptic_reaction_s: float = Field(0.13, ge=0, le=2)
+    perception_noise_px: float = Field(2.0, ge=0, le=50)
+    hesitation_s: float = Field(1.1, ge=0, le=10)
+    hesitation_final_s: float = Field(0.55, ge=0, le=10)
+    visual_gain: float = Field(0.9, gt=0, le=20)
+    visual_gain_final: float = Field(1.3, gt=0, le=20)
+    practice_trials: float = Field(6.0, gt=0, le=1000)
+    max_deflection: float = Field(0.75, gt=0, le=1)
+    settle_px: float = Field(6.0, ge=0, le=100)
+    mass: float = Field(0.02, gt=0, le=10)
+    hand_stiffness: float = Field(2.0, gt=0, le=1000)
+    damping: float = Field(0.3, ge=0, le=100)
+    force_gain: float = Field(1.0, ge=0, le=100)
+    motor_noise: float = Field(0.03, ge=0, le=1)
+
+
+class SimCfg(Section):
+    table_z_m: float = Field(-0.40, le=0)
+    table_bgr: list[Byte] = Field(default_factory=lambda: [150, 158, 166], min_length=3, max_length=3)
+    object_bgr: list[Byte] = Field(default_factory=lambda: [40, 70, 225], min_length=3, max_length=3)
+    noise_std: float = Field(3.0, ge=0, le=50)
+
+
+class Rig(Section):
+    name: str = "simulated rig"
+    camera: CameraCfg = CameraCfg()
+    joystick: JoystickCfg = JoystickCfg()
+    arm: ArmCfg = ArmCfg()
+    vision: VisionCfg = VisionCfg()
+    guidance: GuidanceCfg = GuidanceCfg()
+    mapping: MappingCfg = MappingCfg()
+    trials: TrialsCfg = TrialsCfg()
+    operator: OperatorCfg = OperatorCfg()
+    sim: SimCfg = SimCfg()
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(self.model_dump(mode="json"))
+
+
+def _key(loc: tuple[int | str, ...]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _allowed_keys(loc: tuple[int | str, ...]) -> list[str]:
+    model: Any = Rig
+    for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
+        field = model.model_fields.get(part)
+        if field is None:
+            return []
+        ann = field.annotation
+        args = getattr(ann, "__args__", ())
+        model = next((a for a in (ann, *args) if isinstance(a, type) and issubclass(a, BaseModel)), None)
+        if model is None:
+            return []
+    return sorted(model.model_fields)
+
+
+def describe_error(error: dict[str, Any]) -> str:
+    """One validation error as 'key: what was expected, got what'."""
+    loc = tuple(error["loc"])
+    kind = error["type"]
+    if kind == "extra_forbidden":
+        allowed = _allowed_keys(loc)
+        return f"{_key(loc)}: unknown key (expected one of: {', '.join(allowed)})"
+    if kind == "missing":
+        return f"{_key(loc)}: required key is missing"
+    msg = error["msg"].replace("Input should be", "expected").replace("Value error, ", "")
+    where = _key(loc)
+    return f"{where}: {msg}, got {error['input']!r}" if where else f"{msg}"
+
+
+def parse_rig(data: dict[str, Any], source: str) -> Rig:
+    try:
+        return Rig.model_validate(data)
+    except ValidationError as exc:
+        raise BadInput(f"{source}: {describe_error(exc.errors()[0])}") from None
+
+
+def load_rig(path: Path | str | None) -> Rig:
+    """The rig described by ``path`` (``None``: the simulated rig's defaults)."""
+    if path is None:
+        return Rig()
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise BadInput(f"{path}: cannot read the rig file: {reason}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise BadInput(f"{path}: TOML syntax error: {exc}") from None
+    return parse_rig(data, str(path))

@@ -1,0 +1,86 @@
+"""The simulated camera, joystick and arm: the device protocols over a :class:`SimWorld`."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from hgtool.clock import Clock
+from hgtool.drivers.base import ArmState, Frame, JoystickState
+from hgtool.sim.world import SimWorld
+
+
+class SimCamera:
+    """Frames at a fixed rate; a loop that falls behind gets the newest and drops the rest."""
+
+    def __init__(self, world: SimWorld, clock: Clock, fps: float) -> None:
+        self.world, self.clock, self.period = world, clock, 1.0 / fps
+        self.width, self.height = world.intrinsics.width, world.intrinsics.height
+        self.t0 = clock.now()
+        self.seq = -1
+        self._dropped = 0
+
+    def read(self) -> Frame:
+        seq = self.seq + 1
+        t = self.t0 + seq * self.period
+        now = self.clock.now()
+        if now > t + self.period:  # a whole frame period late: those frames are gone
+            newest = int(math.floor((now - self.t0) / self.period))
+            self._dropped += newest - seq
+            seq, t = newest, self.t0 + newest * self.period
+        self.clock.sleep_until(t)
+        self.seq = seq
+        return Frame(self.world.capture(t), t, seq)
+
+    @property
+    def dropped_frames(self) -> int:
+        return self._dropped
+
+    def close(self) -> None:
+        pass
+
+
+class SimHaptics:
+    """The stick in the simulated person's hand, with the force rendered on it."""
+
+    def __init__(self, world: SimWorld, clock: Clock) -> None:
+        self.world, self.clock = world, clock
+
+    def set_force(self, fx: float, fy: float) -> None:
+        self.world.advance_to(self.clock.now())
+        self.world.force = (max(-1.0, min(1.0, fx)), max(-1.0, min(1.0, fy)))
+
+    def read(self) -> JoystickState:
+        self.world.advance_to(self.clock.now())
+        x, y = self.world.operator.stick
+        return JoystickState(x=x, y=y)
+
+    def close(self) -> None:
+        self.world.force = (0.0, 0.0)
+
+
+class SimArm:
+    """The servos of the simulated arm, commanded in radians."""
+
+    joint_names = ("j1", "j2", "j3", "j4", "j5", "gripper")
+
+    def __init__(self, world: SimWorld, clock: Clock) -> None:
+        self.world, self.clock = world, clock
+
+    def command(self, positions: Sequence[float]) -> None:
+        self.world.advance_to(self.clock.now())
+        self.world.servos.set_targets_deg(np.degrees(np.asarray(positions, dtype=float)))
+
+    def state(self) -> ArmState:
+        self.world.advance_to(self.clock.now())
+        servos = self.world.servos
+        return ArmState(tuple(math.radians(d) for d in servos.degrees), tuple(servos.moving))
+
+    def hold(self) -> None:
+        self.world.advance_to(self.clock.now())
+        self.world.servos.stop()
+
+    def close(self) -> None:
+        self.hold()

@@ -1,0 +1,90 @@
+"""Servos that step toward their targets as the arm's controller steps them.
+
+The Pioneer Arm's controller moves each joint one tick every ``speed_ms`` milliseconds
+toward its target, and never jumps; positions are whole ticks, clamped to the joint's own
+[min, max]. The bank is advanced to a time, so it runs as well in virtual as in wall time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from hgtool.joints import JointParams, deg_to_ticks, ticks_to_deg
+
+
+@dataclass
+class Servo:
+    joint: JointParams
+    speed_ms: float
+    position: int
+    target: int
+    next_step: float = 0.0  # when the next tick may be taken (s)
+
+    def advance(self, t: float) -> None:
+        if self.position == self.target:
+            self.next_step = max(self.next_step, t)
+            return
+        if t < self.next_step:
+            return
+        period = self.speed_ms / 1000.0
+        steps = int(math.floor((t - self.next_step) / period)) + 1
+        gap = self.target - self.position
+        taken = min(steps, abs(gap))
+        self.position += taken if gap > 0 else -taken
+        self.next_step += taken * period
+
+
+class ServoBank:
+    """All the arm's servos; angles in degrees, positions in ticks."""
+
+    def __init__(self, joints: Sequence[JointParams], speeds_ms: Sequence[float],
+                 start_deg: Sequence[float], t0: float = 0.0) -> None:
+        self.servos = [
+            Servo(j, s, deg_to_ticks(d, j), deg_to_ticks(d, j), t0)
+            for j, s, d in zip(joints, speeds_ms, start_deg, strict=True)
+        ]
+        self.t = t0
+
+    def advance(self, t: float) -> None:
+        """Step every servo up to time ``t`` (s)."""
+        for servo in self.servos:
+            servo.advance(t)
+        self.t = max(self.t, t)
+
+    def set_target_ticks(self, index: int, ticks: int) -> None:
+        servo = self.servos[index]
+        servo.target = int(min(max(ticks, servo.joint.min), servo.joint.max))
+        if servo.position == servo.target or servo.next_step < self.t:
+            servo.next_step = self.t + servo.speed_ms / 1000.0
+
+    def set_targets_deg(self, degrees: Sequence[float]) -> None:
+        for i, deg in enumerate(degrees):
+            self.set_target_ticks(i, deg_to_ticks(deg, self.servos[i].joint))
+
+    def set_speed_ms(self, index: int, speed_ms: float) -> None:
+        self.servos[index].speed_ms = speed_ms
+
+    def stop(self) -> None:
+        """Hold every joint where it is now."""
+        for servo in self.servos:
+            servo.target = servo.position
+
+    def jump_to_deg(self, degrees: Sequence[float]) -> None:
+        """Put the joints at ``degrees`` at once (a reset between simulated runs)."""
+        for servo, deg in zip(self.servos, degrees, strict=False):
+            servo.position = servo.target = deg_to_ticks(deg, servo.joint)
+            servo.next_step = self.t
+
+    @property
+    def ticks(self) -> list[int]:
+        return [s.position for s in self.servos]
+
+    @property
+    def degrees(self) -> list[float]:
+        return [ticks_to_deg(s.position, s.joint) for s in self.servos]
+
+    @property
+    def moving(self) -> list[bool]:
+        return [s.position != s.target for s in self.servos]

@@ -1,0 +1,109 @@
+"""The simulated rig's world: the arm's servos, the object on the table, the person.
+
+Everything moves only when asked to catch up with a time (:meth:`SimWorld.advance_to`), so
+the world runs on virtual time as well as on the wall clock, and is deterministic for a
+seed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hgtool.arm_model import CameraMount, JointLimits, camera_pose, end_effector
+from hgtool.joints import limits_deg, ticks_to_deg
+from hgtool.pinhole import Intrinsics, to_camera
+from hgtool.rig import PlaceCfg, Rig
+from hgtool.sim.camera import Renderer, SceneObject
+from hgtool.sim.operator import SimOperator
+from hgtool.sim.servo import ServoBank
+
+OBJECT_THICKNESS_M = 0.01
+
+
+def rig_intrinsics(rig: Rig) -> Intrinsics:
+    return Intrinsics.from_fov(rig.camera.width, rig.camera.height, rig.camera.fov_diag_deg)
+
+
+def rig_mount(rig: Rig) -> CameraMount:
+    o = rig.arm.camera_offset_m
+    return CameraMount((o[0], o[1], o[2]))
+
+
+def rig_limits(rig: Rig) -> JointLimits:
+    """Limits (rad) of joints 1..5 from the rig's joint table."""
+    lows, highs = zip(*(limits_deg(j) for j in rig.arm.joints[:5]), strict=True)
+    return JointLimits(np.radians(lows), np.radians(highs))
+
+
+def home_rad(rig: Rig) -> np.ndarray:
+    return np.radians(rig.arm.home_deg)
+
+
+class SimWorld:
+    def __init__(self, rig: Rig, seed: int, t0: float) -> None:
+        self.rig = rig
+        rng = np.random.default_rng(seed)
+        self.intrinsics = rig_intrinsics(rig)
+        self.mount = rig_mount(rig)
+        sim = rig.sim
+        self.renderer = Renderer(self.intrinsics, tuple(sim.table_bgr), tuple(sim.object_bgr),
+                                 sim.noise_std, seed=int(rng.integers(2**31)))
+        joints = rig.arm.joints
+        gripper = joints[5]
+        self.gripper_home_deg = ticks_to_deg(gripper.max, gripper)  # open
+        self.servos = ServoBank(joints, [j.speed_ms for j in joints],
+                                [*rig.arm.home_deg, self.gripper_home_deg], t0)
+        self.operator = SimOperator(rig.operator, np.random.default_rng(int(rng.integers(2**31))))
+        self.object = self._scene_object(rig.trials.places[0])
+        self.force = (0.0, 0.0)
+        self.t = t0
+
+    def _scene_object(self, place: PlaceCfg) -> SceneObject:
+        w, h = self.rig.vision.object_size_mm
+        return SceneObject(place.x_m, place.y_m, math.radians(place.yaw_deg),
+                           (w / 1000.0, h / 1000.0), self.rig.sim.table_z_m + OBJECT_THICKNESS_M)
+
+    def place_object(self, place: PlaceCfg) -> None:
+        self.object = self._scene_object(place)
+
+    def advance_to(self, t: float) -> None:
+        if t <= self.t:
+            return
+        self.operator.advance(self.t, t, self.force)
+        self.servos.advance(t)
+        self.t = t
+
+    def joints_rad(self) -> np.ndarray:
+        return np.radians(self.servos.degrees)
+
+    def camera_pose(self) -> np.ndarray:
+        return camera_pose(self.joints_rad()[:5], self.mount)
+
+    def object_offset_px(self, pose: np.ndarray) -> tuple[float, float] | None:
+        """Where the object's centre appears, from the image centre (None when out of view)."""
+        cam = to_camera(self.object.center(), pose)
+        if cam[0, 2] <= 1e-3:
+            return None
+        u, v = self.intrinsics.project(cam)[0]
+        if not (0 <= u < self.intrinsics.width and 0 <= v < self.intrinsics.height):
+            return None
+        cx, cy = self.intrinsics.center
+        return (float(u - cx), float(v - cy))
+
+    def capture(self, t: float) -> np.ndarray:
+        """The camera image at time ``t``; the person sees the same view."""
+        self.advance_to(t)
+        pose = self.camera_pose()
+        self.operator.see(t, self.object_offset_px(pose))
+        return self.renderer.render(self.object, pose)
+
+    def truth(self) -> dict[str, list[float]]:
+        ee = end_effector(self.joints_rad()[:5])[:3, 3]
+        cam = self.camera_pose()[:3, 3]
+        return {
+            "object": [self.object.x, self.object.y, self.object.z],
+            "end_effector": [float(v) for v in ee],
+            "camera": [float(v) for v in cam],
+        }

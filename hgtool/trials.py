@@ -1,0 +1,118 @@
+"""The trial protocol: which trials, at which places, with or without guidance; and when
+a trial is over.
+
+A trial starts with its first frame. It ends *centred* once the object's centre has stayed
+inside the centre area '□' for ``hold_s``, or with a *timeout*. The time to centre runs
+from the first frame to the start of that final stay.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from hgtool.arm_model import CameraMount, JointLimits, PlanarPose, camera_pose, planar_ik
+from hgtool.errors import BadInput
+from hgtool.guidance.vision import Target
+from hgtool.pinhole import Intrinsics, backproject_to_plane
+from hgtool.rig import PlaceCfg, Rig
+
+GuidanceMode = Literal["on", "off", "alternate"]
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    index: int  # 0-based
+    place: int  # index into the places
+    guided: bool
+
+
+def plan_trials(trials: int, places: int, guidance: GuidanceMode) -> list[TrialSpec]:
+    """Trial i at place i mod K (the paper's rotation over its five places)."""
+    def guided(i: int) -> bool:
+        return guidance == "on" or (guidance == "alternate" and i % 2 == 0)
+
+    return [TrialSpec(i, i % places, guided(i)) for i in range(trials)]
+
+
+def resolve_places(rig: Rig, count: int | None, seed: int, intrinsics: Intrinsics,
+                   mount: CameraMount, limits: JointLimits) -> list[PlaceCfg]:
+    """The rig's first ``count`` places; beyond those, places drawn (seeded) from the region
+    where the object starts whole in view at the home pose, off centre, and reachable."""
+    places = list(rig.trials.places)
+    if count is None:
+        return places
+    if count < 1:
+        raise BadInput(f"--places: expected at least 1, got {count}")
+    if count <= len(places):
+        return places[:count]
+    rng = np.random.default_rng([seed, 0x91ACE])
+    home = np.radians(rig.arm.home_deg)
+    pose = camera_pose(home, mount)
+    z = rig.sim.table_z_m
+    margin = rig.trials.place_margin_px
+    away = 3 * rig.vision.center_area_px
+    w, h = intrinsics.width, intrinsics.height
+    for _ in range(100_000):
+        if len(places) >= count:
+            return places
+        u, v = rng.uniform(margin, w - margin), rng.uniform(margin, h - margin)
+        yaw = float(rng.uniform(-90.0, 90.0))
+        if math.hypot(u - w / 2, v - h / 2) < away:
+            continue
+        p = backproject_to_plane(u, v, intrinsics, pose, z)
+        if p is None or not _reachable(p, rig, mount, limits):
+            continue
+        places.append(PlaceCfg(x_m=round(float(p[0]), 4), y_m=round(float(p[1]), 4),
+                               yaw_deg=round(yaw, 1)))
+    raise BadInput(f"--places {count}: could not find that many reachable places in view")
+
+
+def _reachable(p: np.ndarray, rig: Rig, mount: CameraMount, limits: JointLimits) -> bool:
+    """Can the camera get straight over ``p`` at the home pose's height?"""
+    home = np.radians(rig.arm.home_deg)
+    height = camera_pose(home, mount)[2, 3]
+    lateral = mount.offset[2]
+    reach = math.sqrt(max(p[0] ** 2 + p[1] ** 2 - lateral**2, 0.0))
+    if not rig.mapping.reach_min_m <= reach <= rig.mapping.reach_max_m:
+        return False
+    yaw = math.atan2(p[1], p[0]) + math.atan2(lateral, reach)
+    q = planar_ik(PlanarPose(yaw, reach, height), mount)
+    return q is not None and limits.contains(q)
+
+
+Outcome = Literal["centered", "timeout"]
+
+
+class TrialClock:
+    """Decides, frame by frame, when a trial is over."""
+
+    def __init__(self, center_area_px: float, hold_s: float, timeout_s: float) -> None:
+        self.center_area_px, self.hold_s, self.timeout_s = center_area_px, hold_s, timeout_s
+        self.t_start = 0.0
+        self.stay_start: float | None = None
+
+    def start(self, t: float) -> None:
+        self.t_start, self.stay_start = t, None
+
+    def update(self, t: float, target: Target) -> Outcome | None:
+        if target.inside(self.center_area_px):
+            if self.stay_start is None:
+                self.stay_start = t
+            if t - self.stay_start >= self.hold_s - 1e-9:
+                return "centered"
+        else:
+            self.stay_start = None
+        if t - self.t_start >= self.timeout_s:
+            return "timeout"
+        return None
+
+    def elapsed_ms(self, t: float) -> float:
+        return (t - self.t_start) * 1000.0
+
+    @property
+    def time_to_center_ms(self) -> float:
+        return math.nan if self.stay_start is None else (self.stay_start - self.t_start) * 1000.0
