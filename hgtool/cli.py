@@ -98,21 +98,21 @@ def record(
         raise RunFault(f"{result.fault}; the recording {result.out} was closed and is readable")
 
 
-def _all_simulated(rig) -> bool:  # noqa: ANN001
+def _all_simulated(rig) -> bool:
     return (rig.camera.source, rig.joystick.device, rig.arm.protocol) == ("sim", "sim", "sim")
 
 
-class _status_line:  # noqa: N801 - used as a context manager
+class _status_line:
     """The rich live status line on stderr (only on a terminal)."""
 
-    def __enter__(self):  # noqa: ANN204
+    def __enter__(self):
         self.live = Live(Text(""), console=err, auto_refresh=False, transient=True) \
             if err.is_terminal else None
         if self.live is not None:
             self.live.__enter__()
         return self.update if self.live is not None else None
 
-    def update(self, s) -> None:  # noqa: ANN001
+    def update(self, s) -> None:
         text = Text.assemble(
             (f"trial {s.trial}/{s.trials}", "bold"), f"  place {s.place}  ",
             ("guided" if s.guided else "unguided", "green" if s.guided else "yellow"),
@@ -120,12 +120,12 @@ class _status_line:  # noqa: N801 - used as a context manager
         assert self.live is not None
         self.live.update(text, refresh=True)
 
-    def __exit__(self, *exc) -> None:  # noqa: ANN002
+    def __exit__(self, *exc) -> None:
         if self.live is not None:
             self.live.__exit__(*exc)
 
 
-def _print_summary(result) -> None:  # noqa: ANN001
+def _print_summary(result) -> None:
     table = Table(title=f"{result.out}", title_justify="left")
     for col in ("trial", "place", "guidance", "centred", "time to centre (ms)"):
         table.add_column(col, justify="right")

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from hgtool.arm_model import CameraMount, JointLimits, LINKS, link_frames, rotation_to_quaternion
+from hgtool.arm_model import LINKS, CameraMount, JointLimits, link_frames, rotation_to_quaternion
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickState
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
@@ -91,7 +91,7 @@ class Loop:
 
     def __init__(self, rig: Rig, camera: Camera, haptics: Haptics, arm: Arm, clock: Clock,
                  log: McapLog, intrinsics: Intrinsics, mount: CameraMount, limits: JointLimits,
-                 gripper_rad: float, truth: Callable[[], dict[str, Any]] | None = None) -> None:
+                 gripper_rad: float, truth: Callable[[], Callable[[], dict[str, Any]]] | None = None) -> None:
         self.rig, self.camera, self.haptics, self.arm, self.clock = rig, camera, haptics, arm, clock
         self.log, self.intrinsics, self.mount, self.truth = log, intrinsics, mount, truth
         v = rig.vision
@@ -118,11 +118,13 @@ class Loop:
         """Stop teleoperation and command the arm to ``q`` (e.g. home)."""
         self.teleop, self.hold_q = False, np.asarray(q, dtype=float)
 
-    def log_event(self, t: float, topic: str, message: dict[str, Any]) -> None:
-        self.log.put([(topic, int(round(t * 1e9)), message)])
+    def log_event(self, t_ns: int, topic: str, message: dict[str, Any]) -> None:
+        self.log.put([(topic, t_ns, message)])
 
     def tick(self) -> Tick:
         pc = time.perf_counter_ns
+        if self.clock.virtual:
+            self.log.drain()
         c0 = pc()
         frame = self.camera.read()
         t0 = pc()
@@ -142,7 +144,7 @@ class Loop:
         self.arm.command(command)
         arm_state = self.arm.state()
         t5 = pc()
-        t_ns = int(round(frame.t * 1e9))
+        t_ns = frame.t_ns
         items = self._messages(t_ns, frame, target, force, command, arm_state)
         t6 = pc()
         stages = {"capture": (t0 - c0) / 1e3, "detect": (t1 - t0) / 1e3,

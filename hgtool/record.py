@@ -152,9 +152,6 @@ class Session:
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
                     truth=self.world.truth)
         fault: str | None = None
-        switch = sys.getswitchinterval()
-        # the writer thread must not hold the GIL for long stretches while the loop waits
-        sys.setswitchinterval(0.0005)
         try:
             for spec in self.plan:
                 self._run_trial(loop, spec)
@@ -167,7 +164,6 @@ class Session:
             fault = f"unexpected error: {type(exc).__name__}: {exc}"
         finally:
             self._shutdown(loop, log_file, fault)
-            sys.setswitchinterval(switch)
         work = loop.work_us
         result = RecordResult(
             out=self.opts.out, trials=self.results, frames=loop.ticks,
@@ -196,14 +192,15 @@ class Session:
                 log_file.close()
 
     def _abort(self, loop: Loop, t: float, fault: str) -> None:
+        t_ns = round(t * 1e9)
         spec = self._spec
         if spec is not None and len(self.results) == spec.index:
             self.results.append(TrialResult(spec.index, spec.place, spec.guided, False,
                                             math.nan, "abort"))
-            loop.log_event(t, "/trial", {"trial": spec.index, "place": spec.place,
-                                         "guidance": spec.guided, "event": "abort",
-                                         "elapsed_ms": None})
-        loop.log_event(t, "/log", log_message(int(t * 1e9), "error", f"session aborted: {fault}"))
+            loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
+                                            "guidance": spec.guided, "event": "abort",
+                                            "elapsed_ms": None})
+        loop.log_event(t_ns, "/log", log_message(t_ns, "error", f"session aborted: {fault}"))
 
     def _check(self, loop: Loop) -> None:
         if loop.log.error is not None:
@@ -244,9 +241,9 @@ class Session:
                 clock.start(t)
                 self.world.operator.start_trial(t, spec.guided)
                 loop.start_teleop(self.home, spec.guided)
-                loop.log_event(t, "/trial", {"trial": spec.index, "place": spec.place,
-                                             "guidance": spec.guided, "event": "start",
-                                             "elapsed_ms": 0.0})
+                loop.log_event(tick.frame.t_ns, "/trial",
+                               {"trial": spec.index, "place": spec.place,
+                                "guidance": spec.guided, "event": "start", "elapsed_ms": 0.0})
                 self._check(loop)
                 first = False
                 outcome = clock.update(t, tick.target)
@@ -259,8 +256,8 @@ class Session:
         self.world.operator.end_trial()
         centered = outcome == "centered"
         time_ms = clock.time_to_center_ms if centered else math.nan
-        loop.log_event(t, "/trial", {"trial": spec.index, "place": spec.place,
-                                     "guidance": spec.guided, "event": outcome,
+        loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
+                                                   "guidance": spec.guided, "event": outcome,
                                      "elapsed_ms": round(time_ms if centered
                                                          else clock.elapsed_ms(t), 3)})
         self.results.append(TrialResult(spec.index, spec.place, spec.guided, centered, time_ms,

@@ -62,6 +62,12 @@ class JointCfg(Section):
     max: Byte = 233
     speed_ms: int = Field(20, ge=1, le=127)
     sign: Literal[-1, 1] = 1
+    # SSC-32 only: the servo's channel and its pulse-width calibration (µs)
+    channel: int | None = Field(None, ge=0, le=31)
+    us_center: int = Field(1500, ge=500, le=2500)
+    us_per_90: float = Field(1000.0, gt=0, le=2000)
+    us_min: int = Field(500, ge=500, le=2500)
+    us_max: int = Field(2500, ge=500, le=2500)
 
     @model_validator(mode="after")
     def _ordered(self) -> JointCfg:
@@ -213,7 +219,7 @@ def _default_places() -> list[PlaceCfg]:
         PlaceCfg(x_m=0.310, y_m=0.055, yaw_deg=-20.0),
         PlaceCfg(x_m=0.372, y_m=0.040, yaw_deg=35.0),
         PlaceCfg(x_m=0.300, y_m=-0.030, yaw_deg=0.0),
-        PlaceCfg(x_m=0.345, y_m=0.080, yaw_deg=60.0),
+        PlaceCfg(x_m=0.345, y_m=0.065, yaw_deg=60.0),
     ]
 
 
@@ -232,8 +238,8 @@ class OperatorCfg(Section):
     reaction_s: float = Field(0.2, ge=0, le=2)
     haptic_reaction_s: float = Field(0.13, ge=0, le=2)
     perception_noise_px: float = Field(2.0, ge=0, le=50)
-    hesitation_s: float = Field(1.1, ge=0, le=10)
-    hesitation_final_s: float = Field(0.55, ge=0, le=10)
+    hesitation_s: float = Field(2.3, ge=0, le=10)
+    hesitation_final_s: float = Field(0.85, ge=0, le=10)
     visual_gain: float = Field(0.9, gt=0, le=20)
     visual_gain_final: float = Field(1.3, gt=0, le=20)
     practice_trials: float = Field(6.0, gt=0, le=1000)
@@ -266,7 +272,7 @@ class Rig(Section):
     sim: SimCfg = SimCfg()
 
     def to_toml(self) -> str:
-        return tomli_w.dumps(self.model_dump(mode="json"))
+        return tomli_w.dumps(self.model_dump(mode="json", exclude_none=True))  # TOML has no null
 
 
 def _key(loc: tuple[int | str, ...]) -> str:

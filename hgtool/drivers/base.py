@@ -12,8 +12,13 @@ import numpy as np
 @dataclass(frozen=True)
 class Frame:
     image: np.ndarray  # BGR, H×W×3, uint8
-    t: float  # capture time (s, on the loop's clock)
+    t_ns: int  # capture time, ns since the Unix epoch (the recording's log time)
     seq: int  # the camera's frame number: gaps are dropped frames
+
+    @property
+    def t(self) -> float:
+        """Capture time in seconds on the loop's clock."""
+        return self.t_ns / 1e9
 
 
 @dataclass(frozen=True)

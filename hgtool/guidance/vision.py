@@ -81,16 +81,24 @@ class Detector:
 
     def detect(self, image_bgr: np.ndarray) -> Target:
         mask = self.mask(image_bgr)
-        count, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if count < 2:
+        # contours are cheap on a sparse mask (connected components label every pixel)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        if not contours:
             return NOT_FOUND
-        best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        x, y, w, h, area = (int(s) for s in stats[best])
+        best = max(contours, key=cv2.contourArea)
+        x, y, w, h = cv2.boundingRect(best)
+        # the blob's own pixels: the mask inside its outline (other blobs may share the box)
+        roi = np.zeros((h, w), np.uint8)
+        cv2.drawContours(roi, [best], 0, 255, thickness=cv2.FILLED, offset=(-x, -y))
+        roi &= mask[y : y + h, x : x + w]
+        m = cv2.moments(roi, binaryImage=True)
+        area = m["m00"]
         if area < self.min_area_px:
             return NOT_FOUND
         img_h, img_w = mask.shape
         clipped = x == 0 or y == 0 or x + w == img_w or y + h == img_h
-        u, v = float(centroids[best][0]) + 0.5, float(centroids[best][1]) + 0.5
+        # pixel centres are at +0.5 in the image's continuous coordinates
+        u, v = x + m["m10"] / area + 0.5, y + m["m01"] / area + 0.5
         cx, cy = self.intrinsics.center
         # a flat object seen from above covers f²·A/Z² pixels
         depth = NAN if clipped else self.intrinsics.f * math.sqrt(self.object_area_m2 / area)

@@ -99,6 +99,15 @@ class McapLog:
         except queue.Full:
             self.dropped += len(batch)
 
+    def drain(self) -> None:
+        """Wait until the writer has written everything queued.
+
+        Virtual-time runs call this between ticks: with hardware the writer works in the
+        frame's idle time, and in virtual time there is no idle time, so without it the
+        writer would compete with the loop for the CPU and the interpreter lock.
+        """
+        self._queue.join()
+
     def _run(self) -> None:
         last_flush = time.monotonic()
         while True:
@@ -107,6 +116,7 @@ class McapLog:
             except queue.Empty:
                 batch = None
             if batch is _STOP:
+                self._queue.task_done()
                 return
             if self.error is not None:
                 continue  # keep draining so that the loop never blocks on a dead writer
@@ -121,6 +131,9 @@ class McapLog:
             except BaseException as exc:  # the disk, or a bad message: the loop decides
                 self.error = exc
                 log.error("recording failed: %s", exc)
+            finally:
+                if batch is not None:
+                    self._queue.task_done()
 
     def _write(self, topic: str, t_ns: int, payload: Payload) -> None:
         channel = self._channels[topic]

@@ -16,23 +16,27 @@ class SimCamera:
     """Frames at a fixed rate; a loop that falls behind gets the newest and drops the rest."""
 
     def __init__(self, world: SimWorld, clock: Clock, fps: float) -> None:
-        self.world, self.clock, self.period = world, clock, 1.0 / fps
+        self.world, self.clock, self.period, self.fps = world, clock, 1.0 / fps, fps
         self.width, self.height = world.intrinsics.width, world.intrinsics.height
         self.t0 = clock.now()
+        self.t0_ns = round(self.t0 * 1e9)
         self.seq = -1
         self._dropped = 0
 
     def read(self) -> Frame:
         seq = self.seq + 1
-        t = self.t0 + seq * self.period
         now = self.clock.now()
-        if now > t + self.period:  # a whole frame period late: those frames are gone
-            newest = int(math.floor((now - self.t0) / self.period))
+        if now > self._time(seq) + self.period:  # a whole period late: those frames are gone
+            newest = math.floor((now - self.t0) / self.period)
             self._dropped += newest - seq
-            seq, t = newest, self.t0 + newest * self.period
-        self.clock.sleep_until(t)
+            seq = newest
+        t_ns = self.t0_ns + round(seq * 1e9 / self.fps)
+        self.clock.sleep_until(t_ns / 1e9)
         self.seq = seq
-        return Frame(self.world.capture(t), t, seq)
+        return Frame(self.world.capture(t_ns / 1e9), t_ns, seq)
+
+    def _time(self, seq: int) -> float:
+        return self.t0 + seq * self.period
 
     @property
     def dropped_frames(self) -> int:

@@ -29,7 +29,7 @@ class Servo:
         if t < self.next_step:
             return
         period = self.speed_ms / 1000.0
-        steps = int(math.floor((t - self.next_step) / period)) + 1
+        steps = math.floor((t - self.next_step) / period) + 1
         gap = self.target - self.position
         taken = min(steps, abs(gap))
         self.position += taken if gap > 0 else -taken
@@ -55,9 +55,9 @@ class ServoBank:
 
     def set_target_ticks(self, index: int, ticks: int) -> None:
         servo = self.servos[index]
-        servo.target = int(min(max(ticks, servo.joint.min), servo.joint.max))
-        if servo.position == servo.target or servo.next_step < self.t:
+        if servo.position == servo.target:  # idle: its first step is one period from now
             servo.next_step = self.t + servo.speed_ms / 1000.0
+        servo.target = int(min(max(ticks, servo.joint.min), servo.joint.max))
 
     def set_targets_deg(self, degrees: Sequence[float]) -> None:
         for i, deg in enumerate(degrees):

@@ -8,10 +8,11 @@ seed.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
-from hgtool.arm_model import CameraMount, JointLimits, camera_pose, end_effector
+from hgtool.arm_model import CameraMount, JointLimits, camera_pose, link_frames
 from hgtool.joints import limits_deg, ticks_to_deg
 from hgtool.pinhole import Intrinsics, to_camera
 from hgtool.rig import PlaceCfg, Rig
@@ -99,11 +100,17 @@ class SimWorld:
         self.operator.see(t, self.object_offset_px(pose))
         return self.renderer.render(self.object, pose)
 
-    def truth(self) -> dict[str, list[float]]:
-        ee = end_effector(self.joints_rad()[:5])[:3, 3]
-        cam = self.camera_pose()[:3, 3]
-        return {
-            "object": [self.object.x, self.object.y, self.object.z],
-            "end_effector": [float(v) for v in ee],
-            "camera": [float(v) for v in cam],
-        }
+    def truth(self) -> Callable[[], dict[str, list[float]]]:
+        """The true object, end-effector and camera positions now (base frame, m), computed
+        later: the kinematics run on the log's writer thread, off the loop's hot path."""
+        q = self.joints_rad()[:5]
+        obj = [self.object.x, self.object.y, self.object.z]
+        mount = self.mount
+
+        def message() -> dict[str, list[float]]:
+            frames = link_frames(q)
+            cam = (frames[-1] @ mount.in_gripper())[:3, 3]
+            return {"object": obj, "end_effector": [float(v) for v in frames[-1][:3, 3]],
+                    "camera": [float(v) for v in cam]}
+
+        return message

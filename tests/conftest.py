@@ -1,0 +1,48 @@
+import numpy as np
+import pytest
+
+from hgtool.guidance.vision import Detector
+from hgtool.rig import Rig
+from hgtool.sim.world import SimWorld, rig_intrinsics
+
+
+@pytest.fixture
+def rig() -> Rig:
+    return Rig()
+
+
+@pytest.fixture
+def world(rig: Rig) -> SimWorld:
+    return SimWorld(rig, seed=7, t0=0.0)
+
+
+@pytest.fixture
+def detector(rig: Rig) -> Detector:
+    v = rig.vision
+    return Detector(rig_intrinsics(rig), tuple(v.hsv_low), tuple(v.hsv_high),
+                    (v.object_size_mm[0] / 1000, v.object_size_mm[1] / 1000),
+                    v.min_area_px, v.open_kernel_px)
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(1234)
+
+
+def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """Run ``hgtool ARGS`` in-process through the real entry point; (exit code, stdout, stderr)."""
+    import sys
+
+    from hgtool.cli import main
+
+    old = sys.argv
+    sys.argv = ["hgtool", *args]
+    try:
+        main()
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    finally:
+        sys.argv = old
+    out, err = capsys.readouterr()
+    return code, out, err

@@ -1,0 +1,144 @@
+"""The paper's divided force equations, checked against values computed by hand.
+
+Defaults used: σ = 0.5, T = 0.01/px with signs (+1, −1), image centre (160, 120),
+far (0.6, −0.9), near (1.2, −1.6), too close (0.8, −1.0), min force 0.15, max 0.8,
+waypoints at 3 Hz toward 0.012 stick per px, centre area ±10 px.
+"""
+
+import itertools
+import math
+
+import pytest
+
+from hgtool.guidance.divided_force import (
+    CamToJoy,
+    DividedForceGuidance,
+    category,
+    divided_force_axis,
+    shape_force,
+)
+from hgtool.guidance.vision import NOT_FOUND, Target
+from hgtool.rig import GuidanceCfg
+
+DT = 1 / 30
+ALPHA = 1 - math.exp(-3.0 * DT)  # the waypoint's first step
+
+
+def target(u: float, v: float, size: float = 20.0) -> Target:
+    return Target(True, u, v, u - 160, v - 120, size, size, size * size)
+
+
+def guidance(**cfg) -> DividedForceGuidance:
+    return DividedForceGuidance(GuidanceCfg(**cfg), (160.0, 120.0), 10.0)
+
+
+class TestEquation:
+    def test_first_branch_when_stick_at_or_beyond_waypoint(self):
+        # k_pc·((1−σ)·x_o − σ·x_center) = 0.6·(0.5·200 − 0.5·160) = 12
+        assert divided_force_axis(200, 160, 0.2, 0.1, 0.5, 0.6, -0.9) == pytest.approx(12.0)
+        assert divided_force_axis(200, 160, 0.1, 0.1, 0.5, 0.6, -0.9) == pytest.approx(12.0)
+
+    def test_second_branch_when_stick_below_waypoint(self):
+        # k_nc·(σ·x_center − (1−σ)·x_o) = −0.9·(80 − 100) = 18
+        assert divided_force_axis(200, 160, 0.0, 0.1, 0.5, 0.6, -0.9) == pytest.approx(18.0)
+
+    def test_sigma_weights_object_and_centre(self):
+        # 1.0·(0.7·200 − 0.3·160) = 140 − 48 = 92
+        assert divided_force_axis(200, 160, 1, 0, 0.3, 1.0, -1.0) == pytest.approx(92.0)
+        # second branch: −2·(0.3·160 − 0.7·200) = −2·(48 − 140) = 184
+        assert divided_force_axis(200, 160, -1, 0, 0.3, 1.0, -2.0) == pytest.approx(184.0)
+
+    def test_both_branches_pull_toward_the_object(self):
+        for o in (40.0, 300.0):
+            f1 = divided_force_axis(o, 160, 1, 0, 0.5, 0.6, -0.9)
+            f2 = divided_force_axis(o, 160, -1, 0, 0.5, 0.6, -0.9)
+            assert math.copysign(1, f1) == math.copysign(1, f2) == math.copysign(1, o - 160)
+
+
+class TestCategories:
+    @pytest.mark.parametrize(("u", "v", "expected"), [
+        (280, 120, "far"),        # 120 px = 6 object sizes
+        (200, 100, "near"),       # 44.7 px = 2.24 sizes
+        (175, 120, "too_close"),  # 15 px = 0.75 sizes, outside the ±10 px square
+        (165, 115, "centered"),
+    ])
+    def test_by_offset_in_object_sizes(self, u, v, expected):
+        assert category(target(u, v), 10.0, 3.0, 1.0) == expected
+
+    def test_none_when_not_found(self):
+        assert category(NOT_FOUND, 10.0, 3.0, 1.0) == "none"
+
+    def test_thresholds_scale_with_object_size(self):
+        # the same 60 px offset is far for a 15 px object and near for a 30 px one
+        assert category(target(220, 120, 15), 10.0, 3.0, 1.0) == "far"
+        assert category(target(220, 120, 30), 10.0, 3.0, 1.0) == "near"
+
+
+class TestGuidanceStep:
+    def test_near_stick_behind_waypoint_uses_k_nc(self):
+        g = guidance()
+        f = g.step(target(200, 100), (0.0, 0.0), DT)
+        # waypoint goal (40·0.012, 20·0.012) = (0.48, 0.24); first step ALPHA of the way
+        assert f.waypoint == pytest.approx((0.48 * ALPHA, 0.24 * ALPHA))
+        # e_x = −1.6·(80 − 100) = 32, e_y = −1.6·(60 − 50) = −16; T → (0.32, 0.16)
+        assert (f.fx, f.fy) == pytest.approx((0.32, 0.16))
+        assert f.k == (-1.6, -1.6)
+        assert f.category == "near"
+
+    def test_near_stick_past_waypoint_uses_k_pc(self):
+        f = guidance().step(target(200, 100), (0.5, 0.5), DT)
+        # e_x = 1.2·(100 − 80) = 24, e_y = 1.2·(50 − 60) = −12; T → (0.24, 0.12)
+        assert (f.fx, f.fy) == pytest.approx((0.24, 0.12))
+        assert f.k == (1.2, 1.2)
+
+    def test_far(self):
+        f = guidance().step(target(280, 120), (0.5, 0.0), DT)
+        # x: 0.5 ≥ waypoint → 0.6·(140 − 80) = 36 → 0.36; y: 0 ≥ 0 → 0.6·(60 − 60) = 0
+        assert (f.fx, f.fy) == pytest.approx((0.36, 0.0))
+        assert f.category == "far"
+
+    def test_too_close_is_raised_to_the_minimum_force(self):
+        f = guidance().step(target(175, 120), (0.0, 0.0), DT)
+        # x: 0 < waypoint → −1.0·(80 − 87.5) = 7.5 → 0.075, below 0.15 → raised to 0.15
+        assert (f.fx, f.fy) == pytest.approx((0.15, 0.0))
+        assert f.category == "too_close"
+
+    def test_capped_at_the_maximum_force(self):
+        f = guidance().step(target(310, 10), (-1.0, -1.0), DT)
+        # x: −0.9·(80 − 155) = 67.5 → 0.675; y: −0.9·(60 − 5) = −49.5 → +0.495
+        # |F| = 0.837 > 0.8 → scaled by 0.8/0.837
+        scale = 0.8 / math.hypot(0.675, 0.495)
+        assert (f.fx, f.fy) == pytest.approx((0.675 * scale, 0.495 * scale))
+        assert f.magnitude == pytest.approx(0.8)
+
+    def test_zero_inside_the_centre_area_and_when_not_found(self):
+        g = guidance()
+        centred = g.step(target(165, 115), (0.3, 0.3), DT)
+        assert (centred.fx, centred.fy, centred.category) == (0.0, 0.0, "centered")
+        lost = g.step(NOT_FOUND, (0.3, 0.3), DT)
+        assert (lost.fx, lost.fy, lost.category) == (0.0, 0.0, "none")
+
+    def test_disabled_guidance_renders_no_force_but_reports_the_category(self):
+        f = guidance().step(target(200, 100), (0.0, 0.0), DT, enabled=False)
+        assert (f.fx, f.fy, f.enabled, f.category) == (0.0, 0.0, False, "near")
+
+    def test_waypoint_approaches_its_goal_step_by_step(self):
+        g = guidance()
+        xs = [g.step(target(200, 120), (0.0, 0.0), DT).waypoint[0] for _ in range(60)]
+        assert all(b > a for a, b in itertools.pairwise(xs))
+        assert xs[-1] == pytest.approx(0.48, abs=0.01)
+        g.reset()
+        assert g.waypoint == (0.0, 0.0)
+
+
+def test_cam_to_joy_rotation_and_signs():
+    t = CamToJoy(0.01, (1.0, -1.0), math.radians(90))
+    # diag(signs)·(10, 0) = (10, 0); rotated 90° → (0, 10); scaled → (0, 0.1)
+    assert t(10, 0) == pytest.approx((0.0, 0.1))
+    assert t.direction(0, 10) == pytest.approx((10.0, 0.0))
+
+
+def test_shape_force_keeps_direction():
+    assert shape_force(0.0, 0.0, 0.15, 0.8) == (0.0, 0.0)
+    fx, fy = shape_force(0.03, 0.04, 0.15, 0.8)  # |F| = 0.05 → 0.15
+    assert (fx, fy) == pytest.approx((0.09, 0.12))

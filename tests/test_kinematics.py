@@ -1,0 +1,160 @@
+"""Pioneer Arm kinematics, joint limits, tick conversions and the servos' stepping."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hgtool.arm_model import (
+    L1,
+    L2,
+    L4,
+    L5,
+    CameraMount,
+    PlanarPose,
+    camera_pose,
+    end_effector,
+    planar_ik,
+    planar_pose,
+    rotation_to_quaternion,
+)
+from hgtool.joints import deg_to_ticks, limits_deg, ticks_to_deg
+from hgtool.rig import JointCfg, Rig
+from hgtool.sim.servo import ServoBank
+from hgtool.sim.world import home_rad, rig_limits, rig_mount
+
+MOUNT = CameraMount()
+
+
+def test_zero_pose_reaches_straight_forward():
+    p = end_effector([0, 0, 0, 0, 0])[:3, 3]
+    assert p == pytest.approx([0.47971, 0, 0], abs=1e-9)
+
+
+def test_shoulder_up_points_the_arm_up():
+    p = end_effector([0, math.pi / 2, 0, 0, 0])[:3, 3]
+    assert p == pytest.approx([L1, 0, L2 + L4 + L5], abs=1e-9)
+
+
+def test_base_yaw_turns_left():
+    p = end_effector([math.pi / 2, 0, 0, 0, 0])[:3, 3]
+    assert p == pytest.approx([0, 0.47971, 0], abs=1e-9)
+
+
+def test_elbow_and_wrist_pitch():
+    # elbow +90°: forearm and gripper go straight up from the elbow
+    p = end_effector([0, 0, math.pi / 2, 0, 0])[:3, 3]
+    assert p == pytest.approx([L1 + L2, 0, L4 + L5], abs=1e-9)
+    # wrist pitch −90°: the gripper points down from the wrist
+    p = end_effector([0, 0, 0, 0, -math.pi / 2])[:3, 3]
+    assert p == pytest.approx([L1 + L2 + L4, 0, -L5], abs=1e-9)
+
+
+def test_wrist_roll_turns_the_gripper_about_the_forearm():
+    r0 = end_effector([0, 0, 0, 0, 0])[:3, :3]
+    r1 = end_effector([0, 0, 0, math.pi / 2, 0])[:3, :3]
+    assert r1[:, 0] == pytest.approx(r0[:, 0])  # approach direction unchanged
+    assert not np.allclose(r1[:, 1], r0[:, 1])
+
+
+def test_home_camera_looks_down_with_image_up_away_from_the_base():
+    q = home_rad(Rig())
+    pose = camera_pose(q, MOUNT)
+    assert pose[:3, 2] == pytest.approx([0, 0, -1], abs=1e-4)  # optical axis down
+    assert pose[:3, 1] == pytest.approx([-1, 0, 0], abs=1e-4)  # image down → toward base
+    assert pose[:3, 0] == pytest.approx([0, -1, 0], abs=1e-4)  # image right → robot's right
+    assert pose[:3, 3] == pytest.approx([0.34, 0, -0.15], abs=1e-5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(yaw=st.floats(-1.2, 1.2), reach=st.floats(0.27, 0.38), height=st.floats(-0.16, -0.12))
+def test_planar_ik_round_trip(yaw, reach, height):
+    q = planar_ik(PlanarPose(yaw, reach, height), MOUNT)
+    assert q is not None
+    pose = camera_pose(q, MOUNT)
+    assert pose[:3, 2] == pytest.approx([0, 0, -1], abs=1e-9)
+    back = planar_pose(q, MOUNT)
+    assert (back.yaw, back.reach, back.height) == pytest.approx((yaw, reach, height), abs=1e-9)
+
+
+def test_planar_ik_out_of_reach():
+    assert planar_ik(PlanarPose(0, 0.6, -0.15), MOUNT) is None
+
+
+def test_limits_from_ticks():
+    rig = Rig()
+    limits = rig_limits(rig)
+    assert np.degrees(limits.low[0]) == pytest.approx(-90.0)
+    assert np.degrees(limits.high[0]) == pytest.approx(90.0)
+    assert np.degrees(limits.low[2]) == pytest.approx(-90 / 105 * (233 - 81))  # elbow
+    assert limits.contains(home_rad(rig))
+    assert not limits.contains([0, 0, 0, 0, math.radians(95)])
+    assert limits.clamp([0, 0, 0, 0, 2.0])[4] == pytest.approx(limits.high[4])
+
+
+def test_tick_conversion_matches_aria():
+    j = JointCfg(name="j1", center=128, ticks_per_90=105, min=23, max=233, sign=-1)
+    assert deg_to_ticks(0, j) == 128
+    assert deg_to_ticks(90, j) == 23  # joints 1-3 count against the angle
+    assert deg_to_ticks(-200, j) == 233  # clamped to max
+    assert ticks_to_deg(23, j) == pytest.approx(90.0)
+    assert limits_deg(j) == pytest.approx((-90.0, 90.0))
+
+
+def test_quaternion_of_known_rotations():
+    assert rotation_to_quaternion(np.eye(3)) == pytest.approx((0, 0, 0, 1))
+    rz = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    s = math.sqrt(0.5)
+    assert rotation_to_quaternion(rz) == pytest.approx((0, 0, s, s))
+    flip = np.diag([1.0, -1, -1])
+    assert rotation_to_quaternion(flip) == pytest.approx((1, 0, 0, 0))
+
+
+class TestServos:
+    def bank(self, speed_ms=20):
+        j = JointCfg(name="j1", sign=1)
+        return ServoBank([j], [speed_ms], [0.0], t0=0.0), j
+
+    def test_steps_one_tick_per_period_never_jumps(self):
+        bank, _j = self.bank()
+        bank.set_target_ticks(0, 138)  # 10 ticks away
+        seen = []
+        for k in range(1, 30):
+            bank.advance(k * 0.01)
+            seen.append(bank.ticks[0])
+        assert all(0 <= b - a <= 1 for a, b in itertools.pairwise(seen))
+        bank2, _ = self.bank()
+        bank2.set_target_ticks(0, 138)
+        bank2.advance(0.1)  # 100 ms at 20 ms a tick: 5 ticks
+        assert bank2.ticks[0] == 133
+        bank2.advance(1.0)
+        assert bank2.ticks[0] == 138 and bank2.moving == [False]
+
+    def test_speed_in_degrees_per_second(self):
+        bank, _j = self.bank(speed_ms=10)
+        bank.set_targets_deg([60.0])
+        bank.advance(0.5)
+        # 1000/10 ticks/s × 90/105 °/tick = 85.7 °/s → 42.9° in 0.5 s
+        assert bank.degrees[0] == pytest.approx(50 * 90 / 105, abs=90 / 105)
+
+    def test_clamps_to_the_joints_range(self):
+        bank, j = self.bank()
+        bank.set_target_ticks(0, 255)
+        bank.advance(100.0)
+        assert bank.ticks[0] == j.max
+
+    def test_stop_holds(self):
+        bank, _ = self.bank()
+        bank.set_target_ticks(0, 200)
+        bank.advance(0.1)
+        bank.stop()
+        held = bank.ticks[0]
+        bank.advance(5.0)
+        assert bank.ticks[0] == held
+
+
+def test_mount_from_rig_file():
+    assert rig_mount(Rig()).offset == (-0.03, 0.035, 0.0)

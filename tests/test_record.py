@@ -1,0 +1,181 @@
+"""A short simulated recording, end to end: what the file holds, and how a session ends."""
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+import tomllib
+from conftest import run_cli
+from mcap.reader import make_reader
+
+from hgtool.log.reader import read_recording
+from hgtool.log.schemas import TOPICS
+from hgtool.record import RecordOptions, Session
+from hgtool.rig import Rig
+from hgtool.sim.devices import SimCamera, SimHaptics
+
+
+def record(path: Path, trials: int = 3, seed: int = 1, **kw) -> tuple:
+    rig = kw.pop("rig", Rig())
+    opts = RecordOptions(out=path, trials=trials, seed=seed, command="hgtool test", **kw)
+    session = Session(rig, opts)
+    return session, session.run()
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "r.mcap"
+    _session, result = record(path, trials=3, guidance="alternate")
+    return path, result
+
+
+def test_every_trial_centres_with_guidance(tmp_path):
+    _, result = record(tmp_path / "r.mcap", trials=5, seed=3)
+    assert result.fault is None
+    assert [t.centered for t in result.trials] == [True] * 5
+    assert all(0 < t.time_ms < 10_000 for t in result.trials)
+
+
+def test_the_plain_mcap_reader_opens_it(recorded):
+    path, result = recorded
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics = {c.topic: reader_schema(summary, c) for c in summary.channels.values()}
+        counts = {summary.channels[k].topic: v
+                  for k, v in summary.statistics.channel_message_counts.items()}
+    assert topics == TOPICS
+    assert counts["/camera/image"] == counts["/vision/target"] == result.frames
+    for topic in ("/guidance/force", "/joystick/state", "/arm/command", "/arm/state", "/tf",
+                  "/loop/timing", "/sim/truth", "/camera/annotations"):
+        assert counts[topic] == result.frames
+
+
+def reader_schema(summary, channel) -> str:
+    schema = summary.schemas[channel.schema_id]
+    assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+    json.loads(schema.data)
+    return schema.name
+
+
+def test_contents(recorded):
+    path, result = recorded
+    rec = read_recording(path)
+    assert rec.complete
+    meta = rec.metadata["hgtool"]
+    assert meta["seed"] == "1" and meta["command"] == "hgtool test"
+    assert tomllib.loads(meta["config"])["guidance"]["sigma"] == 0.5
+    # log times: the frames' capture times, 30 fps, in ns since the epoch
+    images = rec.topic("/camera/image")
+    stamps = [m.log_time for m in images]
+    assert stamps == sorted(stamps) and stamps[0] > 1_600_000_000 * 10**9
+    assert stamps[1] - stamps[0] in (33_333_333, 33_333_334)
+    assert images[0].data["format"] == "jpeg" and len(images[0].data["data"]) > 1000
+    events = [(m.data["trial"], m.data["event"], m.data["guidance"]) for m in rec.topic("/trial")]
+    assert events == [(0, "start", True), (0, "centered", True), (1, "start", False),
+                      (1, "centered", False), (2, "start", True), (2, "centered", True)]
+    elapsed = [m.data["elapsed_ms"] for m in rec.topic("/trial") if m.data["event"] == "centered"]
+    assert elapsed == pytest.approx([t.time_ms for t in result.trials], abs=0.01)
+    target = rec.topic("/vision/target")[0].data
+    assert target["detected"] and target["category"] in ("far", "near", "too_close")
+    force = rec.topic("/guidance/force")
+    assert any(abs(m.data["fx"]) > 0 for m in force)
+    cmd = rec.topic("/arm/command")[0].data
+    assert [j["name"] for j in cmd["joints"]] == ["j1", "j2", "j3", "j4", "j5", "gripper"]
+    tf = rec.topic("/tf")[0].data["transforms"]
+    assert [t["child_frame_id"] for t in tf] == ["link1", "link2", "link3", "link4", "gripper",
+                                                "camera"]
+    timing = rec.topic("/loop/timing")[0].data
+    assert set(timing["stages_us"]) == {"capture", "detect", "guidance", "force_write",
+                                        "joystick_read", "arm_write", "log"}
+    ann = rec.topic("/camera/annotations")[0].data["points"]
+    assert [a["type"] for a in ann] == [2, 4]  # '□' then '+'
+    truth = rec.topic("/sim/truth")[0].data
+    assert truth["object"][2] == pytest.approx(-0.39)
+
+
+def test_no_guidance_force_without_guidance(recorded):
+    path, _ = recorded
+    rec = read_recording(path)
+    starts = [m.log_time for m in rec.topic("/trial") if m.data["event"] == "start"]
+    ends = [m.log_time for m in rec.topic("/trial") if m.data["event"] == "centered"]
+    unguided = [m for m in rec.topic("/guidance/force") if starts[1] <= m.log_time <= ends[1]]
+    assert unguided and all(m.data["fx"] == 0 and m.data["fy"] == 0 for m in unguided)
+
+
+def test_same_seed_same_trials(tmp_path):
+    _, a = record(tmp_path / "a.mcap", seed=5)
+    _, b = record(tmp_path / "b.mcap", seed=5)
+    _, c = record(tmp_path / "c.mcap", seed=6)
+    assert [(t.time_ms, t.centered) for t in a.trials] == [(t.time_ms, t.centered) for t in b.trials]
+    assert a.frames == b.frames
+    ra, rb = read_recording(tmp_path / "a.mcap"), read_recording(tmp_path / "b.mcap")
+    cmds = [m.data["joints"] for m in ra.topic("/arm/command")]
+    assert cmds == [m.data["joints"] for m in rb.topic("/arm/command")]
+    assert [t.time_ms for t in a.trials] != [t.time_ms for t in c.trials]
+
+
+def test_cli_json(tmp_path, capsys):
+    out = tmp_path / "r.mcap"
+    code, stdout, err = run_cli(["record", "--sim", "--trials", "2", "--places", "7",
+                                 "--seed", "2", "--out", str(out), "--json"], capsys)
+    assert code == 0, err
+    data = json.loads(stdout)
+    assert set(data) >= {"out", "frames", "dropped_frames", "duration_s", "trials"}
+    assert data["out"] == str(out) and data["dropped_frames"] == 0
+    assert [set(t) for t in data["trials"]] == [{"index", "place", "guidance", "centered",
+                                                "time_ms"}] * 2
+    assert "per-tick work p50" in err  # the summary goes to stderr
+
+
+def test_never_overwrites_a_recording(tmp_path, capsys):
+    out = tmp_path / "r.mcap"
+    out.write_bytes(b"precious")
+    code, _, err = run_cli(["record", "--sim", "--trials", "1", "--out", str(out)], capsys)
+    assert code == 2 and "already exists" in err
+    assert out.read_bytes() == b"precious"
+
+
+def _fail_at(monkeypatch, cls, method: str, after: int, exc: BaseException):
+    original = getattr(cls, method)
+    calls = {"n": 0}
+
+    def failing(self, *a, **k):
+        calls["n"] += 1
+        if calls["n"] > after:
+            raise exc
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(cls, method, failing)
+
+
+@pytest.mark.parametrize("exc", [RuntimeError("camera exploded"), KeyboardInterrupt()])
+def test_any_failure_ends_safely_with_a_valid_file(tmp_path, monkeypatch, exc):
+    forces = []
+    real_set = SimHaptics.set_force
+    monkeypatch.setattr(SimHaptics, "set_force",
+                        lambda self, fx, fy: (forces.append((fx, fy)), real_set(self, fx, fy)))
+    _fail_at(monkeypatch, SimCamera, "read", 100, exc)
+    session, result = record(tmp_path / "r.mcap", trials=3)
+    assert result.fault is not None
+    assert forces[-1] == (0.0, 0.0)  # the last force sent was zero
+    assert session.world.force == (0.0, 0.0)
+    assert not any(session.world.servos.moving)  # the arm holds
+    rec = read_recording(tmp_path / "r.mcap")
+    assert rec.complete  # finished with summary and footer
+    events = [m.data["event"] for m in rec.topic("/trial")]
+    assert events[-1] == "abort"
+    assert any("session aborted" in m.data["message"] for m in rec.topic("/log"))
+    assert result.trials[-1].outcome == "abort" and math.isnan(result.trials[-1].time_ms)
+
+
+def test_cli_reports_a_fault_in_one_line_and_exits_1(tmp_path, monkeypatch, capsys):
+    _fail_at(monkeypatch, SimCamera, "read", 10, RuntimeError("camera exploded"))
+    out = tmp_path / "r.mcap"
+    code, _, err = run_cli(["record", "--sim", "--trials", "1", "--out", str(out)], capsys)
+    assert code == 1
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("hgtool: error: unexpected error: RuntimeError: camera exploded")
+    assert "was closed and is readable" in last
+    assert read_recording(out).complete

@@ -1,0 +1,75 @@
+"""The rig file: defaults, the examples, and one clear line for every kind of bad file."""
+
+from pathlib import Path
+
+import pytest
+from conftest import run_cli
+
+from hgtool.errors import BadInput
+from hgtool.rig import Rig, load_rig
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+
+
+def test_the_simulated_example_is_the_builtin_default():
+    assert load_rig(EXAMPLES / "sim.toml") == Rig()
+
+
+@pytest.mark.parametrize("name", ["sim.toml", "pioneer-sidewinder.toml", "ssc32.toml"])
+def test_examples_load(name):
+    rig = load_rig(EXAMPLES / name)
+    assert rig.name
+
+
+def test_resolved_config_round_trips_through_toml(tmp_path):
+    path = tmp_path / "rig.toml"
+    path.write_text(Rig().to_toml())
+    assert load_rig(path) == Rig()
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("[guidance]\nsigmaa = 0.5\n",
+     "guidance.sigmaa: unknown key (expected one of: axis_signs, far,"),
+    ("[guidance]\nsigma = 'half'\n", "guidance.sigma: expected a valid number, got 'half'"),
+    ("[guidance]\nsigma = 1.5\n", "guidance.sigma: expected less than 1, got 1.5"),
+    ("[camera]\nwidth = 320.5\n", "camera.width: expected a valid integer, got 320.5"),
+    ("[mapping]\nmode = 'cartesian'\n", "mapping.mode: expected 'planar' or 'joint', got 'cartesian'"),
+    ("[guidance.near]\nk_pc = 1.0\nk_nc = 0.5\n", "guidance.near.k_nc: expected less than 0, got 0.5"),
+    ("[[trials.places]]\nx_m = 0.3\n", "trials.places[0].y_m: required key is missing"),
+    ("[vision]\nhsv_low = [1, 2]\n", "vision.hsv_low: List should have at least 3 items"),
+    ("[arm]\nhome_deg = [0, 0, 0, 0, 120]\n", "arm: home_deg[4] expected within j5's limits"),
+    ("colour = 'red'\n", "colour: unknown key (expected one of: arm, camera,"),
+    ("[camera\nwidth = 3\n", "TOML syntax error: "),
+])
+def test_bad_files_get_one_line_naming_file_and_key(tmp_path, text, expected):
+    path = tmp_path / "rig.toml"
+    path.write_text(text)
+    with pytest.raises(BadInput) as info:
+        load_rig(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: ")
+    assert expected in message
+    assert "\n" not in message
+
+
+def test_missing_file():
+    with pytest.raises(BadInput, match=r"nope\.toml: cannot read the rig file: No such file"):
+        load_rig("nope.toml")
+
+
+def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path, capsys):
+    path = tmp_path / "rig.toml"
+    path.write_text("[guidance]\nsigma = 2\n")
+    code, _out, err = run_cli(["record", "--sim", "--config", str(path),
+                              "--out", str(tmp_path / "r.mcap")], capsys)
+    assert code == 2
+    assert err.strip() == f"hgtool: error: {path}: guidance.sigma: expected less than 1, got 2"
+    assert "Traceback" not in err
+    assert not (tmp_path / "r.mcap").exists()
+
+
+def test_real_devices_are_refused_with_a_clear_line(tmp_path, capsys):
+    code, _, err = run_cli(["record", "--config", str(EXAMPLES / "pioneer-sidewinder.toml"),
+                            "--out", str(tmp_path / "r.mcap")], capsys)
+    assert code == 2
+    assert "use --sim" in err and len(err.strip().splitlines()) == 1

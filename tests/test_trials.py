@@ -1,0 +1,75 @@
+"""The trial protocol: the plan, drawn places, and when a trial is over."""
+
+import math
+
+import pytest
+
+from hgtool.arm_model import camera_pose
+from hgtool.errors import BadInput
+from hgtool.guidance.vision import NOT_FOUND, Target
+from hgtool.rig import Rig
+from hgtool.sim.world import home_rad, rig_intrinsics, rig_limits, rig_mount
+from hgtool.trials import TrialClock, plan_trials, resolve_places
+
+
+def at(du: float, dv: float) -> Target:
+    return Target(True, 160 + du, 120 + dv, du, dv, 20, 20, 400)
+
+
+def test_plan_rotates_places_and_alternates_guidance():
+    plan = plan_trials(6, 5, "alternate")
+    assert [p.place for p in plan] == [0, 1, 2, 3, 4, 0]
+    assert [p.guided for p in plan] == [True, False, True, False, True, False]
+    assert all(p.guided for p in plan_trials(3, 5, "on"))
+    assert not any(p.guided for p in plan_trials(3, 5, "off"))
+
+
+def test_time_to_centre_is_the_start_of_the_final_stay():
+    clock = TrialClock(10.0, hold_s=0.1, timeout_s=10.0)
+    clock.start(100.0)
+    frames = [(100.0, at(50, 0)), (100.5, at(5, 0)),  # enters...
+              (100.55, at(30, 0)),                     # ...leaves before the hold
+              (101.0, at(3, 3)), (101.05, at(2, 2))]
+    for t, tg in frames:
+        assert clock.update(t, tg) is None
+    assert clock.update(101.1, at(1, 1)) == "centered"
+    assert clock.time_to_center_ms == pytest.approx(1000.0)
+
+
+def test_losing_the_object_breaks_the_stay_and_timeout_ends():
+    clock = TrialClock(10.0, hold_s=0.1, timeout_s=2.0)
+    clock.start(0.0)
+    clock.update(0.5, at(0, 0))
+    clock.update(0.55, NOT_FOUND)
+    assert clock.stay_start is None
+    assert clock.update(2.0, at(40, 0)) == "timeout"
+    assert math.isnan(clock.time_to_center_ms)
+
+
+def test_drawn_places_are_seeded_in_view_and_reachable():
+    rig = Rig()
+    intr, mount, limits = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
+    a = resolve_places(rig, 20, 7, intr, mount, limits)
+    b = resolve_places(rig, 20, 7, intr, mount, limits)
+    c = resolve_places(rig, 20, 8, intr, mount, limits)
+    assert a == b and a != c
+    assert a[:5] == list(rig.trials.places)
+    assert len(a) == 20 and len(set((p.x_m, p.y_m) for p in a)) == 20
+    import numpy as np
+
+    from hgtool.pinhole import to_camera
+
+    pose = camera_pose(home_rad(rig), mount)
+    for p in a[5:]:
+        cam = to_camera(np.array([[p.x_m, p.y_m, rig.sim.table_z_m]]), pose)
+        u, v = intr.project(cam)[0]
+        assert 30 - 1e-6 <= u <= 290 + 1e-6 and 30 - 1e-6 <= v <= 210 + 1e-6
+        assert math.hypot(u - 160, v - 120) >= 30
+
+
+def test_fewer_places_than_the_rig_has():
+    rig = Rig()
+    places = resolve_places(rig, 2, 0, rig_intrinsics(rig), rig_mount(rig), rig_limits(rig))
+    assert places == list(rig.trials.places[:2])
+    with pytest.raises(BadInput):
+        resolve_places(rig, 0, 0, rig_intrinsics(rig), rig_mount(rig), rig_limits(rig))
