@@ -116,7 +116,7 @@ class _status_line:
         text = Text.assemble(
             (f"trial {s.trial}/{s.trials}", "bold"), f"  place {s.place}  ",
             ("guided" if s.guided else "unguided", "green" if s.guided else "yellow"),
-            f"  {s.phase}  {s.elapsed_s:7.1f} s  {s.fps:4.1f} fps  dropped {s.dropped_frames}")
+            f"  {s.phase}  {s.elapsed_s:7.1f} s  {s.fps:5.0f} fps  dropped {s.dropped_frames}")
         assert self.live is not None
         self.live.update(text, refresh=True)
 

@@ -22,7 +22,7 @@ from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickS
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
 from hgtool.guidance.mapping import make_mapping
 from hgtool.guidance.vision import Detector, Target
-from hgtool.log.schemas import joint_states, num, stamp, view_annotations
+from hgtool.log.schemas import joint_states, log_message, num, stamp, view_annotations
 from hgtool.log.writer import Image, Item, McapLog
 from hgtool.pinhole import Intrinsics
 from hgtool.rig import Rig
@@ -106,6 +106,7 @@ class Loop:
         self.hold_q = np.zeros(5)
         self.joystick = JoystickState()
         self.last_t: float | None = None
+        self.last_seq: int | None = None
         self.work_us: list[float] = []
         self.ticks = 0
 
@@ -180,6 +181,11 @@ class Loop:
         ]
         if self.truth is not None:
             items.append(("/sim/truth", t_ns, self.truth()))
+        if self.last_seq is not None and frame.seq > self.last_seq + 1:
+            lost = frame.seq - self.last_seq - 1
+            items.append(("/log", t_ns, log_message(t_ns, "warning", f"dropped {lost} frame(s)",
+                                                    "camera")))
+        self.last_seq = frame.seq
         return items
 
 

@@ -141,6 +141,7 @@ class Session:
         self.gripper_rad = math.radians(ticks_to_deg(gripper.max, gripper))  # open
         self.results: list[TrialResult] = []
         self._status_due = 0.0
+        self._status_mark = (0.0, 0)  # (wall time, frames) at the last status line
         self._spec: TrialSpec | None = None
         self._phase = "starting"
 
@@ -271,7 +272,11 @@ class Session:
         if now < self._status_due:
             return
         self._status_due = now + 0.25
+        # frames per second of wall time: ~30 when paced, the simulation's speed when not
+        mark_t, mark_n = self._status_mark
+        fps = (tick.frame.seq - mark_n) / (now - mark_t) if mark_t else 0.0
+        self._status_mark = (now, tick.frame.seq)
         spec = self._spec
         self.status(Status(spec.index + 1, len(self.plan), spec.place + 1, spec.guided,
-                           tick.frame.t - self.camera.t0, self.rig.camera.fps,
-                           self.camera.dropped_frames, self._phase))
+                           tick.frame.t - self.camera.t0, fps, self.camera.dropped_frames,
+                           self._phase))

@@ -179,3 +179,26 @@ def test_cli_reports_a_fault_in_one_line_and_exits_1(tmp_path, monkeypatch, caps
     assert last.startswith("hgtool: error: unexpected error: RuntimeError: camera exploded")
     assert "was closed and is readable" in last
     assert read_recording(out).complete
+
+
+def test_dropped_frames_are_counted_and_logged(tmp_path, monkeypatch):
+    """A loop that falls a few frames behind (in wall time) loses those frames and says so."""
+    from hgtool.clock import VirtualClock
+
+    real_read = SimCamera.read
+    calls = {"n": 0}
+
+    def slow_read(self):
+        calls["n"] += 1
+        if calls["n"] == 20:  # the loop stalls for 0.21 s once
+            assert isinstance(self.clock, VirtualClock)
+            self.clock.sleep_until(self.clock.now() + 0.21)
+        return real_read(self)
+
+    monkeypatch.setattr(SimCamera, "read", slow_read)
+    _, result = record(tmp_path / "r.mcap", trials=1)
+    assert result.dropped_frames == 5  # 6.3 frame periods late: 5 lost, the newest kept
+    rec = read_recording(tmp_path / "r.mcap")
+    assert [m.data["message"] for m in rec.topic("/log")] == ["dropped 5 frame(s)"]
+    seqs = [m.data["frame_seq"] for m in rec.topic("/loop/timing")]
+    assert len(seqs) == result.frames and seqs[-1] == result.frames - 1 + 5
