@@ -4,18 +4,13 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import sys
 from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
-from rich.live import Live
-from rich.table import Table
-from rich.text import Text
 
-from hgtool import __version__
+from hgtool import __version__, ui
 from hgtool.errors import BadInput, HgtoolError, RunFault
 
 app = typer.Typer(
@@ -25,7 +20,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     no_args_is_help=True,
 )
-err = Console(stderr=True)
+err = ui.err
 
 ConfigOpt = Annotated[
     Path | None,
@@ -79,7 +74,7 @@ def record(
     if guidance not in ("on", "off", "alternate"):
         raise BadInput(f"--guidance: expected on, off or alternate, got {guidance!r}")
     rig = load_rig(config)
-    if not sim and not _all_simulated(rig):
+    if not sim and (rig.camera.source, rig.joystick.device, rig.arm.protocol) != ("sim",) * 3:
         raise BadInput(
             "this version drives the simulated rig only: use --sim "
             "(the real drivers for camera, joystick and arm are not part of it yet)")
@@ -89,84 +84,129 @@ def record(
         out = Path(datetime.datetime.now().strftime("hgtool-%Y%m%d-%H%M%S.mcap"))
     opts = RecordOptions(out=out, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
                          seed=seed, realtime=realtime)
-    with _status_line() as status:
+    with ui.status_line() as status:
         result = Session(rig, opts, status=status).run()
-    _print_summary(result)
+    ui.print_record_summary(result)
     if as_json:
         print(json.dumps(result.to_json()))
     if result.fault:
         raise RunFault(f"{result.fault}; the recording {result.out} was closed and is readable")
 
 
-def _all_simulated(rig) -> bool:
-    return (rig.camera.source, rig.joystick.device, rig.arm.protocol) == ("sim", "sim", "sim")
+@app.command()
+def train(
+    recordings: Annotated[list[Path], typer.Argument(
+        help="MCAP recordings, or folders of them.", show_default=False)],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (safetensors).",
+                                      dir_okay=False)],
+    arch: Annotated[str, typer.Option(help="hierarchical (the paper's) or flat.")] = "hierarchical",
+    history: Annotated[int, typer.Option(min=0, help="Past angles H per joint in the input.")] = 3,
+    hidden: Annotated[int, typer.Option(min=1, help="Hidden units of each net.")] = 32,
+    epochs: Annotated[int, typer.Option(min=1, help="Most one-step epochs per net.")] = 300,
+    rollout_epochs: Annotated[int, typer.Option(
+        min=0, help="Most epochs fine-tuning each net on its own rollouts (0: none).")] = 150,
+    val_fraction: Annotated[float, typer.Option(
+        min=0.0, max=0.9, help="Share of trials held out (early stopping, figures).")] = 0.2,
+    seed: Annotated[int, typer.Option(help="Seed of the split and the weights.")] = 0,
+    teacher_forcing: Annotated[bool, typer.Option(
+        "--teacher-forcing", help="Feed level n the recorded lower-joint angles in training.")
+    ] = False,
+    include_failed: Annotated[bool, typer.Option(
+        "--include-failed", help="Also learn from trials that timed out or were aborted.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Learn the commanded joint-angle sequence with the paper's hierarchical network."""
+    from hgtool.learn.train import TrainConfig, train_model
+
+    if arch not in ("hierarchical", "flat"):
+        raise BadInput(f"--arch: expected hierarchical or flat, got {arch!r}")
+    cfg = TrainConfig(arch=arch, history=history, hidden=hidden, epochs=epochs,  # type: ignore[arg-type]
+                      rollout_epochs=rollout_epochs, val_fraction=val_fraction, seed=seed,
+                      teacher_forcing=teacher_forcing, include_failed=include_failed)
+    with ui.level_progress() as progress:
+        report = train_model(recordings, cfg, out, progress)
+    ui.print_train_report(report)
+    if as_json:
+        print(json.dumps(report.to_json()))
 
 
-class _status_line:
-    """The rich live status line on stderr (only on a terminal)."""
-
-    def __enter__(self):
-        self.live = Live(Text(""), console=err, auto_refresh=False, transient=True) \
-            if err.is_terminal else None
-        if self.live is not None:
-            self.live.__enter__()
-        return self.update if self.live is not None else None
-
-    def update(self, s) -> None:
-        text = Text.assemble(
-            (f"trial {s.trial}/{s.trials}", "bold"), f"  place {s.place}  ",
-            ("guided" if s.guided else "unguided", "green" if s.guided else "yellow"),
-            f"  {s.phase}  {s.elapsed_s:7.1f} s  {s.fps:5.0f} fps  dropped {s.dropped_frames}")
-        assert self.live is not None
-        self.live.update(text, refresh=True)
-
-    def __exit__(self, *exc) -> None:
-        if self.live is not None:
-            self.live.__exit__(*exc)
+bench = typer.Typer(help="Measure: the learning, inference.", no_args_is_help=True)
+app.add_typer(bench, name="bench")
 
 
-def _print_summary(result) -> None:
-    table = Table(title=f"{result.out}", title_justify="left")
-    for col in ("trial", "place", "guidance", "centred", "time to centre (ms)"):
-        table.add_column(col, justify="right")
-    for t in result.trials:
-        table.add_row(str(t.index + 1), str(t.place + 1), "on" if t.guidance else "off",
-                      "yes" if t.centered else t.outcome,
-                      "—" if math.isnan(t.time_ms) else f"{t.time_ms:.0f}")
-    for guided in (True, False):
-        times = [t.time_ms for t in result.trials if t.guidance == guided and t.centered]
-        runs = [t for t in result.trials if t.guidance == guided]
-        if runs:
-            mean = f"{sum(times) / len(times):.0f}" if times else "—"
-            table.add_row("mean", "", "on" if guided else "off",
-                          f"{len(times)}/{len(runs)}", mean, style="bold")
-    err.print(table)
-    err.print(
-        f"{result.frames} frames, {result.duration_s:.1f} s of rig time in {result.wall_s:.1f} s; "
-        f"dropped frames {result.dropped_frames}, dropped log messages "
-        f"{result.dropped_messages}; per-tick work p50 {result.work_ms_p50:.3f} ms, "
-        f"p99 {result.work_ms_p99:.3f} ms")
+@bench.command("learning")
+def bench_learning(
+    recordings: Annotated[list[Path] | None, typer.Argument(
+        help="MCAP recordings or folders (or use --sim).", show_default=False)] = None,
+    sim: Annotated[int | None, typer.Option(
+        "--sim", min=2, help="Record this many fresh simulated trials and use those.")] = None,
+    folds: Annotated[int, typer.Option(min=2, help="k of the k-fold comparison.")] = 5,
+    history: Annotated[int, typer.Option(min=0)] = 3,
+    hidden: Annotated[int, typer.Option(min=1)] = 32,
+    epochs: Annotated[int, typer.Option(min=1)] = 300,
+    rollout_epochs: Annotated[int, typer.Option(min=0)] = 150,
+    seed: Annotated[int, typer.Option()] = 0,
+    as_json: JsonOpt = False,
+) -> None:
+    """Compare hierarchical, hierarchical without history, and flat, by k-fold cross-validation."""
+    import tempfile
+
+    from hgtool.learn.bench import compare
+    from hgtool.learn.dataset import load_trials
+    from hgtool.learn.train import TrainConfig
+
+    if (sim is None) == (not recordings):
+        raise BadInput("give recordings or --sim N (one of the two)")
+    with tempfile.TemporaryDirectory() as tmp:
+        if sim is not None:
+            from hgtool.record import RecordOptions, Session
+            from hgtool.rig import Rig
+
+            path = Path(tmp) / "sim.mcap"
+            result = Session(Rig(), RecordOptions(out=path, trials=sim, seed=seed)).run()
+            if result.fault:
+                raise RunFault(result.fault)
+            recordings = [path]
+        trials, sources = load_trials(recordings or [])
+        if len(trials) < folds:
+            raise BadInput(f"--folds {folds}: only {len(trials)} trials to split")
+        base = TrainConfig(history=history, hidden=hidden, epochs=epochs,
+                           rollout_epochs=rollout_epochs, seed=seed)
+        with ui.err.status("training") as status:
+            results = compare(trials, sources, base, folds,
+                              on_fold=lambda name, f: status.update(f"{name}: fold {f + 1}/{folds}"))
+    ui.print_learning_bench(results, len(trials), folds)
+    if as_json:
+        from hgtool.learn.bench import PAPER_FINAL_ERROR_PCT
+
+        print(json.dumps({"trials": len(trials), "folds": folds,
+                          "paper_final_error_pct": PAPER_FINAL_ERROR_PCT,
+                          "variants": [r.to_json() for r in results]}))
+
+
+@bench.command("inference")
+def bench_inference(
+    model: Annotated[Path, typer.Argument(help="A model file from hgtool train.", show_default=False)],
+    steps: Annotated[int, typer.Option(min=10, help="Steps to time.")] = 5000,
+    as_json: JsonOpt = False,
+) -> None:
+    """Time one inference step of a trained model (all levels)."""
+    from hgtool.learn.bench import step_time_ms
+    from hgtool.learn.policy import load_policy
+
+    policy = load_policy(model)
+    times = step_time_ms(policy, steps)
+    ui.err.print(f"{model}: {policy.arch}, H={policy.history}: one step p50 {times['p50']:.4f} ms, "
+                 f"p99 {times['p99']:.4f} ms over {steps} steps")
+    if as_json:
+        print(json.dumps({"model": str(model), "steps": steps, "step_ms": times}))
 
 
 def main() -> None:
-    """Entry point: errors become one line on stderr and an exit code (2: bad input, 1: run-time)."""
+    """Entry point. typer reports usage errors itself (exit 2); hgtool's own errors become
+    one line on stderr and their exit code (2: bad input, 1: a run-time failure)."""
     try:
-        app(standalone_mode=False)
+        app()
     except HgtoolError as exc:
         err.print(f"hgtool: error: {exc}", markup=False, highlight=False, soft_wrap=True)
         sys.exit(exc.exit_code)
-    except typer.Exit as exc:
-        sys.exit(exc.exit_code)
-    except typer.Abort:
-        err.print("hgtool: aborted", markup=False)
-        sys.exit(1)
-    except KeyboardInterrupt:
-        err.print("hgtool: interrupted", markup=False)
-        sys.exit(1)
-    except Exception as exc:  # click's usage errors
-        import click
-
-        if isinstance(exc, click.ClickException):
-            exc.show()
-            sys.exit(exc.exit_code)
-        raise

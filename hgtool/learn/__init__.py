@@ -1,0 +1,1 @@
+"""Learning the control sequence from recordings: dataset, model, training, policy."""

@@ -1,0 +1,95 @@
+"""How well, and how fast, the learning works: k-fold comparison of the architectures, and
+the time one inference step takes.
+
+The variants, all through the same pipeline: the paper's hierarchy with history, the
+hierarchy without history (H = 0), and one flat net for all joints. Each fold's trials are
+held out in turn; the rest train (with their own held-out part for early stopping).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from hgtool.learn.dataset import Source, Trial
+from hgtool.learn.policy import Policy
+from hgtool.learn.train import TrainConfig, final_errors, fit_policy, split_trials
+
+PAPER_FINAL_ERROR_PCT = 4.4
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    cfg: TrainConfig
+
+
+def variants(base: TrainConfig) -> list[Variant]:
+    return [
+        Variant("hierarchical", replace(base, arch="hierarchical")),
+        Variant("hierarchical, no history", replace(base, arch="hierarchical", history=0)),
+        Variant("flat", replace(base, arch="flat")),
+    ]
+
+
+@dataclass
+class VariantResult:
+    name: str
+    final_pct: list[float]
+    final_mm: list[float]
+    train_seconds: list[float]
+    step_ms: dict[str, float]
+
+    def to_json(self) -> dict[str, object]:
+        def stats(v: list[float]) -> dict[str, float]:
+            return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90))}
+
+        return {"name": self.name, "final_error_pct": stats(self.final_pct),
+                "final_error_mm": stats(self.final_mm),
+                "train_seconds": float(np.mean(self.train_seconds)), "step_ms": self.step_ms,
+                "trials": len(self.final_pct)}
+
+
+def folds(trials: Sequence[Trial], k: int, seed: int) -> list[list[int]]:
+    order = np.random.default_rng([seed, 0xF01D]).permutation(len(trials))
+    return [sorted(order[i::k].tolist()) for i in range(k)]
+
+
+def step_time_ms(policy: Policy, steps: int = 2000) -> dict[str, float]:
+    """Wall time of one inference step of the whole model (p50, p99), in ms."""
+    state = policy.start([0.0, 0.3, -1.2, 0.0, -0.6])
+    obj = np.array([30.0, -20.0])
+    times = []
+    for _ in range(steps):
+        t0 = time.perf_counter_ns()
+        policy.step(state, obj)
+        times.append(time.perf_counter_ns() - t0)
+    return {"p50": float(np.percentile(times, 50) / 1e6), "p99": float(np.percentile(times, 99) / 1e6)}
+
+
+def compare(trials: Sequence[Trial], sources: Sequence[Source], base: TrainConfig, k: int,
+            on_fold: Callable[[str, int], None] = lambda name, fold: None) -> list[VariantResult]:
+    del sources
+    results = []
+    splits = folds(trials, k, base.seed)
+    for variant in variants(base):
+        res = VariantResult(variant.name, [], [], [], {})
+        for f, held in enumerate(splits):
+            on_fold(variant.name, f)
+            held_set = set(held)
+            rest = [t for i, t in enumerate(trials) if i not in held_set]
+            test = [trials[i] for i in held]
+            train, val = split_trials(rest, base.val_fraction, base.seed + f)
+            t0 = time.perf_counter()
+            policy, _ = fit_policy(train, val, variant.cfg)
+            res.train_seconds.append(time.perf_counter() - t0)
+            for e in final_errors(policy, test):
+                res.final_pct.append(e.final_pct)
+                res.final_mm.append(e.final_mm)
+            if f == 0:
+                res.step_ms = step_time_ms(policy)
+        results.append(res)
+    return results

@@ -1,0 +1,210 @@
+"""Recordings → trials → the paper's input patterns (section II.B, Figure 3).
+
+A trial runs from its ``/trial`` start event to its end event. Its steps t = 0..T are the
+frames in between, aligned by ``log_time``: the object's position in the camera frame
+P_O^C(t) (``/vision/target`` offset from the image centre, px; while the object is not
+seen, the last seen position is carried forward) and the commanded joint angles θ(t)
+(``/arm/command``, rad, joints 1..N).
+
+For level n (joint n, 1-based) at step t, the input pattern is, in this order::
+
+    [ P_O^C(t) (2 values),
+      θ_1(t+1), …, θ_{n−1}(t+1)          (the next angles of the lower joints),
+      θ_n(t), θ_n(t−1), …, θ_n(t−H) ]    (the joint's current angle and its history)
+
+and the target is θ_n(t+1). Before the trial's first step the history repeats θ_n(0).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hgtool.errors import BadInput
+from hgtool.log.reader import Recording, read_recording
+
+log = logging.getLogger(__name__)
+
+TOPICS = ("/trial", "/vision/target", "/arm/command", "/sim/truth")
+N_JOINTS = 5
+
+
+@dataclass(frozen=True)
+class Trial:
+    source: str  # the recording's path
+    index: int  # the trial's number in its recording
+    place: int
+    guided: bool
+    outcome: str  # centered, timeout or abort
+    t_ns: np.ndarray  # (T+1,)
+    obj: np.ndarray  # (T+1, 2) P_O^C: object offset from the image centre, px
+    theta: np.ndarray  # (T+1, N) commanded joint angles, rad
+
+    @property
+    def steps(self) -> int:
+        return len(self.t_ns) - 1
+
+    @property
+    def centered(self) -> bool:
+        return self.outcome == "centered"
+
+
+@dataclass(frozen=True)
+class Source:
+    """One recording used for training: where, its content hash, how many trials it gave."""
+
+    path: str
+    sha256: str
+    trials: int
+    complete: bool
+
+
+def find_recordings(paths: Iterable[Path | str]) -> list[Path]:
+    """MCAP files named directly, or found in folders (sorted, so the order is stable)."""
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found.extend(sorted(p.rglob("*.mcap")))
+        elif p.exists():
+            found.append(p)
+        else:
+            raise BadInput(f"{p}: no such file or folder")
+    if not found:
+        raise BadInput("no recordings (*.mcap) found in " + ", ".join(map(str, paths)))
+    return found
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
+    """The trials of one recording, split by its ``/trial`` events."""
+    events = rec.topic("/trial")
+    targets = rec.topic("/vision/target")
+    commands = rec.topic("/arm/command")
+    if not commands or not targets:
+        raise BadInput(f"{rec.path}: no /arm/command or /vision/target messages: "
+                       "not an hgtool recording")
+    cmd_t = np.array([m.log_time for m in commands], dtype=np.int64)
+    theta_all = np.array([[j["position"] for j in m.data["joints"][:N_JOINTS]] for m in commands],
+                         dtype=float)
+    tgt_t = np.array([m.log_time for m in targets], dtype=np.int64)
+    obj_all = _carry_forward(np.array(
+        [[np.nan if m.data["offset_u"] is None else m.data["offset_u"],
+          np.nan if m.data["offset_v"] is None else m.data["offset_v"]] for m in targets]))
+    out: list[Trial] = []
+    start = None
+    for ev in events:
+        d = ev.data
+        if d["event"] == "start":
+            start = ev
+            continue
+        if start is None or d["trial"] != start.data["trial"]:
+            continue
+        if d["event"] == "centered" or include_failed:
+            trial = _cut(rec, start, ev, cmd_t, theta_all, tgt_t, obj_all)
+            if trial is not None:
+                out.append(trial)
+        start = None
+    if start is not None and include_failed:  # cut short by a crash: up to the last frame
+        trial = _cut(rec, start, None, cmd_t, theta_all, tgt_t, obj_all)
+        if trial is not None:
+            out.append(trial)
+    return out
+
+
+def _carry_forward(obj: np.ndarray) -> np.ndarray:
+    """Frames where the object was not seen take the last seen position (0, 0 before any)."""
+    out = obj.copy()
+    last = np.zeros(2)
+    for i, row in enumerate(out):
+        if np.isnan(row).any():
+            out[i] = last
+        else:
+            last = row
+    return out
+
+
+def _cut(rec: Recording, start, end, cmd_t, theta_all, tgt_t, obj_all) -> Trial | None:
+    t0 = start.log_time
+    t1 = end.log_time if end is not None else int(cmd_t[-1])
+    lo, hi = np.searchsorted(cmd_t, t0, "left"), np.searchsorted(cmd_t, t1, "right")
+    if hi - lo < 2:
+        return None
+    t_ns = cmd_t[lo:hi]
+    # the target seen at or just before each command's time
+    k = np.clip(np.searchsorted(tgt_t, t_ns, "right") - 1, 0, len(tgt_t) - 1)
+    d = start.data
+    outcome = end.data["event"] if end is not None else "abort"
+    return Trial(str(rec.path), int(d["trial"]), int(d["place"]), bool(d["guidance"]), outcome,
+                 t_ns, obj_all[k], theta_all[lo:hi])
+
+
+def load_trials(paths: Sequence[Path | str],
+                include_failed: bool = False) -> tuple[list[Trial], list[Source]]:
+    """Every (successful, by default) trial of the recordings, and where they came from."""
+    trials: list[Trial] = []
+    sources: list[Source] = []
+    for path in find_recordings(paths):
+        rec = read_recording(path, topics=TOPICS)
+        if not rec.complete:
+            span = (rec.messages[-1].log_time - rec.messages[0].log_time) / 1e9 if rec.messages else 0
+            log.warning("%s was cut short: using its %d complete messages (%.1f s)", path,
+                        len(rec.messages), span)
+        got = trials_of(rec, include_failed)
+        trials.extend(got)
+        sources.append(Source(str(path), sha256(path), len(got), rec.complete))
+    if not trials:
+        raise BadInput("no usable trials in " + ", ".join(map(str, paths)) +
+                       ("" if include_failed else " (only centred ones count; see --include-failed)"))
+    return trials, sources
+
+
+def history_window(theta_n: np.ndarray, t: np.ndarray, history: int) -> np.ndarray:
+    """θ_n(t), θ_n(t−1), …, θ_n(t−H) for each t (before step 0: θ_n(0)). Shape (len(t), H+1)."""
+    idx = np.clip(t[:, None] - np.arange(history + 1)[None, :], 0, None)
+    return theta_n[idx]
+
+
+def level_inputs(obj: np.ndarray, next_lower: np.ndarray, theta_n: np.ndarray, t: np.ndarray,
+                 history: int) -> np.ndarray:
+    """Level n's input patterns at steps ``t``: [P_O^C(t), θ_1..θ_{n−1}(t+1), θ_n(t..t−H)].
+
+    ``next_lower`` holds θ_1..θ_{n−1}(t+1) for those steps (recorded, or the lower levels'
+    outputs), shape (len(t), n−1).
+    """
+    return np.hstack([obj[t], next_lower, history_window(theta_n, t, history)])
+
+
+@dataclass(frozen=True)
+class LevelData:
+    x: np.ndarray  # (S, 2 + (n−1) + H+1)
+    y: np.ndarray  # (S, 1): θ_n(t+1)
+    current: np.ndarray  # (S, 1): θ_n(t)
+
+
+def level_samples(trials: Sequence[Trial], n: int, history: int,
+                  next_lower: Sequence[np.ndarray] | None = None) -> LevelData:
+    """Every step of every trial as a sample for level ``n`` (1-based).
+
+    ``next_lower[i]`` gives trial i's θ_1..θ_{n−1}(t+1) for t = 0..T−1 as the lower levels
+    produce them; ``None`` takes the recorded angles (teacher forcing).
+    """
+    xs, ys, cs = [], [], []
+    for i, tr in enumerate(trials):
+        t = np.arange(tr.steps)
+        lower = tr.theta[1:, : n - 1] if next_lower is None else next_lower[i]
+        xs.append(level_inputs(tr.obj, lower, tr.theta[:, n - 1], t, history))
+        ys.append(tr.theta[1:, n - 1 : n])
+        cs.append(tr.theta[:-1, n - 1 : n])
+    return LevelData(np.vstack(xs), np.vstack(ys), np.vstack(cs))

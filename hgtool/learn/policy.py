@@ -1,0 +1,160 @@
+"""A trained model as a policy: step-by-step inference in numpy, and its file.
+
+The model file is one safetensors file: the nets' weights as tensors, and a JSON header
+(metadata key ``hgtool``) with the architecture, joint names, history length,
+normalisation statistics, the training recordings (paths, hashes, trial counts), the
+camera geometry, the metrics and the hgtool version. Reading it never unpickles anything,
+and needs neither torch nor the recordings.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from safetensors import SafetensorError, safe_open
+from safetensors.numpy import save_file
+
+from hgtool import __version__
+from hgtool.errors import BadInput
+from hgtool.learn.dataset import Trial, level_inputs
+from hgtool.learn.model import Norm
+
+FORMAT = "hgtool.model"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class Net:
+    """One trained net in numpy: step = d_mean + d_std · (w2 · tanh(w1 · x̂ + b1) + b2)."""
+
+    w1: np.ndarray
+    b1: np.ndarray
+    w2: np.ndarray
+    b2: np.ndarray
+    norm: Norm
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        xn = (x - self.norm.x_mean) / self.norm.x_std
+        h = np.tanh(xn @ self.w1.T + self.b1)
+        return self.norm.d_mean + self.norm.d_std * (h @ self.w2.T + self.b2)
+
+
+@dataclass
+class Policy:
+    arch: str  # "hierarchical" or "flat"
+    history: int
+    joint_names: tuple[str, ...]
+    nets: list[Net]
+    header: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def joints(self) -> int:
+        return len(self.joint_names)
+
+    # -- step by step (closed loop) ------------------------------------------------------
+
+    def start(self, theta0: Sequence[float]) -> list[deque[float]]:
+        """The joints' histories at the start of a sequence: θ(0) repeated."""
+        return [deque([float(a)] * (self.history + 1), maxlen=self.history + 1) for a in theta0]
+
+    def step(self, state: list[deque[float]], obj: Sequence[float]) -> np.ndarray:
+        """θ(t+1) from P_O^C(t) and the histories; the histories move on by one step."""
+        obj = np.asarray(obj, dtype=float)
+        hist = [np.fromiter(h, float) for h in state]  # each: θ_n(t), θ_n(t−1), …
+        if self.arch == "flat":
+            nxt = np.array([h[0] for h in hist]) + self.nets[0](np.concatenate([obj, *hist]))
+        else:
+            nxt = np.empty(self.joints)
+            for n, net in enumerate(self.nets):
+                x = np.concatenate([obj, nxt[:n], hist[n]])
+                nxt[n] = hist[n][0] + net(x)[0]
+        for h, a in zip(state, nxt, strict=True):
+            h.appendleft(float(a))
+        return nxt
+
+    def rollout(self, obj: np.ndarray, theta0: Sequence[float], steps: int) -> np.ndarray:
+        """The learned sequence θ(0..T) from θ(0), fed the object positions ``obj`` (open loop)."""
+        state = self.start(theta0)
+        out = [np.asarray(theta0, dtype=float)]
+        for t in range(steps):
+            out.append(self.step(state, obj[t]))
+        return np.array(out)
+
+    # -- one step on recorded inputs ------------------------------------------------------
+
+    def one_step(self, trial: Trial) -> np.ndarray:
+        """θ(t+1) predicted for t = 0..T−1 from the recorded inputs (levels chained)."""
+        t = np.arange(trial.steps)
+        current = trial.theta[:-1]
+        if self.arch == "flat":
+            return current + self.nets[0](flat_inputs(trial, self.history))
+        lower = np.zeros((len(t), 0))
+        for n, net in enumerate(self.nets):
+            x = level_inputs(trial.obj, lower, trial.theta[:, n], t, self.history)
+            lower = np.hstack([lower, current[:, n : n + 1] + net(x)])
+        return lower
+
+
+def flat_inputs(trial: Trial, history: int) -> np.ndarray:
+    """The flat baseline's input patterns: [P_O^C(t), θ_1(t..t−H), …, θ_N(t..t−H)]."""
+    t = np.arange(trial.steps)
+    hist = [level_inputs(trial.obj, np.zeros((len(t), 0)), trial.theta[:, n], t, history)[:, 2:]
+            for n in range(trial.theta.shape[1])]
+    return np.hstack([trial.obj[t], *hist])
+
+
+def save_policy(path: Path, policy: Policy) -> None:
+    tensors: dict[str, np.ndarray] = {}
+    norms: dict[str, dict[str, list[float]]] = {}
+    for i, net in enumerate(policy.nets, start=1):
+        for name in ("w1", "b1", "w2", "b2"):
+            tensors[f"net{i}.{name}"] = np.ascontiguousarray(getattr(net, name), dtype=np.float32)
+        norms[f"net{i}"] = {k: [float(v) for v in getattr(net.norm, k)]
+                            for k in ("x_mean", "x_std", "d_mean", "d_std")}
+    header = {**policy.header, "format": FORMAT, "format_version": FORMAT_VERSION,
+              "hgtool_version": __version__, "arch": policy.arch, "history": policy.history,
+              "joint_names": list(policy.joint_names), "nets": len(policy.nets),
+              "normalisation": norms}
+    save_file(tensors, str(path), metadata={"hgtool": json.dumps(header, sort_keys=True)})
+
+
+def load_policy(path: Path | str) -> Policy:
+    """The policy in an hgtool model file; a clear error for anything else."""
+    path = Path(path)
+    if not path.is_file():
+        raise BadInput(f"{path}: no such model file")
+    try:
+        with safe_open(str(path), framework="numpy") as f:
+            meta = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 - not a dict
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise BadInput(f"{path}: not an hgtool model (not a safetensors file: {exc})") from None
+    if "hgtool" not in meta:
+        raise BadInput(f"{path}: not an hgtool model (a safetensors file without hgtool's header)")
+    try:
+        header = json.loads(meta["hgtool"])
+    except ValueError:
+        raise BadInput(f"{path}: not an hgtool model (its header is not JSON)") from None
+    if header.get("format") != FORMAT:
+        raise BadInput(f"{path}: not an hgtool model (format {header.get('format')!r})")
+    if header.get("format_version") != FORMAT_VERSION:
+        raise BadInput(f"{path}: model format version {header.get('format_version')} from hgtool "
+                       f"{header.get('hgtool_version')}; this hgtool {__version__} reads "
+                       f"version {FORMAT_VERSION}")
+    try:
+        nets = []
+        for i in range(1, int(header["nets"]) + 1):
+            n = header["normalisation"][f"net{i}"]
+            norm = Norm(*(np.asarray(n[k], dtype=float) for k in ("x_mean", "x_std", "d_mean", "d_std")))
+            nets.append(Net(*(tensors[f"net{i}.{k}"].astype(float) for k in ("w1", "b1", "w2", "b2")),
+                            norm=norm))
+        return Policy(header["arch"], int(header["history"]), tuple(header["joint_names"]), nets,
+                      header)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise BadInput(f"{path}: damaged hgtool model (missing or bad {exc})") from None

@@ -1,0 +1,267 @@
+"""Training: recordings → a model file, and the figures that say how well it learned.
+
+Trials are split into training and held-out (validation) trials, seeded. The hierarchy is
+trained level by level (level 1 first); early stopping watches the held-out trials.
+
+The paper's figure of merit, on the held-out trials: the distance between the
+end-effector at the last step of the teleoperated sequence and of the learned sequence,
+in mm and in % of the distance the end-effector travelled along the teleoperated path.
+The learned sequence is the model's own rollout from the trial's first angles, fed the
+recorded object positions (open loop, as the paper extracted it from its network).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+
+from hgtool.arm_model import end_effector
+from hgtool.errors import BadInput
+from hgtool.learn.dataset import N_JOINTS, Source, Trial, level_samples, load_trials
+from hgtool.learn.model import Sequences, fit_net, fit_rollout, net_weights
+from hgtool.learn.policy import Net, Policy, flat_inputs, save_policy
+
+Arch = Literal["hierarchical", "flat"]
+JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    arch: Arch = "hierarchical"
+    history: int = 3
+    hidden: int = 32
+    epochs: int = 300
+    rollout_epochs: int = 150
+    val_fraction: float = 0.2
+    seed: int = 0
+    teacher_forcing: bool = False
+    include_failed: bool = False
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Callbacks for a progress display: a level starts (level, epochs), an epoch ends."""
+
+    level_start: Callable[[str, int], None] = lambda name, epochs: None
+    epoch: Callable[[int], None] = lambda epoch: None
+    level_end: Callable[[int, int], None] = lambda epochs_run, best: None
+
+
+@dataclass
+class TrialError:
+    source: str
+    trial: int
+    final_mm: float
+    final_pct: float
+    path_mm: float
+
+
+@dataclass
+class Report:
+    arch: str
+    history: int
+    trials_train: int
+    trials_val: int
+    joint_error_deg: dict[str, dict[str, float]]
+    final: list[TrialError]
+    train_seconds: float
+    model: str | None = None
+    epochs: list[int] = field(default_factory=list)
+
+    def summary(self, values: Sequence[float]) -> dict[str, float | None]:
+        if not values:
+            return {"median": None, "max": None, "p90": None}
+        return {"median": float(np.median(values)), "max": float(np.max(values)),
+                "p90": float(np.percentile(values, 90))}
+
+    def to_json(self) -> dict[str, Any]:
+        mm = self.summary([e.final_mm for e in self.final])
+        pct = self.summary([e.final_pct for e in self.final])
+        return {
+            "model": self.model, "arch": self.arch, "history": self.history,
+            "trials": {"train": self.trials_train, "val": self.trials_val},
+            "joint_error_deg": self.joint_error_deg,
+            "final_error_mm": {"median": mm["median"], "max": mm["max"]},
+            "final_error_pct": {"median": pct["median"], "max": pct["max"]},
+            "train_seconds": round(self.train_seconds, 3),
+        }
+
+
+def split_trials(trials: Sequence[Trial], val_fraction: float,
+                 seed: int) -> tuple[list[Trial], list[Trial]]:
+    """Seeded split by whole trials; at least one in each part when there are two or more."""
+    if not 0.0 <= val_fraction < 1.0:
+        raise BadInput(f"--val-fraction: expected 0 <= F < 1, got {val_fraction}")
+    order = np.random.default_rng([seed, 0x7A1]).permutation(len(trials))
+    n_val = round(val_fraction * len(trials))
+    if val_fraction > 0 and len(trials) >= 2:
+        n_val = min(max(n_val, 1), len(trials) - 1)
+    val_idx = set(order[:n_val].tolist())
+    return ([t for i, t in enumerate(trials) if i not in val_idx],
+            [t for i, t in enumerate(trials) if i in val_idx])
+
+
+def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
+               progress: Progress = Progress()) -> tuple[Policy, list[int]]:
+    """Train the nets: the hierarchy level by level, or the flat baseline at once.
+
+    Each net is first fitted one step at a time, then fine-tuned on its own rollouts over
+    whole trials (``rollout_epochs``). Level n's lower-level inputs are the trained lower
+    levels' rollouts, as they will be when the model runs (teacher forcing: the recording).
+    """
+    if cfg.history < 0:
+        raise BadInput(f"--history: expected 0 or more, got {cfg.history}")
+    torch.set_num_threads(1)  # tiny nets: threads cost more than they give, and vary results
+    val_set = list(val) if val else list(train)
+    total = cfg.epochs + cfg.rollout_epochs
+
+    def fit(x_tr, d_tr, x_va, d_va, seq_tr, seq_va, seed: int):
+        result = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed,
+                         on_epoch=progress.epoch)
+        if cfg.rollout_epochs > 0:
+            done = result.epochs
+            result = fit_rollout(result, seq_tr(), seq_va(), cfg.history, cfg.rollout_epochs,
+                                 on_epoch=lambda e: progress.epoch(done + e))
+        progress.level_end(result.epochs, result.best_epoch)
+        return Net(**net_weights(result.net), norm=result.norm), result.epochs
+
+    if cfg.arch == "flat":
+        def seqs(trials: Sequence[Trial]) -> Callable[[], Sequences]:
+            return lambda: Sequences.pad([t.obj[:-1] for t in trials],
+                                         [np.zeros((t.steps, 0)) for t in trials],
+                                         [t.theta for t in trials])
+
+        progress.level_start("flat", total)
+        net, epochs = fit(np.vstack([flat_inputs(t, cfg.history) for t in train]),
+                          np.vstack([t.theta[1:] - t.theta[:-1] for t in train]),
+                          np.vstack([flat_inputs(t, cfg.history) for t in val_set]),
+                          np.vstack([t.theta[1:] - t.theta[:-1] for t in val_set]),
+                          seqs(train), seqs(val_set), cfg.seed)
+        return Policy("flat", cfg.history, JOINT_NAMES, [net]), [epochs]
+    nets: list[Net] = []
+    epochs_run: list[int] = []
+    # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels produce them (rollouts)
+    lower_tr = [np.zeros((t.steps, 0)) for t in train]
+    lower_va = [np.zeros((t.steps, 0)) for t in val_set]
+    tf = cfg.teacher_forcing
+    for n in range(1, N_JOINTS + 1):
+        def seqs(trials: Sequence[Trial], lower: list[np.ndarray],
+                 n: int = n) -> Callable[[], Sequences]:
+            return lambda: Sequences.pad(
+                [t.obj[:-1] for t in trials],
+                [t.theta[1:, : n - 1] for t in trials] if tf else lower,
+                [t.theta[:, n - 1 : n] for t in trials])
+
+        dtr = level_samples(train, n, cfg.history, None if tf else lower_tr)
+        dva = level_samples(val_set, n, cfg.history, None if tf else lower_va)
+        progress.level_start(f"level {n} ({JOINT_NAMES[n - 1]})", total)
+        net, epochs = fit(dtr.x, dtr.y - dtr.current, dva.x, dva.y - dva.current,
+                          seqs(train, lower_tr), seqs(val_set, lower_va), cfg.seed + n)
+        nets.append(net)
+        epochs_run.append(epochs)
+        for trials, lower in ((train, lower_tr), (val_set, lower_va)):
+            for i, tr in enumerate(trials):
+                own = rollout_level(net, tr, lower[i], n, cfg.history)
+                lower[i] = np.hstack([lower[i], own[1:, None]])
+    return Policy("hierarchical", cfg.history, JOINT_NAMES, nets), epochs_run
+
+
+def rollout_level(net: Net, trial: Trial, lower: np.ndarray, n: int, history: int) -> np.ndarray:
+    """Level n's own sequence θ_n(0..T) over a trial, given its lower-level inputs."""
+    theta = np.empty(trial.steps + 1)
+    theta[0] = trial.theta[0, n - 1]
+    hist = np.full(history + 1, theta[0])
+    for t in range(trial.steps):
+        theta[t + 1] = hist[0] + net(np.concatenate([trial.obj[t], lower[t], hist]))[0]
+        hist = np.concatenate([[theta[t + 1]], hist[:-1]])
+    return theta
+
+
+def ee_path(theta: np.ndarray) -> np.ndarray:
+    """End-effector positions (m) along a joint-angle sequence."""
+    return np.array([end_effector(q)[:3, 3] for q in theta])
+
+
+def final_errors(policy: Policy, trials: Sequence[Trial]) -> list[TrialError]:
+    out = []
+    for tr in trials:
+        learned = policy.rollout(tr.obj, tr.theta[0], tr.steps)
+        taught = ee_path(tr.theta)
+        end = end_effector(learned[-1])[:3, 3]
+        err = float(np.linalg.norm(end - taught[-1]))
+        path = float(np.sum(np.linalg.norm(np.diff(taught, axis=0), axis=1)))
+        pct = 100.0 * err / path if path > 0 else math.nan
+        out.append(TrialError(tr.source, tr.index, err * 1000, pct, path * 1000))
+    return out
+
+
+def joint_errors(policy: Policy, train: Sequence[Trial],
+                 val: Sequence[Trial]) -> dict[str, dict[str, float]]:
+    """One-step RMS error (deg) per joint, on the training and the held-out trials."""
+    def rms(trials: Sequence[Trial]) -> np.ndarray:
+        if not trials:
+            return np.full(N_JOINTS, math.nan)
+        err = np.vstack([policy.one_step(t) - t.theta[1:] for t in trials])
+        return np.degrees(np.sqrt(np.mean(err**2, axis=0)))
+
+    tr, va = rms(train), rms(val)
+    return {name: {"train": float(tr[i]), "val": float(va[i])}
+            for i, name in enumerate(JOINT_NAMES)}
+
+
+def camera_geometry(trials: Sequence[Trial]) -> dict[str, Any]:
+    """The rig's camera as its recordings describe it (from their metadata, if present)."""
+    import tomllib
+
+    from hgtool.log.reader import read_recording
+    from hgtool.rig import parse_rig
+    from hgtool.sim.world import rig_intrinsics
+
+    rec = read_recording(trials[0].source, topics=())
+    config = rec.metadata.get("hgtool", {}).get("config")
+    if config is None:
+        return {}
+    rig = parse_rig(tomllib.loads(config), trials[0].source)
+    intr = rig_intrinsics(rig)
+    return {"width": intr.width, "height": intr.height, "f_px": intr.f,
+            "fov_diag_deg": rig.camera.fov_diag_deg, "camera_offset_m": rig.arm.camera_offset_m}
+
+
+def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
+                progress: Progress = Progress()) -> Report:
+    """Load, split, train, evaluate, and (with ``out``) save the model."""
+    if out is not None and out.exists():
+        raise BadInput(f"{out}: already exists; choose another --out (nothing was overwritten)")
+    trials, sources = load_trials(paths, cfg.include_failed)
+    return train_on(trials, sources, cfg, out, progress)
+
+
+def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfig,
+             out: Path | None, progress: Progress = Progress()) -> Report:
+    train, val = split_trials(trials, cfg.val_fraction, cfg.seed)
+    t0 = time.perf_counter()
+    policy, epochs = fit_policy(train, val, cfg, progress)
+    seconds = time.perf_counter() - t0
+    report = Report(cfg.arch, cfg.history, len(train), len(val), joint_errors(policy, train, val),
+                    final_errors(policy, val), seconds, str(out) if out else None, epochs)
+    if out is not None:
+        policy.header = {
+            "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
+            "recordings": [{"path": s.path, "sha256": s.sha256, "trials": s.trials,
+                            "complete": s.complete} for s in sources],
+            "trials": {"train": len(train), "val": len(val)},
+            "camera": camera_geometry(trials),
+            # no timings: the same data and seed give the same file, byte for byte
+            "metrics": {k: v for k, v in report.to_json().items() if k not in ("model", "train_seconds")},
+            "inputs": "level n: [P_O^C(t) (px from the image centre, u right, v down), "
+                      "theta_1..theta_{n-1}(t+1), theta_n(t), ..., theta_n(t-H)] (rad)",
+        }
+        save_policy(out, policy)
+    return report

@@ -1,0 +1,130 @@
+"""What the commands show a person: rich tables, progress and live status on stderr."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from rich.console import Console
+from rich.live import Live
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+from rich.text import Text
+
+err = Console(stderr=True)
+
+
+class status_line:
+    """The rich live status line on stderr (only on a terminal)."""
+
+    def __enter__(self) -> Any:
+        self.live = Live(Text(""), console=err, auto_refresh=False, transient=True) \
+            if err.is_terminal else None
+        if self.live is not None:
+            self.live.__enter__()
+        return self.update if self.live is not None else None
+
+    def update(self, s: Any) -> None:
+        text = Text.assemble(
+            (f"trial {s.trial}/{s.trials}", "bold"), f"  place {s.place}  ",
+            ("guided" if s.guided else "unguided", "green" if s.guided else "yellow"),
+            f"  {s.phase}  {s.elapsed_s:7.1f} s  {s.fps:5.0f} fps  dropped {s.dropped_frames}")
+        assert self.live is not None
+        self.live.update(text, refresh=True)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.live is not None:
+            self.live.__exit__(*exc)
+
+
+def print_record_summary(result: Any) -> None:
+    table = Table(title=f"{result.out}", title_justify="left")
+    for col in ("trial", "place", "guidance", "centred", "time to centre (ms)"):
+        table.add_column(col, justify="right")
+    for t in result.trials:
+        table.add_row(str(t.index + 1), str(t.place + 1), "on" if t.guidance else "off",
+                      "yes" if t.centered else t.outcome,
+                      "—" if math.isnan(t.time_ms) else f"{t.time_ms:.0f}")
+    for guided in (True, False):
+        times = [t.time_ms for t in result.trials if t.guidance == guided and t.centered]
+        runs = [t for t in result.trials if t.guidance == guided]
+        if runs:
+            mean = f"{sum(times) / len(times):.0f}" if times else "—"
+            table.add_row("mean", "", "on" if guided else "off",
+                          f"{len(times)}/{len(runs)}", mean, style="bold")
+    err.print(table)
+    err.print(
+        f"{result.frames} frames, {result.duration_s:.1f} s of rig time in {result.wall_s:.1f} s; "
+        f"dropped frames {result.dropped_frames}, dropped log messages "
+        f"{result.dropped_messages}; per-tick work p50 {result.work_ms_p50:.3f} ms, "
+        f"p99 {result.work_ms_p99:.3f} ms")
+
+
+
+
+class level_progress:
+    """A rich progress bar per level of the network while it trains."""
+
+    def __enter__(self) -> Any:
+        from hgtool.learn.train import Progress as Callbacks
+
+        self.bars = Progress(TextColumn("{task.description:<22}"), BarColumn(),
+                             MofNCompleteColumn(), TextColumn("{task.fields[note]}"),
+                             TimeElapsedColumn(), console=err, transient=False)
+        self.bars.__enter__()
+        self.task: Any = None
+
+        def start(name: str, epochs: int) -> None:
+            self.task = self.bars.add_task(name, total=epochs, note="")
+
+        def epoch(e: int) -> None:
+            self.bars.update(self.task, completed=e)
+
+        def end(run: int, best: int) -> None:
+            self.bars.update(self.task, total=run, completed=run, note=f"best at {best}")
+
+        return Callbacks(level_start=start, epoch=epoch, level_end=end)
+
+    def __exit__(self, *exc: object) -> None:
+        self.bars.__exit__(None, None, None)
+
+
+def _f(x: float | None, digits: int = 2) -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def print_train_report(report: Any) -> None:
+    j = report.to_json()
+    table = Table(title=f"{report.arch}, H={report.history}: {j['trials']['train']} training, "
+                  f"{j['trials']['val']} held-out trials", title_justify="left")
+    table.add_column("joint")
+    table.add_column("train error (deg)", justify="right")
+    table.add_column("held-out error (deg)", justify="right")
+    for name, e in j["joint_error_deg"].items():
+        table.add_row(name, _f(e["train"], 3), _f(e["val"], 3))
+    err.print(table)
+    mm, pct = j["final_error_mm"], j["final_error_pct"]
+    final = Table(title="final end-effector error on the held-out trials (learned vs "
+                  "teleoperated sequence, last step)", title_justify="left")
+    for col in ("", "median", "max"):
+        final.add_column(col, justify="right")
+    final.add_row("mm", _f(mm["median"]), _f(mm["max"]))
+    final.add_row("% of the path travelled", _f(pct["median"]), _f(pct["max"]))
+    final.add_row("the paper (one sequence)", "4.40 %", "")
+    err.print(final)
+    where = f"; model written to {report.model}" if report.model else ""
+    err.print(f"trained in {report.train_seconds:.1f} s{where}")
+
+
+def print_learning_bench(results: Any, trials: int, folds: int) -> None:
+    table = Table(title=f"{folds}-fold comparison over {trials} trials: final end-effector "
+                  "error (% of the path travelled; mm)", title_justify="left")
+    for col in ("variant", "median %", "p90 %", "median mm", "p90 mm", "train s", "step ms p50"):
+        table.add_column(col, justify="right")
+    for r in results:
+        j = r.to_json()
+        table.add_row(r.name, _f(j["final_error_pct"]["median"]), _f(j["final_error_pct"]["p90"]),
+                      _f(j["final_error_mm"]["median"]), _f(j["final_error_mm"]["p90"]),
+                      _f(j["train_seconds"], 1), _f(j["step_ms"]["p50"], 4))
+    table.add_row("the paper", "4.40", "", "", "", "", "", style="dim")
+    err.print(table)

@@ -1,0 +1,274 @@
+"""train: the dataset's layout, the hierarchy's wiring, the model file, determinism, learning."""
+
+import json
+import logging
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_cli
+from safetensors.numpy import save_file
+
+from hgtool.errors import BadInput
+from hgtool.learn import model as model_mod
+from hgtool.learn.dataset import level_samples, load_trials
+from hgtool.learn.model import Norm
+from hgtool.learn.policy import Net, Policy, load_policy, save_policy
+from hgtool.learn.train import (
+    TrainConfig,
+    final_errors,
+    fit_policy,
+    rollout_level,
+    split_trials,
+    train_model,
+)
+from hgtool.log.schemas import joint_states
+from hgtool.log.writer import McapLog
+from hgtool.record import RecordOptions, Session
+from hgtool.rig import Rig
+
+T0 = 1_700_000_000 * 10**9
+STEP = 33_333_333
+NAMES = ("j1", "j2", "j3", "j4", "j5", "gripper")
+
+
+def handmade(path: Path) -> None:
+    """Two trials by hand: angles θ_n(t) = 10·n + t (rad, for easy reading), object at (t, −t)."""
+    log = McapLog(path, {"version": "test"}, blocking=True)
+    items = []
+    k = 0
+    for trial, (steps, outcome) in enumerate([(4, "centered"), (3, "timeout")]):
+        for t in range(steps + 1):
+            t_ns = T0 + k * STEP
+            if t == 0:
+                items.append(("/trial", t_ns, {"trial": trial, "place": trial, "guidance": True,
+                                               "event": "start", "elapsed_ms": 0.0}))
+            seen = not (trial == 0 and t == 2)  # the object is lost for one frame
+            items.append(("/vision/target", t_ns, {
+                "detected": seen, "u": None, "v": None,
+                "offset_u": float(t) if seen else None, "offset_v": -float(t) if seen else None,
+                "width": 0, "height": 0, "area": 0, "depth_m": None, "clipped": False,
+                "category": "near"}))
+            items.append(("/arm/command", t_ns,
+                          joint_states(t_ns, NAMES, [10.0 * n + t for n in range(1, 6)] + [0.5])))
+            if t == steps:
+                items.append(("/trial", t_ns, {"trial": trial, "place": trial, "guidance": True,
+                                               "event": outcome, "elapsed_ms": 1.0}))
+            k += 1
+        k += 5  # frames between trials (homing) that belong to no trial
+        items.append(("/arm/command", T0 + (k - 1) * STEP, joint_states(0, NAMES, [0.0] * 6)))
+    log.put(items)
+    log.close()
+
+
+def test_dataset_layout_on_a_handmade_recording(tmp_path):
+    path = tmp_path / "hand.mcap"
+    handmade(path)
+    trials, sources = load_trials([path])
+    assert len(trials) == 1 and sources[0].trials == 1  # the timed-out trial is left out
+    tr = trials[0]
+    assert tr.steps == 4 and tr.outcome == "centered"
+    assert tr.theta[:, 0].tolist() == [10, 11, 12, 13, 14]
+    # the lost frame (t = 2) carries the last seen position forward
+    assert tr.obj.tolist() == [[0, 0], [1, -1], [1, -1], [3, -3], [4, -4]]
+
+    h = 2
+    lvl1 = level_samples(trials, 1, h)
+    # [P_O^C(t), θ_1(t), θ_1(t−1), θ_1(t−2)], history before step 0 repeats θ_1(0)
+    assert lvl1.x.tolist() == [[0, 0, 10, 10, 10], [1, -1, 11, 10, 10], [1, -1, 12, 11, 10],
+                               [3, -3, 13, 12, 11]]
+    assert lvl1.y.ravel().tolist() == [11, 12, 13, 14]
+    lvl3 = level_samples(trials, 3, h)
+    # [P_O^C(t), θ_1(t+1), θ_2(t+1), θ_3(t), θ_3(t−1), θ_3(t−2)]
+    assert lvl3.x[1].tolist() == [1, -1, 12, 22, 31, 30, 30]
+    assert lvl3.y.ravel().tolist() == [31, 32, 33, 34]
+    assert lvl3.current.ravel().tolist() == [30, 31, 32, 33]
+
+    both, _ = load_trials([path], include_failed=True)
+    assert [t.outcome for t in both] == ["centered", "timeout"]
+
+
+def linear_net(w: list[float], bias: float = 0.0) -> Net:
+    """A 'net' whose step is exactly w·x + bias (tanh kept linear by tiny scaling)."""
+    k = 1e-4
+    n = len(w)
+    return Net(w1=np.array([w]) * k, b1=np.zeros(1), w2=np.array([[1 / k]]), b2=np.array([bias]),
+               norm=Norm(np.zeros(n), np.ones(n), np.zeros(1), np.ones(1)))
+
+
+def test_each_level_is_fed_the_lower_levels_outputs():
+    # level 1 steps by obj_u; level 2 steps by (θ_1(t+1) − 0); the others hold
+    nets = [linear_net([1, 0, 0]), linear_net([0, 0, 1, 0]), linear_net([0, 0, 0, 0, 0]),
+            linear_net([0, 0, 0, 0, 0, 0]), linear_net([0, 0, 0, 0, 0, 0, 0])]
+    policy = Policy("hierarchical", 0, ("j1", "j2", "j3", "j4", "j5"), nets)
+    state = policy.start([0.1, 0.2, 0.3, 0.4, 0.5])
+    nxt = policy.step(state, [0.05, 0.0])
+    assert nxt[0] == pytest.approx(0.15, abs=1e-6)  # 0.1 + 0.05
+    assert nxt[1] == pytest.approx(0.2 + 0.15, abs=1e-6)  # fed level 1's output, not θ_1(t)
+    assert nxt[2:] == pytest.approx([0.3, 0.4, 0.5])
+    assert [h[0] for h in state] == pytest.approx(list(nxt))
+
+
+@pytest.fixture(scope="module")
+def sim_trials(tmp_path_factory):
+    path = tmp_path_factory.mktemp("learn") / "sim.mcap"
+    result = Session(Rig(), RecordOptions(out=path, trials=15, seed=4, command="test")).run()
+    assert result.fault is None
+    return path, load_trials([path])
+
+
+SMALL = TrainConfig(epochs=80, rollout_epochs=25, hidden=16, seed=3)
+
+
+def test_lower_levels_train_on_the_trained_levels_outputs(sim_trials, monkeypatch):
+    _, (trials, _) = sim_trials
+    seen = []
+    real = model_mod.fit_net
+
+    def spy(x_tr, *a, **k):
+        seen.append(x_tr.copy())
+        return real(x_tr, *a, **k)
+
+    monkeypatch.setattr("hgtool.learn.train.fit_net", spy)
+    train, val = split_trials(trials, 0.2, 0)
+    cfg = TrainConfig(epochs=20, rollout_epochs=5, hidden=8)
+    policy, _ = fit_policy(train, val, cfg)
+    recorded = np.concatenate([t.theta[1:, 0] for t in train])
+    level2_lower = seen[1][:, 2]  # level 2: [obj (2), θ_1(t+1), ...]
+    # exactly the trained level 1's own rollout over each trial, not the recording
+    level1 = np.concatenate([rollout_level(policy.nets[0], t, np.zeros((t.steps, 0)), 1, 3)[1:]
+                             for t in train])
+    assert np.allclose(level2_lower, level1, atol=1e-12)
+    assert not np.allclose(level2_lower, recorded)
+    seen.clear()
+    fit_policy(train, val, TrainConfig(epochs=20, rollout_epochs=5, hidden=8, teacher_forcing=True))
+    assert np.array_equal(seen[1][:, 2], recorded)
+
+
+def test_short_training_learns_the_task(sim_trials, tmp_path):
+    path, _ = sim_trials
+    report = train_model([path], SMALL, tmp_path / "m.safetensors")
+    errs = report.to_json()
+    # one-step errors of a fraction of a degree
+    assert all(e["val"] < 0.3 for e in errs["joint_error_deg"].values())
+    # the learned sequence ends far closer than not moving at all would
+    trials, _ = load_trials([path])
+    _, val = split_trials(trials, SMALL.val_fraction, SMALL.seed)
+    still = [e.final_mm for e in final_errors(hold_still(), val)]
+    assert errs["final_error_mm"]["median"] < 0.35 * float(np.median(still))
+
+
+def hold_still() -> Policy:
+    return Policy("hierarchical", 0, ("j1", "j2", "j3", "j4", "j5"),
+                  [linear_net([0.0] * (3 + n)) for n in range(5)])
+
+
+def test_model_file_round_trip(sim_trials, tmp_path):
+    path, (trials, _) = sim_trials
+    out = tmp_path / "m.safetensors"
+    train_model([path], SMALL, out)
+    policy = load_policy(out)
+    header = policy.header
+    assert header["arch"] == "hierarchical" and header["history"] == 3
+    assert header["joint_names"] == ["j1", "j2", "j3", "j4", "j5"]
+    assert header["recordings"][0]["trials"] == 15 and len(header["recordings"][0]["sha256"]) == 64
+    assert header["camera"]["width"] == 320 and header["camera"]["f_px"] == pytest.approx(392.52, abs=0.01)
+    assert header["hgtool_version"]
+    # the saved model is the model: same outputs after the round trip
+    pol2, _ = fit_policy(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL)
+    assert np.allclose(policy.one_step(trials[0]), pol2.one_step(trials[0]), atol=1e-6)
+    save_policy(tmp_path / "again.safetensors", policy)
+    again = load_policy(tmp_path / "again.safetensors")
+    assert np.array_equal(again.rollout(trials[0].obj, trials[0].theta[0], trials[0].steps),
+                          policy.rollout(trials[0].obj, trials[0].theta[0], trials[0].steps))
+
+
+def test_same_seed_same_weights(sim_trials, tmp_path):
+    path, _ = sim_trials
+    train_model([path], SMALL, tmp_path / "a.safetensors")
+    train_model([path], SMALL, tmp_path / "b.safetensors")
+    assert (tmp_path / "a.safetensors").read_bytes() == (tmp_path / "b.safetensors").read_bytes()
+
+
+def test_flat_baseline_trains_through_the_same_pipeline(sim_trials, tmp_path):
+    path, _ = sim_trials
+    cfg = TrainConfig(arch="flat", epochs=60, rollout_epochs=10, hidden=16)
+    report = train_model([path], cfg, tmp_path / "flat.safetensors")
+    assert load_policy(tmp_path / "flat.safetensors").arch == "flat"
+    assert report.to_json()["final_error_mm"]["median"] is not None
+
+
+class TestRefusals:
+    def test_pickle_is_never_loaded(self, tmp_path):
+        evil = tmp_path / "model.safetensors"
+        evil.write_bytes(pickle.dumps({"weights": [1, 2, 3]}))
+        with pytest.raises(BadInput, match="not an hgtool model"):
+            load_policy(evil)
+
+    def test_foreign_safetensors(self, tmp_path):
+        foreign = tmp_path / "foreign.safetensors"
+        save_file({"w": np.zeros(3, np.float32)}, str(foreign), metadata={"other": "x"})
+        with pytest.raises(BadInput, match="without hgtool's header"):
+            load_policy(foreign)
+
+    def test_incompatible_version(self, tmp_path):
+        old = tmp_path / "old.safetensors"
+        header = {"format": "hgtool.model", "format_version": 99, "hgtool_version": "9.0"}
+        save_file({"w": np.zeros(3, np.float32)}, str(old), metadata={"hgtool": json.dumps(header)})
+        with pytest.raises(BadInput, match=r"format version 99 from hgtool 9\.0"):
+            load_policy(old)
+
+    def test_cli_says_so_in_one_line(self, tmp_path, capsys):
+        evil = tmp_path / "m.safetensors"
+        evil.write_bytes(b"\x80\x04not a model")
+        code, _, err = run_cli(["bench", "inference", str(evil)], capsys)
+        assert code == 2 and err.count("\n") == 1 and "not an hgtool model" in err
+
+    def test_recordings_that_are_not(self, tmp_path, capsys):
+        junk = tmp_path / "junk.mcap"
+        junk.write_text("hello")
+        code, _, err = run_cli(["train", str(junk), "--out", str(tmp_path / "m.safetensors")], capsys)
+        assert code == 2 and "not an MCAP file" in err
+        code, _, err = run_cli(["train", str(tmp_path / "none"), "--out", str(tmp_path / "m")], capsys)
+        assert code == 2 and "no such file or folder" in err
+
+
+def test_truncated_recording_is_read_up_to_its_last_chunk(sim_trials, tmp_path, caplog):
+    path, (trials, _) = sim_trials
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.7)])
+    with caplog.at_level(logging.WARNING):
+        got, sources = load_trials([cut])
+    assert not sources[0].complete
+    assert 0 < len(got) < len(trials)
+    assert "was cut short" in caplog.text
+    assert got[0].theta.tolist() == trials[0].theta.tolist()
+
+
+def test_cli_train_json(sim_trials, tmp_path, capsys):
+    path, _ = sim_trials
+    out = tmp_path / "m.safetensors"
+    code, stdout, err = run_cli(["train", str(path), "--out", str(out), "--epochs", "40",
+                                 "--rollout-epochs", "5", "--hidden", "8", "--json"], capsys)
+    assert code == 0, err
+    data = json.loads(stdout)
+    assert set(data) == {"model", "arch", "history", "trials", "joint_error_deg", "final_error_mm",
+                         "final_error_pct", "train_seconds"}
+    assert data["trials"] == {"train": 12, "val": 3}
+    assert "% of the path travelled" in err
+    code, _, err = run_cli(["train", str(path), "--out", str(out)], capsys)
+    assert code == 2 and "already exists" in err
+
+
+def test_bench_learning_runs(sim_trials, capsys):
+    path, _ = sim_trials
+    code, stdout, err = run_cli(["bench", "learning", str(path), "--folds", "2", "--epochs", "20",
+                                 "--rollout-epochs", "3", "--hidden", "8", "--json"], capsys)
+    assert code == 0, err
+    data = json.loads(stdout)
+    assert [v["name"] for v in data["variants"]] == ["hierarchical", "hierarchical, no history",
+                                                     "flat"]
+    assert all(v["trials"] == 15 for v in data["variants"])
+    assert data["paper_final_error_pct"] == 4.4
