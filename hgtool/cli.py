@@ -64,6 +64,16 @@ def record(
     realtime: Annotated[bool, typer.Option(
         "--realtime", help="Pace the simulation like hardware (default: as fast as possible).")
     ] = False,
+    arm_port: Annotated[str | None, typer.Option(
+        "--arm-port", help="Drive the arm through its real driver on this serial port "
+        "(with --sim: a simulated controller from `hgtool sim-arm`).")] = None,
+    arm_protocol: Annotated[str | None, typer.Option(
+        "--arm-protocol", help="p2os (Pioneer Arm) or ssc32; default: the rig file's.")] = None,
+    baud: Annotated[int | None, typer.Option("--baud", help="Serial rate; default: the rig file's.")
+                    ] = None,
+    fault: Annotated[list[str] | None, typer.Option(
+        "--fault", help="Inject a fault into a simulated device: camera@5s, arm@3s, "
+        "joystick@2s, disk@4s (repeatable).")] = None,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -83,7 +93,8 @@ def record(
 
         out = Path(datetime.datetime.now().strftime("hgtool-%Y%m%d-%H%M%S.mcap"))
     opts = RecordOptions(out=out, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
-                         seed=seed, realtime=realtime)
+                         seed=seed, realtime=realtime, arm_port=arm_port,
+                         arm_protocol=arm_protocol, baud=baud, faults=tuple(fault or ()))
     with ui.status_line() as status:
         result = Session(rig, opts, status=status).run()
     ui.print_record_summary(result)
@@ -91,6 +102,53 @@ def record(
         print(json.dumps(result.to_json()))
     if result.fault:
         raise RunFault(f"{result.fault}; the recording {result.out} was closed and is readable")
+
+
+@app.command("sim-arm")
+def sim_arm(
+    protocol: Annotated[str, typer.Option(help="p2os (Pioneer Arm controller) or ssc32.")] = "p2os",
+    config: ConfigOpt = None,
+    init_s: Annotated[float, typer.Option(help="How long ARM_INIT keeps the controller busy (s).")
+                      ] = 0.7,
+) -> None:
+    """Run a simulated arm controller behind a pseudo-terminal and print its path.
+
+    It answers the real protocol byte for byte; point `hgtool record --sim --arm-port PATH
+    --arm-protocol PROTOCOL` at it. Ctrl-C ends it.
+    """
+    import time
+
+    from hgtool.rig import load_rig
+    from hgtool.sim.pty_arm import P2OSController, SSC32Controller
+
+    rig = load_rig(config)
+    if protocol == "p2os":
+        sim = P2OSController(rig, init_s=init_s)
+    elif protocol == "ssc32":
+        sim = SSC32Controller(rig)
+    else:
+        raise BadInput(f"--protocol: expected p2os or ssc32, got {protocol!r}")
+    print(sim.path, flush=True)
+    err.print(f"simulated {protocol} controller on {sim.path} (Ctrl-C to stop)")
+    sim.start()
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sim.stop()
+
+
+@app.command()
+def devices(as_json: JsonOpt = False) -> None:
+    """List cameras, input devices (axes, force feedback) and serial ports for a rig file."""
+    from hgtool.drivers.discover import discover
+
+    found = discover()
+    ui.print_devices(found)
+    if as_json:
+        print(json.dumps(found))
 
 
 @app.command()

@@ -22,6 +22,7 @@ import numpy as np
 
 from hgtool import __version__
 from hgtool.clock import Clock, VirtualClock, WallClock
+from hgtool.drivers.base import Arm
 from hgtool.errors import BadInput, HgtoolError, RunFault
 from hgtool.joints import ticks_to_deg
 from hgtool.log.schemas import log_message
@@ -29,6 +30,7 @@ from hgtool.log.writer import McapLog
 from hgtool.loop import Loop, Tick, percentile
 from hgtool.rig import Rig
 from hgtool.sim.devices import SimArm, SimCamera, SimHaptics
+from hgtool.sim.faults import Faults, SimDisk
 from hgtool.sim.world import SimWorld, home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.trials import GuidanceMode, TrialClock, TrialSpec, plan_trials, resolve_places
 
@@ -44,6 +46,10 @@ class RecordOptions:
     seed: int = 0
     realtime: bool = False
     command: str = field(default_factory=lambda: shlex.join(["hgtool", *sys.argv[1:]]))
+    arm_port: str | None = None  # drive the simulated rig's arm through a real driver
+    arm_protocol: str | None = None  # p2os or ssc32 (default: the rig file's)
+    baud: int | None = None
+    faults: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -107,36 +113,34 @@ class Status:
 StatusFn = Callable[[Status], None]
 
 
-def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock) -> McapLog:
+def check_out(path: Path) -> None:
     if path.exists():
         raise BadInput(f"{path}: already exists; choose another --out (nothing was overwritten)")
     if not path.parent.is_dir():
         raise BadInput(f"{path}: folder {path.parent} does not exist")
+
+
+def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock, disk: Any = None) -> McapLog:
+    check_out(path)
     metadata = {"version": __version__, "config": rig.to_toml(), "command": opts.command,
                 "seed": str(opts.seed)}
     try:
-        return McapLog(path, metadata, blocking=clock.virtual)
+        return McapLog(path, metadata, blocking=clock.virtual, disk=disk)
     except OSError as exc:
         raise BadInput(f"{path}: cannot create the recording: {exc.strerror}") from None
 
 
 class Session:
-    """The simulated rig's recording session (real rigs plug their devices in the same way)."""
+    """A recording session on the simulated rig, optionally with a real arm driver."""
 
     def __init__(self, rig: Rig, opts: RecordOptions, status: StatusFn | None = None) -> None:
         self.rig, self.opts, self.status = rig, opts, status
-        self.clock: Clock = WallClock() if opts.realtime else VirtualClock()
+        self.faults = Faults.parse(opts.faults)
+        # a real arm moves in wall time, so the session must too
+        self.clock: Clock = WallClock() if opts.realtime or opts.arm_port else VirtualClock()
         self.intrinsics = rig_intrinsics(rig)
         self.mount = rig_mount(rig)
-        self.limits = rig_limits(rig)
-        self.places = resolve_places(rig, opts.places, opts.seed, self.intrinsics, self.mount,
-                                     self.limits)
-        self.plan = plan_trials(opts.trials, len(self.places), opts.guidance)
         self.home = home_rad(rig)
-        self.world = SimWorld(rig, opts.seed, self.clock.now())
-        self.camera = SimCamera(self.world, self.clock, rig.camera.fps)
-        self.haptics = SimHaptics(self.world, self.clock)
-        self.arm = SimArm(self.world, self.clock)
         gripper = rig.arm.joints[5]
         self.gripper_rad = math.radians(ticks_to_deg(gripper.max, gripper))  # open
         self.results: list[TrialResult] = []
@@ -145,10 +149,45 @@ class Session:
         self._spec: TrialSpec | None = None
         self._phase = "starting"
 
+    def _open_arm(self) -> Arm:
+        opts, rig = self.opts, self.rig
+        if opts.arm_port is None:
+            return SimArm(self.world, self.clock, self.faults)
+        protocol = opts.arm_protocol or rig.arm.protocol
+        if protocol == "p2os":
+            from hgtool.drivers.p2os import P2OSArm
+
+            arm: Arm = P2OSArm(opts.arm_port, rig.arm, baud=opts.baud)
+        elif protocol == "ssc32":
+            from hgtool.drivers.ssc32 import SSC32Arm
+
+            arm = SSC32Arm(opts.arm_port, rig.arm, baud=opts.baud)
+        else:
+            raise BadInput(f"--arm-protocol: expected p2os or ssc32, got {protocol!r}")
+        # the simulated camera now sees the arm where the real driver reports it
+        self.world.arm_source = lambda: arm.state().positions
+        return arm
+
     def run(self) -> RecordResult:
         wall0 = time.monotonic()
+        check_out(self.opts.out)
         t0 = self.clock.now()
-        log_file = open_log(self.opts.out, self.rig, self.opts, self.clock)
+        self.world = SimWorld(self.rig, self.opts.seed, t0)
+        self.arm = self._open_arm()
+        self.limits = self.arm.limits if hasattr(self.arm, "limits") else rig_limits(self.rig)
+        try:
+            self.places = resolve_places(self.rig, self.opts.places, self.opts.seed,
+                                         self.intrinsics, self.mount, self.limits)
+            self.plan = plan_trials(self.opts.trials, len(self.places), self.opts.guidance)
+            self.camera = SimCamera(self.world, self.clock, self.rig.camera.fps, self.faults,
+                                    self.rig.camera.timeout_s)
+            self.haptics = SimHaptics(self.world, self.clock, self.faults)
+            disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
+                self.faults.at else None
+            log_file = open_log(self.opts.out, self.rig, self.opts, self.clock, disk)
+        except BaseException:
+            self.arm.close()
+            raise
         loop = Loop(self.rig, self.camera, self.haptics, self.arm, self.clock, log_file,
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
                     truth=self.world.truth)
@@ -178,19 +217,22 @@ class Session:
         return result
 
     def _shutdown(self, loop: Loop, log_file: McapLog, fault: str | None) -> None:
+        """Force to zero, arm held, then the rig file's ending; each step runs even if an
+        earlier one fails (a device may be the reason we are here)."""
         t = self.clock.now()
-        try:
-            self.haptics.set_force(0.0, 0.0)
-        finally:
+        steps = [("zero the force", lambda: self.haptics.set_force(0.0, 0.0)),
+                 ("hold the arm", self.arm.hold)]
+        if fault is not None:
+            steps.append(("log the abort", lambda: self._abort(loop, t, fault)))
+        steps += [("release the joystick", self.haptics.close),
+                  ("end the arm's session", self.arm.close),
+                  ("close the camera", self.camera.close),
+                  ("close the recording", log_file.close)]
+        for what, step in steps:
             try:
-                self.arm.hold()
-            finally:
-                if fault is not None:
-                    self._abort(loop, t, fault)
-                self.haptics.close()
-                self.arm.close()
-                self.camera.close()
-                log_file.close()
+                step()
+            except Exception as exc:
+                log.warning("shutdown: could not %s: %s", what, exc)
 
     def _abort(self, loop: Loop, t: float, fault: str) -> None:
         t_ns = round(t * 1e9)

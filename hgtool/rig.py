@@ -107,6 +107,15 @@ class ArmCfg(Section):
     )
     at_exit: Literal["park", "stop", "home"] = "park"
     home_timeout_s: float = Field(5.0, gt=0, le=60)
+    # P2OS connection timings (the controller's; unverified, hence configurable)
+    init_wait_s: float = Field(0.7, ge=0, le=10)
+    """ARM_INIT resets the controller; arm commands are ignored meanwhile."""
+    power_wait_s: float = Field(2.0, ge=0, le=10)
+    """After ARM_POWER on the arm shakes for a moment."""
+    reply_timeout_s: float = Field(1.0, gt=0, le=30)
+    """No reply (or status) for this long is an arm fault."""
+    armpac_status_first: bool = True
+    """ARMpac byte order: the manual's and Player's (status, then motion), or ARIA's."""
 
     @model_validator(mode="after")
     def _home_in_limits(self) -> ArmCfg:

@@ -128,3 +128,43 @@ def print_learning_bench(results: Any, trials: int, folds: int) -> None:
                       _f(j["train_seconds"], 1), _f(j["step_ms"]["p50"], 4))
     table.add_row("the paper", "4.40", "", "", "", "", "", style="dim")
     err.print(table)
+
+
+def print_devices(found: dict[str, list[dict[str, Any]]]) -> None:
+    cams = found["cameras"]
+    if cams:
+        t = Table(title="cameras", title_justify="left")
+        t.add_column("path")
+        t.add_column("name")
+        for c in cams:
+            t.add_row(c["path"], c["name"])
+        err.print(t)
+    else:
+        err.print("cameras: none found (a video file can stand in: [camera] source = \"FILE\")",
+                  markup=False)
+    inputs = found["input_devices"]
+    if inputs:
+        t = Table(title="input devices", title_justify="left")
+        for col in ("path", "name", "id", "axes", "force feedback"):
+            t.add_column(col)
+        for d in inputs:
+            if "error" in d:
+                t.add_row(d["path"], f"cannot open: {d['error']}", "", "", "")
+                continue
+            axes = ", ".join(f"{a['code']} {a['min']}..{a['max']}" for a in d["axes"])
+            ff = ", ".join(d["force_feedback"]) or "none"
+            mark = " (SideWinder FF2)" if d["sidewinder_ff2"] else ""
+            t.add_row(d["path"], d["name"] + mark, f"{d['vendor']}:{d['product']}", axes, ff)
+        err.print(t)
+    else:
+        err.print("input devices: none found")
+    ports = found["serial_ports"]
+    if ports:
+        t = Table(title="serial ports", title_justify="left")
+        for col in ("path", "description", "hwid"):
+            t.add_column(col)
+        for p in ports:
+            t.add_row(p["path"], p["description"], p["hwid"])
+        err.print(t)
+    else:
+        err.print("serial ports: none found (`hgtool sim-arm` makes a simulated one)")

@@ -13,7 +13,7 @@ from hgtool.log.reader import read_recording
 from hgtool.log.schemas import TOPICS
 from hgtool.record import RecordOptions, Session
 from hgtool.rig import Rig
-from hgtool.sim.devices import SimCamera, SimHaptics
+from hgtool.sim.devices import SimArm, SimCamera, SimHaptics
 
 
 def record(path: Path, trials: int = 3, seed: int = 1, **kw) -> tuple:
@@ -156,12 +156,18 @@ def test_any_failure_ends_safely_with_a_valid_file(tmp_path, monkeypatch, exc):
     real_set = SimHaptics.set_force
     monkeypatch.setattr(SimHaptics, "set_force",
                         lambda self, fx, fy: (forces.append((fx, fy)), real_set(self, fx, fy)))
+    calls = []
+    for name in ("hold", "close"):
+        real = getattr(SimArm, name)
+        monkeypatch.setattr(SimArm, name, lambda self, _r=real, _n=name: (calls.append(_n), _r(self)))
     _fail_at(monkeypatch, SimCamera, "read", 100, exc)
     session, result = record(tmp_path / "r.mcap", trials=3)
     assert result.fault is not None
     assert forces[-1] == (0.0, 0.0)  # the last force sent was zero
     assert session.world.force == (0.0, 0.0)
-    assert not any(session.world.servos.moving)  # the arm holds
+    assert calls == ["hold", "close"]  # the arm holds, then parks (the default at_exit)
+    assert session.arm.ending == "park"
+    assert session.world.servos.ticks != [s.target for s in session.world.servos.servos]
     rec = read_recording(tmp_path / "r.mcap")
     assert rec.complete  # finished with summary and footer
     events = [m.data["event"] for m in rec.topic("/trial")]

@@ -11,6 +11,7 @@ crash loses at most about that much.
 from __future__ import annotations
 
 import base64
+import errno
 import json
 import logging
 import queue
@@ -43,6 +44,68 @@ class Image:
     frame_id: str = "camera"
 
 
+RESERVE_BYTES = 4 * 1024 * 1024
+
+
+class GuardedFile:
+    """The recording's file, with disk space kept in reserve so that it can still be
+    finished when the disk fills up.
+
+    On "no space left", the reserve is released and the same write completes, so the MCAP
+    writer never sees a half-written record; ``full`` then tells the session to stop, and
+    the summary and footer go into the freed space. ``disk`` stands in for the filesystem
+    in tests (see ``hgtool.sim.faults.SimDisk``).
+    """
+
+    def __init__(self, path: Path, disk: Any = None, reserve_bytes: int = RESERVE_BYTES) -> None:
+        self.path, self.disk, self.reserve_bytes = path, disk, reserve_bytes
+        self.file = open(path, "xb", buffering=0)  # never overwrite a recording  # noqa: SIM115
+        self.reserve: Path | None = path.with_name(f".{path.name}.hgtool-reserve")
+        try:
+            with open(self.reserve, "wb") as r:
+                r.truncate(0)
+                r.write(bytes(reserve_bytes))
+        except OSError:
+            self.reserve = None  # no room even for the reserve: carry on without one
+        self.full: OSError | None = None
+
+    def _take(self, size: int) -> None:
+        if self.disk is not None:
+            self.disk.take(size)
+
+    def write(self, data: bytes) -> int:
+        view = memoryview(data)
+        while view:
+            try:
+                self._take(len(view))
+                n = self.file.write(view)
+            except OSError as exc:
+                if exc.errno != errno.ENOSPC or self.reserve is None:
+                    raise
+                self.full = exc
+                self.release()
+                continue
+            view = view[n:]
+        return len(data)
+
+    def release(self) -> None:
+        if self.reserve is not None:
+            self.reserve.unlink(missing_ok=True)
+            self.reserve = None
+            if self.disk is not None:
+                self.disk.free(self.reserve_bytes)
+
+    def tell(self) -> int:
+        return self.file.tell()
+
+    def flush(self) -> None:
+        pass  # unbuffered: every write is already with the OS
+
+    def close(self) -> None:
+        self.file.close()
+        self.release()
+
+
 Payload = dict[str, Any] | Image | Callable[[], dict[str, Any]]
 Item = tuple[str, int, Payload]
 _STOP = object()
@@ -62,9 +125,9 @@ def encode(t_ns: int, payload: Payload) -> bytes:
 
 class McapLog:
     def __init__(self, path: Path, metadata: dict[str, str], *, blocking: bool,
-                 flush_s: float = 1.0, max_queue: int = 4096) -> None:
+                 flush_s: float = 1.0, max_queue: int = 4096, disk: Any = None) -> None:
         self.path = path
-        self._file = open(path, "xb")  # never overwrite a recording  # noqa: SIM115
+        self._file = GuardedFile(path, disk)
         self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"hgtool {__version__}")
         self._channels: dict[str, int] = {}
@@ -83,7 +146,8 @@ class McapLog:
         self._flush_s = flush_s
         self.dropped = 0
         self.written = 0
-        self.error: BaseException | None = None
+        self.error: BaseException | None = None  # the session must stop (see _run)
+        self._broken = False  # nothing more can be written
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
         self._thread.start()
@@ -118,7 +182,7 @@ class McapLog:
             if batch is _STOP:
                 self._queue.task_done()
                 return
-            if self.error is not None:
+            if self._broken:
                 continue  # keep draining so that the loop never blocks on a dead writer
             try:
                 if batch is not None:
@@ -126,10 +190,11 @@ class McapLog:
                         self._write(topic, t_ns, payload)
                 if time.monotonic() - last_flush >= self._flush_s:
                     self._writer.flush()
-                    self._file.flush()
                     last_flush = time.monotonic()
+                if self._file.full is not None and self.error is None:
+                    self.error = self._file.full  # written so far, but the disk is full: stop
             except BaseException as exc:  # the disk, or a bad message: the loop decides
-                self.error = exc
+                self.error, self._broken = exc, True
                 log.error("recording failed: %s", exc)
             finally:
                 if batch is not None:

@@ -9,14 +9,20 @@ import numpy as np
 
 from hgtool.clock import Clock
 from hgtool.drivers.base import ArmState, Frame, JoystickState
+from hgtool.errors import RunFault
+from hgtool.sim.faults import Faults
 from hgtool.sim.world import SimWorld
+
+NO_FAULTS = Faults()
 
 
 class SimCamera:
     """Frames at a fixed rate; a loop that falls behind gets the newest and drops the rest."""
 
-    def __init__(self, world: SimWorld, clock: Clock, fps: float) -> None:
+    def __init__(self, world: SimWorld, clock: Clock, fps: float, faults: Faults = NO_FAULTS,
+                 timeout_s: float = 1.0) -> None:
         self.world, self.clock, self.period, self.fps = world, clock, 1.0 / fps, fps
+        self.faults, self.timeout_s = faults, timeout_s
         self.width, self.height = world.intrinsics.width, world.intrinsics.height
         self.t0 = clock.now()
         self.t0_ns = round(self.t0 * 1e9)
@@ -26,6 +32,10 @@ class SimCamera:
     def read(self) -> Frame:
         seq = self.seq + 1
         now = self.clock.now()
+        if self.faults.due("camera", now - self.t0):
+            # the camera stops delivering: the wait for a frame runs into its timeout
+            self.clock.sleep_until(now + self.timeout_s)
+            raise RunFault(f"camera: no frame for {self.timeout_s:.1f} s")
         if now > self._time(seq) + self.period:  # a whole period late: those frames are gone
             newest = math.floor((now - self.t0) / self.period)
             self._dropped += newest - seq
@@ -49,14 +59,22 @@ class SimCamera:
 class SimHaptics:
     """The stick in the simulated person's hand, with the force rendered on it."""
 
-    def __init__(self, world: SimWorld, clock: Clock) -> None:
-        self.world, self.clock = world, clock
+    def __init__(self, world: SimWorld, clock: Clock, faults: Faults = NO_FAULTS) -> None:
+        self.world, self.clock, self.faults = world, clock, faults
+        self.t0 = clock.now()
+
+    def _check(self) -> None:
+        if self.faults.due("joystick", self.clock.now() - self.t0):
+            self.world.force = (0.0, 0.0)  # unplugged: its motors go quiet with it
+            raise RunFault("joystick: the force-feedback device is gone (unplugged?)")
 
     def set_force(self, fx: float, fy: float) -> None:
+        self._check()
         self.world.advance_to(self.clock.now())
         self.world.force = (max(-1.0, min(1.0, fx)), max(-1.0, min(1.0, fy)))
 
     def read(self) -> JoystickState:
+        self._check()
         self.world.advance_to(self.clock.now())
         x, y = self.world.operator.stick
         return JoystickState(x=x, y=y)
@@ -70,14 +88,22 @@ class SimArm:
 
     joint_names = ("j1", "j2", "j3", "j4", "j5", "gripper")
 
-    def __init__(self, world: SimWorld, clock: Clock) -> None:
-        self.world, self.clock = world, clock
+    def __init__(self, world: SimWorld, clock: Clock, faults: Faults = NO_FAULTS) -> None:
+        self.world, self.clock, self.faults = world, clock, faults
+        self.t0 = clock.now()
+        self.ending: str | None = None  # what close() did: park, stop or home
+
+    def _check(self) -> None:
+        if self.faults.due("arm", self.clock.now() - self.t0):
+            raise RunFault("arm: stopped answering (no status for 1.0 s)")
 
     def command(self, positions: Sequence[float]) -> None:
+        self._check()
         self.world.advance_to(self.clock.now())
         self.world.servos.set_targets_deg(np.degrees(np.asarray(positions, dtype=float)))
 
     def state(self) -> ArmState:
+        self._check()
         self.world.advance_to(self.clock.now())
         servos = self.world.servos
         return ArmState(tuple(math.radians(d) for d in servos.degrees), tuple(servos.moving))
@@ -87,4 +113,12 @@ class SimArm:
         self.world.servos.stop()
 
     def close(self) -> None:
-        self.hold()
+        """Park or go home (the servos step there), or stop, as the rig file says."""
+        if self.faults.due("arm", self.clock.now() - self.t0):
+            return  # an arm that does not answer cannot be told anything
+        self.ending = self.world.rig.arm.at_exit
+        if self.ending in ("park", "home"):
+            self.world.servos.set_targets_deg([*self.world.rig.arm.home_deg,
+                                               self.world.gripper_home_deg])
+        else:
+            self.hold()

@@ -8,7 +8,7 @@ seed.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -60,6 +60,8 @@ class SimWorld:
         self.object = self._scene_object(rig.trials.places[0])
         self.force = (0.0, 0.0)
         self.t = t0
+        # where the arm's joint angles come from: the simulated servos, or a real driver
+        self.arm_source: Callable[[], Sequence[float]] | None = None
 
     def _scene_object(self, place: PlaceCfg) -> SceneObject:
         w, h = self.rig.vision.object_size_mm
@@ -73,10 +75,13 @@ class SimWorld:
         if t <= self.t:
             return
         self.operator.advance(self.t, t, self.force)
-        self.servos.advance(t)
+        if self.arm_source is None:
+            self.servos.advance(t)
         self.t = t
 
     def joints_rad(self) -> np.ndarray:
+        if self.arm_source is not None:
+            return np.asarray(self.arm_source(), dtype=float)
         return np.radians(self.servos.degrees)
 
     def camera_pose(self) -> np.ndarray:

@@ -1,0 +1,246 @@
+"""The Pioneer Arm through P2OS / ARCOS, over a serial port (pyserial).
+
+Connecting: SYNC0, SYNC1, SYNC2 (each echoed; SYNC2 answered with the robot's name, class
+and subclass), OPEN, then ARM_INIT, ARM_INFO (the arm's own per-joint speed, home, min,
+center, max and ticks per 90°: the joint limits and the tick ↔ angle conversion),
+ARM_POWER on, ARM_SPEED per joint, and ARM_STATUS continuous (an ARMpac every ~100 ms,
+the arm's state). A PULSE every second keeps the controller's watchdog quiet.
+
+A reader thread splits the incoming bytes into packets, skips the packet types it does not
+use (the standard SIPs), and resynchronises after garbage. ``command`` sends ARM_POS only
+for joints whose tick changed: at 9600 baud a full set every frame would not fit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import serial
+
+from hgtool.arm_model import JointLimits
+from hgtool.drivers import p2os_protocol as p2
+from hgtool.drivers.base import ArmState
+from hgtool.errors import RunFault
+from hgtool.joints import deg_to_ticks, limits_deg, ticks_to_deg
+from hgtool.rig import ArmCfg
+
+log = logging.getLogger(__name__)
+
+PULSE_S = 1.0
+
+
+@dataclass(frozen=True)
+class TickJoint:
+    """A joint's tick conversion: the arm's FLASH values, the sign from the rig file."""
+
+    center: int
+    ticks_per_90: int
+    min: int
+    max: int
+    sign: int
+
+
+class P2OSArm:
+    joint_names = ("j1", "j2", "j3", "j4", "j5", "gripper")
+
+    def __init__(self, port: str, cfg: ArmCfg, *, baud: int | None = None,
+                 speed_scale: float = 1.0,
+                 open_serial: Callable[..., serial.Serial] = serial.Serial) -> None:
+        self.cfg = cfg
+        self.port_name = port
+        self.timeout_s = cfg.reply_timeout_s
+        self.status_first = cfg.armpac_status_first
+        try:
+            self.serial = open_serial(port, baudrate=baud or cfg.baud, timeout=0.05,
+                                      write_timeout=1.0)
+        except (serial.SerialException, OSError) as exc:
+            raise RunFault(f"arm: cannot open {port}: {exc}") from None
+        self._write_lock = threading.Lock()
+        self._replies: queue.Queue[bytes] = queue.Queue()
+        self._state: tuple[float, p2.ArmPac] | None = None
+        self.info: p2.ArmInfo | None = None
+        self.joints: list[TickJoint] = []
+        self.fault: str | None = None
+        self.skipped = 0  # packets of types this driver does not use
+        self._sent: list[int | None] = [None] * 6
+        self._closed = False
+        self._stop = threading.Event()
+        self._reader = threading.Thread(target=self._read_loop, name="p2os-reader", daemon=True)
+        self._reader.start()
+        try:
+            self._connect(cfg.init_wait_s, cfg.power_wait_s, speed_scale)
+        except BaseException:
+            self._shutdown()
+            raise
+        self._pulse = threading.Thread(target=self._pulse_loop, name="p2os-pulse", daemon=True)
+        self._pulse.start()
+
+    # -- link ------------------------------------------------------------------------------
+
+    def _send(self, cmd: int, arg: int | str | None = None) -> None:
+        data = p2.command(cmd, arg)
+        try:
+            with self._write_lock:
+                self.serial.write(data)
+        except (serial.SerialException, OSError) as exc:
+            self.fault = f"arm: serial write failed on {self.port_name}: {exc}"
+            raise RunFault(self.fault) from None
+
+    def _read_loop(self) -> None:
+        reader = p2.PacketReader()
+        while not self._stop.is_set():
+            try:
+                # one byte (or the timeout), then whatever else has arrived: no added latency
+                data = self.serial.read(1)
+                if data:
+                    data += self.serial.read(self.serial.in_waiting)
+            except (serial.SerialException, OSError, TypeError) as exc:
+                if not self._stop.is_set():
+                    self.fault = f"arm: serial port {self.port_name} failed: {exc}"
+                return
+            for payload in reader.feed(data):
+                kind = payload[0]
+                if kind == p2.ARMPAC:
+                    self._state = (time.monotonic(), p2.parse_armpac(payload, self.status_first))
+                elif kind in (p2.SYNC0, p2.SYNC1, p2.SYNC2, p2.ARMINFOPAC):
+                    self._replies.put(payload)
+                else:
+                    self.skipped += 1
+
+    def _await(self, wanted: int, timeout: float) -> bytes | None:
+        deadline = time.monotonic() + timeout
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                payload = self._replies.get(timeout=left)
+            except queue.Empty:
+                return None
+            if payload[0] == wanted:
+                return payload
+        return None
+
+    def _connect(self, init_wait_s: float, power_wait_s: float, speed_scale: float) -> None:
+        for attempt in range(3):
+            ok = True
+            for step in (p2.SYNC0, p2.SYNC1, p2.SYNC2):
+                self._send(step)
+                if self._await(step, self.timeout_s) is None:
+                    ok = False
+                    break
+            if ok:
+                break
+            log.info("P2OS sync failed (attempt %d), retrying", attempt + 1)
+        else:
+            raise RunFault(f"arm: no P2OS controller answers on {self.port_name}")
+        self._send(p2.OPEN)
+        self._send(p2.ARM_INIT)
+        time.sleep(init_wait_s)  # the controller ignores arm commands while it resets
+        for _ in range(3):
+            self._send(p2.ARM_INFO)
+            reply = self._await(p2.ARMINFOPAC, self.timeout_s)
+            if reply is not None:
+                break
+        else:
+            raise RunFault(f"arm: no ARMINFOpac from {self.port_name}")
+        self.info = p2.parse_arminfo(reply)
+        if self.info.version.lower().startswith("no arm") or len(self.info.joints) < 6:
+            raise RunFault(f"arm: the controller on {self.port_name} reports {self.info.version!r}")
+        self.joints = [TickJoint(j.center, j.ticks_per_90, j.min, j.max, cfg.sign)
+                       for j, cfg in zip(self.info.joints, self.cfg.joints, strict=False)]
+        self._send(p2.ARM_POWER, 1)
+        time.sleep(power_wait_s)  # the arm shakes for a moment after power-on
+        for i, joint in enumerate(self.cfg.joints, start=1):
+            speed = min(127, max(1, round(joint.speed_ms / max(speed_scale, 1e-3))))
+            self._send(p2.ARM_SPEED, p2.joint_arg(i, speed))
+        self._send(p2.ARM_STATUS, 2)
+        deadline = time.monotonic() + self.timeout_s
+        while self._state is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if self._state is None:
+            raise RunFault(f"arm: no ARMpac from {self.port_name}")
+
+    def _pulse_loop(self) -> None:
+        while not self._stop.wait(PULSE_S):
+            try:
+                self._send(p2.PULSE)
+            except RunFault:
+                return
+
+    # -- the Arm protocol --------------------------------------------------------------------
+
+    @property
+    def limits(self) -> JointLimits:
+        """Joints 1-5's limits (rad), from the arm's own ARM_INFO."""
+        lo, hi = zip(*(limits_deg(j) for j in self.joints[:5]), strict=True)
+        return JointLimits(np.radians(lo), np.radians(hi))
+
+    def _check(self) -> None:
+        if self.fault:
+            raise RunFault(self.fault)
+
+    def command(self, positions: Sequence[float]) -> None:
+        self._check()
+        for i, (rad, joint) in enumerate(zip(positions, self.joints, strict=False)):
+            ticks = deg_to_ticks(math.degrees(rad), joint)  # clamped to the arm's min/max
+            if ticks != self._sent[i]:
+                self._send(p2.ARM_POS, p2.joint_arg(i + 1, ticks))
+                self._sent[i] = ticks
+
+    def state(self) -> ArmState:
+        self._check()
+        assert self._state is not None
+        seen, pac = self._state
+        if time.monotonic() - seen > self.timeout_s:
+            self.fault = f"arm: no status from {self.port_name} for {self.timeout_s:.1f} s"
+            raise RunFault(self.fault)
+        return ArmState(tuple(math.radians(ticks_to_deg(t, j)) for t, j in zip(pac.ticks, self.joints,
+                                                                                strict=False)),
+                        pac.moving, pac.powered)
+
+    def hold(self) -> None:
+        self._send(p2.ARM_STOP, p2.ALL_JOINTS)
+        self._sent = [None] * 6
+
+    def ping(self) -> float:
+        """Round trip of one ARM_STATUS(1) → ARMpac, in seconds (for benchmarks)."""
+        before = self._state
+        t0 = time.perf_counter()
+        self._send(p2.ARM_STATUS, 1)
+        while self._state is before:
+            if time.perf_counter() - t0 > self.timeout_s:
+                raise RunFault(f"arm: no reply from {self.port_name}")
+            time.sleep(0.0002)
+        return time.perf_counter() - t0
+
+    def close(self) -> None:
+        """Park, stop or go home as the rig file says, stop the status stream, CLOSE."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.fault is None:
+                if self.cfg.at_exit == "park":
+                    self._send(p2.ARM_PARK)
+                elif self.cfg.at_exit == "home":
+                    self._send(p2.ARM_HOME, p2.ALL_JOINTS)
+                else:
+                    self._send(p2.ARM_STOP, p2.ALL_JOINTS)
+                self._send(p2.ARM_STATUS, 0)
+                self._send(p2.CLOSE)
+        except RunFault:
+            pass
+        finally:
+            self._shutdown()
+
+    def _shutdown(self) -> None:
+        self._stop.set()
+        with contextlib.suppress(serial.SerialException, OSError):
+            self.serial.close()
+        self._reader.join(timeout=1)

@@ -1,0 +1,175 @@
+"""A hobby arm on a Lynxmotion SSC-32 / SSC-32U servo controller, over a serial port.
+
+Moves are group moves, one line for all joints that changed: ``#ch P<µs> S<µs/s> … CR``;
+the first move to a channel carries no S (the controller does not know where the servo is
+yet). The speed follows the rig's joint speeds. Angles ↔ pulse widths through each joint's
+calibration in the rig file (``us_center``, ``us_per_90``, ``sign``, clamped to
+``us_min``..``us_max``). The state comes from ``QP`` queries (one byte a channel: the pulse
+width / 10), polled on a thread: at 9600 baud one query of six channels takes ~30 ms.
+
+The SSC-32 cannot power the servos down safely (a pulse of 0 lets the arm fall), so
+``park`` goes home and holds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import serial
+
+from hgtool.arm_model import JointLimits
+from hgtool.drivers.base import ArmState
+from hgtool.errors import RunFault
+from hgtool.rig import ArmCfg, JointCfg
+
+log = logging.getLogger(__name__)
+
+POLL_S = 0.05
+
+
+def deg_to_us(deg: float, j: JointCfg) -> int:
+    us = j.us_center + j.sign * j.us_per_90 * deg / 90.0
+    return round(min(max(us, j.us_min), j.us_max))
+
+
+def us_to_deg(us: float, j: JointCfg) -> float:
+    return j.sign * 90.0 * (us - j.us_center) / j.us_per_90
+
+
+def channels(cfg: ArmCfg) -> list[int]:
+    return [j.channel if j.channel is not None else i for i, j in enumerate(cfg.joints)]
+
+
+class SSC32Arm:
+    joint_names = ("j1", "j2", "j3", "j4", "j5", "gripper")
+
+    def __init__(self, port: str, cfg: ArmCfg, *, baud: int | None = None,
+                 speed_scale: float = 1.0,
+                 open_serial: Callable[..., serial.Serial] = serial.Serial) -> None:
+        self.cfg, self.port_name, self.timeout_s = cfg, port, cfg.reply_timeout_s
+        self.channels = channels(cfg)
+        # the rig's speed (ms per 0.86° tick) as µs per second, scaled
+        self.speed_us_s = [
+            max(1, round(j.us_per_90 / 90.0 * (90.0 / j.ticks_per_90) * 1000.0 / j.speed_ms
+                         * speed_scale)) for j in cfg.joints]
+        try:
+            self.serial = open_serial(port, baudrate=baud or cfg.baud, timeout=self.timeout_s,
+                                      write_timeout=1.0)
+        except (serial.SerialException, OSError) as exc:
+            raise RunFault(f"arm: cannot open {port}: {exc}") from None
+        self._lock = threading.Lock()
+        self.fault: str | None = None
+        self._sent: list[int | None] = [None] * 6
+        self._us: list[int] | None = None
+        self._seen = 0.0
+        self._closed = False
+        self.version = self._query(b"VER\r", until=b"\r").decode("ascii", "replace").strip()
+        if not self.version:
+            self.serial.close()
+            raise RunFault(f"arm: no SSC-32 answers on {port}")
+        self._poll_once()
+        self._stop = threading.Event()
+        self._poller = threading.Thread(target=self._poll_loop, name="ssc32-poll", daemon=True)
+        self._poller.start()
+
+    def _write(self, data: bytes) -> None:
+        try:
+            with self._lock:
+                self.serial.write(data)
+        except (serial.SerialException, OSError) as exc:
+            self.fault = f"arm: serial write failed on {self.port_name}: {exc}"
+            raise RunFault(self.fault) from None
+
+    def _query(self, data: bytes, size: int = 0, until: bytes = b"") -> bytes:
+        with self._lock:
+            self.serial.reset_input_buffer()
+            self.serial.write(data)
+            return self.serial.read_until(until) if until else self.serial.read(size)
+
+    def _poll_once(self) -> None:
+        query = b" ".join(b"QP %d" % ch for ch in self.channels) + b"\r"
+        reply = self._query(query, size=len(self.channels))
+        if len(reply) != len(self.channels):
+            raise RunFault(f"arm: the SSC-32 on {self.port_name} did not answer QP")
+        self._us, self._seen = [b * 10 for b in reply], time.monotonic()
+
+    def _poll_loop(self) -> None:
+        while not self._stop.wait(POLL_S):
+            try:
+                self._poll_once()
+            except (RunFault, serial.SerialException, OSError) as exc:
+                if not self._stop.is_set():
+                    self.fault = str(exc) if isinstance(exc, RunFault) else \
+                        f"arm: serial port {self.port_name} failed: {exc}"
+                return
+
+    @property
+    def limits(self) -> JointLimits:
+        lo, hi = [], []
+        for j in self.cfg.joints[:5]:
+            a, b = us_to_deg(j.us_min, j), us_to_deg(j.us_max, j)
+            lo.append(min(a, b))
+            hi.append(max(a, b))
+        return JointLimits(np.radians(lo), np.radians(hi))
+
+    def _check(self) -> None:
+        if self.fault:
+            raise RunFault(self.fault)
+
+    def command(self, positions: Sequence[float]) -> None:
+        self._check()
+        parts = []
+        for i, (rad, joint) in enumerate(zip(positions, self.cfg.joints, strict=False)):
+            us = deg_to_us(math.degrees(rad), joint)
+            if us == self._sent[i]:
+                continue
+            first = self._sent[i] is None
+            parts.append(b"#%d P%d" % (self.channels[i], us) +
+                         (b"" if first else b" S%d" % self.speed_us_s[i]))
+            self._sent[i] = us
+        if parts:
+            self._write(b" ".join(parts) + b"\r")
+
+    def state(self) -> ArmState:
+        self._check()
+        if self._us is None or time.monotonic() - self._seen > self.timeout_s:
+            self.fault = f"arm: no answer from the SSC-32 on {self.port_name}"
+            raise RunFault(self.fault)
+        us = self._us
+        degs = [us_to_deg(u, j) for u, j in zip(us, self.cfg.joints, strict=False)]
+        moving = tuple(s is not None and abs(u - s) > 10 for u, s in zip(us, self._sent, strict=False))
+        return ArmState(tuple(math.radians(d) for d in degs), moving, True)
+
+    def hold(self) -> None:
+        """Command every servo to where it is now."""
+        if self._us is None:
+            return
+        parts = [b"#%d P%d" % (ch, u) for ch, u in zip(self.channels, self._us, strict=False)]
+        self._write(b" ".join(parts) + b"\r")
+        self._sent = list(self._us)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.fault is None:
+                if self.cfg.at_exit in ("home", "park"):
+                    home = [*np.radians(self.cfg.home_deg), math.radians(
+                        us_to_deg(self.cfg.joints[5].us_max, self.cfg.joints[5]))]
+                    self.command(home)
+                else:
+                    self.hold()
+        except RunFault:
+            pass
+        finally:
+            self._stop.set()
+            self._poller.join(timeout=1)
+            with contextlib.suppress(serial.SerialException, OSError):
+                self.serial.close()
