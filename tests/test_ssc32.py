@@ -1,0 +1,57 @@
+"""The SSC-32 driver against the pty-simulated controller, through pyserial."""
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+
+from hgtool.drivers.ssc32 import SSC32Arm, deg_to_us, us_to_deg
+from hgtool.rig import load_rig
+from hgtool.sim.pty_arm import SSC32Controller
+
+RIG = load_rig(Path(__file__).parent.parent / "examples" / "ssc32.toml")
+
+
+@pytest.fixture
+def controller():
+    sim = SSC32Controller(RIG).start()
+    yield sim
+    sim.stop()
+
+
+def test_calibration_round_trip():
+    j = RIG.arm.joints[0]
+    assert deg_to_us(0, j) == 1500
+    assert deg_to_us(45, j) == 1000  # sign −1: +45° → 1500 − 500 µs
+    assert deg_to_us(-200, j) == j.us_max  # clamped
+    assert us_to_deg(1000, j) == pytest.approx(45.0)
+
+
+def test_group_moves_first_without_speed_then_with(controller):
+    arm = SSC32Arm(controller.path, RIG.arm)
+    try:
+        assert arm.version.startswith("SSC32")
+        home = [math.radians(d) for d in RIG.arm.home_deg] + [0.0]
+        arm.command(home)
+        arm.command([math.radians(10), *home[1:]])
+        time.sleep(0.05)
+        moves = [line for line in controller.lines if line.startswith(b"#")]
+        assert moves[0].count(b"#") == 6 and b"S" not in moves[0]  # first: no S
+        assert moves[1] == b"#0 P1389 S476"  # only the joint that changed, at the rig's speed
+        time.sleep(0.5)
+        state = arm.state()
+        assert math.degrees(state.positions[0]) == pytest.approx(10, abs=1.0)  # QP: 10 µs steps
+        assert not any(state.moving)
+    finally:
+        arm.close()
+
+
+def test_close_goes_home(controller):
+    arm = SSC32Arm(controller.path, RIG.arm)
+    arm.command([0.5, 0.3, -1.0, 0.0, -0.5, 0.0])
+    arm.close()
+    time.sleep(0.05)
+    home_us = [deg_to_us(d, j) for d, j in zip(RIG.arm.home_deg, RIG.arm.joints, strict=False)]
+    # every servo is on its way home (the move carries only the joints that changed)
+    assert [controller.pulse[ch][1] for ch in range(5)] == home_us
