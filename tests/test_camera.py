@@ -1,0 +1,87 @@
+"""The OpenCV camera driver on a generated video file: frames, timestamps, end of file."""
+
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from hgtool.clock import VirtualClock, WallClock
+from hgtool.drivers.camera import LiveCamera, VideoFileCamera, open_camera
+from hgtool.errors import BadInput, RunFault
+from hgtool.sim.world import SimWorld
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory, ):
+    """Two seconds of the simulated camera, as an MJPG file at 30 fps."""
+    from hgtool.rig import Rig
+
+    path = tmp_path_factory.mktemp("video") / "clip.avi"
+    world = SimWorld(Rig(), seed=3, t0=0.0)
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (320, 240))
+    assert out.isOpened()
+    for k in range(60):
+        out.write(world.capture(k / 30))
+    out.release()
+    return path
+
+
+def test_video_file_frames_and_timestamps(video, detector):
+    clock = VirtualClock(start=1000.0)
+    cam = open_camera(str(video), 320, 240, 30, 1.0, clock)
+    assert isinstance(cam, VideoFileCamera) and (cam.width, cam.height) == (320, 240)
+    frames = [cam.read() for _ in range(60)]
+    assert [f.seq for f in frames] == list(range(60))
+    stamps = np.diff([f.t_ns for f in frames])
+    assert np.all(np.abs(stamps - 1e9 / 30) <= 1)
+    assert clock.now() == pytest.approx(1000 + 59 / 30)  # paced by the clock
+    assert detector.detect(frames[0].image).detected  # the real detector on decoded frames
+    with pytest.raises(RunFault, match="ended after 60 frames"):
+        cam.read()
+    cam.close()
+
+
+def test_missing_or_unreadable_file(tmp_path):
+    with pytest.raises(BadInput, match="no such video file"):
+        open_camera(str(tmp_path / "none.avi"), 320, 240, 30, 1.0, VirtualClock())
+    junk = tmp_path / "junk.avi"
+    junk.write_bytes(b"not a video")
+    with pytest.raises(BadInput, match="cannot read this video"):
+        open_camera(str(junk), 320, 240, 30, 1.0, VirtualClock())
+
+
+def test_no_such_camera_device():
+    with pytest.raises(RunFault, match="cannot open /dev/video9"):
+        open_camera("/dev/video9", 320, 240, 30, 1.0, WallClock())
+
+
+def test_live_capture_thread_keeps_the_newest_and_counts(video, monkeypatch):
+    """The capture thread fed by a file (as fast as it decodes): the loop, slower, gets the
+    newest frame each time, the rest count as dropped; then the source stops: a fault."""
+    real = cv2.VideoCapture
+
+    class HundredFps:  # the file, delivered like a 100 fps camera
+        def __init__(self, src, api=None):
+            self.cap = real(str(video))
+
+        def read(self):
+            time.sleep(0.01)
+            return self.cap.read()
+
+        def __getattr__(self, name):
+            return getattr(self.cap, name)
+
+    monkeypatch.setattr(cv2, "VideoCapture", HundredFps)
+    cam = LiveCamera("0", 320, 240, 30, 0.3, WallClock())
+    seqs = []
+    for _ in range(3):
+        time.sleep(0.02)
+        seqs.append(cam.read().seq)
+    assert seqs == sorted(seqs) and len(set(seqs)) == 3
+    deadline = time.monotonic() + 5
+    with pytest.raises(RunFault, match="stopped delivering"):
+        while time.monotonic() < deadline:
+            cam.read()
+    assert cam.dropped_frames > 0
+    cam.close()
