@@ -198,7 +198,7 @@ def test_axes_and_buttons():
 
 
 def test_unplugged_is_a_fault():
-    h, dev, clock = make()
+    h, dev, _ = make()
     dev.gone = True
     with pytest.raises(RunFault, match="unplugged"):
         h.read()
