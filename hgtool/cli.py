@@ -64,6 +64,12 @@ def record(
     realtime: Annotated[bool, typer.Option(
         "--realtime", help="Pace the simulation like hardware (default: as fast as possible).")
     ] = False,
+    camera: Annotated[str | None, typer.Option(
+        "--camera", help="Camera: a device index, /dev/videoN or a video file (overrides the "
+        "rig file).")] = None,
+    joystick: Annotated[str | None, typer.Option(
+        "--joystick", help="Force-feedback stick: auto or /dev/input/eventN (overrides the "
+        "rig file).")] = None,
     arm_port: Annotated[str | None, typer.Option(
         "--arm-port", help="Drive the arm through its real driver on this serial port "
         "(with --sim: a simulated controller from `hgtool sim-arm`).")] = None,
@@ -77,24 +83,28 @@ def record(
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Record guided teleoperation trials to an MCAP file."""
+    """Record guided teleoperation trials to an MCAP file.
+
+    With --sim, every device the command line does not name is simulated (the arm, the
+    eye-in-hand camera, the stick and a model of the person). Without it, the rig file's
+    devices: before each trial you are told where to put the object; the start button (or
+    Enter) begins the trial, the abort button ends it, the end button ends the session.
+    """
     from hgtool.record import RecordOptions, Session
     from hgtool.rig import load_rig
 
     if guidance not in ("on", "off", "alternate"):
         raise BadInput(f"--guidance: expected on, off or alternate, got {guidance!r}")
     rig = load_rig(config)
-    if not sim and (rig.camera.source, rig.joystick.device, rig.arm.protocol) != ("sim",) * 3:
-        raise BadInput(
-            "this version drives the simulated rig only: use --sim "
-            "(the real drivers for camera, joystick and arm are not part of it yet)")
     if out is None:
         import datetime
 
         out = Path(datetime.datetime.now().strftime("hgtool-%Y%m%d-%H%M%S.mcap"))
     opts = RecordOptions(out=out, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
-                         seed=seed, realtime=realtime, arm_port=arm_port,
-                         arm_protocol=arm_protocol, baud=baud, faults=tuple(fault or ()))
+                         seed=seed, realtime=realtime, sim=sim, camera=camera,
+                         joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
+                         baud=baud, faults=tuple(fault or ()),
+                         say=lambda text: err.print(f"[bold]{text}[/bold]", highlight=False))
     with ui.status_line() as status:
         result = Session(rig, opts, status=status).run()
     ui.print_record_summary(result)
@@ -138,6 +148,46 @@ def sim_arm(
         pass
     finally:
         sim.stop()
+
+
+@app.command()
+def fftest(
+    joystick: Annotated[str, typer.Option("--joystick", help="auto or /dev/input/eventN.")] = "auto",
+    level: Annotated[float, typer.Option(min=0.05, max=1.0, help="Force, of the maximum.")] = 0.5,
+    seconds: Annotated[float, typer.Option(min=0.2, max=5.0, help="How long each force plays.")
+                       ] = 1.0,
+    config: ConfigOpt = None,
+) -> None:
+    """Play a force each way on the stick, ask which way it moved, print the force signs."""
+    import time
+
+    from hgtool.drivers.evdev_haptics import EvdevHaptics, find_device
+    from hgtool.drivers.fftest import MOVES, run_fftest
+    from hgtool.rig import load_rig
+
+    cfg = load_rig(config).joystick.model_copy(update={"force_signs": [1.0, 1.0]})
+    haptics = EvdevHaptics(find_device(joystick), cfg)
+
+    def play(fx: float, fy: float, duration: float) -> None:
+        end = time.monotonic() + duration
+        while time.monotonic() < end:  # keep the watchdog fed while it plays
+            haptics.set_force(fx, fy)
+            time.sleep(0.02)
+        haptics.set_force(0.0, 0.0)
+
+    def ask(prompt: str) -> str:
+        while (answer := typer.prompt(prompt).strip().lower()[:1]) not in MOVES:
+            err.print("answer r, l, f, b or n")
+        return answer
+
+    err.print("Hold the stick lightly, hand on the grip.")
+    try:
+        sx, sy = run_fftest(play, ask, level, seconds)
+    except ValueError as exc:
+        raise RunFault(f"fftest: {exc}") from None
+    finally:
+        haptics.close()
+    print(f"force_signs = [{sx:.1f}, {sy:.1f}]   # put this in the [joystick] table of your rig file")
 
 
 @app.command()

@@ -22,7 +22,7 @@ import numpy as np
 
 from hgtool import __version__
 from hgtool.clock import Clock, VirtualClock, WallClock
-from hgtool.drivers.base import Arm
+from hgtool.drivers.base import Arm, Camera, Haptics, JoystickState
 from hgtool.errors import BadInput, HgtoolError, RunFault
 from hgtool.joints import ticks_to_deg
 from hgtool.log.schemas import log_message
@@ -32,6 +32,7 @@ from hgtool.rig import Rig
 from hgtool.sim.devices import SimArm, SimCamera, SimHaptics
 from hgtool.sim.faults import Faults, SimDisk
 from hgtool.sim.world import SimWorld, home_rad, rig_intrinsics, rig_limits, rig_mount
+from hgtool.stage import HumanStage, SessionEnded, SimStage, Stage
 from hgtool.trials import GuidanceMode, TrialClock, TrialSpec, plan_trials, resolve_places
 
 log = logging.getLogger(__name__)
@@ -46,10 +47,14 @@ class RecordOptions:
     seed: int = 0
     realtime: bool = False
     command: str = field(default_factory=lambda: shlex.join(["hgtool", *sys.argv[1:]]))
-    arm_port: str | None = None  # drive the simulated rig's arm through a real driver
+    sim: bool = True  # simulate every device not named below (False: the rig file's devices)
+    camera: str | None = None  # overrides the rig file: device index, /dev/videoN or a file
+    joystick: str | None = None  # overrides the rig file: auto or /dev/input/eventN
+    arm_port: str | None = None  # a real arm driver on this port (with sim: a pty simulator)
     arm_protocol: str | None = None  # p2os or ssc32 (default: the rig file's)
     baud: int | None = None
     faults: tuple[str, ...] = ()
+    say: Callable[[str], None] | None = None  # how the session talks to a person
 
 
 @dataclass(frozen=True)
@@ -130,14 +135,37 @@ def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock, disk: Any 
         raise BadInput(f"{path}: cannot create the recording: {exc.strerror}") from None
 
 
+def device_sources(rig: Rig, opts: RecordOptions) -> dict[str, str]:
+    """Each device's source: command-line options first, then (without --sim) the rig file;
+    with --sim, whatever the command line does not name is simulated."""
+    camera = opts.camera or ("sim" if opts.sim else rig.camera.source)
+    joystick = opts.joystick or ("sim" if opts.sim else rig.joystick.device)
+    if opts.arm_port is not None:
+        arm = opts.arm_protocol or rig.arm.protocol
+        if arm == "sim":
+            raise BadInput("--arm-port: say which protocol with --arm-protocol p2os|ssc32")
+    else:
+        arm = "sim" if opts.sim else rig.arm.protocol
+        if arm != "sim" and not rig.arm.port:
+            raise BadInput(f"[arm] port: the {arm} arm needs a serial port (or --arm-port)")
+    if arm not in ("sim", "p2os", "ssc32"):
+        raise BadInput(f"--arm-protocol: expected p2os or ssc32, got {arm!r}")
+    if joystick == "sim" and camera != "sim":
+        raise BadInput("the simulated person (joystick \"sim\") watches the simulated camera: "
+                       "give a real joystick with a real camera")
+    return {"camera": camera, "joystick": joystick, "arm": arm}
+
+
 class Session:
     """A recording session on the simulated rig, optionally with a real arm driver."""
 
     def __init__(self, rig: Rig, opts: RecordOptions, status: StatusFn | None = None) -> None:
         self.rig, self.opts, self.status = rig, opts, status
         self.faults = Faults.parse(opts.faults)
-        # a real arm moves in wall time, so the session must too
-        self.clock: Clock = WallClock() if opts.realtime or opts.arm_port else VirtualClock()
+        self.sources = device_sources(rig, opts)
+        # real devices live in wall time, and so must the session with any of them
+        simulated = all(v == "sim" for v in self.sources.values())
+        self.clock: Clock = VirtualClock() if simulated and not opts.realtime else WallClock()
         self.intrinsics = rig_intrinsics(rig)
         self.mount = rig_mount(rig)
         self.home = home_rad(rig)
@@ -150,23 +178,46 @@ class Session:
         self._phase = "starting"
 
     def _open_arm(self) -> Arm:
-        opts, rig = self.opts, self.rig
-        if opts.arm_port is None:
+        rig, kind = self.rig, self.sources["arm"]
+        if kind == "sim":
             return SimArm(self.world, self.clock, self.faults)
-        protocol = opts.arm_protocol or rig.arm.protocol
-        if protocol == "p2os":
+        port = self.opts.arm_port or rig.arm.port
+        if kind == "p2os":
             from hgtool.drivers.p2os import P2OSArm
 
-            arm: Arm = P2OSArm(opts.arm_port, rig.arm, baud=opts.baud)
-        elif protocol == "ssc32":
+            arm: Arm = P2OSArm(port, rig.arm, baud=self.opts.baud)
+        else:
             from hgtool.drivers.ssc32 import SSC32Arm
 
-            arm = SSC32Arm(opts.arm_port, rig.arm, baud=opts.baud)
-        else:
-            raise BadInput(f"--arm-protocol: expected p2os or ssc32, got {protocol!r}")
-        # the simulated camera now sees the arm where the real driver reports it
+            arm = SSC32Arm(port, rig.arm, baud=self.opts.baud)
+        # a simulated camera sees the arm where the real driver reports it
         self.world.arm_source = lambda: arm.state().positions
         return arm
+
+    def _open_devices(self) -> None:
+        """Camera, joystick and arm as chosen, and who presents the trials."""
+        rig, src = self.rig, self.sources
+        if src["camera"] == "sim":
+            self.camera: Camera = SimCamera(self.world, self.clock, rig.camera.fps, self.faults,
+                                            rig.camera.timeout_s)
+        else:
+            from hgtool.drivers.camera import open_camera
+
+            self.camera = open_camera(src["camera"], rig.camera.width, rig.camera.height,
+                                      rig.camera.fps, rig.camera.timeout_s, self.clock)
+        try:
+            if src["joystick"] == "sim":
+                self.haptics: Haptics = SimHaptics(self.world, self.clock, self.faults)
+                self.stage: Stage = SimStage(self.world)
+            else:
+                from hgtool.drivers.evdev_haptics import EvdevHaptics, find_device
+
+                self.haptics = EvdevHaptics(find_device(src["joystick"]), rig.joystick)
+                world = self.world if src["camera"] == "sim" else None
+                self.stage = HumanStage(rig.joystick, self.opts.say or log.warning, world)
+        except BaseException:
+            self.camera.close()
+            raise
 
     def run(self) -> RecordResult:
         wall0 = time.monotonic()
@@ -174,27 +225,30 @@ class Session:
         t0 = self.clock.now()
         self.world = SimWorld(self.rig, self.opts.seed, t0)
         self.arm = self._open_arm()
-        self.limits = self.arm.limits if hasattr(self.arm, "limits") else rig_limits(self.rig)
+        self.limits = getattr(self.arm, "limits", None) or rig_limits(self.rig)
+        opened: list[Any] = [self.arm]
         try:
             self.places = resolve_places(self.rig, self.opts.places, self.opts.seed,
                                          self.intrinsics, self.mount, self.limits)
             self.plan = plan_trials(self.opts.trials, len(self.places), self.opts.guidance)
-            self.camera = SimCamera(self.world, self.clock, self.rig.camera.fps, self.faults,
-                                    self.rig.camera.timeout_s)
-            self.haptics = SimHaptics(self.world, self.clock, self.faults)
+            self._open_devices()
+            opened += [self.camera, self.haptics]
             disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
                 self.faults.at else None
             log_file = open_log(self.opts.out, self.rig, self.opts, self.clock, disk)
         except BaseException:
-            self.arm.close()
+            for device in reversed(opened):
+                device.close()
             raise
         loop = Loop(self.rig, self.camera, self.haptics, self.arm, self.clock, log_file,
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
-                    truth=self.world.truth)
+                    truth=self.world.truth if self.sources["camera"] == "sim" else None)
         fault: str | None = None
         try:
             for spec in self.plan:
                 self._run_trial(loop, spec)
+        except SessionEnded:
+            self._end_by_person(loop)
         except KeyboardInterrupt:
             fault = "interrupted (Ctrl-C)"
         except HgtoolError as exc:
@@ -268,43 +322,57 @@ class Session:
                     tick.frame.t >= deadline):
                 return
 
+    def _idle_until(self, loop: Loop, done: Callable[[JoystickState], bool]) -> None:
+        """Run the loop (arm held, no force, logging) until ``done(stick)``."""
+        while not done(self._tick(loop).joystick):
+            pass
+
     def _run_trial(self, loop: Loop, spec: TrialSpec) -> None:
         self._spec = spec
         self._go_home(loop)
-        self.world.place_object(self.places[spec.place])
+        self._phase = "waiting for the person"
+        self.stage.prepare(spec.index, len(self.plan), spec.place, self.places[spec.place],
+                           lambda done: self._idle_until(loop, done))
         clock = TrialClock(self.rig.vision.center_area_px, self.rig.trials.hold_s,
                            self.rig.trials.timeout_s)
         self._phase = "centring"
-        first = True
-        while True:
-            if first:
-                # the trial begins with its first frame: start everything at that time
-                tick = loop.tick()
-                t = tick.frame.t
-                clock.start(t)
-                self.world.operator.start_trial(t, spec.guided)
-                loop.start_teleop(self.home, spec.guided)
-                loop.log_event(tick.frame.t_ns, "/trial",
-                               {"trial": spec.index, "place": spec.place,
-                                "guidance": spec.guided, "event": "start", "elapsed_ms": 0.0})
-                self._check(loop)
-                first = False
-                outcome = clock.update(t, tick.target)
-            else:
-                tick = self._tick(loop)
-                outcome = clock.update(tick.frame.t, tick.target)
-            if outcome is not None:
-                break
-        t = tick.frame.t
-        self.world.operator.end_trial()
+        # the trial begins with its first frame: everything starts at that time
+        tick = loop.tick()
+        clock.start(tick.frame.t)
+        self.stage.begin(tick.frame.t, spec.guided)
+        loop.start_teleop(self.home, spec.guided)
+        loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
+                                                   "guidance": spec.guided, "event": "start",
+                                                   "elapsed_ms": 0.0})
+        self._check(loop)
+        outcome: str | None = clock.update(tick.frame.t, tick.target)
+        while outcome is None:
+            tick = self._tick(loop)
+            asked = self.stage.during(tick.joystick)
+            if asked == "end":
+                raise SessionEnded
+            outcome = "abort" if asked == "abort" else clock.update(tick.frame.t, tick.target)
+        self.stage.end()
         centered = outcome == "centered"
         time_ms = clock.time_to_center_ms if centered else math.nan
+        elapsed = time_ms if centered else clock.elapsed_ms(tick.frame.t)
         loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
                                                    "guidance": spec.guided, "event": outcome,
-                                     "elapsed_ms": round(time_ms if centered
-                                                         else clock.elapsed_ms(t), 3)})
+                                                   "elapsed_ms": round(elapsed, 3)})
         self.results.append(TrialResult(spec.index, spec.place, spec.guided, centered, time_ms,
                                         outcome))
+        loop.hold(self.home)
+
+    def _end_by_person(self, loop: Loop) -> None:
+        """The person ended the session: the trial under way (if any) is aborted."""
+        spec = self._spec
+        if spec is not None and len(self.results) == spec.index and loop.teleop:
+            t_ns = round(self.clock.now() * 1e9)
+            loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
+                                            "guidance": spec.guided, "event": "abort",
+                                            "elapsed_ms": None})
+            self.results.append(TrialResult(spec.index, spec.place, spec.guided, False,
+                                            math.nan, "abort"))
         loop.hold(self.home)
 
     def _report(self, tick: Tick) -> None:

@@ -50,6 +50,12 @@ class JoystickCfg(Section):
     autocenter_off: bool = True
     max_update_hz: float = Field(100.0, gt=0, le=1000)
     watchdog_ms: float = Field(100.0, gt=0, le=1000)
+    start_button: str = "BTN_TRIGGER"
+    """Starts a trial (or Enter on the terminal)."""
+    abort_button: str = "BTN_THUMB"
+    """Aborts the trial under way."""
+    end_button: str = "BTN_BASE"
+    """Ends the session."""
 
 
 class JointCfg(Section):

@@ -188,7 +188,7 @@ def test_axes_and_buttons():
         assert js.x == pytest.approx(1.0)
         assert js.y == pytest.approx(1.0)  # pushed forward (raw minimum), sign flipped
         assert js.throttle == pytest.approx(1.0)
-        assert js.buttons == (h.button_name(ec.BTN_TRIGGER),)
+        assert js.buttons == ("BTN_JOYSTICK", "BTN_TRIGGER")  # both of evdev's names
         dev.events.extend([ev(0, 0, ec.EV_ABS, ec.ABS_X, 520), ev(0, 0, ec.EV_KEY, ec.BTN_TRIGGER, 0)])
         js = h.read()
         assert js.x == 0.0  # inside absinfo's flat

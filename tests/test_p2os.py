@@ -163,7 +163,7 @@ def test_no_controller_is_a_clear_fault(tmp_path):
             P2OSArm(sim.path, fast_rig().arm)
     finally:
         sim.stop()
-    with pytest.raises(RunFault, match="cannot open /nonexistent"):
+    with pytest.raises(RunFault, match=r"cannot open /nonexistent: No such file or directory$"):
         P2OSArm("/nonexistent", ArmCfg())
 
 

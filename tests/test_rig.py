@@ -68,8 +68,9 @@ def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path, capsys):
     assert not (tmp_path / "r.mcap").exists()
 
 
-def test_real_devices_are_refused_with_a_clear_line(tmp_path, capsys):
+def test_a_missing_device_is_one_line_and_exit_1(tmp_path, capsys):
     code, _, err = run_cli(["record", "--config", str(EXAMPLES / "pioneer-sidewinder.toml"),
                             "--out", str(tmp_path / "r.mcap")], capsys)
-    assert code == 2
-    assert "use --sim" in err and len(err.strip().splitlines()) == 1
+    assert code == 1
+    assert err.strip() == "hgtool: error: arm: cannot open /dev/ttyUSB0: No such file or directory"
+    assert not (tmp_path / "r.mcap").exists()

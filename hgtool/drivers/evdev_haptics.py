@@ -218,13 +218,14 @@ class EvdevHaptics:
             if exc.errno != errno.EAGAIN:
                 self._gone(exc)
         values = {name: m(self.raw[code]) for name, (code, m) in self.axes.items()}
+        names = sorted({n for c in self.pressed for n in self.button_names(c)})
         return JoystickState(values.get("x", 0.0), values.get("y", 0.0),
-                             values.get("twist", 0.0), values.get("throttle", 0.0),
-                             tuple(sorted(self.button_name(c) for c in self.pressed)))
+                             values.get("twist", 0.0), values.get("throttle", 0.0), tuple(names))
 
-    def button_name(self, code: int) -> str:
+    def button_names(self, code: int) -> tuple[str, ...]:
+        """Every name evdev has for a button (288 is both BTN_JOYSTICK and BTN_TRIGGER)."""
         name = self.ec.BTN.get(code) or self.ec.KEY.get(code) or str(code)
-        return name if isinstance(name, str) else name[0]
+        return (name,) if isinstance(name, str) else tuple(name)
 
     def close(self) -> None:
         """Stop and erase the effect; give the stick its autocenter back."""

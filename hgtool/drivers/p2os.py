@@ -28,6 +28,7 @@ import serial
 from hgtool.arm_model import JointLimits
 from hgtool.drivers import p2os_protocol as p2
 from hgtool.drivers.base import ArmState
+from hgtool.drivers.serial_port import open_port
 from hgtool.errors import RunFault
 from hgtool.joints import deg_to_ticks, limits_deg, ticks_to_deg
 from hgtool.rig import ArmCfg
@@ -58,11 +59,7 @@ class P2OSArm:
         self.port_name = port
         self.timeout_s = cfg.reply_timeout_s
         self.status_first = cfg.armpac_status_first
-        try:
-            self.serial = open_serial(port, baudrate=baud or cfg.baud, timeout=0.05,
-                                      write_timeout=1.0)
-        except (serial.SerialException, OSError) as exc:
-            raise RunFault(f"arm: cannot open {port}: {exc}") from None
+        self.serial = open_port(port, baud or cfg.baud, 0.05, open_serial)
         self._write_lock = threading.Lock()
         self._replies: queue.Queue[bytes] = queue.Queue()
         self._state: tuple[float, p2.ArmPac] | None = None

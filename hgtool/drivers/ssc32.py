@@ -25,6 +25,7 @@ import serial
 
 from hgtool.arm_model import JointLimits
 from hgtool.drivers.base import ArmState
+from hgtool.drivers.serial_port import open_port
 from hgtool.errors import RunFault
 from hgtool.rig import ArmCfg, JointCfg
 
@@ -58,11 +59,7 @@ class SSC32Arm:
         self.speed_us_s = [
             max(1, round(j.us_per_90 / 90.0 * (90.0 / j.ticks_per_90) * 1000.0 / j.speed_ms
                          * speed_scale)) for j in cfg.joints]
-        try:
-            self.serial = open_serial(port, baudrate=baud or cfg.baud, timeout=self.timeout_s,
-                                      write_timeout=1.0)
-        except (serial.SerialException, OSError) as exc:
-            raise RunFault(f"arm: cannot open {port}: {exc}") from None
+        self.serial = open_port(port, baud or cfg.baud, self.timeout_s, open_serial)
         self._lock = threading.Lock()
         self.fault: str | None = None
         self._sent: list[int | None] = [None] * 6

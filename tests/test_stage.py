@@ -1,0 +1,148 @@
+"""Which devices a session uses, and a session with a person at a (scripted) real stick."""
+
+from pathlib import Path
+
+import pytest
+
+from hgtool.drivers.base import JoystickState
+from hgtool.errors import BadInput
+from hgtool.log.reader import read_recording
+from hgtool.record import RecordOptions, Session, device_sources
+from hgtool.rig import JoystickCfg, PlaceCfg, Rig, load_rig
+from hgtool.stage import HumanStage, SessionEnded
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+PIONEER = load_rig(EXAMPLES / "pioneer-sidewinder.toml")
+
+
+def opts(**kw) -> RecordOptions:
+    return RecordOptions(out=Path("x.mcap"), **kw)
+
+
+class TestDeviceSources:
+    def test_sim_simulates_what_the_command_line_does_not_name(self):
+        assert device_sources(PIONEER, opts(sim=True)) == {"camera": "sim", "joystick": "sim",
+                                                           "arm": "sim"}
+        assert device_sources(Rig(), opts(sim=True, arm_port="/dev/pts/3", arm_protocol="ssc32")
+                              )["arm"] == "ssc32"
+
+    def test_without_sim_the_rig_files_devices(self):
+        assert device_sources(PIONEER, opts(sim=False)) == {
+            "camera": "/dev/video0", "joystick": "auto", "arm": "p2os"}
+        assert device_sources(PIONEER, opts(sim=False, camera="clip.avi"))["camera"] == "clip.avi"
+
+    def test_inconsistent_choices_are_bad_input(self):
+        with pytest.raises(BadInput, match="simulated person"):
+            device_sources(Rig(), opts(sim=True, camera="clip.avi"))
+        with pytest.raises(BadInput, match="--arm-protocol"):
+            device_sources(Rig(), opts(sim=True, arm_port="/dev/pts/3"))
+
+
+def scripted_wait(states):
+    """A stand-in for the session's idle loop: feeds stick states until done."""
+    seen = []
+
+    def wait(done):
+        for s in states:
+            seen.append(s)
+            if done(s):
+                return
+        raise AssertionError("never started")
+
+    return wait, seen
+
+
+class TestHumanStage:
+    cfg = JoystickCfg()
+    place = PlaceCfg(x_m=0.3, y_m=0.05)
+
+    def test_a_button_held_from_before_does_not_start_the_trial(self):
+        said = []
+        stage = HumanStage(self.cfg, said.append, enter=lambda: False)
+        held, free = JoystickState(buttons=("BTN_TRIGGER",)), JoystickState()
+        wait, seen = scripted_wait([held, held, free, held])
+        stage.prepare(0, 3, 1, self.place, wait)
+        assert len(seen) == 4  # released, then pressed again
+        assert said == ["trial 1/3: put the object at place 2 (x 0.300 m, y 0.050 m); press "
+                        "BTN_TRIGGER or Enter to start"]
+
+    def test_enter_starts_and_end_button_ends(self):
+        stage = HumanStage(self.cfg, lambda s: None, enter=lambda: True)
+        wait, seen = scripted_wait([JoystickState()])
+        stage.prepare(0, 1, 0, self.place, wait)
+        assert len(seen) == 1
+        stage = HumanStage(self.cfg, lambda s: None, enter=lambda: False)
+        wait, _ = scripted_wait([JoystickState(buttons=("BTN_BASE",))])
+        with pytest.raises(SessionEnded):
+            stage.prepare(0, 1, 0, self.place, wait)
+
+    def test_buttons_during_a_trial(self):
+        stage = HumanStage(self.cfg, lambda s: None)
+        assert stage.during(JoystickState()) is None
+        assert stage.during(JoystickState(buttons=("BTN_THUMB",))) == "abort"
+        assert stage.during(JoystickState(buttons=("BTN_BASE",))) == "end"
+
+
+def test_a_session_with_a_person_at_a_real_stick(tmp_path, monkeypatch):
+    """Simulated camera and arm, a real stick driver (on a scripted fake device): the person
+    starts trial 1, aborts it, starts trial 2, and ends the session."""
+    evdev = pytest.importorskip("evdev")
+    from evdev import ecodes as ec
+    from test_evdev_haptics import FakeStick
+
+    from hgtool.clock import VirtualClock
+
+    def press(code, down):
+        return [evdev.InputEvent(0, 0, ec.EV_KEY, code, int(down))]
+
+    script = {3: press(ec.BTN_TRIGGER, True), 4: press(ec.BTN_TRIGGER, False),
+              20: press(ec.BTN_THUMB, True), 21: press(ec.BTN_THUMB, False),
+              40: press(ec.BTN_TRIGGER, True), 41: press(ec.BTN_TRIGGER, False),
+              60: press(ec.BTN_BASE, True)}
+
+    class Person(FakeStick):
+        """Gives the script's events for the n-th read() of the stick (one per frame)."""
+
+        reads, in_read = 0, False
+
+        def read_one(self):
+            if self.events:
+                return self.events.popleft()
+            if self.in_read:  # this read() has drained its events
+                self.in_read = False
+                return None
+            self.in_read = True
+            self.reads += 1
+            self.events.extend(script.get(self.reads, []))
+            return self.read_one()
+
+    stick = Person()
+    monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: stick)
+    monkeypatch.setattr("hgtool.record.WallClock", VirtualClock)  # no need to wait in a test
+    said = []
+    out = tmp_path / "r.mcap"
+    session = Session(Rig(), RecordOptions(out=out, trials=3, sim=True, joystick="/dev/input/event7",
+                                           say=said.append, command="test"))
+    result = session.run()
+    assert result.fault is None  # the person ended it: not a failure
+    assert [t.outcome for t in result.trials] == ["abort", "abort"]
+    events = [(m.data["trial"], m.data["event"]) for m in read_recording(out).topic("/trial")]
+    assert events == [(0, "start"), (0, "abort"), (1, "start"), (1, "abort")]
+    assert said[0].startswith("trial 1/3: the object is in place")
+    assert stick.erased == [0]  # the effect was stopped and erased at the end
+
+
+def test_fftest_turns_answers_into_signs():
+    from hgtool.drivers.fftest import run_fftest, signs_from_answers
+
+    assert signs_from_answers("r", "f") == (1.0, 1.0)
+    assert signs_from_answers("l", "b") == (-1.0, -1.0)
+    with pytest.raises(ValueError, match="hand is on the grip"):
+        signs_from_answers("n", "f")
+    with pytest.raises(ValueError, match="swapped"):
+        signs_from_answers("f", "r")
+    played = []
+    answers = iter(["l", "f"])
+    signs = run_fftest(lambda fx, fy, s: played.append((fx, fy, s)), lambda q: next(answers),
+                       0.5, 1.0)
+    assert played == [(0.5, 0.0, 1.0), (0.0, 0.5, 1.0)] and signs == (-1.0, 1.0)
