@@ -238,8 +238,29 @@ def train(
         print(json.dumps(report.to_json()))
 
 
-bench = typer.Typer(help="Measure: the learning, inference.", no_args_is_help=True)
+bench = typer.Typer(help="Measure: arm drivers, learning, inference.", no_args_is_help=True)
 app.add_typer(bench, name="bench")
+
+
+@bench.command("arm")
+def bench_arm_cmd(
+    protocol: Annotated[str, typer.Option(help="p2os or ssc32.")] = "p2os",
+    count: Annotated[int, typer.Option(min=10, help="Round trips and ticks to time.")] = 500,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Command round trip of an arm driver over a simulated controller's pty, and the per-tick
+    cost of the driver against the in-process simulated arm."""
+    from hgtool.drivers.bench import bench_arm
+    from hgtool.rig import load_rig
+
+    if protocol not in ("p2os", "ssc32"):
+        raise BadInput(f"--protocol: expected p2os or ssc32, got {protocol!r}")
+    with err.status("measuring") as status:
+        result = bench_arm(protocol, count, load_rig(config), progress=status.update)
+    ui.print_arm_bench(result)
+    if as_json:
+        print(json.dumps(result))
 
 
 @bench.command("learning")

@@ -168,3 +168,17 @@ def print_devices(found: dict[str, list[dict[str, Any]]]) -> None:
         err.print(t)
     else:
         err.print("serial ports: none found (`hgtool sim-arm` makes a simulated one)")
+
+
+def print_arm_bench(r: dict[str, Any]) -> None:
+    t = Table(title=f"{r['protocol']} over a pty, {r['count']} samples (ms)", title_justify="left")
+    for col in ("", "p50", "p99", "max"):
+        t.add_column(col, justify="right")
+    rt = r["round_trip_ms"]
+    t.add_row("command round trip", _f(rt["p50"], 3), _f(rt["p99"], 3), _f(rt["max"], 3))
+    for name, key in (("arm stage, real driver", "driver"), ("arm stage, in-process sim", "in_process")):
+        v = r["arm_stage_ms"][key]
+        t.add_row(name, _f(v["p50"], 3), _f(v["p99"], 3), _f(v["max"], 3))
+    t.add_row("added per tick", _f(r["added_ms"]["p50"], 3), _f(r["added_ms"]["p99"], 3), "",
+              style="bold")
+    err.print(t)

@@ -184,3 +184,17 @@ def test_latency_round_trip(controller):
         assert 0 < arm.ping() < 0.5
     finally:
         arm.close()
+
+
+@pytest.mark.parametrize("protocol", ["p2os", "ssc32"])
+def test_bench_arm_command(protocol, capsys):
+    import json
+
+    from conftest import run_cli
+
+    code, out, err = run_cli(["bench", "arm", "--protocol", protocol, "--count", "20", "--json"],
+                             capsys)
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["round_trip_ms"]["p50"] > 0
+    assert set(data["arm_stage_ms"]) == {"driver", "in_process"}

@@ -206,15 +206,19 @@ class P2OSArm:
         self._sent = [None] * 6
 
     def ping(self) -> float:
-        """Round trip of one ARM_STATUS(1) → ARMpac, in seconds (for benchmarks)."""
+        """Round trip of one ARM_STATUS(1) → ARMpac, in seconds (for benchmarks). A single
+        status request ends the continuous stream, so the stream is asked for again."""
         before = self._state
         t0 = time.perf_counter()
         self._send(p2.ARM_STATUS, 1)
-        while self._state is before:
-            if time.perf_counter() - t0 > self.timeout_s:
-                raise RunFault(f"arm: no reply from {self.port_name}")
-            time.sleep(0.0002)
-        return time.perf_counter() - t0
+        try:
+            while self._state is before:
+                if time.perf_counter() - t0 > self.timeout_s:
+                    raise RunFault(f"arm: no reply from {self.port_name}")
+                time.sleep(0.0002)
+            return time.perf_counter() - t0
+        finally:
+            self._send(p2.ARM_STATUS, 2)
 
     def close(self) -> None:
         """Park, stop or go home as the rig file says, stop the status stream, CLOSE."""

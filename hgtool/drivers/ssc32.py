@@ -106,6 +106,13 @@ class SSC32Arm:
                         f"arm: serial port {self.port_name} failed: {exc}"
                 return
 
+    def ping(self) -> float:
+        """Round trip of one ``Q`` query (seconds), for benchmarks."""
+        t0 = time.perf_counter()
+        if self._query(b"Q\r", size=1) not in (b".", b"+"):
+            raise RunFault(f"arm: no reply to Q from {self.port_name}")
+        return time.perf_counter() - t0
+
     @property
     def limits(self) -> JointLimits:
         lo, hi = [], []
