@@ -74,3 +74,17 @@ def test_a_missing_device_is_one_line_and_exit_1(tmp_path, capsys):
     assert code == 1
     assert err.strip() == "hgtool: error: arm: cannot open /dev/ttyUSB0: No such file or directory"
     assert not (tmp_path / "r.mcap").exists()
+
+
+def test_devices_on_a_machine_without_any(capsys, monkeypatch):
+    import json
+
+    from hgtool.drivers import discover
+
+    monkeypatch.setattr(discover, "serial_ports", lambda: [])
+    monkeypatch.setattr(discover, "cameras", lambda: [])
+    monkeypatch.setattr(discover, "input_devices", lambda: [])
+    code, out, err = run_cli(["devices", "--json"], capsys)
+    assert code == 0
+    assert json.loads(out) == {"cameras": [], "input_devices": [], "serial_ports": []}
+    assert "cameras: none found" in err and "serial ports: none found" in err

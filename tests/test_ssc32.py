@@ -55,3 +55,17 @@ def test_close_goes_home(controller):
     home_us = [deg_to_us(d, j) for d, j in zip(RIG.arm.home_deg, RIG.arm.joints, strict=False)]
     # every servo is on its way home (the move carries only the joints that changed)
     assert [controller.pulse[ch][1] for ch in range(5)] == home_us
+
+
+def test_a_session_through_the_real_driver(tmp_path):
+    from hgtool.record import RecordOptions, Session
+
+    sim = SSC32Controller(RIG).start()
+    try:
+        result = Session(RIG, RecordOptions(out=tmp_path / "r.mcap", trials=2, seed=1, sim=True,
+                                            arm_port=sim.path, arm_protocol="ssc32",
+                                            command="test")).run()
+        assert result.fault is None
+        assert [t.centered for t in result.trials] == [True, True]
+    finally:
+        sim.stop()
