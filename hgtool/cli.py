@@ -238,8 +238,97 @@ def train(
         print(json.dumps(report.to_json()))
 
 
-bench = typer.Typer(help="Measure: arm drivers, learning, inference.", no_args_is_help=True)
+bench = typer.Typer(help="Measure: the centring study, the loop, arm drivers, learning.",
+                    no_args_is_help=True)
 app.add_typer(bench, name="bench")
+
+
+@bench.command("centering")
+def bench_centering(
+    operator: Annotated[str, typer.Option(
+        help="sim (the simulated person) or human (a person on the rig file's devices).")] = "sim",
+    trials: Annotated[int, typer.Option(min=2, help="Trials per condition.")] = 20,
+    places: Annotated[int, typer.Option(min=1, help="Places the trials rotate over.")] = 5,
+    seed: Annotated[int, typer.Option(help="Seed of the first simulated person.")] = 0,
+    people: Annotated[int, typer.Option(
+        min=1, help="Simulated people per condition, pooled (a real study has one).")] = 5,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the outputs.",
+                                      file_okay=False)] = Path("centering"),
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """The paper's centring-time study (Table I, Figures 7 and 8): with and without guidance.
+
+    Writes to the folder: table1.md, trials.csv, summary.json, figure7.png, figure8.png, and
+    every trial's recording (guided-N.mcap, unguided-N.mcap for simulated person N).
+    """
+    from hgtool.bench.centering import run_study
+    from hgtool.rig import load_rig
+
+    with ui.status_line() as status:
+        study = run_study(load_rig(config), out, operator=operator, trials=trials, places=places,
+                          seed=seed, people=people, status=status,
+                          say=lambda text: err.print(f"[bold]{text}[/bold]", highlight=False))
+    ui.print_table_one(study)
+    if as_json:
+        print(json.dumps(study.to_json()))
+
+
+@bench.command("loop")
+def bench_loop_cmd(
+    resolution: Annotated[str, typer.Option(help="Camera size, WxH (320x240, 640x480, ...).")
+                          ] = "320x240",
+    seconds: Annotated[float, typer.Option(min=1.0, help="How long each run lasts.")] = 10.0,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """The record loop's cost per stage (p50, p99, max), as fast as it runs and paced at the
+    camera's rate; ticks over the frame budget; the sustainable rate; CPU use."""
+    from hgtool.bench.loop import bench_loop
+    from hgtool.rig import load_rig
+
+    try:
+        w, h = (int(v) for v in resolution.lower().split("x"))
+    except ValueError:
+        raise BadInput(f"--resolution: expected WxH such as 320x240, got {resolution!r}") from None
+    with err.status(f"running the loop twice for {seconds:.0f} s"):
+        result = bench_loop(load_rig(config), (w, h), seconds)
+    ui.print_loop_bench(result)
+    if as_json:
+        print(json.dumps(result))
+
+
+@bench.command("calibrate")
+def bench_calibrate(
+    seeds: Annotated[int, typer.Option(min=1, help="Simulated people to average over.")] = 8,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Fit the simulated person's hesitation to the paper's unguided row, then predict the
+    guided row with the fitted person."""
+    from hgtool.bench.calibrate import TARGET, calibrate, measure
+    from hgtool.bench.stats import PAPER
+    from hgtool.rig import load_rig
+
+    rig = load_rig(config)
+    with err.status("fitting") as status:
+        fit = calibrate(rig, range(seeds), progress=status.update)
+        status.update("predicting the guided row")
+        guided = measure(rig.model_copy(update={"operator": fit.operator}), "on", range(seeds))
+    for h0, h1, rows in fit.steps:
+        err.print(f"hesitation {h0:.3f} → {h1:.3f} s: unguided {rows.first:.0f} / {rows.last:.0f} ms")
+    err.print(f"fitted: hesitation_s = {fit.operator.hesitation_s}, hesitation_final_s = "
+              f"{fit.operator.hesitation_final_s} (over {seeds} simulated people)")
+    err.print(f"unguided {fit.unguided.first:.0f} / {fit.unguided.last:.0f} ms "
+              f"(paper {TARGET[0]:.0f} / {TARGET[1]:.0f}); guided, predicted: "
+              f"{guided.first:.0f} / {guided.last:.0f} ms (paper "
+              f"{PAPER['guided']['first10_ms']:.0f} / {PAPER['guided']['last10_ms']:.0f})")
+    if as_json:
+        print(json.dumps({"hesitation_s": fit.operator.hesitation_s,
+                          "hesitation_final_s": fit.operator.hesitation_final_s, "seeds": seeds,
+                          "unguided_ms": [fit.unguided.first, fit.unguided.last],
+                          "guided_predicted_ms": [guided.first, guided.last],
+                          "paper": PAPER}))
 
 
 @bench.command("arm")
@@ -251,7 +340,7 @@ def bench_arm_cmd(
 ) -> None:
     """Command round trip of an arm driver over a simulated controller's pty, and the per-tick
     cost of the driver against the in-process simulated arm."""
-    from hgtool.drivers.bench import bench_arm
+    from hgtool.bench.arm import bench_arm
     from hgtool.rig import load_rig
 
     if protocol not in ("p2os", "ssc32"):
@@ -280,7 +369,7 @@ def bench_learning(
     """Compare hierarchical, hierarchical without history, and flat, by k-fold cross-validation."""
     import tempfile
 
-    from hgtool.learn.bench import compare
+    from hgtool.bench.learning import compare
     from hgtool.learn.dataset import load_trials
     from hgtool.learn.train import TrainConfig
 
@@ -306,7 +395,7 @@ def bench_learning(
                               on_fold=lambda name, f: status.update(f"{name}: fold {f + 1}/{folds}"))
     ui.print_learning_bench(results, len(trials), folds)
     if as_json:
-        from hgtool.learn.bench import PAPER_FINAL_ERROR_PCT
+        from hgtool.bench.learning import PAPER_FINAL_ERROR_PCT
 
         print(json.dumps({"trials": len(trials), "folds": folds,
                           "paper_final_error_pct": PAPER_FINAL_ERROR_PCT,
@@ -320,7 +409,7 @@ def bench_inference(
     as_json: JsonOpt = False,
 ) -> None:
     """Time one inference step of a trained model (all levels)."""
-    from hgtool.learn.bench import step_time_ms
+    from hgtool.bench.learning import step_time_ms
     from hgtool.learn.policy import load_policy
 
     policy = load_policy(model)

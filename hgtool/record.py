@@ -55,6 +55,7 @@ class RecordOptions:
     baud: int | None = None
     faults: tuple[str, ...] = ()
     say: Callable[[str], None] | None = None  # how the session talks to a person
+    stop_after_s: float | None = None  # end the session after this much wall time (benchmarks)
 
 
 @dataclass(frozen=True)
@@ -221,6 +222,7 @@ class Session:
 
     def run(self) -> RecordResult:
         wall0 = time.monotonic()
+        self._deadline = None if self.opts.stop_after_s is None else wall0 + self.opts.stop_after_s
         check_out(self.opts.out)
         t0 = self.clock.now()
         self.world = SimWorld(self.rig, self.opts.seed, t0)
@@ -259,6 +261,7 @@ class Session:
         finally:
             self._shutdown(loop, log_file, fault)
         work = loop.work_us
+        self.loop, self.log_file = loop, log_file  # for benchmarks to read their timings
         result = RecordResult(
             out=self.opts.out, trials=self.results, frames=loop.ticks,
             dropped_frames=self.camera.dropped_frames, dropped_messages=log_file.dropped,
@@ -304,6 +307,8 @@ class Session:
             raise RunFault(f"{self.opts.out}: recording failed: {loop.log.error}")
 
     def _tick(self, loop: Loop) -> Tick:
+        if self._deadline is not None and time.monotonic() >= self._deadline:
+            raise SessionEnded  # a benchmark's time is up: end as if the person had
         tick = loop.tick()
         self._check(loop)
         self._report(tick)

@@ -182,3 +182,50 @@ def print_arm_bench(r: dict[str, Any]) -> None:
     t.add_row("added per tick", _f(r["added_ms"]["p50"], 3), _f(r["added_ms"]["p99"], 3), "",
               style="bold")
     err.print(t)
+
+
+def print_table_one(study: Any) -> None:
+    from hgtool.bench.stats import PAPER, PAPER_FASTER_PCT
+
+    t = study.table
+    table = Table(title="Average time to centre (Table I): this run vs the paper",
+                  title_justify="left")
+    for col in ("trials", "guided", "unguided", "faster", "paper guided", "paper unguided",
+                "paper faster"):
+        table.add_column(col, justify="right")
+    for label, k, f in (("first half", "first10_ms", "first10"), ("second half", "last10_ms", "last10"),
+                        ("all", "mean_ms", "total")):
+        table.add_row(label, _f(t["guided"][k], 0), _f(t["unguided"][k], 0),
+                      f"{_f(t['faster_pct'][f], 0)}%", f"{PAPER['guided'][k]:.0f}",
+                      f"{PAPER['unguided'][k]:.0f}", f"{PAPER_FASTER_PCT[f]:.0f}%")
+    err.print(table)
+    test = study.test
+    err.print(f"{test.name}: t = {test.statistic:.2f}, p = {test.p_value:.3g}; timeouts: "
+              f"{study.timeouts}; outputs in {study.out}/")
+
+
+def print_loop_bench(r: dict[str, Any]) -> None:
+    fast, paced = r["fast"], r["paced"]
+    t = Table(title=f"record loop at {r['resolution']}, ms (frame budget {r['budget_ms']:.1f} ms)",
+              title_justify="left")
+    t.add_column("stage")
+    for mode in ("fast", "paced"):
+        for q in ("p50", "p99", "max"):
+            t.add_column(f"{mode} {q}", justify="right")
+    for stage in fast["stages_ms"]:
+        row = [stage]
+        for run in (fast, paced):
+            v = run["stages_ms"][stage]
+            row += [_f(v["p50"], 3), _f(v["p99"], 3), _f(v["max"], 3)]
+        t.add_row(*row)
+    row = ["tick work"]
+    for run in (fast, paced):
+        v = run["work_ms"]
+        row += [_f(v["p50"], 3), _f(v["p99"], 3), _f(v["max"], 3)]
+    t.add_row(*row, style="bold")
+    err.print(t)
+    for run in (fast, paced):
+        err.print(f"{run['mode']}: {run['ticks']} ticks in {run['wall_s']:.1f} s "
+                  f"({run['rate_hz']:.0f} per s), {run['ticks_over_budget']} over the budget, "
+                  f"CPU {run['cpu_pct']:.0f}% of one core, dropped frames {run['dropped_frames']}")
+    err.print(f"sustainable rate (loop and writer together): {r['sustainable_hz']:.0f} frames/s")

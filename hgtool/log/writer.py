@@ -146,6 +146,9 @@ class McapLog:
         self._flush_s = flush_s
         self.dropped = 0
         self.written = 0
+        # per batch (one tick's messages), on the writer thread: encoding, then writing (µs)
+        self.encode_us: list[float] = []
+        self.write_us: list[float] = []
         self.error: BaseException | None = None  # the session must stop (see _run)
         self._broken = False  # nothing more can be written
         self._closed = False
@@ -186,8 +189,13 @@ class McapLog:
                 continue  # keep draining so that the loop never blocks on a dead writer
             try:
                 if batch is not None:
-                    for topic, t_ns, payload in batch:
-                        self._write(topic, t_ns, payload)
+                    t0 = time.perf_counter_ns()
+                    encoded = [(topic, t_ns, encode(t_ns, payload)) for topic, t_ns, payload in batch]
+                    t1 = time.perf_counter_ns()
+                    for topic, t_ns, data in encoded:
+                        self._write(topic, t_ns, data)
+                    self.encode_us.append((t1 - t0) / 1e3)
+                    self.write_us.append((time.perf_counter_ns() - t1) / 1e3)
                 if time.monotonic() - last_flush >= self._flush_s:
                     self._writer.flush()
                     last_flush = time.monotonic()
@@ -200,12 +208,11 @@ class McapLog:
                 if batch is not None:
                     self._queue.task_done()
 
-    def _write(self, topic: str, t_ns: int, payload: Payload) -> None:
+    def _write(self, topic: str, t_ns: int, data: bytes) -> None:
         channel = self._channels[topic]
         seq = self._sequence[topic]
         self._sequence[topic] = seq + 1
-        self._writer.add_message(channel, log_time=t_ns, data=encode(t_ns, payload),
-                                 publish_time=t_ns, sequence=seq)
+        self._writer.add_message(channel, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
         self.written += 1
 
     def close(self) -> None:

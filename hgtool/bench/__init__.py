@@ -1,0 +1,1 @@
+"""Benchmarks: the centring study, the loop, the arm drivers, the learning."""

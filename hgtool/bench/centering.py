@@ -1,0 +1,187 @@
+"""The paper's centring-time study (Table I, Figures 7-8) as one command.
+
+Each condition (guidance on, then off) runs its trials over the places in the paper's
+order (trial i at place i mod K), recorded to MCAP. With the simulated operator each
+condition starts a fresh person from the same seed, so the conditions differ only in the
+guidance; with a person on a real rig, the person is told where to put the object between
+trials and starts each with the trigger.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shlex
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hgtool.bench import figures
+from hgtool.bench.stats import (
+    PAPER,
+    PAPER_FASTER_PCT,
+    Spread,
+    Test,
+    Trial,
+    compare,
+    spread,
+    table_one,
+)
+from hgtool.errors import BadInput, RunFault
+from hgtool.log.reader import read_recording
+from hgtool.log.series import trial_series
+from hgtool.record import RecordOptions, Session
+from hgtool.rig import Rig
+
+CONDITIONS = (("guided", "on"), ("unguided", "off"))
+OUTPUTS = ("table1.md", "trials.csv", "summary.json", "figure7.png", "figure8.png")
+
+
+@dataclass
+class StudyResult:
+    out: Path
+    trials: dict[str, list[Trial]]  # each condition's trials, person after person
+    table: dict[str, dict[str, float]]
+    per_place: dict[str, dict[int, Spread]]
+    test: Test
+    timeouts: dict[str, int] = field(default_factory=dict)
+    people: int = 1
+    recordings: dict[str, list[Path]] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        def r(x: float) -> float | None:
+            return None if math.isnan(x) else round(x, 1)
+
+        return {
+            "conditions": {c: {k: r(v) for k, v in self.table[c].items()}
+                           for c in ("guided", "unguided")},
+            "faster_pct": {k: r(v) for k, v in self.table["faster_pct"].items()},
+            "p_value": None if math.isnan(self.test.p_value) else self.test.p_value,
+            "test": self.test.name,
+            "trials": sum(len(t) for t in self.trials.values()),
+            "people": self.people,
+            "timeouts": self.timeouts,
+            "per_place": {c: {str(p + 1): {"n": s.n, "mean_ms": r(s.mean), "std_ms": r(s.std),
+                                           "ci95_ms": [r(s.ci95[0]), r(s.ci95[1])]}
+                              for p, s in places.items()}
+                          for c, places in self.per_place.items()},
+            "paper": {"conditions": PAPER, "faster_pct": PAPER_FASTER_PCT},
+            "out": str(self.out),
+        }
+
+
+def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, places: int = 5,
+              seed: int = 0, people: int = 5, say: Callable[[str], None] | None = None,
+              status: Callable[[Any], None] | None = None) -> StudyResult:
+    """``people``: simulated people per condition (seeds seed, seed+1, …), whose trials are
+    pooled: one simulated person's 10-trial means vary by ~5%, the model's expected times do
+    not. A study with a real person has one."""
+    if operator not in ("sim", "human"):
+        raise BadInput(f"--operator: expected sim or human, got {operator!r}")
+    people = people if operator == "sim" else 1
+    out.mkdir(parents=True, exist_ok=True)
+    names = [f"{c}{'' if people == 1 else f'-{p + 1}'}.mcap" for c, _ in CONDITIONS
+             for p in range(people)]
+    clash = [name for name in (*OUTPUTS, *names) if (out / name).exists()]
+    if clash:
+        raise BadInput(f"{out}: already holds {', '.join(clash)}; choose another --out "
+                       "(nothing was overwritten)")
+    command = shlex.join(["hgtool", *sys.argv[1:]])
+    results: dict[str, list[Trial]] = {}
+    timeouts: dict[str, int] = {}
+    recordings: dict[str, list[Path]] = {}
+    for name, guidance in CONDITIONS:
+        if say is not None and operator == "human":
+            say(f"condition: {name} ({trials} trials)")
+        results[name], timeouts[name], recordings[name] = [], 0, []
+        for person in range(people):
+            path = out / (f"{name}.mcap" if people == 1 else f"{name}-{person + 1}.mcap")
+            opts = RecordOptions(out=path, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
+                                 seed=seed + person, sim=operator == "sim", say=say,
+                                 command=command)
+            result = Session(rig, opts, status=status).run()
+            if result.fault:
+                raise RunFault(f"{name} condition: {result.fault}")
+            results[name] += [Trial(t.index, t.place, t.guidance, t.time_ms) for t in result.trials]
+            timeouts[name] += sum(1 for t in result.trials if not t.centered)
+            recordings[name].append(path)
+
+    def halves(ts: list[Trial]) -> tuple[list[float], list[float]]:
+        first = [t.time_ms for t in ts if t.index < trials // 2]
+        return first, [t.time_ms for t in ts if t.index >= trials // 2]
+
+    (g1, g2), (u1, u2) = halves(results["guided"]), halves(results["unguided"])
+    # pooled in trial order: every person's first half, then every person's second half
+    g, u = g1 + g2, u1 + u2
+    per_place = {name: {p: spread([t.time_ms for t in ts if t.place == p])
+                        for p in sorted({t.place for t in ts})}
+                 for name, ts in results.items()}
+    study = StudyResult(out, results, table_one(g, u), per_place, compare(g, u), timeouts, people,
+                        recordings)
+    write_outputs(study)
+    return study
+
+
+def write_outputs(study: StudyResult) -> None:
+    out = study.out
+    (out / "table1.md").write_text(table_markdown(study))
+    with (out / "trials.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["condition", "person", "trial", "place", "guidance", "centered", "time_ms"])
+        for name, ts in study.trials.items():
+            per = len(ts) // study.people
+            for i, t in enumerate(ts):
+                w.writerow([name, i // per + 1, t.index + 1, t.place + 1, "on" if t.guided else "off",
+                            not math.isnan(t.time_ms),
+                            "" if math.isnan(t.time_ms) else f"{t.time_ms:.1f}"])
+    (out / "summary.json").write_text(json.dumps(study.to_json(), indent=2) + "\n")
+    # the figures show one person's trials, like the paper's typical graphs
+    groups = [(f"{name} ({'with' if name == 'guided' else 'without'} force guidance)",
+               trial_series(read_recording(study.recordings[name][0])))
+              for name, _ in CONDITIONS]
+    figures.figure7(groups, out / "figure7.png")
+    figures.figure8(groups, out / "figure8.png")
+
+
+def _ms(x: float) -> str:
+    return "—" if math.isnan(x) else f"{x:.0f} ms"
+
+
+def _pct(x: float) -> str:
+    return "—" if math.isnan(x) else f"{x:.0f}% faster" if x >= 0 else f"{-x:.0f}% slower"
+
+
+def table_markdown(study: StudyResult) -> str:
+    t = study.table
+    n = sum(len(v) for v in study.trials.values()) // 2 // study.people
+    half = n // 2
+    labels = ("First 10 trials", "Last 10 trials", "Total average") if n == 20 else \
+        (f"First {half} trials", f"Last {n - half} trials", "Total average")
+    keys = (("first10_ms", "first10"), ("last10_ms", "last10"), ("mean_ms", "total"))
+    lines = ["# Average time for object centring (Table I)", "",
+             "| Trials | With force guidance | Without force guidance | Effectiveness | "
+             "Paper: with / without | Paper |", "|---|---|---|---|---|---|"]
+    for label, (k, f) in zip(labels, keys, strict=True):
+        lines.append(f"| {label} | {_ms(t['guided'][k])} | {_ms(t['unguided'][k])} | "
+                     f"{_pct(t['faster_pct'][f])} | {PAPER['guided'][k]:.0f} / "
+                     f"{PAPER['unguided'][k]:.0f} ms | {PAPER_FASTER_PCT[f]:.0f}% faster |")
+    who = ("one person" if study.people == 1 else
+           f"{study.people} simulated people per condition, their trials pooled")
+    lines += ["", f"{n} trials per person; {who}.", "",
+              f"{study.test.name}: t = {study.test.statistic:.2f}, p = {study.test.p_value:.3g}"
+              f" (centred trials; timeouts: guided {study.timeouts.get('guided', 0)}, "
+              f"unguided {study.timeouts.get('unguided', 0)}).", "",
+              "## Per place (mean ± std, 95% interval of the mean)", "",
+              "| Place | With guidance | Without guidance |", "|---|---|---|"]
+    places = sorted(set(study.per_place["guided"]) | set(study.per_place["unguided"]))
+    for p in places:
+        cells = []
+        for c in ("guided", "unguided"):
+            s = study.per_place[c].get(p)
+            cells.append("—" if s is None or s.n == 0 else
+                         f"{s.mean:.0f} ± {s.std:.0f} ms [{s.ci95[0]:.0f}, {s.ci95[1]:.0f}] (n={s.n})")
+        lines.append(f"| {p + 1} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines) + "\n"

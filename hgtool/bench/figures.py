@@ -1,0 +1,63 @@
+"""The paper's figures from recordings, with matplotlib (no display needed).
+
+Figure 7: distance of the object from the image centre against time, guided vs not.
+Figure 8: the end-effector's path toward the object (top view), guided vs not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # files only: no window, no display
+
+import matplotlib.pyplot as plt
+
+from hgtool.log.series import TrialSeries
+
+
+def _panels(groups: Sequence[tuple[str, Sequence[TrialSeries]]], title: str):
+    fig, axes = plt.subplots(len(groups), 1, figsize=(7, 3.2 * len(groups)), squeeze=False,
+                             sharex=True)
+    fig.suptitle(title)
+    return fig, [a[0] for a in axes]
+
+
+def figure7(groups: Sequence[tuple[str, Sequence[TrialSeries]]], path: Path) -> None:
+    fig, axes = _panels(groups, "Distance from the image centre (Figure 7)")
+    cmap = plt.get_cmap("tab10")
+    for ax, (label, series) in zip(axes, groups, strict=True):
+        for s in series:
+            ax.plot(s.t_s, s.distance_px, color=cmap(s.place % 10), lw=1, alpha=0.8)
+        ax.set_title(label)
+        ax.set_ylabel("distance (px)")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time since the trial's start (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def figure8(groups: Sequence[tuple[str, Sequence[TrialSeries]]], path: Path) -> None:
+    fig, axes = plt.subplots(1, len(groups), figsize=(5 * len(groups), 4.6), squeeze=False,
+                             sharex=True, sharey=True)
+    fig.suptitle("End-effector paths toward the object, top view (Figure 8)")
+    cmap = plt.get_cmap("tab10")
+    for ax, (label, series) in zip(axes[0], groups, strict=True):
+        for s in series:
+            if len(s.ee_xy) == 0:
+                continue
+            ax.plot(s.ee_xy[:, 1] * 1000, s.ee_xy[:, 0] * 1000, color=cmap(s.place % 10), lw=1)
+            ax.plot(s.ee_xy[-1, 1] * 1000, s.ee_xy[-1, 0] * 1000, "o", color=cmap(s.place % 10),
+                    ms=3)
+        ax.set_title(label)
+        ax.set_xlabel("y (mm, left +)")
+        ax.invert_xaxis()  # the robot's left on the left, as seen from behind
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("x (mm, forward)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

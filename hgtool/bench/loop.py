@@ -1,0 +1,83 @@
+"""What the record loop costs on this machine, stage by stage, against the frame period.
+
+The loop runs on the simulated rig twice: as fast as it can (virtual time; the writer
+finishes each tick's batch before the next, so nothing overlaps), and paced at the
+camera's rate on the wall clock (what hardware sees, sleeps and all). Stages: capture,
+detect, guidance, force write, joystick read, arm write, and the log: queueing in the
+loop, then encoding and writing on the writer thread. The tick's *work* is everything
+between receiving the frame and queueing its messages.
+"""
+
+from __future__ import annotations
+
+import resource
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hgtool.log.reader import read_recording
+from hgtool.loop import STAGES
+from hgtool.record import RecordOptions, Session
+from hgtool.rig import CameraCfg, Rig
+
+NAMES = {"capture": "capture", "detect": "detect", "guidance": "guidance",
+         "force_write": "force write", "joystick_read": "joystick read",
+         "arm_write": "arm write", "log": "log (queue)"}
+
+
+def _stats_ms(us: list[float]) -> dict[str, float]:
+    a = np.asarray(us, dtype=float) / 1000.0
+    if a.size == 0:
+        return {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
+
+
+def _cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path) -> dict[str, Any]:
+    opts = RecordOptions(out=tmp / f"loop-{'paced' if paced else 'fast'}.mcap", trials=100_000,
+                         seed=0, realtime=paced, stop_after_s=seconds, command="bench loop")
+    session = Session(rig, opts)
+    cpu0, wall0 = _cpu_s(), time.monotonic()
+    result = session.run()
+    cpu, wall = _cpu_s() - cpu0, time.monotonic() - wall0
+    stages: dict[str, list[float]] = {s: [] for s in STAGES}
+    work: list[float] = []
+    for m in read_recording(opts.out, topics=["/loop/timing"]).topic("/loop/timing"):
+        for s in STAGES:
+            stages[s].append(m.data["stages_us"][s])
+        work.append(m.data["work_us"])
+    log = session.log_file
+    budget_us = 1e6 / rig.camera.fps
+    out = {NAMES[s]: _stats_ms(v) for s, v in stages.items()}
+    out["log encode (writer)"] = _stats_ms(log.encode_us)
+    out["log write (writer)"] = _stats_ms(log.write_us)
+    return {
+        "mode": "paced" if paced else "fast",
+        "ticks": result.frames, "wall_s": wall,
+        "stages_ms": out,
+        "work_ms": _stats_ms(work),
+        "ticks_over_budget": int(sum(1 for w in work if w > budget_us)),
+        "rate_hz": result.frames / wall if wall else float("nan"),
+        "cpu_pct": 100.0 * cpu / wall if wall else float("nan"),
+        "dropped_frames": result.dropped_frames,
+    }
+
+
+def bench_loop(rig: Rig, resolution: tuple[int, int], seconds: float) -> dict[str, Any]:
+    w, h = resolution
+    rig = rig.model_copy(update={"camera": CameraCfg(**(rig.camera.model_dump() |
+                                                         {"width": w, "height": h}))})
+    with tempfile.TemporaryDirectory() as tmp:
+        fast = run_once(rig, seconds, False, Path(tmp))
+        paced = run_once(rig, seconds, True, Path(tmp))
+    # the fastest rate at which the whole pipeline (loop and writer) kept up
+    return {"resolution": f"{w}x{h}", "budget_ms": 1000.0 / rig.camera.fps, "fast": fast,
+            "paced": paced, "sustainable_hz": fast["rate_hz"]}

@@ -1,0 +1,52 @@
+"""Per-trial time series from a recording: the object's distance from the image centre and
+the end-effector's path (forward kinematics of ``/arm/state``), for figures and reports."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hgtool.arm_model import end_effector
+from hgtool.log.reader import Recording
+
+
+@dataclass(frozen=True)
+class TrialSeries:
+    trial: int
+    place: int
+    guided: bool
+    outcome: str
+    t_s: np.ndarray  # seconds since the trial's first frame
+    distance_px: np.ndarray  # NaN where the object was not seen
+    ee_xy: np.ndarray  # (n, 2) end-effector in the base frame, m
+    time_ms: float  # time to centre (NaN unless centred)
+
+
+def trial_series(rec: Recording) -> list[TrialSeries]:
+    targets = rec.topic("/vision/target")
+    states = rec.topic("/arm/state")
+    tgt_t = np.array([m.log_time for m in targets], dtype=np.int64)
+    dist = np.array([math.nan if m.data["offset_u"] is None else
+                     math.hypot(m.data["offset_u"], m.data["offset_v"]) for m in targets])
+    st_t = np.array([m.log_time for m in states], dtype=np.int64)
+    out = []
+    start = None
+    for ev in rec.topic("/trial"):
+        d = ev.data
+        if d["event"] == "start":
+            start = ev
+            continue
+        if start is None or d["trial"] != start.data["trial"]:
+            continue
+        lo, hi = np.searchsorted(tgt_t, start.log_time), np.searchsorted(tgt_t, ev.log_time, "right")
+        slo, shi = np.searchsorted(st_t, start.log_time), np.searchsorted(st_t, ev.log_time, "right")
+        ee = np.array([end_effector([j["position"] for j in m.data["joints"][:5]])[:3, 3][:2]
+                       for m in states[slo:shi]]).reshape(-1, 2)
+        centred = d["event"] == "centered"
+        out.append(TrialSeries(int(d["trial"]), int(d["place"]), bool(d["guidance"]), d["event"],
+                               (tgt_t[lo:hi] - start.log_time) / 1e9, dist[lo:hi], ee,
+                               float(d["elapsed_ms"]) if centred else math.nan))
+        start = None
+    return out

@@ -1,0 +1,101 @@
+"""The centring study's statistics on hand-made times, its protocol, and short runs of the
+bench commands."""
+
+import json
+import math
+
+import pytest
+from conftest import run_cli
+
+from hgtool.bench.calibrate import weights
+from hgtool.bench.stats import compare, faster_pct, spread, table_one, table_row
+from hgtool.trials import plan_trials
+
+NAN = math.nan
+
+
+def test_table_one_arithmetic():
+    guided = [2000.0] * 10 + [1800.0] * 10
+    unguided = [3000.0] * 10 + [2400.0] * 10
+    t = table_one(guided, unguided)
+    assert t["guided"] == {"first10_ms": 2000.0, "last10_ms": 1800.0, "mean_ms": 1900.0}
+    assert t["unguided"] == {"first10_ms": 3000.0, "last10_ms": 2400.0, "mean_ms": 2700.0}
+    assert t["faster_pct"]["first10"] == pytest.approx(100 / 3)  # (3000 − 2000) / 3000
+    assert t["faster_pct"]["last10"] == pytest.approx(25.0)
+    assert t["faster_pct"]["total"] == pytest.approx(100 * 800 / 2700)
+
+
+def test_the_papers_own_table_checks_out():
+    # Table I: 2124 vs 3165 → 33%, 1793 vs 2383 → 25%, 1956 vs 2774 → 29%
+    assert round(faster_pct(2124, 3165)) == 33
+    assert round(faster_pct(1793, 2383)) == 25
+    assert round(faster_pct(1956, 2774)) == 29
+
+
+def test_timeouts_are_left_out_of_the_means():
+    assert table_row([1000.0, NAN, 3000.0, 5000.0]) == {"first10_ms": 1000.0, "last10_ms": 4000.0,
+                                                        "mean_ms": 3000.0}
+
+
+def test_spread_and_interval():
+    s = spread([1000.0, 1200.0, 1400.0, NAN])
+    assert (s.n, s.mean, s.std) == (3, 1200.0, 200.0)
+    # t(0.975, 2) = 4.3027: 1200 ± 4.3027·200/√3
+    half = 4.302652729911275 * 200 / math.sqrt(3)
+    assert s.ci95 == pytest.approx((1200 - half, 1200 + half))
+    assert spread([5.0]).n == 1 and math.isnan(spread([5.0]).std)
+
+
+def test_welch_against_a_hand_computation():
+    g, u = [1.0, 2.0, 3.0, 4.0], [3.0, 5.0, 7.0, 9.0]
+    # means 2.5 and 6; variances 5/3 and 20/3; t = −3.5 / √(5/12 + 20/12) = −2.4249
+    test = compare(g, u)
+    assert test.statistic == pytest.approx(-3.5 / math.sqrt(25 / 12))
+    assert 0.05 < test.p_value < 0.1  # Welch's df ≈ 4.41
+    assert math.isnan(compare([1.0], [2.0, 3.0]).p_value)
+
+
+def test_the_papers_protocol_order():
+    # 20 trials over five places, in turn; one condition at a time
+    plan = plan_trials(20, 5, "on")
+    assert [p.place for p in plan] == [0, 1, 2, 3, 4] * 4
+    assert all(p.guided for p in plan)
+
+
+def test_practice_weights():
+    wf, wl = weights(6.0)
+    assert wf == pytest.approx(sum(math.exp(-k / 6) for k in range(10)) / 10)
+    assert wl == pytest.approx(sum(math.exp(-k / 6) for k in range(10, 20)) / 10)
+
+
+def test_bench_centering_short_run(tmp_path, capsys):
+    out = tmp_path / "study"
+    code, stdout, err = run_cli(["bench", "centering", "--trials", "4", "--places", "2",
+                                 "--people", "2", "--out", str(out), "--json"], capsys)
+    assert code == 0, err
+    data = json.loads(stdout)
+    assert set(data["conditions"]) == {"guided", "unguided"}
+    assert set(data["conditions"]["guided"]) == {"first10_ms", "last10_ms", "mean_ms"}
+    assert set(data["faster_pct"]) == {"first10", "last10", "total"}
+    assert data["trials"] == 16 and data["out"] == str(out)
+    for name in ("table1.md", "trials.csv", "summary.json", "figure7.png", "figure8.png",
+                 "guided-1.mcap", "guided-2.mcap", "unguided-1.mcap", "unguided-2.mcap"):
+        assert (out / name).stat().st_size > 0, name
+    assert (out / "figure7.png").read_bytes()[:4] == b"\x89PNG"
+    rows = (out / "trials.csv").read_text().splitlines()
+    assert rows[0] == "condition,person,trial,place,guidance,centered,time_ms" and len(rows) == 17
+    assert "| First 2 trials |" in (out / "table1.md").read_text()
+    # never overwrites an earlier study
+    code, _, err = run_cli(["bench", "centering", "--trials", "4", "--out", str(out)], capsys)
+    assert code == 2 and "already holds" in err
+
+
+def test_bench_loop_short_run(capsys):
+    code, stdout, err = run_cli(["bench", "loop", "--seconds", "1", "--json"], capsys)
+    assert code == 0, err
+    data = json.loads(stdout)
+    assert data["fast"]["ticks"] > 30 and 25 <= data["paced"]["ticks"] <= 32
+    stages = set(data["fast"]["stages_ms"])
+    assert {"capture", "detect", "guidance", "force write", "joystick read", "arm write",
+            "log encode (writer)", "log write (writer)"} <= stages
+    assert data["paced"]["ticks_over_budget"] == 0
