@@ -138,6 +138,12 @@ def sim_arm(
         sim = SSC32Controller(rig)
     else:
         raise BadInput(f"--protocol: expected p2os or ssc32, got {protocol!r}")
+    import signal
+
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)  # a service manager, or kill, ends it cleanly too
     print(sim.path, flush=True)
     err.print(f"simulated {protocol} controller on {sim.path} (Ctrl-C to stop)")
     sim.start()
@@ -236,6 +242,100 @@ def train(
     ui.print_train_report(report)
     if as_json:
         print(json.dumps(report.to_json()))
+
+
+def _xy(value: str | None, option: str) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    try:
+        x, y = (float(v) for v in value.split(","))
+    except ValueError:
+        raise BadInput(f"{option}: expected X,Y in metres (e.g. 0.35,0.02), got {value!r}") from None
+    return (x, y)
+
+
+@app.command()
+def replay(
+    model: Annotated[Path, typer.Argument(help="A model file from hgtool train.", show_default=False)],
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="On the simulated rig: no device is touched.")
+                       ] = False,
+    recording: Annotated[Path | None, typer.Option(
+        "--recording", help="Replay this recording's trial(s) from their start state and "
+        "compare (with --trial N or --held-out).")] = None,
+    trial: Annotated[int | None, typer.Option("--trial", help="The trial's number in the recording.")
+                     ] = None,
+    held_out: Annotated[bool, typer.Option(
+        "--held-out", help="Every trial of --recording that the model held out in training.")] = False,
+    place: Annotated[str | None, typer.Option("--place", help="The object at X,Y (m, base frame).")
+                     ] = None,
+    places: Annotated[int | None, typer.Option(
+        "--places", min=1, help="K new places (none near the training ones): success rate and "
+        "time to centre against the simulated operator's.")] = None,
+    steps: Annotated[int | None, typer.Option("--steps", min=1, help="Frames per replay.")] = None,
+    open_loop: Annotated[bool, typer.Option(
+        "--open-loop", help="Feed the trial's recorded object positions instead of the camera.")
+    ] = False,
+    seed: Annotated[int, typer.Option(help="Seed of the simulation and of drawn places.")] = 0,
+    out: Annotated[Path | None, typer.Option(
+        "--out", "-o", help="MCAP file of the replay. Default: replay-<date>-<time>.mcap",
+        dir_okay=False)] = None,
+    plot: Annotated[Path | None, typer.Option(
+        "--plot", help="PNG: teleoperated and learned end-effector paths side by side.",
+        dir_okay=False)] = None,
+    speed: Annotated[float, typer.Option(min=0.05, max=1.0, help="Live: joint speed scale.")] = 0.5,
+    yes: Annotated[bool, typer.Option("--yes", help="Live: skip the confirmation.")] = False,
+    sim: Annotated[bool, typer.Option(
+        "--sim", help="Live, but simulate every device the command line does not name.")] = False,
+    camera: Annotated[str | None, typer.Option("--camera")] = None,
+    joystick: Annotated[str | None, typer.Option("--joystick")] = None,
+    arm_port: Annotated[str | None, typer.Option("--arm-port")] = None,
+    arm_protocol: Annotated[str | None, typer.Option("--arm-protocol")] = None,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Run a learned model: --dry-run on the simulated rig, or live on the arm, safely.
+
+    Live: the plan (model, rig, speed, the arm's own limits) is shown and must be confirmed
+    before the arm is powered; the arm moves to the start slowly; the model runs only while
+    the deadman button is held (release: the arm holds); a NaN or out-of-range output, a
+    lost object or a device fault holds the arm, then stops or parks it (exit 1).
+    """
+    import datetime
+
+    from hgtool.bench.figures import figure_replay
+    from hgtool.learn.policy import load_policy
+    from hgtool.replay import dry_run as run_dry
+    from hgtool.replay import live
+    from hgtool.rig import load_rig
+
+    policy = load_policy(model)
+    rig = load_rig(config)
+    if out is None:
+        out = Path(datetime.datetime.now().strftime("replay-%Y%m%d-%H%M%S.mcap"))
+    if recording is not None and trial is None and not held_out:
+        raise BadInput("--recording: say which trial (--trial N) or --held-out")
+    if dry_run:
+        result = run_dry(policy, rig, out, recording=recording, trial=trial, held_out=held_out,
+                         place=_xy(place, "--place"), places=places, steps=steps, seed=seed,
+                         open_loop=open_loop)
+    else:
+        def confirm(plan: str) -> bool:
+            err.print(plan, markup=False, highlight=False)
+            return yes or typer.confirm("Move the arm?", default=False)
+
+        result = live(policy, rig, out, model=str(model), speed=speed, confirm=confirm,
+                      say=lambda text: err.print(f"[bold]{text}[/bold]", highlight=False),
+                      steps=steps, sim=sim, camera=camera, joystick=joystick, arm_port=arm_port,
+                      arm_protocol=arm_protocol, place=_xy(place, "--place"), seed=seed)
+        if result.out is None:
+            err.print("declined: nothing moved")
+    if plot is not None and result.trials:
+        figure_replay(result.trials, plot)
+    ui.print_replay(result)
+    if as_json:
+        print(json.dumps(result.to_json()))
+    if result.fault:
+        raise RunFault(f"{result.fault}; the replay {result.out} was closed and is readable")
 
 
 bench = typer.Typer(help="Measure: the centring study, the loop, arm drivers, learning.",

@@ -12,7 +12,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from hgtool.arm_model import LINKS, CameraMount, JointLimits, link_frames, rotat
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickState
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
-from hgtool.guidance.mapping import make_mapping
+from hgtool.guidance.mapping import JointMapping, PlanarMapping, make_mapping
 from hgtool.guidance.vision import Detector, Target
 from hgtool.log.schemas import joint_states, log_message, num, stamp, view_annotations
 from hgtool.log.writer import Image, Item, McapLog
@@ -86,6 +86,30 @@ def force_message(force: GuidanceForce) -> dict[str, Any]:
     }
 
 
+class Controller(Protocol):
+    """What drives the arm during a trial: the person's stick through the teleoperation
+    mapping, or a learned policy (replay)."""
+
+    def reset(self, q: np.ndarray) -> None: ...
+
+    def step(self, target: Target, stick: JoystickState, dt: float, t_ns: int) -> np.ndarray:
+        """Joint targets j1..j5 (rad) for this tick."""
+        ...
+
+
+class Teleop:
+    """The person drives: stick deflection → joint motion through the mapping."""
+
+    def __init__(self, mapping: PlanarMapping | JointMapping) -> None:
+        self.mapping = mapping
+
+    def reset(self, q: np.ndarray) -> None:
+        self.mapping.reset(q)
+
+    def step(self, target: Target, stick: JoystickState, dt: float, t_ns: int) -> np.ndarray:
+        return self.mapping.step(stick, dt)
+
+
 class Loop:
     """The devices, the maths and the log, wired into one tick."""
 
@@ -99,10 +123,10 @@ class Loop:
                                  (v.object_size_mm[0] / 1000, v.object_size_mm[1] / 1000),
                                  v.min_area_px, v.open_kernel_px)
         self.guidance = DividedForceGuidance(rig.guidance, intrinsics.center, v.center_area_px)
-        self.mapping = make_mapping(rig.mapping, mount, limits)
+        self.controller: Controller = Teleop(make_mapping(rig.mapping, mount, limits))
         self.gripper_rad = gripper_rad
         self.guided = True  # guidance force on in this trial
-        self.teleop = False  # the person drives the arm (False: the arm is held at `hold_q`)
+        self.teleop = False  # the controller drives the arm (False: it is held at `hold_q`)
         self.hold_q = np.zeros(5)
         self.joystick = JoystickState()
         self.last_t: float | None = None
@@ -111,7 +135,7 @@ class Loop:
         self.ticks = 0
 
     def start_teleop(self, q: np.ndarray, guided: bool) -> None:
-        self.mapping.reset(q)
+        self.controller.reset(q)
         self.guidance.reset((self.joystick.x, self.joystick.y))
         self.guided, self.teleop = guided, True
 
@@ -140,13 +164,18 @@ class Loop:
         t3 = pc()
         self.joystick = self.haptics.read()
         t4 = pc()
-        q = self.mapping.step(self.joystick, dt) if self.teleop else self.hold_q
+        q = self.controller.step(target, self.joystick, dt, frame.t_ns) if self.teleop \
+            else self.hold_q
         command = np.append(q, self.gripper_rad)
         self.arm.command(command)
         arm_state = self.arm.state()
         t5 = pc()
         t_ns = frame.t_ns
         items = self._messages(t_ns, frame, target, force, command, arm_state)
+        outbox = getattr(self.controller, "outbox", None)
+        if outbox:  # what the controller has to say this tick (a replay's raw predictions)
+            items.extend(outbox)
+            outbox.clear()
         t6 = pc()
         stages = {"capture": (t0 - c0) / 1e3, "detect": (t1 - t0) / 1e3,
                   "guidance": (t2 - t1) / 1e3, "force_write": (t3 - t2) / 1e3,

@@ -28,7 +28,7 @@ from hgtool.joints import ticks_to_deg
 from hgtool.log.schemas import log_message
 from hgtool.log.writer import McapLog
 from hgtool.loop import Loop, Tick, percentile
-from hgtool.rig import Rig
+from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.devices import SimArm, SimCamera, SimHaptics
 from hgtool.sim.faults import Faults, SimDisk
 from hgtool.sim.world import SimWorld, home_rad, rig_intrinsics, rig_limits, rig_mount
@@ -56,6 +56,8 @@ class RecordOptions:
     faults: tuple[str, ...] = ()
     say: Callable[[str], None] | None = None  # how the session talks to a person
     stop_after_s: float | None = None  # end the session after this much wall time (benchmarks)
+    speed: float = 1.0  # scales the real arm's joint speeds (replay runs slower)
+    ramp_deg_s: float | None = None  # move to the start pose no faster than this
 
 
 @dataclass(frozen=True)
@@ -157,11 +159,28 @@ def device_sources(rig: Rig, opts: RecordOptions) -> dict[str, str]:
     return {"camera": camera, "joystick": joystick, "arm": arm}
 
 
+@dataclass(frozen=True)
+class Hooks:
+    """What a session other than a recording (a replay) brings: its controller and stage,
+    its own places and trial lengths, and a gate before the arm is powered."""
+
+    controller: Callable[[Session], Any] | None = None  # replaces the person's teleoperation
+    stage: Callable[[Session], Any] | None = None  # replaces the stage the devices imply
+    places: list[PlaceCfg] | None = None
+    steps: list[int] | None = None  # per trial: run exactly this many frames
+    confirm: Callable[[Any], bool] | None = None  # given the arm (limits read): go on?
+
+
+class NotConfirmed(Exception):
+    """The person declined the plan: nothing moved."""
+
+
 class Session:
     """A recording session on the simulated rig, optionally with a real arm driver."""
 
-    def __init__(self, rig: Rig, opts: RecordOptions, status: StatusFn | None = None) -> None:
-        self.rig, self.opts, self.status = rig, opts, status
+    def __init__(self, rig: Rig, opts: RecordOptions, status: StatusFn | None = None,
+                 hooks: Hooks = Hooks()) -> None:
+        self.rig, self.opts, self.status, self.hooks = rig, opts, status, hooks
         self.faults = Faults.parse(opts.faults)
         self.sources = device_sources(rig, opts)
         # real devices live in wall time, and so must the session with any of them
@@ -183,14 +202,16 @@ class Session:
         if kind == "sim":
             return SimArm(self.world, self.clock, self.faults)
         port = self.opts.arm_port or rig.arm.port
+        gated = self.hooks.confirm is not None
         if kind == "p2os":
             from hgtool.drivers.p2os import P2OSArm
 
-            arm: Arm = P2OSArm(port, rig.arm, baud=self.opts.baud)
+            arm: Arm = P2OSArm(port, rig.arm, baud=self.opts.baud, speed_scale=self.opts.speed,
+                               power=not gated)
         else:
             from hgtool.drivers.ssc32 import SSC32Arm
 
-            arm = SSC32Arm(port, rig.arm, baud=self.opts.baud)
+            arm = SSC32Arm(port, rig.arm, baud=self.opts.baud, speed_scale=self.opts.speed)
         # a simulated camera sees the arm where the real driver reports it
         self.world.arm_source = lambda: arm.state().positions
         return arm
@@ -230,10 +251,18 @@ class Session:
         self.limits = getattr(self.arm, "limits", None) or rig_limits(self.rig)
         opened: list[Any] = [self.arm]
         try:
-            self.places = resolve_places(self.rig, self.opts.places, self.opts.seed,
-                                         self.intrinsics, self.mount, self.limits)
+            if self.hooks.confirm is not None:
+                if not self.hooks.confirm(self):
+                    raise NotConfirmed
+                if hasattr(self.arm, "power_on") and not self.arm.powered:
+                    self.arm.power_on()
+            self.places = self.hooks.places or resolve_places(
+                self.rig, self.opts.places, self.opts.seed, self.intrinsics, self.mount,
+                self.limits)
             self.plan = plan_trials(self.opts.trials, len(self.places), self.opts.guidance)
             self._open_devices()
+            if self.hooks.stage is not None:
+                self.stage = self.hooks.stage(self)
             opened += [self.camera, self.haptics]
             disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
                 self.faults.at else None
@@ -245,6 +274,9 @@ class Session:
         loop = Loop(self.rig, self.camera, self.haptics, self.arm, self.clock, log_file,
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
                     truth=self.world.truth if self.sources["camera"] == "sim" else None)
+        self.loop = loop
+        if self.hooks.controller is not None:
+            loop.controller = self.hooks.controller(self)
         fault: str | None = None
         try:
             for spec in self.plan:
@@ -315,12 +347,22 @@ class Session:
         return tick
 
     def _go_home(self, loop: Loop) -> None:
-        """Command home and run the loop (logging, no guidance) until the arm is there."""
-        loop.hold(self.home)
+        """Command home and run the loop (logging, no guidance) until the arm is there; with
+        ``ramp_deg_s``, the command itself moves toward home no faster than that."""
         self._phase = "homing"
         tolerance = math.radians(self.rig.trials.home_tolerance_deg)
         deadline = self.clock.now() + self.rig.arm.home_timeout_s
+        ramp = self.opts.ramp_deg_s
+        start = np.asarray(self.arm.state().positions[:5]) if ramp else self.home
+        t0 = self.clock.now()
+        if ramp:
+            distance = float(np.max(np.abs(self.home - start)))
+            deadline += math.degrees(distance) / ramp
+        loop.hold(start)
         while True:
+            if ramp:
+                step = math.radians(ramp) * (self.clock.now() - t0)
+                loop.hold(start + np.clip(self.home - start, -step, step))
             tick = self._tick(loop)
             err = np.abs(np.asarray(tick.arm.positions[:5]) - self.home)
             if (not any(tick.arm.moving[:5]) and np.all(err <= tolerance)) or (
@@ -338,8 +380,11 @@ class Session:
         self._phase = "waiting for the person"
         self.stage.prepare(spec.index, len(self.plan), spec.place, self.places[spec.place],
                            lambda done: self._idle_until(loop, done))
+        steps = self.hooks.steps[spec.index] if self.hooks.steps else None
         clock = TrialClock(self.rig.vision.center_area_px, self.rig.trials.hold_s,
-                           self.rig.trials.timeout_s)
+                           self.rig.trials.timeout_s if steps is None
+                           else (steps - 0.5) / self.rig.camera.fps,
+                           stop_when_centred=steps is None)
         self._phase = "centring"
         # the trial begins with its first frame: everything starts at that time
         tick = loop.tick()

@@ -56,6 +56,8 @@ class JoystickCfg(Section):
     """Aborts the trial under way."""
     end_button: str = "BTN_BASE"
     """Ends the session."""
+    deadman_button: str = "BTN_TRIGGER"
+    """A live replay runs only while this is held ("" for none)."""
 
 
 class JointCfg(Section):

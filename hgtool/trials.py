@@ -90,8 +90,13 @@ Outcome = Literal["centered", "timeout"]
 class TrialClock:
     """Decides, frame by frame, when a trial is over."""
 
-    def __init__(self, center_area_px: float, hold_s: float, timeout_s: float) -> None:
+    def __init__(self, center_area_px: float, hold_s: float, timeout_s: float,
+                 stop_when_centred: bool = True) -> None:
+        """``stop_when_centred=False``: run to the timeout whatever happens (a replay that
+        takes as many steps as the teleoperated trial did); the outcome is then whether the
+        object was centred at the end."""
         self.center_area_px, self.hold_s, self.timeout_s = center_area_px, hold_s, timeout_s
+        self.stop_when_centred = stop_when_centred
         self.t_start = 0.0
         self.stay_start: float | None = None
 
@@ -102,12 +107,13 @@ class TrialClock:
         if target.inside(self.center_area_px):
             if self.stay_start is None:
                 self.stay_start = t
-            if t - self.stay_start >= self.hold_s - 1e-9:
-                return "centered"
         else:
             self.stay_start = None
+        held = self.stay_start is not None and t - self.stay_start >= self.hold_s - 1e-9
+        if held and self.stop_when_centred:
+            return "centered"
         if t - self.t_start >= self.timeout_s:
-            return "timeout"
+            return "centered" if held else "timeout"
         return None
 
     def elapsed_ms(self, t: float) -> float:

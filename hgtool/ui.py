@@ -229,3 +229,27 @@ def print_loop_bench(r: dict[str, Any]) -> None:
                   f"({run['rate_hz']:.0f} per s), {run['ticks_over_budget']} over the budget, "
                   f"CPU {run['cpu_pct']:.0f}% of one core, dropped frames {run['dropped_frames']}")
     err.print(f"sustainable rate (loop and writer together): {r['sustainable_hz']:.0f} frames/s")
+
+
+def print_replay(result: Any) -> None:
+    j = result.to_json()
+    if not result.trials:
+        return
+    t = Table(title=f"replay ({j['mode']}): {result.out}", title_justify="left")
+    for col in ("", "centred", "time to centre (ms)", "steps", "final error (mm)",
+                "final error (% of path)"):
+        t.add_column(col, justify="right")
+    for r in result.trials:
+        t.add_row(r.label, "yes" if r.centered else "no", _f(r.time_ms, 0), str(r.steps),
+                  _f(r.final_mm), _f(r.final_pct))
+    err.print(t)
+    line = f"success {100 * j['success_rate']:.0f}%"
+    tc = j["time_to_center_ms"]
+    line += f", time to centre median {_f(tc['median'], 0)} ms, p90 {_f(tc['p90'], 0)} ms"
+    if "operator_time_to_center_ms" in j:
+        op = j["operator_time_to_center_ms"]
+        line += f" (the simulated operator: {_f(op['median'], 0)} / {_f(op['p90'], 0)} ms)"
+    if "final_error_mm" in j:
+        line += (f"; final error median {_f(j['final_error_mm'])} mm, "
+                 f"{_f(j['final_error_pct'])}% of the path")
+    err.print(line)

@@ -12,7 +12,7 @@ from safetensors.numpy import save_file
 
 from hgtool.errors import BadInput
 from hgtool.learn import model as model_mod
-from hgtool.learn.dataset import level_samples, load_trials
+from hgtool.learn.dataset import level_samples, load_trials, settled
 from hgtool.learn.model import Norm
 from hgtool.learn.policy import Net, Policy, load_policy, save_policy
 from hgtool.learn.train import (
@@ -60,6 +60,19 @@ def handmade(path: Path) -> None:
         items.append(("/arm/command", T0 + (k - 1) * STEP, joint_states(0, NAMES, [0.0] * 6)))
     log.put(items)
     log.close()
+
+
+def test_settling_appends_stillness_to_centred_trials_only(tmp_path):
+    path = tmp_path / "hand.mcap"
+    handmade(path)
+    (tr,), _ = load_trials([path])
+    longer = settled(tr, 3)
+    assert longer.steps == tr.steps + 3
+    assert longer.theta[-4:].tolist() == [tr.theta[-1].tolist()] * 4
+    assert longer.obj[-4:].tolist() == [tr.obj[-1].tolist()] * 4
+    assert np.all(np.diff(longer.t_ns) > 0)
+    both, _ = load_trials([path], include_failed=True)
+    assert settled(both[1], 3) is both[1]  # a trial that timed out is left as it was
 
 
 def test_dataset_layout_on_a_handmade_recording(tmp_path):
@@ -176,7 +189,9 @@ def test_model_file_round_trip(sim_trials, tmp_path):
     assert header["camera"]["width"] == 320 and header["camera"]["f_px"] == pytest.approx(392.52, abs=0.01)
     assert header["hgtool_version"]
     # the saved model is the model: same outputs after the round trip
-    pol2, _ = fit_policy(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL)
+    tr, va = split_trials(trials, SMALL.val_fraction, SMALL.seed)
+    pol2, _ = fit_policy([settled(t, SMALL.settle_steps) for t in tr],
+                         [settled(t, SMALL.settle_steps) for t in va], SMALL)
     assert np.allclose(policy.one_step(trials[0]), pol2.one_step(trials[0]), atol=1e-6)
     save_policy(tmp_path / "again.safetensors", policy)
     again = load_policy(tmp_path / "again.safetensors")

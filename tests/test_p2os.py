@@ -105,6 +105,7 @@ def frames_sent(sim: P2OSController) -> list[bytes]:
 def test_handshake_limits_and_state(controller):
     arm = P2OSArm(controller.path, fast_rig().arm)
     try:
+        time.sleep(0.1)  # let the simulator read the last commands
         sent = frames_sent(controller)
         assert sent[:4] == [b"\x00", b"\x01", b"\x02", b"\x01"]  # SYNC0-2, OPEN
         assert sent[4] == bytes([p2.ARM_INIT])
@@ -116,7 +117,9 @@ def test_handshake_limits_and_state(controller):
         assert [(s[3], s[2]) for s in speeds] == [(j, 20) for j in range(1, 7)]
         # limits and conversion from the arm's own ARM_INFO (the elbow: centre 81)
         assert math.degrees(arm.limits.low[2]) == pytest.approx(-90 / 105 * (233 - 81))
-        state = arm.state()
+        deadline = time.monotonic() + 1.0  # the stream starts before power: wait for the news
+        while not (state := arm.state()).powered and time.monotonic() < deadline:
+            time.sleep(0.02)
         assert math.degrees(state.positions[1]) == pytest.approx(15.43, abs=0.01)
         assert state.powered and arm.skipped > 0  # the standard SIPs were skipped
     finally:
@@ -147,6 +150,16 @@ def test_park_then_close_at_exit(controller):
     assert tail == [bytes([p2.ARM_PARK]), bytes([p2.ARM_STATUS, 0x3B, 0, 0]), bytes([p2.CLOSE])]
     time.sleep(0.3)  # the controller homes the joints, then powers off
     assert not controller.powered and not controller.open
+
+
+def test_connecting_without_power_moves_nothing(controller):
+    arm = P2OSArm(controller.path, fast_rig().arm, power=False)
+    assert math.degrees(arm.limits.high[0]) == pytest.approx(90.0)  # ARM_INFO was read
+    arm.close()
+    time.sleep(0.1)
+    sent = frames_sent(controller)
+    assert not any(s[0] in (p2.ARM_POWER, p2.ARM_POS, p2.ARM_PARK, p2.ARM_HOME) for s in sent)
+    assert sent[-1] == bytes([p2.CLOSE])
 
 
 def test_stop_instead_of_park(controller):

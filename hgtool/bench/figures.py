@@ -61,3 +61,30 @@ def figure8(groups: Sequence[tuple[str, Sequence[TrialSeries]]], path: Path) -> 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def figure_replay(trials, path: Path) -> None:
+    """Figures 9 and 10 side by side: the end-effector's path as teleoperated and as the
+    model replays it (top view); without teleoperated trials, the replayed paths alone."""
+    pairs = [t for t in trials if t.taught_xy is not None]
+    panels = [("teleoperated (Figure 9)", [t.taught_xy for t in pairs]),
+              ("learned, replayed (Figure 10)", [t.learned_xy for t in pairs])] if pairs else \
+        [("replayed", [t.learned_xy for t in trials if t.learned_xy is not None])]
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 4.6), squeeze=False,
+                             sharex=True, sharey=True)
+    fig.suptitle("End-effector path, top view")
+    cmap = plt.get_cmap("tab10")
+    for ax, (label, paths) in zip(axes[0], panels, strict=True):
+        for i, xy in enumerate(paths):
+            ax.plot(xy[:, 1] * 1000, xy[:, 0] * 1000, color=cmap(i % 10), lw=1.2)
+            ax.plot(xy[-1, 1] * 1000, xy[-1, 0] * 1000, "o", color=cmap(i % 10), ms=4)
+            ax.plot(xy[0, 1] * 1000, xy[0, 0] * 1000, "s", color="k", ms=3)
+        ax.set_title(label)
+        ax.set_xlabel("y (mm, left +)")
+        ax.invert_xaxis()
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("x (mm, forward)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -53,8 +53,10 @@ class P2OSArm:
     joint_names = ("j1", "j2", "j3", "j4", "j5", "gripper")
 
     def __init__(self, port: str, cfg: ArmCfg, *, baud: int | None = None,
-                 speed_scale: float = 1.0,
+                 speed_scale: float = 1.0, power: bool = True,
                  open_serial: Callable[..., serial.Serial] = serial.Serial) -> None:
+        """``power=False`` connects and reads ARM_INFO without powering the arm (the plan can
+        be confirmed first; then :meth:`power_on`). ``speed_scale`` scales joint speeds."""
         self.cfg = cfg
         self.port_name = port
         self.timeout_s = cfg.reply_timeout_s
@@ -69,11 +71,15 @@ class P2OSArm:
         self.skipped = 0  # packets of types this driver does not use
         self._sent: list[int | None] = [None] * 6
         self._closed = False
+        self.powered = False
+        self.speed_scale = speed_scale
         self._stop = threading.Event()
         self._reader = threading.Thread(target=self._read_loop, name="p2os-reader", daemon=True)
         self._reader.start()
         try:
-            self._connect(cfg.init_wait_s, cfg.power_wait_s, speed_scale)
+            self._connect(cfg.init_wait_s)
+            if power:
+                self.power_on()
         except BaseException:
             self._shutdown()
             raise
@@ -123,7 +129,7 @@ class P2OSArm:
                 return payload
         return None
 
-    def _connect(self, init_wait_s: float, power_wait_s: float, speed_scale: float) -> None:
+    def _connect(self, init_wait_s: float) -> None:
         for attempt in range(3):
             ok = True
             for step in (p2.SYNC0, p2.SYNC1, p2.SYNC2):
@@ -151,17 +157,21 @@ class P2OSArm:
             raise RunFault(f"arm: the controller on {self.port_name} reports {self.info.version!r}")
         self.joints = [TickJoint(j.center, j.ticks_per_90, j.min, j.max, cfg.sign)
                        for j, cfg in zip(self.info.joints, self.cfg.joints, strict=False)]
-        self._send(p2.ARM_POWER, 1)
-        time.sleep(power_wait_s)  # the arm shakes for a moment after power-on
-        for i, joint in enumerate(self.cfg.joints, start=1):
-            speed = min(127, max(1, round(joint.speed_ms / max(speed_scale, 1e-3))))
-            self._send(p2.ARM_SPEED, p2.joint_arg(i, speed))
         self._send(p2.ARM_STATUS, 2)
         deadline = time.monotonic() + self.timeout_s
         while self._state is None and time.monotonic() < deadline:
             time.sleep(0.01)
         if self._state is None:
             raise RunFault(f"arm: no ARMpac from {self.port_name}")
+
+    def power_on(self) -> None:
+        """ARM_POWER on, then each joint's speed (the rig's, scaled)."""
+        self._send(p2.ARM_POWER, 1)
+        time.sleep(self.cfg.power_wait_s)  # the arm shakes for a moment after power-on
+        for i, joint in enumerate(self.cfg.joints, start=1):
+            speed = min(127, max(1, round(joint.speed_ms / max(self.speed_scale, 1e-3))))
+            self._send(p2.ARM_SPEED, p2.joint_arg(i, speed))
+        self.powered = True
 
     def _pulse_loop(self) -> None:
         while not self._stop.wait(PULSE_S):
@@ -226,13 +236,14 @@ class P2OSArm:
             return
         self._closed = True
         try:
-            if self.fault is None:
+            if self.fault is None and self.powered:
                 if self.cfg.at_exit == "park":
                     self._send(p2.ARM_PARK)
                 elif self.cfg.at_exit == "home":
                     self._send(p2.ARM_HOME, p2.ALL_JOINTS)
                 else:
                     self._send(p2.ARM_STOP, p2.ALL_JOINTS)
+            if self.fault is None:
                 self._send(p2.ARM_STATUS, 0)
                 self._send(p2.CLOSE)
         except RunFault:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import hashlib
 import logging
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +44,7 @@ class Trial:
     t_ns: np.ndarray  # (T+1,)
     obj: np.ndarray  # (T+1, 2) P_O^C: object offset from the image centre, px
     theta: np.ndarray  # (T+1, N) commanded joint angles, rad
+    object_place: tuple[float, float, float] | None = None  # x, y (m), yaw (deg); simulation only
 
     @property
     def steps(self) -> int:
@@ -102,6 +103,8 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
     obj_all = _carry_forward(np.array(
         [[np.nan if m.data["offset_u"] is None else m.data["offset_u"],
           np.nan if m.data["offset_v"] is None else m.data["offset_v"]] for m in targets]))
+    truth = rec.topic("/sim/truth")
+    truth_all = (np.array([m.log_time for m in truth], dtype=np.int64), truth)
     out: list[Trial] = []
     start = None
     for ev in events:
@@ -112,12 +115,12 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
         if start is None or d["trial"] != start.data["trial"]:
             continue
         if d["event"] == "centered" or include_failed:
-            trial = _cut(rec, start, ev, cmd_t, theta_all, tgt_t, obj_all)
+            trial = _cut(rec, start, ev, cmd_t, theta_all, tgt_t, obj_all, truth_all)
             if trial is not None:
                 out.append(trial)
         start = None
     if start is not None and include_failed:  # cut short by a crash: up to the last frame
-        trial = _cut(rec, start, None, cmd_t, theta_all, tgt_t, obj_all)
+        trial = _cut(rec, start, None, cmd_t, theta_all, tgt_t, obj_all, truth_all)
         if trial is not None:
             out.append(trial)
     return out
@@ -135,7 +138,8 @@ def _carry_forward(obj: np.ndarray) -> np.ndarray:
     return out
 
 
-def _cut(rec: Recording, start, end, cmd_t, theta_all, tgt_t, obj_all) -> Trial | None:
+def _cut(rec: Recording, start, end, cmd_t, theta_all, tgt_t, obj_all,
+         truth_all) -> Trial | None:
     t0 = start.log_time
     t1 = end.log_time if end is not None else int(cmd_t[-1])
     lo, hi = np.searchsorted(cmd_t, t0, "left"), np.searchsorted(cmd_t, t1, "right")
@@ -146,8 +150,14 @@ def _cut(rec: Recording, start, end, cmd_t, theta_all, tgt_t, obj_all) -> Trial 
     k = np.clip(np.searchsorted(tgt_t, t_ns, "right") - 1, 0, len(tgt_t) - 1)
     d = start.data
     outcome = end.data["event"] if end is not None else "abort"
+    place = None
+    truth_t, truth = truth_all
+    i = int(np.searchsorted(truth_t, t0))
+    if i < len(truth):  # where the simulated object lay at the trial's start
+        x, y = truth[i].data["object"][:2]
+        place = (float(x), float(y), float(truth[i].data.get("object_yaw_deg") or 0.0))
     return Trial(str(rec.path), int(d["trial"]), int(d["place"]), bool(d["guidance"]), outcome,
-                 t_ns, obj_all[k], theta_all[lo:hi])
+                 t_ns, obj_all[k], theta_all[lo:hi], place)
 
 
 def load_trials(paths: Sequence[Path | str],
@@ -208,3 +218,18 @@ def level_samples(trials: Sequence[Trial], n: int, history: int,
         ys.append(tr.theta[1:, n - 1 : n])
         cs.append(tr.theta[:-1, n - 1 : n])
     return LevelData(np.vstack(xs), np.vstack(ys), np.vstack(cs))
+
+
+def settled(trial: Trial, steps: int) -> Trial:
+    """The trial with ``steps`` more steps of holding still at its end.
+
+    A trial ends 0.1 s after the object reaches the centre, too soon for a net to learn
+    that a centred object means *stop*; a person who has centred it does hold still, and
+    while the arm is still the view does not change. Only centred trials are extended.
+    """
+    if steps <= 0 or not trial.centered:
+        return trial
+    period = int(np.median(np.diff(trial.t_ns))) if trial.steps else 33_333_333
+    t_ns = np.concatenate([trial.t_ns, trial.t_ns[-1] + period * np.arange(1, steps + 1)])
+    return replace(trial, t_ns=t_ns, obj=np.vstack([trial.obj, np.repeat(trial.obj[-1:], steps, 0)]),
+                   theta=np.vstack([trial.theta, np.repeat(trial.theta[-1:], steps, 0)]))

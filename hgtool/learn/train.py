@@ -24,7 +24,7 @@ import torch
 
 from hgtool.arm_model import end_effector
 from hgtool.errors import BadInput
-from hgtool.learn.dataset import N_JOINTS, Source, Trial, level_samples, load_trials
+from hgtool.learn.dataset import N_JOINTS, Source, Trial, level_samples, load_trials, settled
 from hgtool.learn.model import Sequences, fit_net, fit_rollout, net_weights
 from hgtool.learn.policy import Net, Policy, flat_inputs, save_policy
 
@@ -43,6 +43,7 @@ class TrainConfig:
     seed: int = 0
     teacher_forcing: bool = False
     include_failed: bool = False
+    settle_steps: int = 15  # steps of holding still appended to centred trials (learning only)
 
 
 @dataclass(frozen=True)
@@ -247,7 +248,10 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
              out: Path | None, progress: Progress = Progress()) -> Report:
     train, val = split_trials(trials, cfg.val_fraction, cfg.seed)
     t0 = time.perf_counter()
-    policy, epochs = fit_policy(train, val, cfg, progress)
+    # learn from trials that end the way a person ends them: holding still once centred;
+    # the figures below are on the trials as recorded
+    policy, epochs = fit_policy([settled(t, cfg.settle_steps) for t in train],
+                                [settled(t, cfg.settle_steps) for t in val], cfg, progress)
     seconds = time.perf_counter() - t0
     report = Report(cfg.arch, cfg.history, len(train), len(val), joint_errors(policy, train, val),
                     final_errors(policy, val), seconds, str(out) if out else None, epochs)
@@ -257,6 +261,10 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
             "recordings": [{"path": s.path, "sha256": s.sha256, "trials": s.trials,
                             "complete": s.complete} for s in sources],
             "trials": {"train": len(train), "val": len(val)},
+            # which trials were held out, and where the training objects lay (replay needs both)
+            "val_trials": [[t.source, t.index] for t in val],
+            "train_places": sorted({(round(t.object_place[0], 4), round(t.object_place[1], 4))
+                                    for t in train if t.object_place is not None}),
             "camera": camera_geometry(trials),
             # no timings: the same data and seed give the same file, byte for byte
             "metrics": {k: v for k, v in report.to_json().items() if k not in ("model", "train_seconds")},

@@ -102,8 +102,8 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "work_us": _NUM, "frame_age_us": _NUM, "frame_seq": {"type": "integer"},
     }),
     "hgtool.SimTruth": _obj("hgtool.SimTruth", {
-        "object": _arr({"type": "number"}), "end_effector": _arr({"type": "number"}),
-        "camera": _arr({"type": "number"}),
+        "object": _arr({"type": "number"}), "object_yaw_deg": _NUM,
+        "end_effector": _arr({"type": "number"}), "camera": _arr({"type": "number"}),
     }),
 }
 
@@ -120,6 +120,7 @@ TOPICS: dict[str, str] = {
     "/loop/timing": "hgtool.LoopTiming",
     "/sim/truth": "hgtool.SimTruth",
     "/log": "foxglove.Log",
+    "/replay/prediction": "foxglove.JointStates",
 }
 
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}

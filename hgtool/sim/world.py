@@ -110,12 +110,14 @@ class SimWorld:
         later: the kinematics run on the log's writer thread, off the loop's hot path."""
         q = self.joints_rad()[:5]
         obj = [self.object.x, self.object.y, self.object.z]
+        yaw = math.degrees(self.object.yaw)
         mount = self.mount
 
         def message() -> dict[str, list[float]]:
             frames = link_frames(q)
             cam = (frames[-1] @ mount.in_gripper())[:3, 3]
-            return {"object": obj, "end_effector": [float(v) for v in frames[-1][:3, 3]],
+            return {"object": obj, "object_yaw_deg": yaw,
+                    "end_effector": [float(v) for v in frames[-1][:3, 3]],
                     "camera": [float(v) for v in cam]}
 
         return message

@@ -1,0 +1,325 @@
+"""replay: a learned model drives the arm, closed loop through the camera.
+
+Each step the camera's frame goes through the detector, the model gives the next joint
+angles from the object's position and its own history, and the arm moves there (clamped
+to its limits; the raw output is logged on ``/replay/prediction``). A dry run does this on
+the simulated rig and touches no device; a live run does it on the rig file's arm and
+camera, with the safety gates of :class:`PolicyController` and a confirmation first.
+
+Every replay is recorded with the same topics as ``record``, so it can be inspected,
+plotted and compared like a recording.
+"""
+
+from __future__ import annotations
+
+import math
+import shlex
+import sys
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hgtool.arm_model import JointLimits, end_effector
+from hgtool.drivers.base import JoystickState
+from hgtool.errors import BadInput, RunFault
+from hgtool.guidance.vision import Target
+from hgtool.learn.dataset import Trial, load_trials
+from hgtool.learn.policy import Policy
+from hgtool.log.schemas import joint_states
+from hgtool.record import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
+from hgtool.rig import PlaceCfg, Rig
+from hgtool.sim.world import SimWorld, rig_intrinsics, rig_limits, rig_mount
+from hgtool.trials import resolve_places
+
+JOINTS = ("j1", "j2", "j3", "j4", "j5")
+
+
+class PolicyController:
+    """The model in the loop, with the safety gates of a live run.
+
+    - ``deadman``: the model runs only while this button is held; on release the arm holds
+      where it is (``measured()``) and the model waits; pressed again, it goes on.
+    - A non-finite output, or one beyond a joint's limits by more than ``margin_rad``, is a
+      fault (the session then holds the arm and stops or parks it): a model that far out is
+      not to be trusted with the rest of the step either. Within that margin the output is
+      clamped to the limits.
+    - ``lost_s``: an object unseen for this long is a fault (live); otherwise the last seen
+      position is kept, as in training.
+    - ``obj``: open loop: trial k is fed ``obj[k]``, the positions recorded in the taught
+      trial, instead of the camera's.
+    - ``strict=False`` (dry runs, which evaluate): a bad output does not end the run; the
+      arm holds (non-finite) or is clamped (out of range), and ``bad_outputs`` counts them,
+      so that one diverging replay fails its trial, not the evaluation.
+    """
+
+    def __init__(self, policy: Policy, limits: JointLimits, *, deadman: str | None = None,
+                 measured: Callable[[], Sequence[float]] | None = None,
+                 lost_s: float | None = None, fps: float = 30.0,
+                 margin_rad: float = math.radians(10),
+                 obj: Sequence[np.ndarray] | None = None, strict: bool = True) -> None:
+        self.policy, self.limits = policy, limits
+        self.outbox: list[tuple[str, int, Any]] = []  # the loop logs these with the tick
+        self.deadman, self.measured, self.lost_s, self.fps = deadman, measured, lost_s, fps
+        self.margin, self.recorded, self.strict = margin_rad, obj, strict
+        self.bad_outputs = 0
+        self.steps = 0
+        self.trial = -1
+        self.paused_ticks = 0
+        self.recorded_obj: np.ndarray | None = None
+
+    def reset(self, q: np.ndarray) -> None:
+        self.trial += 1
+        if self.recorded is not None:
+            self.recorded_obj = self.recorded[min(self.trial, len(self.recorded) - 1)]
+        self.state = self.policy.start(np.asarray(q, dtype=float)[:5])
+        self.last_q = np.asarray(q, dtype=float)[:5].copy()
+        self.last_obj = (0.0, 0.0)
+        self.unseen = 0
+        self.held: np.ndarray | None = None
+        self.steps = 0
+
+    def step(self, target: Target, stick: JoystickState, dt: float, t_ns: int) -> np.ndarray:
+        if self.deadman is not None and self.deadman not in stick.buttons:
+            if self.held is None:  # just released: hold where the arm is now
+                self.held = np.asarray(self.measured() if self.measured else self.last_q,
+                                       dtype=float)[:5]
+            self.paused_ticks += 1
+            return self.held
+        if self.held is not None:  # pressed again: go on from where it stands
+            self.last_q, self.held = self.held, None
+        if self.recorded_obj is not None:
+            obj = tuple(self.recorded_obj[min(self.steps, len(self.recorded_obj) - 1)])
+        elif target.detected:
+            obj, self.unseen = (target.offset_u, target.offset_v), 0
+        else:
+            self.unseen += 1
+            if self.lost_s is not None and self.unseen > self.lost_s * self.fps:
+                raise RunFault(f"replay: the object has not been seen for {self.lost_s:.1f} s")
+            obj = self.last_obj
+        self.last_obj = obj
+        nxt = self.policy.step(self.state, obj)
+        self.steps += 1
+        self.outbox.append(("/replay/prediction", t_ns, joint_states(t_ns, JOINTS, nxt)))
+        if not np.all(np.isfinite(nxt)):
+            if not self.strict:
+                self.bad_outputs += 1
+                self.state = self.policy.start(self.last_q)  # its history is poisoned
+                return self.last_q
+            raise RunFault(f"model: non-finite output at step {self.steps}: {np.round(nxt, 4).tolist()}")
+        low, high = self.limits.low - self.margin, self.limits.high + self.margin
+        bad = np.flatnonzero((nxt < low) | (nxt > high))
+        if bad.size and not self.strict:
+            self.bad_outputs += 1
+        elif bad.size:
+            j = int(bad[0])
+            raise RunFault(f"model: output out of range at step {self.steps}: {JOINTS[j]} = "
+                           f"{math.degrees(nxt[j]):.1f}° (limits {math.degrees(self.limits.low[j]):.1f}°"
+                           f"..{math.degrees(self.limits.high[j]):.1f}°)")
+        self.last_q = self.limits.clamp(nxt)
+        return self.last_q
+
+
+class ReplayStage:
+    """Puts the simulated object at the trial's place (if the camera is simulated)."""
+
+    def __init__(self, world: SimWorld | None, say: Callable[[str], None] | None = None) -> None:
+        self.world, self.say = world, say
+
+    def prepare(self, index, total, place_index, place, wait) -> None:
+        if self.world is not None:
+            self.world.place_object(place)
+        if self.say is not None:
+            self.say(f"replay {index + 1}/{total}")
+
+    def begin(self, t: float, guided: bool) -> None:
+        pass
+
+    def during(self, stick: JoystickState) -> str | None:
+        return None
+
+    def end(self) -> None:
+        pass
+
+
+@dataclass
+class ReplayTrial:
+    label: str
+    centered: bool
+    time_ms: float
+    steps: int
+    final_mm: float = math.nan
+    final_pct: float = math.nan
+    taught_xy: np.ndarray | None = None
+    learned_xy: np.ndarray | None = None
+
+
+@dataclass
+class ReplayResult:
+    mode: str
+    out: Path | None
+    trials: list[ReplayTrial]
+    operator_ms: list[float] = field(default_factory=list)  # the simulated operator, same places
+    fault: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        def q(values: list[float], p: float) -> float | None:
+            ok = [v for v in values if not math.isnan(v)]
+            return float(np.percentile(ok, p)) if ok else None
+
+        out: dict[str, Any] = {"mode": self.mode, "steps": sum(t.steps for t in self.trials),
+                               "out": str(self.out) if self.out else None,
+                               "trials": len(self.trials)}
+        finals = [t.final_mm for t in self.trials if not math.isnan(t.final_mm)]
+        if finals:
+            out["final_error_mm"] = q(finals, 50)
+            out["final_error_pct"] = q([t.final_pct for t in self.trials], 50)
+        times = [t.time_ms for t in self.trials if t.centered]
+        out["success_rate"] = sum(t.centered for t in self.trials) / max(len(self.trials), 1)
+        out["time_to_center_ms"] = {"median": q(times, 50), "p90": q(times, 90)}
+        if self.operator_ms:
+            out["operator_time_to_center_ms"] = {"median": q(self.operator_ms, 50),
+                                                 "p90": q(self.operator_ms, 90)}
+        return out
+
+
+def _xy(theta: np.ndarray) -> np.ndarray:
+    return np.array([end_effector(q)[:3, 3][:2] for q in theta])
+
+
+def held_out_trials(policy: Policy, recording: Path) -> list[Trial]:
+    """The trials of ``recording`` that the model held out in training."""
+    trials, _ = load_trials([recording])
+    held = {(Path(s).name, i) for s, i in policy.header.get("val_trials", [])}
+    return [t for t in trials if (Path(t.source).name, t.index) in held]
+
+
+def draw_new_places(rig: Rig, policy: Policy, count: int, seed: int) -> list[PlaceCfg]:
+    """``count`` places from where the object starts in view, none within 2 cm of a
+    training place."""
+    taken = [tuple(p) for p in policy.header.get("train_places", [])]
+    intr, mount, limits = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
+    pool = resolve_places(rig.model_copy(update={"trials": rig.trials.model_copy(
+        update={"places": rig.trials.places[:1]})}), 1 + 4 * count, seed + 7919, intr, mount,
+        limits)[1:]
+    fresh = [p for p in pool if all(math.hypot(p.x_m - x, p.y_m - y) > 0.02 for x, y in taken)]
+    if len(fresh) < count:
+        raise BadInput(f"--places {count}: only {len(fresh)} places found away from the training ones")
+    return fresh[:count]
+
+
+def _session(rig: Rig, policy: Policy, out: Path, places: list[PlaceCfg], *, seed: int,
+             steps: list[int] | None, obj: np.ndarray | None) -> tuple[Session, RecordResult]:
+    """A dry run: the simulated rig, the policy in place of the person."""
+    opts = RecordOptions(out=out, trials=len(places), guidance="off", seed=seed,
+                         command=shlex.join(["hgtool", *sys.argv[1:]]))
+    hooks = Hooks(controller=lambda s: PolicyController(policy, s.limits, obj=obj,
+                                                        fps=rig.camera.fps, strict=False),
+                  stage=lambda s: ReplayStage(s.world), places=places, steps=steps)
+    session = Session(rig, opts, hooks=hooks)
+    return session, session.run()
+
+
+def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = None,
+            trial: int | None = None, held_out: bool = False, place: tuple[float, float] | None = None,
+            places: int | None = None, steps: int | None = None, seed: int = 0,
+            open_loop: bool = False) -> ReplayResult:
+    """Replay on the simulated rig; see the module's docs for the modes."""
+    taught: list[Trial] = []
+    if recording is not None:
+        taught = held_out_trials(policy, recording) if held_out else \
+            [t for t in load_trials([recording], include_failed=True)[0] if t.index == trial]
+        if not taught:
+            what = "held-out trials of this model" if held_out else f"trial {trial}"
+            raise BadInput(f"{recording}: no {what}")
+        if any(t.object_place is None for t in taught):
+            raise BadInput(f"{recording}: no /sim/truth: a dry run needs a simulated recording "
+                           "to know where the object lay")
+        spots = [PlaceCfg(x_m=t.object_place[0], y_m=t.object_place[1], yaw_deg=t.object_place[2])
+                 for t in taught if t.object_place]
+        lengths = [t.steps for t in taught]
+    elif open_loop:
+        raise BadInput("--open-loop replays a recorded trial: give --recording and --trial")
+    elif place is not None:
+        spots, lengths = [PlaceCfg(x_m=place[0], y_m=place[1])], None
+    else:
+        spots, lengths = draw_new_places(rig, policy, places or 20, seed), None
+    if steps is not None:
+        lengths = [steps] * len(spots)
+    obj = [t.obj for t in taught] if open_loop else None
+    _, result = _session(rig, policy, out, spots, seed=seed, steps=lengths, obj=obj)
+    learned = {t.index: t for t in load_trials([out], include_failed=True)[0]}
+    trials = []
+    for i, r in enumerate(result.trials):
+        lt = learned.get(i)
+        rt = ReplayTrial(f"place {spots[i].x_m:.3f}, {spots[i].y_m:.3f}", r.centered, r.time_ms,
+                         lt.steps if lt else 0, learned_xy=_xy(lt.theta) if lt else None)
+        if taught and lt is not None:
+            tt = taught[i]
+            path = _xy(tt.theta)
+            taught_ee = np.array([end_effector(q)[:3, 3] for q in tt.theta])
+            travelled = float(np.sum(np.linalg.norm(np.diff(taught_ee, axis=0), axis=1)))
+            err = float(np.linalg.norm(end_effector(lt.theta[-1])[:3, 3] - taught_ee[-1]))
+            rt.label = f"trial {tt.index}"
+            rt.final_mm, rt.final_pct = err * 1000, 100 * err / travelled if travelled else math.nan
+            rt.taught_xy = path
+        trials.append(rt)
+    mode = "open-loop" if open_loop else "dry-run"
+    res = ReplayResult(mode, out, trials, fault=result.fault)
+    if places is not None and recording is None and place is None:
+        res.operator_ms = operator_times(rig, spots, seed)
+    return res
+
+
+def operator_times(rig: Rig, spots: list[PlaceCfg], seed: int) -> list[float]:
+    """The simulated operator's times to centre (with guidance) at the same places."""
+    with tempfile.TemporaryDirectory() as tmp:
+        opts = RecordOptions(out=Path(tmp) / "operator.mcap", trials=len(spots), seed=seed,
+                             command="replay: the operator at the same places")
+        result = Session(rig, opts, hooks=Hooks(places=spots)).run()
+    return [t.time_ms for t in result.trials]
+
+
+def plan_text(session: Session, policy: Policy, model: str, speed: float) -> str:
+    rig = session.rig
+    lim = session.limits
+    joints = ", ".join(f"{n} {math.degrees(lo):.0f}..{math.degrees(hi):.0f}°"
+                       for n, lo, hi in zip(JOINTS, lim.low, lim.high, strict=True))
+    deadman = rig.joystick.deadman_button or "none"
+    return (f"replay {model} ({policy.arch}, H={policy.history}) on {rig.name}: arm "
+            f"{session.sources['arm']}, speed ×{speed}, limits (from the arm) {joints}; "
+            f"deadman {deadman}; at the end: {rig.arm.at_exit}")
+
+
+def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: float = 0.5,
+         confirm: Callable[[str], bool], say: Callable[[str], None] | None = None,
+         steps: int | None = None, sim: bool = False, camera: str | None = None,
+         joystick: str | None = None, arm_port: str | None = None,
+         arm_protocol: str | None = None, baud: int | None = None,
+         place: tuple[float, float] | None = None, seed: int = 0) -> ReplayResult:
+    """Replay on the rig's arm and camera, closed loop, behind the safety gates: the plan
+    is confirmed before the arm is powered, the move to the start is slow, the model runs
+    only while the deadman is held, and any fault holds then stops or parks the arm."""
+    opts = RecordOptions(out=out, trials=1, guidance="off", seed=seed, sim=sim, camera=camera,
+                         joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
+                         baud=baud, speed=speed, ramp_deg_s=10.0 * speed, say=say,
+                         command=shlex.join(["hgtool", *sys.argv[1:]]))
+    spot = PlaceCfg(x_m=place[0], y_m=place[1]) if place else rig.trials.places[0]
+    deadman = rig.joystick.deadman_button or None
+    hooks = Hooks(
+        controller=lambda s: PolicyController(policy, s.limits, deadman=deadman,
+                                              measured=lambda: s.arm.state().positions,
+                                              lost_s=0.5, fps=rig.camera.fps),
+        stage=lambda s: ReplayStage(s.world if s.sources["camera"] == "sim" else None, say),
+        places=[spot], steps=[steps] if steps else None,
+        confirm=lambda s: confirm(plan_text(s, policy, model, speed)))
+    session = Session(rig, opts, hooks=hooks)
+    try:
+        result = session.run()
+    except NotConfirmed:
+        return ReplayResult("live", None, [], fault=None)
+    trials = [ReplayTrial("live", t.centered, t.time_ms, 0) for t in result.trials]
+    return ReplayResult("live", out, trials, fault=result.fault)

@@ -1,0 +1,223 @@
+"""replay: the model in the loop, its safety gates, and the live path through the simulated
+P2OS arm (asserted on the bytes the arm received)."""
+
+import math
+
+import numpy as np
+import pytest
+from test_learn import linear_net
+from test_p2os import fast_rig
+
+from hgtool.drivers import p2os_protocol as p2
+from hgtool.drivers.base import JoystickState
+from hgtool.errors import RunFault
+from hgtool.guidance.vision import NOT_FOUND, Target
+from hgtool.learn.dataset import load_trials
+from hgtool.learn.policy import Policy
+from hgtool.learn.train import TrainConfig, train_model
+from hgtool.log.reader import read_recording
+from hgtool.log.schemas import TOPICS
+from hgtool.record import RecordOptions, Session
+from hgtool.replay import PolicyController, dry_run, live
+from hgtool.rig import Rig
+from hgtool.sim.pty_arm import P2OSController
+from hgtool.sim.world import home_rad, rig_limits
+
+HOME = home_rad(Rig())
+SEEN = Target(True, 200, 100, 40, -20, 20, 20, 400)
+
+
+def stepping(bias_deg: float = 0.0, joint: int = 0) -> Policy:
+    """A hand-made model (H = 0) that moves one joint by ``bias_deg`` every step."""
+    nets = [linear_net([0.0] * (n + 3), math.radians(bias_deg) if n == joint else 0.0)
+            for n in range(5)]
+    return Policy("hierarchical", 0, ("j1", "j2", "j3", "j4", "j5"), nets)
+
+
+class TestController:
+    limits = rig_limits(Rig())
+
+    def test_steps_and_logs_the_raw_prediction(self):
+        c = PolicyController(stepping(1.0), self.limits)
+        c.reset(HOME)
+        q = c.step(SEEN, JoystickState(), 1 / 30, 123)
+        assert math.degrees(q[0] - HOME[0]) == pytest.approx(1.0)
+        (topic, t_ns, msg), = c.outbox
+        assert topic == "/replay/prediction" and t_ns == 123 and msg["joints"][0]["name"] == "j1"
+
+    def test_non_finite_output_is_a_fault(self):
+        c = PolicyController(stepping(float("nan")), self.limits)
+        c.reset(HOME)
+        with pytest.raises(RunFault, match="non-finite output at step 1"):
+            c.step(SEEN, JoystickState(), 1 / 30, 0)
+
+    def test_within_the_margin_clamps_beyond_it_faults(self):
+        c = PolicyController(stepping(95.0), self.limits)  # 90° limit + 10° margin
+        c.reset(HOME)
+        assert c.step(SEEN, JoystickState(), 1 / 30, 0)[0] == pytest.approx(self.limits.high[0])
+        c = PolicyController(stepping(105.0), self.limits)
+        c.reset(HOME)
+        with pytest.raises(RunFault, match=r"out of range at step 1: j1 = 105\.0°"):
+            c.step(SEEN, JoystickState(), 1 / 30, 0)
+
+    def test_a_dry_run_counts_bad_outputs_instead_of_stopping(self):
+        c = PolicyController(stepping(float("nan")), self.limits, strict=False)
+        c.reset(HOME)
+        assert np.allclose(c.step(SEEN, JoystickState(), 1 / 30, 0), HOME)  # holds
+        c = PolicyController(stepping(150.0), self.limits, strict=False)
+        c.reset(HOME)
+        assert c.step(SEEN, JoystickState(), 1 / 30, 0)[0] == pytest.approx(self.limits.high[0])
+        assert c.bad_outputs == 1
+
+    def test_deadman_release_holds_where_the_arm_is(self):
+        where = [list(HOME + 0.01)]
+        c = PolicyController(stepping(1.0), self.limits, deadman="BTN_TRIGGER",
+                             measured=lambda: where[0])
+        c.reset(HOME)
+        held = JoystickState(buttons=("BTN_TRIGGER",))
+        c.step(SEEN, held, 1 / 30, 0)
+        q1 = c.step(SEEN, JoystickState(), 1 / 30, 0)  # released
+        q2 = c.step(SEEN, JoystickState(), 1 / 30, 0)
+        assert np.allclose(q1, HOME + 0.01) and np.allclose(q2, q1)
+        assert c.steps == 1  # the model waited
+        c.step(SEEN, held, 1 / 30, 0)
+        assert c.steps == 2
+
+    def test_a_lost_object_is_a_fault_when_live(self):
+        c = PolicyController(stepping(0.0), self.limits, lost_s=0.1, fps=30)
+        c.reset(HOME)
+        c.step(SEEN, JoystickState(), 1 / 30, 0)
+        for _ in range(3):
+            c.step(NOT_FOUND, JoystickState(), 1 / 30, 0)
+        with pytest.raises(RunFault, match=r"not been seen for 0\.1 s"):
+            c.step(NOT_FOUND, JoystickState(), 1 / 30, 0)
+
+
+@pytest.fixture(scope="module")
+def model_and_recording(tmp_path_factory):
+    d = tmp_path_factory.mktemp("replay")
+    rec = d / "sim.mcap"
+    Session(Rig(), RecordOptions(out=rec, trials=10, seed=5, command="test")).run()
+    model = d / "m.safetensors"
+    train_model([rec], TrainConfig(epochs=60, rollout_epochs=10, hidden=16, seed=1), model)
+    return model, rec
+
+
+def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
+    from hgtool.bench.figures import figure_replay
+    from hgtool.learn.policy import load_policy
+
+    model, rec = model_and_recording
+    policy = load_policy(model)
+    out = tmp_path / "replay.mcap"
+    result = dry_run(policy, Rig(), out, recording=rec, trial=0)
+    (taught,) = [t for t in load_trials([rec])[0] if t.index == 0]
+    (r,) = result.trials
+    assert r.steps == taught.steps  # as many steps as the operator took
+    assert r.final_mm >= 0 and not math.isnan(r.final_pct)
+    replayed = read_recording(out)
+    assert set(TOPICS) >= {c for c in ("/camera/image", "/replay/prediction")}
+    assert len(replayed.topic("/replay/prediction")) == taught.steps
+    assert len(replayed.topic("/camera/image")) >= taught.steps
+    figure_replay(result.trials, tmp_path / "replay.png")
+    assert (tmp_path / "replay.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_open_loop_and_new_places(model_and_recording, tmp_path):
+    from hgtool.learn.policy import load_policy
+
+    model, rec = model_and_recording
+    policy = load_policy(model)
+    result = dry_run(policy, Rig(), tmp_path / "o.mcap", recording=rec, trial=1, open_loop=True)
+    assert result.mode == "open-loop" and len(result.trials) == 1
+    spots = dry_run(policy, Rig(), tmp_path / "p.mcap", places=2, steps=20)
+    assert len(spots.trials) == 2
+    trained = policy.header["train_places"]
+    assert all(all(math.hypot(float(t.label.split()[1][:-1]) - x, float(t.label.split()[2]) - y) > 0.02
+                   for x, y in trained) for t in spots.trials)
+    assert len(spots.operator_ms) == 2
+
+
+class TestLiveThroughTheSimulatedArm:
+    rig = fast_rig()
+
+    def run(self, tmp_path, policy, *, confirm=True, steps=6, rig=None, **kw):
+        rig = rig or self.rig.model_copy(update={"joystick": self.rig.joystick.model_copy(
+            update={"deadman_button": ""})})
+        sim = P2OSController(rig, init_s=0.05).start()
+        try:
+            result = live(policy, rig, tmp_path / "live.mcap", confirm=lambda plan: confirm,
+                          steps=steps, sim=True, arm_port=sim.path, arm_protocol="p2os", **kw)
+        finally:
+            sim.stop()
+        return result, list(p2.PacketReader().feed(bytes(sim.received)))
+
+    def test_refusing_sends_no_arm_pos_at_all(self, tmp_path):
+        result, sent = self.run(tmp_path, stepping(1.0), confirm=False)
+        assert result.out is None
+        assert not any(s[0] in (p2.ARM_POS, p2.ARM_POWER, p2.ARM_PARK) for s in sent)
+        assert bytes([p2.ARM_INFO]) in sent  # the plan showed the arm's own limits
+
+    def test_the_end_parks_and_speed_is_scaled(self, tmp_path):
+        result, sent = self.run(tmp_path, stepping(0.5), speed=0.5)
+        assert result.fault is None
+        assert sent[-3:] == [bytes([p2.ARM_PARK]), bytes([p2.ARM_STATUS, 0x3B, 0, 0]),
+                             bytes([p2.CLOSE])]
+        speeds = [s[2] for s in sent if s[0] == p2.ARM_SPEED]
+        assert speeds == [40] * 6  # 20 ms a tick at half speed
+        power = sent.index(bytes([p2.ARM_POWER, 0x3B, 1, 0]))
+        assert all(s[0] != p2.ARM_POS for s in sent[:power])  # nothing moves before power
+
+    def test_a_nan_output_holds_and_stops(self, tmp_path):
+        result, sent = self.run(tmp_path, stepping(float("nan")))
+        assert "non-finite" in result.fault
+        stop = sent.index(bytes([p2.ARM_STOP, 0x3B, 255, 0]))
+        assert all(s[0] != p2.ARM_POS for s in sent[stop:])
+        assert sent[-1] == bytes([p2.CLOSE])
+        rec = read_recording(tmp_path / "live.mcap")
+        assert rec.complete and rec.topic("/trial")[-1].data["event"] == "abort"
+
+    def test_limits_clamp(self, tmp_path):
+        _, sent = self.run(tmp_path, stepping(95.0), steps=2)
+        j1 = [s[2] for s in sent if s[0] == p2.ARM_POS and s[3] == 1]
+        assert 23 in j1  # +90° is tick 23 (sign −1); nothing beyond it was ever sent
+        assert min(j1) >= 23
+
+    def test_releasing_the_deadman_holds(self, tmp_path, monkeypatch):
+        evdev = pytest.importorskip("evdev")
+        from evdev import ecodes as ec
+        from test_evdev_haptics import FakeStick
+
+        class Hand(FakeStick):
+            """Holds the trigger for reads 1-12, lets go for 13-24, holds it again after."""
+
+            reads, in_read = 0, False
+
+            def read_one(self):
+                if self.events:
+                    return self.events.popleft()
+                if self.in_read:
+                    self.in_read = False
+                    return None
+                self.in_read = True
+                self.reads += 1
+                if self.reads in (1, 25):
+                    self.events.append(evdev.InputEvent(0, 0, ec.EV_KEY, ec.BTN_TRIGGER, 1))
+                if self.reads == 13:
+                    self.events.append(evdev.InputEvent(0, 0, ec.EV_KEY, ec.BTN_TRIGGER, 0))
+                return self.read_one()
+
+        monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: Hand())
+        result, _ = self.run(tmp_path, stepping(0.5), steps=30, rig=self.rig,
+                             joystick="/dev/input/event7")
+        assert result.fault is None
+        rec = read_recording(tmp_path / "live.mcap")
+        start = rec.topic("/trial")[0].log_time
+        commands = [(m.log_time, m.data["joints"][0]["position"]) for m in rec.topic("/arm/command")
+                    if m.log_time >= start]
+        predictions = len(rec.topic("/replay/prediction"))
+        assert predictions < 30  # the model waited while the deadman was released
+        j1 = [q for _, q in commands]
+        # a stretch of identical commands: the arm held
+        runs = max(len(list(g)) for _, g in __import__("itertools").groupby(j1))
+        assert runs >= 10
