@@ -227,6 +227,9 @@ def train(
     ] = False,
     include_failed: Annotated[bool, typer.Option(
         "--include-failed", help="Also learn from trials that timed out or were aborted.")] = False,
+    settle_steps: Annotated[int, typer.Option(
+        min=0, help="Steps of holding still appended to each centred trial (learning only).")
+    ] = 15,
     as_json: JsonOpt = False,
 ) -> None:
     """Learn the commanded joint-angle sequence with the paper's hierarchical network."""
@@ -236,7 +239,8 @@ def train(
         raise BadInput(f"--arch: expected hierarchical or flat, got {arch!r}")
     cfg = TrainConfig(arch=arch, history=history, hidden=hidden, epochs=epochs,  # type: ignore[arg-type]
                       rollout_epochs=rollout_epochs, val_fraction=val_fraction, seed=seed,
-                      teacher_forcing=teacher_forcing, include_failed=include_failed)
+                      teacher_forcing=teacher_forcing, include_failed=include_failed,
+                      settle_steps=settle_steps)
     with ui.level_progress() as progress:
         report = train_model(recordings, cfg, out, progress)
     ui.print_train_report(report)

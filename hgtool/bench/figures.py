@@ -25,6 +25,15 @@ def _panels(groups: Sequence[tuple[str, Sequence[TrialSeries]]], title: str):
     return fig, [a[0] for a in axes]
 
 
+def _top_view(ax, label: str) -> None:
+    """An axis for end-effector paths seen from above, the robot's left on the left."""
+    ax.set_title(label)
+    ax.set_xlabel("y (mm, left +)")
+    ax.invert_xaxis()
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+
+
 def figure7(groups: Sequence[tuple[str, Sequence[TrialSeries]]], path: Path) -> None:
     fig, axes = _panels(groups, "Distance from the image centre (Figure 7)")
     cmap = plt.get_cmap("tab10")
@@ -52,11 +61,7 @@ def figure8(groups: Sequence[tuple[str, Sequence[TrialSeries]]], path: Path) -> 
             ax.plot(s.ee_xy[:, 1] * 1000, s.ee_xy[:, 0] * 1000, color=cmap(s.place % 10), lw=1)
             ax.plot(s.ee_xy[-1, 1] * 1000, s.ee_xy[-1, 0] * 1000, "o", color=cmap(s.place % 10),
                     ms=3)
-        ax.set_title(label)
-        ax.set_xlabel("y (mm, left +)")
-        ax.invert_xaxis()  # the robot's left on the left, as seen from behind
-        ax.set_aspect("equal")
-        ax.grid(alpha=0.3)
+        _top_view(ax, label)
     axes[0][0].set_ylabel("x (mm, forward)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -79,11 +84,7 @@ def figure_replay(trials, path: Path) -> None:
             ax.plot(xy[:, 1] * 1000, xy[:, 0] * 1000, color=cmap(i % 10), lw=1.2)
             ax.plot(xy[-1, 1] * 1000, xy[-1, 0] * 1000, "o", color=cmap(i % 10), ms=4)
             ax.plot(xy[0, 1] * 1000, xy[0, 0] * 1000, "s", color="k", ms=3)
-        ax.set_title(label)
-        ax.set_xlabel("y (mm, left +)")
-        ax.invert_xaxis()
-        ax.set_aspect("equal")
-        ax.grid(alpha=0.3)
+        _top_view(ax, label)
     axes[0][0].set_ylabel("x (mm, forward)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

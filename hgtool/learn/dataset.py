@@ -90,7 +90,6 @@ def sha256(path: Path) -> str:
 
 def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
     """The trials of one recording, split by its ``/trial`` events."""
-    events = rec.topic("/trial")
     targets = rec.topic("/vision/target")
     commands = rec.topic("/arm/command")
     if not commands or not targets:
@@ -106,23 +105,12 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
     truth = rec.topic("/sim/truth")
     truth_all = (np.array([m.log_time for m in truth], dtype=np.int64), truth)
     out: list[Trial] = []
-    start = None
-    for ev in events:
-        d = ev.data
-        if d["event"] == "start":
-            start = ev
-            continue
-        if start is None or d["trial"] != start.data["trial"]:
-            continue
-        if d["event"] == "centered" or include_failed:
-            trial = _cut(rec, start, ev, cmd_t, theta_all, tgt_t, obj_all, truth_all)
+    for start, end in rec.trial_spans():
+        outcome = end.data["event"] if end is not None else "abort"
+        if outcome == "centered" or include_failed:
+            trial = _cut(rec, start, end, cmd_t, theta_all, tgt_t, obj_all, truth_all)
             if trial is not None:
                 out.append(trial)
-        start = None
-    if start is not None and include_failed:  # cut short by a crash: up to the last frame
-        trial = _cut(rec, start, None, cmd_t, theta_all, tgt_t, obj_all, truth_all)
-        if trial is not None:
-            out.append(trial)
     return out
 
 

@@ -38,6 +38,22 @@ class Recording:
         return [m for m in self.messages if m.topic == name]
 
 
+    def trial_spans(self) -> list[tuple[Message, Message | None]]:
+        """Each trial's ``/trial`` start event with its end event (centered, timeout or
+        abort); a last trial cut short by a crash has None for its end."""
+        spans: list[tuple[Message, Message | None]] = []
+        start: Message | None = None
+        for ev in self.topic("/trial"):
+            if ev.data["event"] == "start":
+                start = ev
+            elif start is not None and ev.data["trial"] == start.data["trial"]:
+                spans.append((start, ev))
+                start = None
+        if start is not None:
+            spans.append((start, None))
+        return spans
+
+
 _TAIL_ERRORS = (McapError, struct.error, EOFError, ValueError)
 
 

@@ -32,14 +32,10 @@ def trial_series(rec: Recording) -> list[TrialSeries]:
                      math.hypot(m.data["offset_u"], m.data["offset_v"]) for m in targets])
     st_t = np.array([m.log_time for m in states], dtype=np.int64)
     out = []
-    start = None
-    for ev in rec.topic("/trial"):
+    for start, ev in rec.trial_spans():
+        if ev is None:
+            continue
         d = ev.data
-        if d["event"] == "start":
-            start = ev
-            continue
-        if start is None or d["trial"] != start.data["trial"]:
-            continue
         lo, hi = np.searchsorted(tgt_t, start.log_time), np.searchsorted(tgt_t, ev.log_time, "right")
         slo, shi = np.searchsorted(st_t, start.log_time), np.searchsorted(st_t, ev.log_time, "right")
         ee = np.array([end_effector([j["position"] for j in m.data["joints"][:5]])[:3, 3][:2]
@@ -48,5 +44,4 @@ def trial_series(rec: Recording) -> list[TrialSeries]:
         out.append(TrialSeries(int(d["trial"]), int(d["place"]), bool(d["guidance"]), d["event"],
                                (tgt_t[lo:hi] - start.log_time) / 1e9, dist[lo:hi], ee,
                                float(d["elapsed_ms"]) if centred else math.nan))
-        start = None
     return out
