@@ -19,6 +19,7 @@ from hgtool.learn.train import (
     TrainConfig,
     final_errors,
     fit_policy,
+    learn,
     rollout_level,
     split_trials,
     train_model,
@@ -189,9 +190,7 @@ def test_model_file_round_trip(sim_trials, tmp_path):
     assert header["camera"]["width"] == 320 and header["camera"]["f_px"] == pytest.approx(392.52, abs=0.01)
     assert header["hgtool_version"]
     # the saved model is the model: same outputs after the round trip
-    tr, va = split_trials(trials, SMALL.val_fraction, SMALL.seed)
-    pol2, _ = fit_policy([settled(t, SMALL.settle_steps) for t in tr],
-                         [settled(t, SMALL.settle_steps) for t in va], SMALL)
+    pol2, _ = learn(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL)
     assert np.allclose(policy.one_step(trials[0]), pol2.one_step(trials[0]), atol=1e-6)
     save_policy(tmp_path / "again.safetensors", policy)
     again = load_policy(tmp_path / "again.safetensors")

@@ -16,7 +16,7 @@ import numpy as np
 
 from hgtool.learn.dataset import Source, Trial
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import TrainConfig, final_errors, fit_policy, split_trials
+from hgtool.learn.train import TrainConfig, final_errors, learn, split_trials
 
 PAPER_FINAL_ERROR_PCT = 4.4
 
@@ -84,7 +84,7 @@ def compare(trials: Sequence[Trial], sources: Sequence[Source], base: TrainConfi
             test = [trials[i] for i in held]
             train, val = split_trials(rest, base.val_fraction, base.seed + f)
             t0 = time.perf_counter()
-            policy, _ = fit_policy(train, val, variant.cfg)
+            policy, _ = learn(train, val, variant.cfg)
             res.train_seconds.append(time.perf_counter() - t0)
             for e in final_errors(policy, test):
                 res.final_pct.append(e.final_pct)

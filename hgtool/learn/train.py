@@ -174,6 +174,14 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     return Policy("hierarchical", cfg.history, JOINT_NAMES, nets), epochs_run
 
 
+def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
+          progress: Progress = Progress()) -> tuple[Policy, list[int]]:
+    """The training pipeline on split trials: learn from trials that end the way a person
+    ends them, holding still once centred (``settle_steps``); then :func:`fit_policy`."""
+    return fit_policy([settled(t, cfg.settle_steps) for t in train],
+                      [settled(t, cfg.settle_steps) for t in val], cfg, progress)
+
+
 def rollout_level(net: Net, trial: Trial, lower: np.ndarray, n: int, history: int) -> np.ndarray:
     """Level n's own sequence θ_n(0..T) over a trial, given its lower-level inputs."""
     theta = np.empty(trial.steps + 1)
@@ -248,10 +256,7 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
              out: Path | None, progress: Progress = Progress()) -> Report:
     train, val = split_trials(trials, cfg.val_fraction, cfg.seed)
     t0 = time.perf_counter()
-    # learn from trials that end the way a person ends them: holding still once centred;
-    # the figures below are on the trials as recorded
-    policy, epochs = fit_policy([settled(t, cfg.settle_steps) for t in train],
-                                [settled(t, cfg.settle_steps) for t in val], cfg, progress)
+    policy, epochs = learn(train, val, cfg, progress)  # the figures: on the trials as recorded
     seconds = time.perf_counter() - t0
     report = Report(cfg.arch, cfg.history, len(train), len(val), joint_errors(policy, train, val),
                     final_errors(policy, val), seconds, str(out) if out else None, epochs)
