@@ -208,6 +208,64 @@ def devices(as_json: JsonOpt = False) -> None:
 
 
 @app.command()
+def inspect(
+    recording: Annotated[Path, typer.Argument(help="An MCAP recording.", show_default=False)],
+    as_json: JsonOpt = False,
+) -> None:
+    """Topics, rates, duration, version and seed, trials, dropped frames; complete or cut short."""
+    from hgtool.log.inspect import inspect as look
+
+    found = look(recording)
+    ui.print_inspection(found)
+    if as_json:
+        print(json.dumps(found.to_json()))
+
+
+@app.command()
+def recover(
+    recording: Annotated[Path, typer.Argument(help="A recording cut short by a crash.",
+                                              show_default=False)],
+    out: Annotated[Path, typer.Option("--out", "-o", help="The complete file to write.",
+                                      dir_okay=False)],
+    force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
+    as_json: JsonOpt = False,
+) -> None:
+    """Rewrite a recording cut short into a complete, indexed MCAP with every message of its
+    complete chunks."""
+    from hgtool.log.inspect import recover as rescue
+
+    result = rescue(recording, out, force)
+    j = result.to_json()
+    err.print(f"{out}: {j['messages']} messages recovered, {j['duration_s']:.1f} s of recording")
+    if as_json:
+        print(json.dumps(j))
+
+
+@app.command()
+def plot(
+    recording: Annotated[Path, typer.Argument(help="An MCAP recording.", show_default=False)],
+    out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.", dir_okay=False)],
+    trial: Annotated[int | None, typer.Option("--trial", help="Only this trial.")] = None,
+) -> None:
+    """Distance from the centre against time and the end-effector path, per trial."""
+    from hgtool.bench.figures import plot_recording
+    from hgtool.log.inspect import check_mcap
+    from hgtool.log.reader import read_recording
+    from hgtool.log.series import trial_series
+
+    check_mcap(recording)
+    series = trial_series(read_recording(recording, topics=["/trial", "/vision/target",
+                                                            "/arm/state"]))
+    if trial is not None:
+        series = [s for s in series if s.trial == trial]
+    if not series:
+        raise BadInput(f"{recording}: no {'trial ' + str(trial) if trial is not None else 'trials'}"
+                       " to plot")
+    plot_recording(series, out, f"{recording.name}" + (f", trial {trial}" if trial is not None else ""))
+    err.print(f"{out}: {len(series)} trial(s)")
+
+
+@app.command()
 def train(
     recordings: Annotated[list[Path], typer.Argument(
         help="MCAP recordings, or folders of them.", show_default=False)],

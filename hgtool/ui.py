@@ -253,3 +253,24 @@ def print_replay(result: Any) -> None:
         line += (f"; final error median {_f(j['final_error_mm'])} mm, "
                  f"{_f(j['final_error_pct'])}% of the path")
     err.print(line)
+
+
+def print_inspection(found: Any) -> None:
+    j = found.to_json()
+    state = "complete" if j["complete"] else "CUT SHORT (hgtool recover rescues it)"
+    err.print(f"{j['file']}: {state}, {j['duration_s']:.1f} s; hgtool {j['version']}, seed "
+              f"{j['seed']}; dropped frames {j['dropped_frames']}", markup=False)
+    t = Table(title="topics", title_justify="left")
+    for col in ("topic", "schema", "messages", "rate (Hz)"):
+        t.add_column(col, justify="right" if col in ("messages", "rate (Hz)") else "left")
+    for name, v in j["topics"].items():
+        t.add_row(name, v["schema"], str(v["messages"]), _f(v["rate_hz"], 1))
+    err.print(t)
+    if j["trials"]:
+        t = Table(title="trials", title_justify="left")
+        for col in ("trial", "place", "guidance", "outcome", "time to centre (ms)"):
+            t.add_column(col, justify="right")
+        for tr in j["trials"]:
+            t.add_row(str(tr["trial"]), str(tr["place"]), "on" if tr["guidance"] else "off",
+                      tr["outcome"], _f(tr["time_to_center_ms"], 0))
+        err.print(t)

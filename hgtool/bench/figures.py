@@ -89,3 +89,28 @@ def figure_replay(trials, path: Path) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_recording(series: Sequence[TrialSeries], path: Path, title: str) -> None:
+    """One recording's trials: distance from the centre against time, and the
+    end-effector's path from above (Figures 7 and 8 for a single recording)."""
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.4))
+    fig.suptitle(title)
+    cmap = plt.get_cmap("tab10")
+    for s in series:
+        label = f"trial {s.trial} ({'guided' if s.guided else 'unguided'}, {s.outcome})"
+        left.plot(s.t_s, s.distance_px, color=cmap(s.trial % 10), lw=1, label=label)
+        if len(s.ee_xy):
+            right.plot(s.ee_xy[:, 1] * 1000, s.ee_xy[:, 0] * 1000, color=cmap(s.trial % 10), lw=1)
+            right.plot(s.ee_xy[-1, 1] * 1000, s.ee_xy[-1, 0] * 1000, "o",
+                       color=cmap(s.trial % 10), ms=3)
+    left.set_xlabel("time since the trial's start (s)")
+    left.set_ylabel("distance from the image centre (px)")
+    left.grid(alpha=0.3)
+    if len(series) <= 10:
+        left.legend(fontsize=7)
+    _top_view(right, "end-effector path")
+    right.set_ylabel("x (mm, forward)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

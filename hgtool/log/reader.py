@@ -54,7 +54,8 @@ class Recording:
         return spans
 
 
-_TAIL_ERRORS = (McapError, struct.error, EOFError, ValueError)
+_TAIL_ERRORS = (McapError, struct.error, EOFError, ValueError, OSError)  # a damaged tail
+MAGIC = b"\x89MCAP0\r\n"
 
 
 def read_recording(path: Path | str, topics: Iterable[str] | None = None) -> Recording:
@@ -66,7 +67,7 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None) -> Rec
     except OSError as exc:
         raise BadInput(f"{path}: cannot read the recording: {exc.strerror}") from None
     with stream:
-        if stream.read(8) != b"\x89MCAP0\r\n":
+        if stream.read(8) != MAGIC:
             raise BadInput(f"{path}: not an MCAP file")
         stream.seek(0)
         try:

@@ -1,0 +1,118 @@
+"""inspect, recover and plot: on a simulated recording, on one killed with kill -9, and
+on bad input."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import run_cli
+from mcap.reader import make_reader
+
+from hgtool.log.inspect import inspect, recover
+from hgtool.record import RecordOptions, Session
+from hgtool.rig import Rig
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("inspect") / "r.mcap"
+    Session(Rig(), RecordOptions(out=path, trials=3, seed=2, guidance="alternate",
+                                 command="hgtool test")).run()
+    return path
+
+
+def test_inspect_a_complete_recording(recording, capsys):
+    code, out, err = run_cli(["inspect", str(recording), "--json"], capsys)
+    assert code == 0, err
+    j = json.loads(out)
+    assert j["complete"] and j["seed"] == "2" and j["version"]
+    assert j["topics"]["/camera/image"]["schema"] == "foxglove.CompressedImage"
+    assert j["topics"]["/camera/image"]["rate_hz"] == pytest.approx(30, abs=0.5)
+    assert [t["outcome"] for t in j["trials"]] == ["centered"] * 3
+    assert [t["guidance"] for t in j["trials"]] == [True, False, True]
+    assert j["dropped_frames"] == 0
+
+
+def test_recover_a_recording_cut_short(recording, tmp_path, capsys):
+    data = recording.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    assert not inspect(cut).complete
+    out = tmp_path / "fixed.mcap"
+    code, stdout, err = run_cli(["recover", str(cut), "-o", str(out), "--json"], capsys)
+    assert code == 0, err
+    j = json.loads(stdout)
+    with out.open("rb") as f:  # the plain reader: summary, index, every message
+        summary = make_reader(f).get_summary()
+    assert summary.statistics.message_count == j["messages"] > 0
+    assert inspect(out).complete
+    assert inspect(out).metadata["hgtool"]["seed"] == "2"
+    # nothing overwritten: not the input, not an existing output without --force
+    code, _, err = run_cli(["recover", str(cut), "-o", str(cut)], capsys)
+    assert code == 2 and "never writes over" in err
+    code, _, err = run_cli(["recover", str(cut), "-o", str(out)], capsys)
+    assert code == 2 and "already exists" in err
+
+
+def test_a_recording_killed_with_kill_9_loses_at_most_about_a_second(tmp_path):
+    out = tmp_path / "killed.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "hgtool", "record", "--sim", "--realtime",
+                             "--trials", "50", "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 30
+    while (not out.exists() or out.stat().st_size < 200_000) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.0)
+    os.kill(proc.pid, signal.SIGKILL)
+    killed_at = time.time()
+    proc.wait()
+    assert not inspect(out).complete
+    fixed = tmp_path / "fixed.mcap"
+    result = recover(out, fixed)
+    with fixed.open("rb") as f:
+        make_reader(f).get_summary()
+    last = result.span_ns[1] / 1e9
+    assert killed_at - last < 1.6  # flushed every second (plus a frame and the scheduler)
+    assert not (tmp_path / ".killed.mcap.hgtool-reserve").exists()
+
+
+def test_plot(recording, tmp_path, capsys):
+    out = tmp_path / "fig.png"
+    code, _, err = run_cli(["plot", str(recording), "--trial", "1", "-o", str(out)], capsys)
+    assert code == 0, err
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    code, _, err = run_cli(["plot", str(recording), "--trial", "9", "-o", str(out)], capsys)
+    assert code == 2 and "no trial 9" in err
+
+
+@pytest.mark.parametrize(("content", "message"), [
+    (b"", "empty file"),
+    (b"hello, world", "not an MCAP file"),
+    (b"\x89MCAP0\r\n", "no messages"),
+])
+def test_bad_input_is_one_line(tmp_path, capsys, content, message):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(content)
+    for cmd in (["inspect", str(bad)], ["plot", str(bad), "-o", str(tmp_path / "x.png")]):
+        code, _, err = run_cli(cmd, capsys)
+        assert code == 2 and err.count("\n") == 1, (cmd, err)
+    code, _, err = run_cli(["inspect", str(bad)], capsys)
+    assert message in err
+
+
+def test_not_hgtools_topics(tmp_path, capsys):
+    from mcap.writer import Writer
+
+    path = tmp_path / "other.mcap"
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start()
+        ch = w.register_channel("/chatter", "json", w.register_schema("x", "jsonschema", b"{}"))
+        w.add_message(ch, 1, b"{}", 1)
+        w.finish()
+    code, _, err = run_cli(["inspect", str(path)], capsys)
+    assert code == 2 and "not an hgtool recording" in err
