@@ -80,6 +80,13 @@ def record(
     fault: Annotated[list[str] | None, typer.Option(
         "--fault", help="Inject a fault into a simulated device: camera@5s, arm@3s, "
         "joystick@2s, disk@4s (repeatable).")] = None,
+    view: Annotated[bool | None, typer.Option(
+        "--view/--no-view", help="Serve the live view in the browser (default: on with any "
+        "real device).")] = None,
+    view_port: Annotated[int, typer.Option("--view-port", min=0, max=65535,
+                                           help="Its port (0: any free one).")] = 8090,
+    view_host: Annotated[str, typer.Option(
+        "--view-host", help="Its address: loopback unless you say otherwise.")] = "127.0.0.1",
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -103,7 +110,8 @@ def record(
     opts = RecordOptions(out=out, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
                          seed=seed, realtime=realtime, sim=sim, camera=camera,
                          joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
-                         baud=baud, faults=tuple(fault or ()),
+                         baud=baud, faults=tuple(fault or ()), view=view, view_port=view_port,
+                         view_host=view_host,
                          say=lambda text: err.print(f"[bold]{text}[/bold]", highlight=False))
     with ui.status_line() as status:
         result = Session(rig, opts, status=status).run()
@@ -441,6 +449,9 @@ def bench_loop_cmd(
     resolution: Annotated[str, typer.Option(help="Camera size, WxH (320x240, 640x480, ...).")
                           ] = "320x240",
     seconds: Annotated[float, typer.Option(min=1.0, help="How long each run lasts.")] = 10.0,
+    viewers: Annotated[list[int] | None, typer.Option(
+        "--viewers", help="Also run paced with the live view and this many clients watching "
+        "(repeatable: --viewers 0 --viewers 1 --viewers 3).")] = None,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -454,7 +465,7 @@ def bench_loop_cmd(
     except ValueError:
         raise BadInput(f"--resolution: expected WxH such as 320x240, got {resolution!r}") from None
     with err.status(f"running the loop twice for {seconds:.0f} s"):
-        result = bench_loop(load_rig(config), (w, h), seconds)
+        result = bench_loop(load_rig(config), (w, h), seconds, tuple(viewers or ()))
     ui.print_loop_bench(result)
     if as_json:
         print(json.dumps(result))

@@ -27,7 +27,8 @@ from hgtool.log.writer import Image, Item, McapLog
 from hgtool.pinhole import Intrinsics
 from hgtool.rig import Rig
 
-STAGES = ("capture", "detect", "guidance", "force_write", "joystick_read", "arm_write", "log")
+STAGES = ("capture", "detect", "guidance", "force_write", "joystick_read", "arm_write", "log",
+          "view")
 WORK_STAGES = STAGES[1:]
 
 
@@ -133,6 +134,7 @@ class Loop:
         self.last_seq: int | None = None
         self.work_us: list[float] = []
         self.ticks = 0
+        self.publish: Callable[[Tick], None] | None = None  # the live view's hand-over
 
     def start_teleop(self, q: np.ndarray, guided: bool) -> None:
         self.controller.reset(q)
@@ -180,8 +182,11 @@ class Loop:
         stages = {"capture": (t0 - c0) / 1e3, "detect": (t1 - t0) / 1e3,
                   "guidance": (t2 - t1) / 1e3, "force_write": (t3 - t2) / 1e3,
                   "joystick_read": (t4 - t3) / 1e3, "arm_write": (t5 - t4) / 1e3,
-                  "log": (t6 - t5) / 1e3}
+                  "log": (t6 - t5) / 1e3, "view": 0.0}
         tick = Tick(frame, target, force, self.joystick, command, arm_state, stages)
+        if self.publish is not None:
+            self.publish(tick)
+            stages["view"] = (pc() - t6) / 1e3
         age_us = max(0.0, (self.clock.now() - frame.t) * 1e6) if not self.clock.virtual else 0.0
         items.append(("/loop/timing", t_ns, {"stages_us": stages, "work_us": tick.work_us,
                                              "frame_age_us": age_us, "frame_seq": frame.seq}))

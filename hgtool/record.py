@@ -58,6 +58,9 @@ class RecordOptions:
     stop_after_s: float | None = None  # end the session after this much wall time (benchmarks)
     speed: float = 1.0  # scales the real arm's joint speeds (replay runs slower)
     ramp_deg_s: float | None = None  # move to the start pose no faster than this
+    view: bool | None = None  # the live view in the browser (None: on with any real device)
+    view_host: str = "127.0.0.1"
+    view_port: int = 8090  # 0: any free port
 
 
 @dataclass(frozen=True)
@@ -196,6 +199,8 @@ class Session:
         self._status_mark = (0.0, 0)  # (wall time, frames) at the last status line
         self._spec: TrialSpec | None = None
         self._phase = "starting"
+        self._trial_t0 = 0.0
+        self.view: Any = None
 
     def _open_arm(self) -> Arm:
         rig, kind = self.rig, self.sources["arm"]
@@ -241,6 +246,25 @@ class Session:
             self.camera.close()
             raise
 
+    def _open_view(self, opened: list[Any]) -> Any:
+        on = self.opts.view
+        if on is None:
+            on = any(v != "sim" for v in self.sources.values())
+        if not on:
+            return None
+        from hgtool.view import LiveView
+
+        try:
+            view = LiveView(self.opts.view_host, self.opts.view_port, self.intrinsics.center,
+                            self.rig.vision.center_area_px, self.rig.camera.fps)
+        except OSError as exc:
+            for device in reversed(opened):
+                device.close()
+            raise BadInput(f"--view-port {self.opts.view_port}: cannot serve the live view: "
+                           f"{exc.strerror}") from None
+        (self.opts.say or log.warning)(f"live view: {view.url}")
+        return view
+
     def run(self) -> RecordResult:
         wall0 = time.monotonic()
         self._deadline = None if self.opts.stop_after_s is None else wall0 + self.opts.stop_after_s
@@ -271,10 +295,13 @@ class Session:
             for device in reversed(opened):
                 device.close()
             raise
+        self.view = self._open_view([*opened, log_file])
         loop = Loop(self.rig, self.camera, self.haptics, self.arm, self.clock, log_file,
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
                     truth=self.world.truth if self.sources["camera"] == "sim" else None)
         self.loop = loop
+        if self.view is not None:
+            loop.publish = self._publish
         if self.hooks.controller is not None:
             loop.controller = self.hooks.controller(self)
         fault: str | None = None
@@ -313,6 +340,8 @@ class Session:
                  ("hold the arm", self.arm.hold)]
         if fault is not None:
             steps.append(("log the abort", lambda: self._abort(loop, t, fault)))
+        if self.view is not None:
+            steps.append(("close the live view", self.view.close))
         steps += [("release the joystick", self.haptics.close),
                   ("end the arm's session", self.arm.close),
                   ("close the camera", self.camera.close),
@@ -345,6 +374,14 @@ class Session:
         self._check(loop)
         self._report(tick)
         return tick
+
+    def _publish(self, tick: Tick) -> None:
+        """Hand the tick to the live view (inside the loop's timed work: its cost shows)."""
+        spec = self._spec
+        self.view.publish(tick.frame, tick.target, tick.force, tick.joystick, {
+            "trial": spec.index + 1 if spec else 0, "trials": len(self.plan),
+            "place": spec.place + 1 if spec else 0, "guided": bool(spec and spec.guided),
+            "phase": self._phase, "elapsed_s": tick.frame.t - self._trial_t0})
 
     def _go_home(self, loop: Loop) -> None:
         """Command home and run the loop (logging, no guidance) until the arm is there; with
@@ -389,6 +426,7 @@ class Session:
         # the trial begins with its first frame: everything starts at that time
         tick = loop.tick()
         clock.start(tick.frame.t)
+        self._trial_t0 = tick.frame.t
         self.stage.begin(tick.frame.t, spec.guided)
         loop.start_teleop(self.home, spec.guided)
         loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,

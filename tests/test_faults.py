@@ -18,7 +18,7 @@ from hgtool.sim.pty_arm import P2OSController
 
 def run(tmp_path, faults=(), rig=None, **kw):
     opts = RecordOptions(out=tmp_path / "r.mcap", trials=3, seed=2, command="test",
-                         faults=tuple(faults), **kw)
+                         faults=tuple(faults), view=False, **kw)
     session = Session(rig or Rig(), opts)
     return session, session.run()
 

@@ -88,7 +88,7 @@ def test_contents(recorded):
                                                 "camera"]
     timing = rec.topic("/loop/timing")[0].data
     assert set(timing["stages_us"]) == {"capture", "detect", "guidance", "force_write",
-                                        "joystick_read", "arm_write", "log"}
+                                        "joystick_read", "arm_write", "log", "view"}
     ann = rec.topic("/camera/annotations")[0].data["points"]
     assert [a["type"] for a in ann] == [2, 4]  # '□' then '+'
     truth = rec.topic("/sim/truth")[0].data

@@ -147,7 +147,8 @@ class TestLiveThroughTheSimulatedArm:
         sim = P2OSController(rig, init_s=0.05).start()
         try:
             result = live(policy, rig, tmp_path / "live.mcap", confirm=lambda plan: confirm,
-                          steps=steps, sim=True, arm_port=sim.path, arm_protocol="p2os", **kw)
+                          steps=steps, sim=True, arm_port=sim.path, arm_protocol="p2os",
+                          view=False, **kw)
         finally:
             sim.stop()
         return result, list(p2.PacketReader().feed(bytes(sim.received)))

@@ -64,7 +64,7 @@ def test_a_session_through_the_real_driver(tmp_path):
     try:
         result = Session(RIG, RecordOptions(out=tmp_path / "r.mcap", trials=2, seed=1, sim=True,
                                             arm_port=sim.path, arm_protocol="ssc32",
-                                            command="test")).run()
+                                            command="test", view=False)).run()
         assert result.fault is None
         assert [t.centered for t in result.trials] == [True, True]
     finally:

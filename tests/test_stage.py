@@ -122,7 +122,7 @@ def test_a_session_with_a_person_at_a_real_stick(tmp_path, monkeypatch):
     said = []
     out = tmp_path / "r.mcap"
     session = Session(Rig(), RecordOptions(out=out, trials=3, sim=True, joystick="/dev/input/event7",
-                                           say=said.append, command="test"))
+                                           say=said.append, command="test", view=False))
     result = session.run()
     assert result.fault is None  # the person ended it: not a failure
     assert [t.outcome for t in result.trials] == ["abort", "abort"]

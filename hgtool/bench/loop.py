@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import resource
 import tempfile
+import threading
 import time
+import urllib.request
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +27,7 @@ from hgtool.rig import CameraCfg, Rig
 
 NAMES = {"capture": "capture", "detect": "detect", "guidance": "guidance",
          "force_write": "force write", "joystick_read": "joystick read",
-         "arm_write": "arm write", "log": "log (queue)"}
+         "arm_write": "arm write", "log": "log (queue)", "view": "view (hand-over)"}
 
 
 def _stats_ms(us: list[float]) -> dict[str, float]:
@@ -41,12 +43,37 @@ def _cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path) -> dict[str, Any]:
-    opts = RecordOptions(out=tmp / f"loop-{'paced' if paced else 'fast'}.mcap", trials=100_000,
-                         seed=0, realtime=paced, stop_after_s=seconds, command="bench loop")
+def _watch(session: Session, stop: threading.Event) -> None:
+    """A viewer of the live view's stream: reads and discards its JPEGs."""
+    while getattr(session, "view", None) is None and not stop.is_set():
+        time.sleep(0.01)
+    if stop.is_set():
+        return
+    with urllib.request.urlopen(session.view.url + "stream.mjpg", timeout=5) as r:
+        while not stop.is_set() and r.read1(65536):
+            pass
+
+
+def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
+             viewers: int | None = None) -> dict[str, Any]:
+    """``viewers``: serve the live view and have that many clients watch it."""
+    name = "paced" if paced else "fast"
+    if viewers is not None:
+        name = f"paced, view, {viewers} viewer(s)"
+    opts = RecordOptions(out=tmp / f"loop-{name}.mcap", trials=100_000, seed=0, realtime=paced,
+                         stop_after_s=seconds, command="bench loop", view=viewers is not None,
+                         view_port=0, say=lambda s: None)
     session = Session(rig, opts)
+    stop = threading.Event()
+    watchers = [threading.Thread(target=_watch, args=(session, stop), daemon=True)
+                for _ in range(viewers or 0)]
+    for w in watchers:
+        w.start()
     cpu0, wall0 = _cpu_s(), time.monotonic()
-    result = session.run()
+    try:
+        result = session.run()
+    finally:
+        stop.set()
     cpu, wall = _cpu_s() - cpu0, time.monotonic() - wall0
     stages: dict[str, list[float]] = {s: [] for s in STAGES}
     work: list[float] = []
@@ -60,7 +87,7 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path) -> dict[str, Any]
     out["log encode (writer)"] = _stats_ms(log.encode_us)
     out["log write (writer)"] = _stats_ms(log.write_us)
     return {
-        "mode": "paced" if paced else "fast",
+        "mode": name,
         "ticks": result.frames, "wall_s": wall,
         "stages_ms": out,
         "work_ms": _stats_ms(work),
@@ -71,13 +98,15 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path) -> dict[str, Any]
     }
 
 
-def bench_loop(rig: Rig, resolution: tuple[int, int], seconds: float) -> dict[str, Any]:
+def bench_loop(rig: Rig, resolution: tuple[int, int], seconds: float,
+               viewers: tuple[int, ...] = ()) -> dict[str, Any]:
     w, h = resolution
     rig = rig.model_copy(update={"camera": CameraCfg(**(rig.camera.model_dump() |
                                                          {"width": w, "height": h}))})
     with tempfile.TemporaryDirectory() as tmp:
         fast = run_once(rig, seconds, False, Path(tmp))
         paced = run_once(rig, seconds, True, Path(tmp))
+        viewed = [run_once(rig, seconds, True, Path(tmp), n) for n in viewers]
     # the fastest rate at which the whole pipeline (loop and writer) kept up
     return {"resolution": f"{w}x{h}", "budget_ms": 1000.0 / rig.camera.fps, "fast": fast,
-            "paced": paced, "sustainable_hz": fast["rate_hz"]}
+            "paced": paced, "viewed": viewed, "sustainable_hz": fast["rate_hz"]}

@@ -1,0 +1,107 @@
+"""The live view: a real `record --sim --realtime --view` read over HTTP, several viewers at
+once, and a real browser's screenshot of the page."""
+
+import json
+import shutil
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+
+import cv2
+import numpy as np
+import pytest
+
+from hgtool.view import BOUNDARY
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    out = tmp_path_factory.mktemp("view") / "r.mcap"
+    proc = subprocess.Popen([sys.executable, "-m", "hgtool", "record", "--sim", "--realtime",
+                             "--view", "--view-port", "0", "--trials", "20", "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    url = None
+    deadline = time.monotonic() + 30
+    while url is None and time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if "live view: " in line:
+            url = line.split("live view: ")[1].strip()
+    threading.Thread(target=proc.stderr.read, daemon=True).start()  # keep the pipe drained
+    assert url, "the view never said where it is"
+    yield url
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def read_stream(url: str, seconds: float) -> list[bytes]:
+    """JPEGs from the MJPEG stream for ``seconds``."""
+    frames, buf = [], b""
+    with urllib.request.urlopen(url + "stream.mjpg", timeout=5) as r:
+        assert r.headers["Content-Type"] == f"multipart/x-mixed-replace; boundary={BOUNDARY}"
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            buf += r.read1(65536)
+            while True:
+                start = buf.find(b"\xff\xd8")
+                stop = buf.find(b"\xff\xd9", start + 2)
+                if start < 0 or stop < 0:
+                    break
+                frames.append(buf[start : stop + 2])
+                buf = buf[stop + 2 :]
+    return frames
+
+
+def yellowish(image: np.ndarray) -> int:
+    b, g, r = (image[..., i].astype(int) for i in range(3))
+    return int(np.sum((r > 190) & (g > 150) & (b < 140)))
+
+
+def test_the_stream_arrives_at_the_camera_rate_with_the_overlay(served):
+    assert served.startswith("http://127.0.0.1:")  # loopback unless told otherwise
+    frames = read_stream(served, 2.0)
+    # about the camera's 30 fps; never more (a loose bound: the machine may be busy)
+    assert 20 <= len(frames) <= 64, len(frames)
+    image = cv2.imdecode(np.frombuffer(frames[-1], np.uint8), cv2.IMREAD_COLOR)
+    assert image.shape == (240, 320, 3)
+    square = image[105:136, 145:176]  # the '□' (±10 px) around the centre (160, 120)
+    assert yellowish(square) >= 20
+    state = json.loads(urllib.request.urlopen(served + "state.json", timeout=5).read())
+    assert set(state) == {"trial", "trials", "place", "guided", "phase", "elapsed_s"}
+    assert state["trials"] == 20
+
+
+def test_several_viewers_at_once(served):
+    counts = [0, 0, 0]
+
+    def watch(i: int) -> None:
+        counts[i] = len(read_stream(served, 1.5))
+
+    threads = [threading.Thread(target=watch, args=(i,)) for i in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert all(c >= 10 for c in counts), counts
+
+
+def test_the_page(served):
+    page = urllib.request.urlopen(served, timeout=5).read().decode()
+    assert '<img id="view" src="/stream.mjpg"' in page
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Chromium (.ci/run installs it)")
+def test_a_real_browser_shows_the_image_and_the_overlay(served, tmp_path):
+    shot = tmp_path / "page.png"
+    subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                    "--no-first-run", "--disable-background-networking",
+                    "--disable-component-update", "--disable-sync",
+                    f"--user-data-dir={tmp_path / 'profile'}", "--window-size=700,560",
+                    "--virtual-time-budget=3000", f"--screenshot={shot}", served],
+                   check=True, timeout=60, capture_output=True)
+    image = cv2.imread(str(shot))
+    assert image is not None and image.shape[1] == 700
+    view = image[16:496, 16:656]  # the <img>, 640 px wide at the page's margin
+    assert yellowish(view) >= 50  # the '□' (scaled ×2)
+    assert float(view.std()) > 10  # a camera image, not an empty box
