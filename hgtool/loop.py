@@ -22,7 +22,14 @@ from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickS
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
 from hgtool.guidance.mapping import JointMapping, PlanarMapping, make_mapping
 from hgtool.guidance.vision import Detector, Target
-from hgtool.log.schemas import joint_states, log_message, num, stamp, view_annotations
+from hgtool.log.schemas import (
+    force_arrow,
+    joint_states,
+    log_message,
+    num,
+    stamp,
+    view_annotations,
+)
 from hgtool.log.writer import Image, Item, McapLog
 from hgtool.pinhole import Intrinsics
 from hgtool.rig import Rig
@@ -212,6 +219,7 @@ class Loop:
             ("/arm/command", t_ns, lambda: joint_states(t_ns, names, command)),
             ("/arm/state", t_ns, lambda: joint_states(t_ns, names, state_q)),
             ("/tf", t_ns, lambda: tf_message(t_ns, state_q, mount)),
+            ("/scene", t_ns, lambda: force_arrow(t_ns, force.fx, force.fy)),
         ]
         if self.truth is not None:
             items.append(("/sim/truth", t_ns, self.truth()))

@@ -47,7 +47,7 @@ def test_the_plain_mcap_reader_opens_it(recorded):
                   for k, v in summary.statistics.channel_message_counts.items()}
     assert topics == TOPICS
     assert counts["/camera/image"] == counts["/vision/target"] == result.frames
-    for topic in ("/guidance/force", "/joystick/state", "/arm/command", "/arm/state", "/tf",
+    for topic in ("/guidance/force", "/joystick/state", "/arm/command", "/arm/state", "/tf", "/scene",
                   "/loop/timing", "/sim/truth", "/camera/annotations"):
         assert counts[topic] == result.frames
 
@@ -91,6 +91,8 @@ def test_contents(recorded):
                                         "joystick_read", "arm_write", "log", "view"}
     ann = rec.topic("/camera/annotations")[0].data["points"]
     assert [a["type"] for a in ann] == [2, 4]  # '□' then '+'
+    arrows = [m.data["entities"][0]["arrows"] for m in rec.topic("/scene")]
+    assert any(arrows) and all(e == [] or e[0]["shaft_length"] > 0 for e in arrows)
     truth = rec.topic("/sim/truth")[0].data
     assert truth["object"][2] == pytest.approx(-0.39)
 

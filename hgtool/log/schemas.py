@@ -76,6 +76,18 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "message": {"type": "string"}, "name": {"type": "string"},
         "file": {"type": "string"}, "line": {"type": "integer"},
     }),
+    "foxglove.SceneUpdate": _obj("foxglove.SceneUpdate", {
+        "deletions": _arr({"type": "object"}),
+        "entities": _arr({"type": "object", "properties": {
+            "timestamp": _TIME, "frame_id": {"type": "string"}, "id": {"type": "string"},
+            "lifetime": _TIME, "frame_locked": {"type": "boolean"},
+            "arrows": _arr({"type": "object", "properties": {
+                "pose": {"type": "object", "properties": {"position": _VEC3,
+                                                           "orientation": _QUAT}},
+                "shaft_length": {"type": "number"}, "shaft_diameter": {"type": "number"},
+                "head_length": {"type": "number"}, "head_diameter": {"type": "number"},
+                "color": _COLOR}})}}),
+    }),
     "hgtool.Target": _obj("hgtool.Target", {
         "detected": {"type": "boolean"}, "u": _NUM, "v": _NUM,
         "offset_u": _NUM, "offset_v": _NUM, "width": _NUM, "height": _NUM, "area": _NUM,
@@ -116,6 +128,7 @@ TOPICS: dict[str, str] = {
     "/arm/command": "foxglove.JointStates",
     "/arm/state": "foxglove.JointStates",
     "/tf": "foxglove.FrameTransforms",
+    "/scene": "foxglove.SceneUpdate",
     "/trial": "hgtool.TrialEvent",
     "/loop/timing": "hgtool.LoopTiming",
     "/sim/truth": "hgtool.SimTruth",
@@ -173,3 +186,22 @@ def view_annotations(t_ns: int, center: tuple[float, float], half_side: float,
                        "outline_colors": [], "fill_color": _color(0, 0, 0, 0),
                        "thickness": 2.0})
     return {"circles": [], "points": points, "texts": []}
+
+
+def force_arrow(t_ns: int, fx: float, fy: float) -> dict[str, Any]:
+    """/scene: the guidance force as an arrow in the camera frame (x right, y down in the
+    image), 10 cm at full force; a zero force is an empty scene."""
+    ts = stamp(t_ns)
+    magnitude = math.hypot(fx, fy)
+    entity: dict[str, Any] = {"timestamp": ts, "frame_id": "camera", "id": "guidance-force",
+                              "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": True,
+                              "arrows": []}
+    if magnitude > 0:
+        # the stick's forward is the image's up (−y): the arrow turns about the optical axis
+        angle = math.atan2(-fy, fx)
+        q = {"x": 0.0, "y": 0.0, "z": math.sin(angle / 2), "w": math.cos(angle / 2)}
+        entity["arrows"].append({
+            "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.05}, "orientation": q},
+            "shaft_length": 0.1 * magnitude, "shaft_diameter": 0.004, "head_length": 0.015,
+            "head_diameter": 0.01, "color": {"r": 0.0, "g": 0.8, "b": 1.0, "a": 1.0}})
+    return {"deletions": [], "entities": [entity]}
