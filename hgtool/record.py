@@ -246,7 +246,7 @@ class Session:
             self.camera.close()
             raise
 
-    def _open_view(self, opened: list[Any]) -> Any:
+    def _open_view(self) -> Any:
         on = self.opts.view
         if on is None:
             on = any(v != "sim" for v in self.sources.values())
@@ -258,8 +258,6 @@ class Session:
             view = LiveView(self.opts.view_host, self.opts.view_port, self.intrinsics.center,
                             self.rig.vision.center_area_px, self.rig.camera.fps)
         except OSError as exc:
-            for device in reversed(opened):
-                device.close()
             raise BadInput(f"--view-port {self.opts.view_port}: cannot serve the live view: "
                            f"{exc.strerror}") from None
         (self.opts.say or log.warning)(f"live view: {view.url}")
@@ -288,14 +286,17 @@ class Session:
             if self.hooks.stage is not None:
                 self.stage = self.hooks.stage(self)
             opened += [self.camera, self.haptics]
+            # the view before the recording: a busy port must not leave an empty file behind
+            self.view = self._open_view()
             disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
                 self.faults.at else None
             log_file = open_log(self.opts.out, self.rig, self.opts, self.clock, disk)
         except BaseException:
             for device in reversed(opened):
                 device.close()
+            if self.view is not None:
+                self.view.close()
             raise
-        self.view = self._open_view([*opened, log_file])
         loop = Loop(self.rig, self.camera, self.haptics, self.arm, self.clock, log_file,
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
                     truth=self.world.truth if self.sources["camera"] == "sim" else None)
@@ -346,11 +347,16 @@ class Session:
                   ("end the arm's session", self.arm.close),
                   ("close the camera", self.camera.close),
                   ("close the recording", log_file.close)]
+        interrupted = False
         for what, step in steps:
             try:
                 step()
+            except KeyboardInterrupt:  # a second Ctrl-C: finish the safe ending first
+                interrupted = True
             except Exception as exc:
                 log.warning("shutdown: could not %s: %s", what, exc)
+        if interrupted:
+            raise KeyboardInterrupt
 
     def _abort(self, loop: Loop, t: float, fault: str) -> None:
         t_ns = round(t * 1e9)

@@ -210,3 +210,32 @@ def test_dropped_frames_are_counted_and_logged(tmp_path, monkeypatch):
     assert [m.data["message"] for m in rec.topic("/log")] == ["dropped 5 frame(s)"]
     seqs = [m.data["frame_seq"] for m in rec.topic("/loop/timing")]
     assert len(seqs) == result.frames and seqs[-1] == result.frames - 1 + 5
+
+
+def test_a_busy_view_port_leaves_no_file(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.listen()
+        port = sock.getsockname()[1]
+        out = tmp_path / "r.mcap"
+        code, _, err = run_cli(["record", "--sim", "--view", "--view-port", str(port),
+                                "--trials", "1", "--out", str(out)], capsys)
+    assert code == 2 and "cannot serve the live view" in err
+    assert not out.exists()
+
+
+def test_a_second_ctrl_c_during_shutdown_still_closes_the_recording(tmp_path, monkeypatch):
+    calls = {"n": 0}
+
+    def impatient(self):
+        calls["n"] += 1
+        raise KeyboardInterrupt  # the person presses Ctrl-C again while hgtool is stopping
+
+    _fail_at(monkeypatch, SimCamera, "read", 30, KeyboardInterrupt())
+    monkeypatch.setattr(SimHaptics, "close", impatient)
+    with pytest.raises(KeyboardInterrupt):
+        record(tmp_path / "r.mcap", trials=2)
+    assert calls["n"] == 1
+    assert read_recording(tmp_path / "r.mcap").complete  # closed all the same
