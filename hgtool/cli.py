@@ -80,6 +80,10 @@ def record(
     fault: Annotated[list[str] | None, typer.Option(
         "--fault", help="Inject a fault into a simulated device: camera@5s, arm@3s, "
         "joystick@2s, disk@4s (repeatable).")] = None,
+    command_noise: Annotated[float, typer.Option(
+        "--command-noise", min=0.0, max=10.0, help="Disturb the arm's commands by this many "
+        "degrees (slow noise) while the person drives, so that the recording teaches a "
+        "learned policy how to correct (default 0: none).")] = 0.0,
     view: Annotated[bool | None, typer.Option(
         "--view/--no-view", help="Serve the live view in the browser (default: on with any "
         "real device).")] = None,
@@ -111,6 +115,7 @@ def record(
                          seed=seed, realtime=realtime, sim=sim, camera=camera,
                          joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
                          baud=baud, faults=tuple(fault or ()), view=view, view_port=view_port,
+                         command_noise_deg=command_noise,
                          view_host=view_host,
                          say=lambda text: err.print(f"[bold]{text}[/bold]", highlight=False))
     with ui.status_line() as status:

@@ -142,6 +142,8 @@ class Loop:
         self.work_us: list[float] = []
         self.ticks = 0
         self.publish: Callable[[Tick], None] | None = None  # the live view's hand-over
+        # added to what the arm receives, not to what is logged as commanded (see record)
+        self.disturb: Callable[[float], np.ndarray] | None = None
 
     def start_teleop(self, q: np.ndarray, guided: bool) -> None:
         self.controller.reset(q)
@@ -176,7 +178,10 @@ class Loop:
         q = self.controller.step(target, self.joystick, dt, frame.t_ns) if self.teleop \
             else self.hold_q
         command = np.append(q, self.gripper_rad)
-        self.arm.command(command)
+        if self.disturb is not None and self.teleop:
+            self.arm.command(command + np.append(self.disturb(dt), 0.0))
+        else:
+            self.arm.command(command)
         arm_state = self.arm.state()
         t5 = pc()
         t_ns = frame.t_ns

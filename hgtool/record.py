@@ -59,6 +59,7 @@ class RecordOptions:
     speed: float = 1.0  # scales the real arm's joint speeds (replay runs slower)
     ramp_deg_s: float | None = None  # move to the start pose no faster than this
     view: bool | None = None  # the live view in the browser (None: on with any real device)
+    command_noise_deg: float = 0.0  # disturb the arm's commands during trials (see Disturbance)
     view_host: str = "127.0.0.1"
     view_port: int = 8090  # 0: any free port
 
@@ -172,6 +173,26 @@ class Hooks:
     places: list[PlaceCfg] | None = None
     steps: list[int] | None = None  # per trial: run exactly this many frames
     confirm: Callable[[Any], bool] | None = None  # given the arm (limits read): go on?
+
+
+class Disturbance:
+    """A slow random disturbance of the arm's joints while a person drives it (each joint an
+    Ornstein-Uhlenbeck process, ``std_deg``, 0.3 s), added to what the arm receives and not
+    to what is logged as commanded. The person sees the arm off course and corrects it, so
+    the recording shows corrections from states a little off the path, which is what a
+    learned policy needs when it drives the arm itself (DART: Laskey et al., 2017)."""
+
+    TAU_S = 0.3
+
+    def __init__(self, std_deg: float, seed: int) -> None:
+        self.std = math.radians(std_deg)
+        self.rng = np.random.default_rng([seed, 0xDA27])
+        self.x = np.zeros(5)
+
+    def __call__(self, dt: float) -> np.ndarray:
+        a = math.exp(-dt / self.TAU_S)
+        self.x = a * self.x + self.std * math.sqrt(1 - a * a) * self.rng.standard_normal(5)
+        return self.x
 
 
 class NotConfirmed(Exception):
@@ -305,6 +326,8 @@ class Session:
             loop.publish = self._publish
         if self.hooks.controller is not None:
             loop.controller = self.hooks.controller(self)
+        if self.opts.command_noise_deg > 0:
+            loop.disturb = Disturbance(self.opts.command_noise_deg, self.opts.seed)
         fault: str | None = None
         try:
             for spec in self.plan:

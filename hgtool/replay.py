@@ -202,13 +202,15 @@ def draw_new_places(rig: Rig, policy: Policy, count: int, seed: int) -> list[Pla
     training place."""
     taken = [tuple(p) for p in policy.header.get("train_places", [])]
     intr, mount, limits = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
-    pool = resolve_places(rig.model_copy(update={"trials": rig.trials.model_copy(
-        update={"places": rig.trials.places[:1]})}), 1 + 4 * count, seed + 7919, intr, mount,
-        limits)[1:]
-    fresh = [p for p in pool if all(math.hypot(p.x_m - x, p.y_m - y) > 0.02 for x, y in taken)]
-    if len(fresh) < count:
-        raise BadInput(f"--places {count}: only {len(fresh)} places found away from the training ones")
-    return fresh[:count]
+    one = rig.model_copy(update={"trials": rig.trials.model_copy(
+        update={"places": rig.trials.places[:1]})})
+    fresh: list[PlaceCfg] = []
+    for pool_size in (4 * count, 16 * count, 64 * count):  # draw more until enough are far enough
+        pool = resolve_places(one, 1 + pool_size, seed + 7919, intr, mount, limits)[1:]
+        fresh = [p for p in pool if all(math.hypot(p.x_m - x, p.y_m - y) > 0.02 for x, y in taken)]
+        if len(fresh) >= count:
+            return fresh[:count]
+    raise BadInput(f"--places {count}: only {len(fresh)} places found away from the training ones")
 
 
 def _session(rig: Rig, policy: Policy, out: Path, places: list[PlaceCfg], *, seed: int,

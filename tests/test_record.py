@@ -4,6 +4,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import tomllib
 from conftest import run_cli
@@ -239,3 +240,23 @@ def test_a_second_ctrl_c_during_shutdown_still_closes_the_recording(tmp_path, mo
         record(tmp_path / "r.mcap", trials=2)
     assert calls["n"] == 1
     assert read_recording(tmp_path / "r.mcap").complete  # closed all the same
+
+
+def test_command_noise_disturbs_the_arm_not_the_log(tmp_path):
+    from hgtool.record import Disturbance
+
+    d1, d2 = Disturbance(1.0, 3), Disturbance(1.0, 3)
+    a = np.array([d1(1 / 30) for _ in range(3000)])
+    assert np.array_equal(a, np.array([d2(1 / 30) for _ in range(3000)]))  # seeded
+    assert np.degrees(a.std(axis=0)) == pytest.approx([1.0] * 5, rel=0.25)  # its std, per joint
+    _, plain = record(tmp_path / "a.mcap", trials=2, seed=4)
+    _, noisy = record(tmp_path / "b.mcap", trials=2, seed=4, command_noise_deg=1.0)
+    assert noisy.fault is None and len(noisy.trials) == 2
+    rec = read_recording(tmp_path / "b.mcap")
+    start = rec.topic("/trial")[0].log_time
+    cmd = {m.log_time: m.data["joints"][0]["position"] for m in rec.topic("/arm/command")}
+    state = {m.log_time: m.data["joints"][0]["position"] for m in rec.topic("/arm/state")}
+    gaps = [abs(state[t] - cmd[t]) for t in cmd if t > start + 5e8]
+    # the arm is off the person's commands by about the noise (servo steps aside)
+    assert np.degrees(np.median(gaps)) > 0.3
+    assert [t.time_ms for t in plain.trials] != [t.time_ms for t in noisy.trials]
