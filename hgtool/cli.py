@@ -361,10 +361,17 @@ def replay(
     yes: Annotated[bool, typer.Option("--yes", help="Live: skip the confirmation.")] = False,
     sim: Annotated[bool, typer.Option(
         "--sim", help="Live, but simulate every device the command line does not name.")] = False,
-    camera: Annotated[str | None, typer.Option("--camera")] = None,
-    joystick: Annotated[str | None, typer.Option("--joystick")] = None,
-    arm_port: Annotated[str | None, typer.Option("--arm-port")] = None,
-    arm_protocol: Annotated[str | None, typer.Option("--arm-protocol")] = None,
+    camera: Annotated[str | None, typer.Option(
+        "--camera", help="Live: camera index, /dev/videoN or video file (overrides the rig file).")
+    ] = None,
+    joystick: Annotated[str | None, typer.Option(
+        "--joystick", help="Live: the stick with the deadman button, auto or /dev/input/eventN.")
+    ] = None,
+    arm_port: Annotated[str | None, typer.Option(
+        "--arm-port", help="Live: the arm's serial port (with --sim: a `hgtool sim-arm` pty).")
+    ] = None,
+    arm_protocol: Annotated[str | None, typer.Option(
+        "--arm-protocol", help="Live: p2os or ssc32 (default: the rig file's).")] = None,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
