@@ -28,7 +28,7 @@ import serial
 from hgtool.arm_model import JointLimits
 from hgtool.drivers import p2os_protocol as p2
 from hgtool.drivers.base import ArmState
-from hgtool.drivers.serial_port import open_port
+from hgtool.drivers.serial_port import SerialLink
 from hgtool.errors import RunFault
 from hgtool.joints import deg_to_ticks, limits_deg, ticks_to_deg
 from hgtool.rig import ArmCfg
@@ -49,7 +49,7 @@ class TickJoint:
     sign: int
 
 
-class P2OSArm:
+class P2OSArm(SerialLink):
     joint_names = ("j1", "j2", "j3", "j4", "j5", "gripper")
 
     def __init__(self, port: str, cfg: ArmCfg, *, baud: int | None = None,
@@ -57,17 +57,14 @@ class P2OSArm:
                  open_serial: Callable[..., serial.Serial] = serial.Serial) -> None:
         """``power=False`` connects and reads ARM_INFO without powering the arm (the plan can
         be confirmed first; then :meth:`power_on`). ``speed_scale`` scales joint speeds."""
+        super().__init__(port, baud or cfg.baud, 0.05, open_serial)
         self.cfg = cfg
-        self.port_name = port
         self.timeout_s = cfg.reply_timeout_s
         self.status_first = cfg.armpac_status_first
-        self.serial = open_port(port, baud or cfg.baud, 0.05, open_serial)
-        self._write_lock = threading.Lock()
         self._replies: queue.Queue[bytes] = queue.Queue()
         self._state: tuple[float, p2.ArmPac] | None = None
         self.info: p2.ArmInfo | None = None
         self.joints: list[TickJoint] = []
-        self.fault: str | None = None
         self.skipped = 0  # packets of types this driver does not use
         self._sent: list[int | None] = [None] * 6
         self._closed = False
@@ -89,13 +86,7 @@ class P2OSArm:
     # -- link ------------------------------------------------------------------------------
 
     def _send(self, cmd: int, arg: int | str | None = None) -> None:
-        data = p2.command(cmd, arg)
-        try:
-            with self._write_lock:
-                self.serial.write(data)
-        except (serial.SerialException, OSError) as exc:
-            self.fault = f"arm: serial write failed on {self.port_name}: {exc}"
-            raise RunFault(self.fault) from None
+        self._write(p2.command(cmd, arg))
 
     def _read_loop(self) -> None:
         reader = p2.PacketReader()
@@ -188,10 +179,6 @@ class P2OSArm:
         lo, hi = zip(*(limits_deg(j) for j in self.joints[:5]), strict=True)
         return JointLimits(np.radians(lo), np.radians(hi))
 
-    def _check(self) -> None:
-        if self.fault:
-            raise RunFault(self.fault)
-
     def command(self, positions: Sequence[float]) -> None:
         self._check()
         for i, (rad, joint) in enumerate(zip(positions, self.joints, strict=False)):
@@ -205,8 +192,7 @@ class P2OSArm:
         assert self._state is not None
         seen, pac = self._state
         if time.monotonic() - seen > self.timeout_s:
-            self.fault = f"arm: no status from {self.port_name} for {self.timeout_s:.1f} s"
-            raise RunFault(self.fault)
+            self._fail(f"arm: no status from {self.port_name} for {self.timeout_s:.1f} s")
         return ArmState(tuple(math.radians(ticks_to_deg(t, j)) for t, j in zip(pac.ticks, self.joints,
                                                                                 strict=False)),
                         pac.moving, pac.powered)

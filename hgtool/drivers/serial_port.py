@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable
 
 import serial
@@ -17,3 +18,30 @@ def open_port(port: str, baud: int, timeout_s: float,
     except (serial.SerialException, OSError) as exc:
         reason = os.strerror(exc.errno) if getattr(exc, "errno", None) else str(exc)
         raise RunFault(f"arm: cannot open {port}: {reason}") from None
+
+
+class SerialLink:
+    """What both arm drivers keep about their port: the lock around writes, and the fault
+    that, once set (by any thread), every later call reports."""
+
+    def __init__(self, port: str, baud: int, timeout_s: float,
+                 open_serial: Callable[..., serial.Serial] = serial.Serial) -> None:
+        self.port_name = port
+        self.serial = open_port(port, baud, timeout_s, open_serial)
+        self._lock = threading.Lock()
+        self.fault: str | None = None
+
+    def _write(self, data: bytes) -> None:
+        try:
+            with self._lock:
+                self.serial.write(data)
+        except (serial.SerialException, OSError) as exc:
+            self._fail(f"arm: serial write failed on {self.port_name}: {exc}")
+
+    def _fail(self, message: str) -> None:
+        self.fault = message
+        raise RunFault(message)
+
+    def _check(self) -> None:
+        if self.fault:
+            raise RunFault(self.fault)

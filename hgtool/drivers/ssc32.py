@@ -25,7 +25,7 @@ import serial
 
 from hgtool.arm_model import JointLimits
 from hgtool.drivers.base import ArmState
-from hgtool.drivers.serial_port import open_port
+from hgtool.drivers.serial_port import SerialLink
 from hgtool.errors import RunFault
 from hgtool.rig import ArmCfg, JointCfg
 
@@ -47,21 +47,19 @@ def channels(cfg: ArmCfg) -> list[int]:
     return [j.channel if j.channel is not None else i for i, j in enumerate(cfg.joints)]
 
 
-class SSC32Arm:
+class SSC32Arm(SerialLink):
     joint_names = ("j1", "j2", "j3", "j4", "j5", "gripper")
 
     def __init__(self, port: str, cfg: ArmCfg, *, baud: int | None = None,
                  speed_scale: float = 1.0,
                  open_serial: Callable[..., serial.Serial] = serial.Serial) -> None:
-        self.cfg, self.port_name, self.timeout_s = cfg, port, cfg.reply_timeout_s
+        self.cfg, self.timeout_s = cfg, cfg.reply_timeout_s
         self.channels = channels(cfg)
         # the rig's speed (ms per 0.86° tick) as µs per second, scaled
         self.speed_us_s = [
             max(1, round(j.us_per_90 / 90.0 * (90.0 / j.ticks_per_90) * 1000.0 / j.speed_ms
                          * speed_scale)) for j in cfg.joints]
-        self.serial = open_port(port, baud or cfg.baud, self.timeout_s, open_serial)
-        self._lock = threading.Lock()
-        self.fault: str | None = None
+        super().__init__(port, baud or cfg.baud, self.timeout_s, open_serial)
         self._sent: list[int | None] = [None] * 6
         self._us: list[int] | None = None
         self._seen = 0.0
@@ -74,14 +72,6 @@ class SSC32Arm:
         self._stop = threading.Event()
         self._poller = threading.Thread(target=self._poll_loop, name="ssc32-poll", daemon=True)
         self._poller.start()
-
-    def _write(self, data: bytes) -> None:
-        try:
-            with self._lock:
-                self.serial.write(data)
-        except (serial.SerialException, OSError) as exc:
-            self.fault = f"arm: serial write failed on {self.port_name}: {exc}"
-            raise RunFault(self.fault) from None
 
     def _query(self, data: bytes, size: int = 0, until: bytes = b"") -> bytes:
         with self._lock:
@@ -122,10 +112,6 @@ class SSC32Arm:
             hi.append(max(a, b))
         return JointLimits(np.radians(lo), np.radians(hi))
 
-    def _check(self) -> None:
-        if self.fault:
-            raise RunFault(self.fault)
-
     def command(self, positions: Sequence[float]) -> None:
         self._check()
         parts = []
@@ -143,8 +129,7 @@ class SSC32Arm:
     def state(self) -> ArmState:
         self._check()
         if self._us is None or time.monotonic() - self._seen > self.timeout_s:
-            self.fault = f"arm: no answer from the SSC-32 on {self.port_name}"
-            raise RunFault(self.fault)
+            self._fail(f"arm: no answer from the SSC-32 on {self.port_name}")
         us = self._us
         degs = [us_to_deg(u, j) for u, j in zip(us, self.cfg.joints, strict=False)]
         moving = tuple(s is not None and abs(u - s) > 10 for u, s in zip(us, self._sent, strict=False))
