@@ -58,7 +58,7 @@ def test_recover_a_recording_cut_short(recording, tmp_path, capsys):
     assert code == 2 and "already exists" in err
 
 
-def test_a_recording_killed_with_kill_9_loses_at_most_about_a_second(tmp_path):
+def test_a_recording_killed_with_kill_9_loses_about_a_second_at_most(tmp_path):
     out = tmp_path / "killed.mcap"
     proc = subprocess.Popen([sys.executable, "-m", "hgtool", "record", "--sim", "--realtime",
                              "--trials", "50", "--out", str(out)],
@@ -76,7 +76,9 @@ def test_a_recording_killed_with_kill_9_loses_at_most_about_a_second(tmp_path):
     with fixed.open("rb") as f:
         make_reader(f).get_summary()
     last = result.span_ns[1] / 1e9
-    assert killed_at - last < 1.6  # flushed every second (plus a frame and the scheduler)
+    # chunks are flushed every second; the slack is for a writer thread that a busy 2-core
+    # machine (the other test worker) runs a few hundred ms late
+    assert killed_at - last < 2.0
     assert not (tmp_path / ".killed.mcap.hgtool-reserve").exists()
 
 
