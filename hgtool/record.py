@@ -381,15 +381,20 @@ class Session:
         if interrupted:
             raise KeyboardInterrupt
 
+    def _abort_pending_trial(self, loop: Loop, t_ns: int) -> None:
+        """The trial under way, if it has not ended yet, ends as aborted."""
+        spec = self._spec
+        if spec is None or len(self.results) != spec.index:
+            return
+        self.results.append(TrialResult(spec.index, spec.place, spec.guided, False, math.nan,
+                                        "abort"))
+        loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
+                                        "guidance": spec.guided, "event": "abort",
+                                        "elapsed_ms": None})
+
     def _abort(self, loop: Loop, t: float, fault: str) -> None:
         t_ns = round(t * 1e9)
-        spec = self._spec
-        if spec is not None and len(self.results) == spec.index:
-            self.results.append(TrialResult(spec.index, spec.place, spec.guided, False,
-                                            math.nan, "abort"))
-            loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
-                                            "guidance": spec.guided, "event": "abort",
-                                            "elapsed_ms": None})
+        self._abort_pending_trial(loop, t_ns)
         loop.log_event(t_ns, "/log", log_message(t_ns, "error", f"session aborted: {fault}"))
 
     def _check(self, loop: Loop) -> None:
@@ -481,15 +486,9 @@ class Session:
         loop.hold(self.home)
 
     def _end_by_person(self, loop: Loop) -> None:
-        """The person ended the session: the trial under way (if any) is aborted."""
-        spec = self._spec
-        if spec is not None and len(self.results) == spec.index and loop.teleop:
-            t_ns = round(self.clock.now() * 1e9)
-            loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
-                                            "guidance": spec.guided, "event": "abort",
-                                            "elapsed_ms": None})
-            self.results.append(TrialResult(spec.index, spec.place, spec.guided, False,
-                                            math.nan, "abort"))
+        """The person ended the session: a trial that had begun is aborted."""
+        if loop.teleop:
+            self._abort_pending_trial(loop, round(self.clock.now() * 1e9))
         loop.hold(self.home)
 
     def _report(self, tick: Tick) -> None:

@@ -64,17 +64,16 @@ def resolve_places(rig: Rig, count: int | None, seed: int, intrinsics: Intrinsic
         if math.hypot(u - w / 2, v - h / 2) < away:
             continue
         p = backproject_to_plane(u, v, intrinsics, pose, z)
-        if p is None or not _reachable(p, rig, mount, limits):
+        if p is None or not _reachable(p, rig, pose[2, 3], mount, limits):
             continue
         places.append(PlaceCfg(x_m=round(float(p[0]), 4), y_m=round(float(p[1]), 4),
                                yaw_deg=round(yaw, 1)))
     raise BadInput(f"--places {count}: could not find that many reachable places in view")
 
 
-def _reachable(p: np.ndarray, rig: Rig, mount: CameraMount, limits: JointLimits) -> bool:
-    """Can the camera get straight over ``p`` at the home pose's height?"""
-    home = np.radians(rig.arm.home_deg)
-    height = camera_pose(home, mount)[2, 3]
+def _reachable(p: np.ndarray, rig: Rig, height: float, mount: CameraMount,
+               limits: JointLimits) -> bool:
+    """Can the camera get straight over ``p`` at ``height`` (the home pose's)?"""
     lateral = mount.offset[2]
     reach = math.sqrt(max(p[0] ** 2 + p[1] ** 2 - lateral**2, 0.0))
     if not rig.mapping.reach_min_m <= reach <= rig.mapping.reach_max_m:
