@@ -23,12 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from hgtool.arm_model import JointLimits, end_effector
+from hgtool.arm_model import JointLimits
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
 from hgtool.guidance.vision import Target
 from hgtool.learn.dataset import Trial, load_trials
 from hgtool.learn.policy import Policy
+from hgtool.learn.train import ee_path, final_error
 from hgtool.log.schemas import joint_states
 from hgtool.record import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.rig import PlaceCfg, Rig
@@ -186,10 +187,6 @@ class ReplayResult:
         return out
 
 
-def _xy(theta: np.ndarray) -> np.ndarray:
-    return np.array([end_effector(q)[:3, 3][:2] for q in theta])
-
-
 def held_out_trials(policy: Policy, recording: Path) -> list[Trial]:
     """The trials of ``recording`` that the model held out in training."""
     trials, _ = load_trials([recording])
@@ -257,17 +254,16 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
     trials = []
     for i, r in enumerate(result.trials):
         lt = learned.get(i)
+        learned_path = ee_path(lt.theta) if lt else None
         rt = ReplayTrial(f"place {spots[i].x_m:.3f}, {spots[i].y_m:.3f}", r.centered, r.time_ms,
-                         lt.steps if lt else 0, learned_xy=_xy(lt.theta) if lt else None)
-        if taught and lt is not None:
+                         lt.steps if lt else 0,
+                         learned_xy=learned_path[:, :2] if learned_path is not None else None)
+        if taught and learned_path is not None:
             tt = taught[i]
-            path = _xy(tt.theta)
-            taught_ee = np.array([end_effector(q)[:3, 3] for q in tt.theta])
-            travelled = float(np.sum(np.linalg.norm(np.diff(taught_ee, axis=0), axis=1)))
-            err = float(np.linalg.norm(end_effector(lt.theta[-1])[:3, 3] - taught_ee[-1]))
+            taught_path = ee_path(tt.theta)
             rt.label = f"trial {tt.index}"
-            rt.final_mm, rt.final_pct = err * 1000, 100 * err / travelled if travelled else math.nan
-            rt.taught_xy = path
+            rt.final_mm, rt.final_pct, _ = final_error(learned_path[-1], taught_path)
+            rt.taught_xy = taught_path[:, :2]
         trials.append(rt)
     mode = "open-loop" if open_loop else "dry-run"
     res = ReplayResult(mode, out, trials, fault=result.fault)

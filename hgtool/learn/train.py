@@ -198,16 +198,21 @@ def ee_path(theta: np.ndarray) -> np.ndarray:
     return np.array([end_effector(q)[:3, 3] for q in theta])
 
 
+def final_error(learned_end: np.ndarray, taught_path: np.ndarray) -> tuple[float, float, float]:
+    """The paper's figure: the distance (mm) between the end-effector at the last step of
+    the learned sequence and of the taught one, that distance in % of the path the taught
+    end-effector travelled, and that path (mm)."""
+    err = float(np.linalg.norm(learned_end - taught_path[-1]))
+    path = float(np.sum(np.linalg.norm(np.diff(taught_path, axis=0), axis=1)))
+    return err * 1000, 100.0 * err / path if path > 0 else math.nan, path * 1000
+
+
 def final_errors(policy: Policy, trials: Sequence[Trial]) -> list[TrialError]:
     out = []
     for tr in trials:
         learned = policy.rollout(tr.obj, tr.theta[0], tr.steps)
-        taught = ee_path(tr.theta)
-        end = end_effector(learned[-1])[:3, 3]
-        err = float(np.linalg.norm(end - taught[-1]))
-        path = float(np.sum(np.linalg.norm(np.diff(taught, axis=0), axis=1)))
-        pct = 100.0 * err / path if path > 0 else math.nan
-        out.append(TrialError(tr.source, tr.index, err * 1000, pct, path * 1000))
+        mm, pct, path_mm = final_error(end_effector(learned[-1])[:3, 3], ee_path(tr.theta))
+        out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
     return out
 
 
