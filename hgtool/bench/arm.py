@@ -13,19 +13,12 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
+from hgtool.bench.stats import summary_ms
 from hgtool.clock import WallClock
 from hgtool.rig import Rig
 from hgtool.sim.devices import SimArm
 from hgtool.sim.pty_arm import P2OSController, SSC32Controller
 from hgtool.sim.world import SimWorld
-
-
-def stats_ms(samples_s: list[float]) -> dict[str, float]:
-    a = np.asarray(samples_s) * 1000.0
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
-            "max": float(a.max())}
 
 
 def arm_stage(arm: Any, count: int, pause_s: float) -> list[float]:
@@ -70,7 +63,7 @@ def bench_arm(protocol: str, count: int, rig: Rig,
     world = SimWorld(rig, 0, clock.now())
     progress("arm stage in-process")
     inproc = arm_stage(SimArm(world, clock), count, 0.002)
-    d, i = stats_ms(driver), stats_ms(inproc)
-    return {"protocol": protocol, "count": count, "round_trip_ms": stats_ms(pings),
+    d, i = summary_ms(driver, 1000.0), summary_ms(inproc, 1000.0)
+    return {"protocol": protocol, "count": count, "round_trip_ms": summary_ms(pings, 1000.0),
             "arm_stage_ms": {"driver": d, "in_process": i},
             "added_ms": {k: d[k] - i[k] for k in ("p50", "p99")}}

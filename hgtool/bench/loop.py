@@ -18,8 +18,7 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from hgtool.bench.stats import summary_ms
 from hgtool.log.reader import read_recording
 from hgtool.loop import STAGES
 from hgtool.record import RecordOptions, Session
@@ -28,14 +27,6 @@ from hgtool.rig import CameraCfg, Rig
 NAMES = {"capture": "capture", "detect": "detect", "guidance": "guidance",
          "force_write": "force write", "joystick_read": "joystick read",
          "arm_write": "arm write", "log": "log (queue)", "view": "view (hand-over)"}
-
-
-def _stats_ms(us: list[float]) -> dict[str, float]:
-    a = np.asarray(us, dtype=float) / 1000.0
-    if a.size == 0:
-        return {"p50": float("nan"), "p99": float("nan"), "max": float("nan")}
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
-            "max": float(a.max())}
 
 
 def _cpu_s() -> float:
@@ -83,14 +74,14 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
         work.append(m.data["work_us"])
     log = session.log_file
     budget_us = 1e6 / rig.camera.fps
-    out = {NAMES[s]: _stats_ms(v) for s, v in stages.items()}
-    out["log encode (writer)"] = _stats_ms(log.encode_us)
-    out["log write (writer)"] = _stats_ms(log.write_us)
+    out = {NAMES[s]: summary_ms(v, 0.001) for s, v in stages.items()}
+    out["log encode (writer)"] = summary_ms(log.encode_us, 0.001)
+    out["log write (writer)"] = summary_ms(log.write_us, 0.001)
     return {
         "mode": name,
         "ticks": result.frames, "wall_s": wall,
         "stages_ms": out,
-        "work_ms": _stats_ms(work),
+        "work_ms": summary_ms(work, 0.001),
         "ticks_over_budget": int(sum(1 for w in work if w > budget_us)),
         "rate_hz": result.frames / wall if wall else float("nan"),
         "cpu_pct": 100.0 * cpu / wall if wall else float("nan"),

@@ -29,6 +29,15 @@ class Trial:
     time_ms: float  # NaN: did not centre
 
 
+def summary_ms(values: Sequence[float], to_ms: float) -> dict[str, float]:
+    """p50, p99 and max of timings, in ms (``to_ms``: 1000 for seconds, 0.001 for µs)."""
+    a = np.asarray(values, dtype=float) * to_ms
+    if a.size == 0:
+        return {"p50": math.nan, "p99": math.nan, "max": math.nan}
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
+            "max": float(a.max())}
+
+
 def mean_or_nan(values: Sequence[float]) -> float:
     ok = [v for v in values if not math.isnan(v)]
     return float(np.mean(ok)) if ok else math.nan

@@ -29,6 +29,7 @@ from typing import Any
 
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import RunFault
+from hgtool.guidance.mapping import deadzone
 from hgtool.rig import JoystickCfg
 
 log = logging.getLogger(__name__)
@@ -60,15 +61,10 @@ class AxisMap:
     sign: float = 1.0
 
     def __call__(self, raw: int) -> float:
-        center = (self.min + self.max) / 2
         half = max((self.max - self.min) / 2, 1e-9)
-        offset = raw - center
-        if abs(offset) <= self.flat:
-            return 0.0
-        # rescale beyond the flat zone so the value starts from 0 at its edge
-        span = max(half - self.flat, 1e-9)
-        value = math.copysign(min(1.0, (abs(offset) - self.flat) / span), offset)
-        return self.sign * value
+        value = max(-1.0, min(1.0, (raw - (self.min + self.max) / 2) / half))
+        # the flat zone is a deadzone like the mapping's: zero inside, rescaled beyond
+        return self.sign * deadzone(value, min(self.flat / half, 0.999))
 
 
 def _ecodes() -> Any:
