@@ -117,7 +117,7 @@ def record(
                          baud=baud, faults=tuple(fault or ()), view=view, view_port=view_port,
                          command_noise_deg=command_noise,
                          view_host=view_host,
-                         say=lambda text: err.print(f"[bold]{text}[/bold]", highlight=False))
+                         say=ui.say)
     with ui.status_line() as status:
         result = Session(rig, opts, status=status).run()
     ui.print_record_summary(result)
@@ -406,7 +406,7 @@ def replay(
             return yes or typer.confirm("Move the arm?", default=False)
 
         result = live(policy, rig, out, model=str(model), speed=speed, confirm=confirm,
-                      say=lambda text: err.print(f"[bold]{text}[/bold]", highlight=False),
+                      say=ui.say,
                       steps=steps, sim=sim, camera=camera, joystick=joystick, arm_port=arm_port,
                       arm_protocol=arm_protocol, place=_xy(place, "--place"), seed=seed)
         if result.out is None:
@@ -450,7 +450,7 @@ def bench_centering(
     with ui.status_line() as status:
         study = run_study(load_rig(config), out, operator=operator, trials=trials, places=places,
                           seed=seed, people=people, status=status,
-                          say=lambda text: err.print(f"[bold]{text}[/bold]", highlight=False))
+                          say=ui.say)
     ui.print_table_one(study)
     if as_json:
         print(json.dumps(study.to_json()))

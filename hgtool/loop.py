@@ -98,6 +98,8 @@ class Controller(Protocol):
     """What drives the arm during a trial: the person's stick through the teleoperation
     mapping, or a learned policy (replay)."""
 
+    outbox: list[Item]  # messages to log with this tick (a replay's raw predictions)
+
     def reset(self, q: np.ndarray) -> None: ...
 
     def step(self, target: Target, stick: JoystickState, dt: float, t_ns: int) -> np.ndarray:
@@ -110,6 +112,7 @@ class Teleop:
 
     def __init__(self, mapping: PlanarMapping | JointMapping) -> None:
         self.mapping = mapping
+        self.outbox: list[Item] = []  # the person's teleoperation has nothing of its own to log
 
     def reset(self, q: np.ndarray) -> None:
         self.mapping.reset(q)
@@ -186,10 +189,9 @@ class Loop:
         t5 = pc()
         t_ns = frame.t_ns
         items = self._messages(t_ns, frame, target, force, command, arm_state)
-        outbox = getattr(self.controller, "outbox", None)
-        if outbox:  # what the controller has to say this tick (a replay's raw predictions)
-            items.extend(outbox)
-            outbox.clear()
+        if self.controller.outbox:
+            items.extend(self.controller.outbox)
+            self.controller.outbox.clear()
         t6 = pc()
         stages = {"capture": (t0 - c0) / 1e3, "detect": (t1 - t0) / 1e3,
                   "guidance": (t2 - t1) / 1e3, "force_write": (t3 - t2) / 1e3,

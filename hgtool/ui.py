@@ -14,6 +14,11 @@ from rich.text import Text
 err = Console(stderr=True)
 
 
+def say(text: str) -> None:
+    """A line for the person at the rig (prompts, where the live view is)."""
+    err.print(f"[bold]{text}[/bold]", highlight=False)
+
+
 class status_line:
     """The rich live status line on stderr (only on a terminal)."""
 

@@ -184,6 +184,14 @@ def level_inputs(obj: np.ndarray, next_lower: np.ndarray, theta_n: np.ndarray, t
     return np.hstack([obj[t], next_lower, history_window(theta_n, t, history)])
 
 
+def flat_inputs(trial: Trial, history: int) -> np.ndarray:
+    """The flat baseline's input patterns at every step:
+    [P_O^C(t), θ_1(t..t−H), …, θ_N(t..t−H)]."""
+    t = np.arange(trial.steps)
+    return np.hstack([trial.obj[t], *(history_window(trial.theta[:, n], t, history)
+                                      for n in range(trial.theta.shape[1]))])
+
+
 @dataclass(frozen=True)
 class LevelData:
     x: np.ndarray  # (S, 2 + (n−1) + H+1)

@@ -22,7 +22,7 @@ from safetensors.numpy import save_file
 
 from hgtool import __version__
 from hgtool.errors import BadInput
-from hgtool.learn.dataset import Trial, level_inputs
+from hgtool.learn.dataset import Trial, flat_inputs, level_inputs
 from hgtool.learn.model import Norm
 
 FORMAT = "hgtool.model"
@@ -99,14 +99,6 @@ class Policy:
             x = level_inputs(trial.obj, lower, trial.theta[:, n], t, self.history)
             lower = np.hstack([lower, current[:, n : n + 1] + net(x)])
         return lower
-
-
-def flat_inputs(trial: Trial, history: int) -> np.ndarray:
-    """The flat baseline's input patterns: [P_O^C(t), θ_1(t..t−H), …, θ_N(t..t−H)]."""
-    t = np.arange(trial.steps)
-    hist = [level_inputs(trial.obj, np.zeros((len(t), 0)), trial.theta[:, n], t, history)[:, 2:]
-            for n in range(trial.theta.shape[1])]
-    return np.hstack([trial.obj[t], *hist])
 
 
 def save_policy(path: Path, policy: Policy) -> None:

@@ -24,9 +24,17 @@ import torch
 
 from hgtool.arm_model import end_effector
 from hgtool.errors import BadInput
-from hgtool.learn.dataset import N_JOINTS, Source, Trial, level_samples, load_trials, settled
+from hgtool.learn.dataset import (
+    N_JOINTS,
+    Source,
+    Trial,
+    flat_inputs,
+    level_samples,
+    load_trials,
+    settled,
+)
 from hgtool.learn.model import Sequences, fit_net, fit_rollout, net_weights
-from hgtool.learn.policy import Net, Policy, flat_inputs, save_policy
+from hgtool.learn.policy import Net, Policy, save_policy
 
 Arch = Literal["hierarchical", "flat"]
 JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
