@@ -22,6 +22,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from hgtool.guidance.vision import paper_marks
+
 log = logging.getLogger(__name__)
 
 BOUNDARY = "hgtoolframe"
@@ -58,14 +60,12 @@ def draw_overlay(image: np.ndarray, target: Any, force: Any, stick: Any, center:
     """A copy of the frame with the paper's marks, the force arrow, the stick and a caption."""
     out = image.copy()
     cx, cy = center
-    s = 16  # sub-pixel bits for the drawing calls
+    s = 16  # coordinates in 1/16 px: the drawing calls' 4 bits of sub-pixel precision
     p = lambda x, y: (round(x * s), round(y * s))  # noqa: E731
-    cv2.rectangle(out, p(cx - half_side, cy - half_side), p(cx + half_side, cy + half_side),
-                  YELLOW, 1, cv2.LINE_AA, 4)
-    if target.detected:
-        hw, hh = target.width / 2, target.height / 2
-        cv2.line(out, p(target.u - hw, target.v), p(target.u + hw, target.v), GREEN, 2, cv2.LINE_AA, 4)
-        cv2.line(out, p(target.u, target.v - hh), p(target.u, target.v + hh), GREEN, 2, cv2.LINE_AA, 4)
+    box, strokes = paper_marks(center, half_side, target)
+    cv2.rectangle(out, p(*box[0]), p(*box[2]), YELLOW, 1, cv2.LINE_AA, 4)
+    for a, b in strokes:
+        cv2.line(out, p(*a), p(*b), GREEN, 2, cv2.LINE_AA, 4)
     if force is not None and (force.fx or force.fy):
         length = 0.25 * min(image.shape[:2])  # full force: a quarter of the image
         tip = (cx + force.fx * length, cy - force.fy * length)  # stick forward = image up

@@ -51,6 +51,22 @@ class Target:
 
 NOT_FOUND = Target(detected=False)
 
+Point = tuple[float, float]
+
+
+def paper_marks(center: Point, half_side: float,
+                target: Target) -> tuple[list[Point], list[tuple[Point, Point]]]:
+    """The marks of the paper's view (its Figure 6): the corners of the centre square '□',
+    and the two strokes of the '+' at the object, each as long as the object is wide or
+    tall (none when the object is not seen). Pixel coordinates."""
+    cx, cy = center
+    box = [(cx - half_side, cy - half_side), (cx + half_side, cy - half_side),
+           (cx + half_side, cy + half_side), (cx - half_side, cy + half_side)]
+    if not target.detected:
+        return box, []
+    u, v, hw, hh = target.u, target.v, target.width / 2, target.height / 2
+    return box, [((u - hw, v), (u + hw, v)), ((u, v - hh), (u, v + hh))]
+
 
 class Detector:
     def __init__(self, intrinsics: Intrinsics, hsv_low: tuple[int, int, int],

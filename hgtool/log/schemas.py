@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from hgtool.guidance.vision import paper_marks
+
 _TIME = {
     "type": "object",
     "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
@@ -173,15 +175,12 @@ def view_annotations(t_ns: int, center: tuple[float, float], half_side: float,
                      target: Any) -> dict[str, Any]:
     """The paper's view: '□' the centre area, '+' at the object sized by the object."""
     ts = stamp(t_ns)
-    cx, cy = center
-    box = [{"x": cx - half_side, "y": cy - half_side}, {"x": cx + half_side, "y": cy - half_side},
-           {"x": cx + half_side, "y": cy + half_side}, {"x": cx - half_side, "y": cy + half_side}]
-    points = [{"timestamp": ts, "type": 2, "points": box, "outline_color": YELLOW,
-               "outline_colors": [], "fill_color": _color(0, 0, 0, 0), "thickness": 1.0}]
-    if target.detected:
-        u, v, hw, hh = target.u, target.v, target.width / 2, target.height / 2
-        cross = [{"x": u - hw, "y": v}, {"x": u + hw, "y": v},
-                 {"x": u, "y": v - hh}, {"x": u, "y": v + hh}]
+    box, strokes = paper_marks(center, half_side, target)
+    points = [{"timestamp": ts, "type": 2, "points": [{"x": x, "y": y} for x, y in box],
+               "outline_color": YELLOW, "outline_colors": [], "fill_color": _color(0, 0, 0, 0),
+               "thickness": 1.0}]
+    if strokes:
+        cross = [{"x": x, "y": y} for stroke in strokes for x, y in stroke]
         points.append({"timestamp": ts, "type": 4, "points": cross, "outline_color": GREEN,
                        "outline_colors": [], "fill_color": _color(0, 0, 0, 0),
                        "thickness": 2.0})
