@@ -30,6 +30,13 @@ ConfigOpt = Annotated[
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
 
 
+def _timestamped(prefix: str) -> Path:
+    """A default recording name: PREFIX-<date>-<time>.mcap in the current folder."""
+    import datetime
+
+    return Path(datetime.datetime.now().strftime(f"{prefix}-%Y%m%d-%H%M%S.mcap"))
+
+
 def _version(value: bool) -> None:
     if value:
         print(f"hgtool {__version__}")
@@ -108,9 +115,7 @@ def record(
         raise BadInput(f"--guidance: expected on, off or alternate, got {guidance!r}")
     rig = load_rig(config)
     if out is None:
-        import datetime
-
-        out = Path(datetime.datetime.now().strftime("hgtool-%Y%m%d-%H%M%S.mcap"))
+        out = _timestamped("hgtool")
     opts = RecordOptions(out=out, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
                          seed=seed, realtime=realtime, sim=sim, camera=camera,
                          joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
@@ -382,8 +387,6 @@ def replay(
     the deadman button is held (release: the arm holds); a NaN or out-of-range output, a
     lost object or a device fault holds the arm, then stops or parks it (exit 1).
     """
-    import datetime
-
     from hgtool.bench.figures import figure_replay
     from hgtool.learn.policy import load_policy
     from hgtool.replay import dry_run as run_dry
@@ -393,7 +396,7 @@ def replay(
     policy = load_policy(model)
     rig = load_rig(config)
     if out is None:
-        out = Path(datetime.datetime.now().strftime("replay-%Y%m%d-%H%M%S.mcap"))
+        out = _timestamped("replay")
     if recording is not None and trial is None and not held_out:
         raise BadInput("--recording: say which trial (--trial N) or --held-out")
     if dry_run:

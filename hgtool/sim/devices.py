@@ -36,17 +36,18 @@ class SimCamera:
             # the camera stops delivering: the wait for a frame runs into its timeout
             self.clock.sleep_until(now + self.timeout_s)
             raise RunFault(f"camera: no frame for {self.timeout_s:.1f} s")
-        if now > self._time(seq) + self.period:  # a whole period late: those frames are gone
+        if now > self._t_ns(seq) / 1e9 + self.period:  # a whole period late: those are gone
             newest = math.floor((now - self.t0) / self.period)
             self._dropped += newest - seq
             seq = newest
-        t_ns = self.t0_ns + round(seq * 1e9 / self.fps)
+        t_ns = self._t_ns(seq)
         self.clock.sleep_until(t_ns / 1e9)
         self.seq = seq
         return Frame(self.world.capture(t_ns / 1e9), t_ns, seq)
 
-    def _time(self, seq: int) -> float:
-        return self.t0 + seq * self.period
+    def _t_ns(self, seq: int) -> int:
+        """Frame ``seq``'s capture time: exact integer ns from the first frame."""
+        return self.t0_ns + round(seq * 1e9 / self.fps)
 
     @property
     def dropped_frames(self) -> int:
