@@ -12,10 +12,12 @@ which every browser shows in an ``<img>``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import threading
 import time
+from collections.abc import Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
@@ -91,7 +93,8 @@ class LiveView:
         self._new = threading.Event()
         self._cond = threading.Condition()
         self._jpeg: tuple[int, bytes] = (-1, b"")
-        self.viewers = 0
+        self.viewers = 0  # changed only through _watching: handler threads come and go at once
+        self._viewers_lock = threading.Lock()
         self.encoded = 0
         self._stop = threading.Event()
         view = self
@@ -107,12 +110,9 @@ class LiveView:
                 elif path == "/state.json":
                     self._send(200, "application/json", json.dumps(view._state).encode())
                 elif path == "/frame.jpg":
-                    view.viewers += 1
-                    view._new.set()  # draw the newest frame now, not at the next tick
-                    try:
+                    with view._watching():
+                        view._new.set()  # draw the newest frame now, not at the next tick
                         jpeg = view.wait_jpeg(-1, 2.0)
-                    finally:
-                        view.viewers -= 1
                     self._send(200, "image/jpeg", jpeg[1]) if jpeg else self._send(503, "text/plain", b"")
                 elif path == "/stream.mjpg":
                     self.stream()
@@ -132,21 +132,19 @@ class LiveView:
                 self.send_header("Content-Type", f"multipart/x-mixed-replace; boundary={BOUNDARY}")
                 self.send_header("Cache-Control", "no-store")
                 self.end_headers()
-                view.viewers += 1
                 seq = -1
-                try:
-                    while not view._stop.is_set():
-                        got = view.wait_jpeg(seq, 1.0)
-                        if got is None:
-                            continue
-                        seq, jpeg = got
-                        self.wfile.write(f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\n"
-                                         f"Content-Length: {len(jpeg)}\r\n\r\n".encode())
-                        self.wfile.write(jpeg + b"\r\n")
-                except (BrokenPipeError, ConnectionResetError):
-                    pass
-                finally:
-                    view.viewers -= 1
+                with view._watching():
+                    try:
+                        while not view._stop.is_set():
+                            got = view.wait_jpeg(seq, 1.0)
+                            if got is None:
+                                continue
+                            seq, jpeg = got
+                            self.wfile.write(f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\n"
+                                             f"Content-Length: {len(jpeg)}\r\n\r\n".encode())
+                            self.wfile.write(jpeg + b"\r\n")
+                    except (BrokenPipeError, ConnectionResetError):
+                        pass  # the viewer left
 
         self.server = ThreadingHTTPServer((host, port), Handler)
         self.server.daemon_threads = True
@@ -155,6 +153,17 @@ class LiveView:
                          threading.Thread(target=self._encode, name="view-encode", daemon=True)]
         for t in self._threads:
             t.start()
+
+    @contextlib.contextmanager
+    def _watching(self) -> Iterator[None]:
+        """Counts a viewer in for the duration (handler threads change the count at once)."""
+        with self._viewers_lock:
+            self.viewers += 1
+        try:
+            yield
+        finally:
+            with self._viewers_lock:
+                self.viewers -= 1
 
     @property
     def url(self) -> str:
