@@ -203,7 +203,8 @@ def draw_new_places(rig: Rig, policy: Policy, count: int, seed: int) -> list[Pla
         update={"places": rig.trials.places[:1]})})
     fresh: list[PlaceCfg] = []
     for pool_size in (4 * count, 16 * count, 64 * count):  # draw more until enough are far enough
-        pool = resolve_places(one, 1 + pool_size, seed + 7919, intr, mount, limits)[1:]
+        pool = resolve_places(one, 1 + pool_size, seed + 7919, intr, mount, limits,
+                              spread=False)[1:]
         fresh = [p for p in pool if all(math.hypot(p.x_m - x, p.y_m - y) > 0.02 for x, y in taken)]
         if len(fresh) >= count:
             return fresh[:count]

@@ -17,7 +17,7 @@ import numpy as np
 from hgtool.arm_model import CameraMount, JointLimits, PlanarPose, camera_pose, planar_ik
 from hgtool.errors import BadInput
 from hgtool.guidance.vision import Target
-from hgtool.pinhole import Intrinsics, backproject_to_plane
+from hgtool.pinhole import Intrinsics, backproject_to_plane, to_camera
 from hgtool.rig import PlaceCfg, Rig
 
 GuidanceMode = Literal["on", "off", "alternate"]
@@ -39,9 +39,14 @@ def plan_trials(trials: int, places: int, guidance: GuidanceMode) -> list[TrialS
 
 
 def resolve_places(rig: Rig, count: int | None, seed: int, intrinsics: Intrinsics,
-                   mount: CameraMount, limits: JointLimits) -> list[PlaceCfg]:
+                   mount: CameraMount, limits: JointLimits, spread: bool = True) -> list[PlaceCfg]:
     """The rig's first ``count`` places; beyond those, places drawn (seeded) from the region
-    where the object starts whole in view at the home pose, off centre, and reachable."""
+    where the object starts whole in view at the home pose, off centre, and reachable.
+
+    ``spread``: the drawn places cover that region evenly (each the candidate farthest, in
+    the home view, from the places already chosen), so that a few demonstrations teach
+    the whole of it; otherwise they are independent uniform draws (for testing).
+    """
     places = list(rig.trials.places)
     if count is None:
         return places
@@ -56,9 +61,11 @@ def resolve_places(rig: Rig, count: int | None, seed: int, intrinsics: Intrinsic
     margin = rig.trials.place_margin_px
     away = 3 * rig.vision.center_area_px
     w, h = intrinsics.width, intrinsics.height
-    for _ in range(100_000):
-        if len(places) >= count:
-            return places
+    wanted = (count - len(places)) * (_SPREAD_POOL if spread else 1)
+    drawn: list[tuple[float, float, PlaceCfg]] = []
+    for _ in range(100_000 * (_SPREAD_POOL if spread else 1)):
+        if len(drawn) >= wanted:
+            break
         u, v = rng.uniform(margin, w - margin), rng.uniform(margin, h - margin)
         yaw = float(rng.uniform(-90.0, 90.0))
         if math.hypot(u - w / 2, v - h / 2) < away:
@@ -66,9 +73,40 @@ def resolve_places(rig: Rig, count: int | None, seed: int, intrinsics: Intrinsic
         p = backproject_to_plane(u, v, intrinsics, pose, z)
         if p is None or not _reachable(p, rig, pose[2, 3], mount, limits):
             continue
-        places.append(PlaceCfg(x_m=round(float(p[0]), 4), y_m=round(float(p[1]), 4),
-                               yaw_deg=round(yaw, 1)))
-    raise BadInput(f"--places {count}: could not find that many reachable places in view")
+        drawn.append((u, v, PlaceCfg(x_m=round(float(p[0]), 4), y_m=round(float(p[1]), 4),
+                                     yaw_deg=round(yaw, 1))))
+    if len(drawn) < (count - len(places)):
+        raise BadInput(f"--places {count}: could not find that many reachable places in view")
+    if not spread:
+        return places + [c for _, _, c in drawn]
+    return places + _farthest_first(drawn, [_seen_at(c, intrinsics, pose, z) for c in places],
+                                    count - len(places))
+
+
+_SPREAD_POOL = 30  # candidates drawn per place, to choose spread places from
+
+
+def _seen_at(place: PlaceCfg, intrinsics: Intrinsics, pose: np.ndarray, z: float) -> tuple[float, float]:
+    """Where a place appears in the home view (px)."""
+    u, v = intrinsics.project(to_camera(np.array([[place.x_m, place.y_m, z]]), pose))[0]
+    return float(u), float(v)
+
+
+def _farthest_first(candidates: list[tuple[float, float, PlaceCfg]],
+                    chosen_uv: list[tuple[float, float]], count: int) -> list[PlaceCfg]:
+    """Greedy farthest-point sampling in the image: ``count`` of the candidates, each the
+    farthest from everything chosen so far."""
+    uv = np.array([(u, v) for u, v, _ in candidates])
+    gap = np.full(len(uv), np.inf)
+    for c in chosen_uv:
+        gap = np.minimum(gap, np.hypot(*(uv - c).T))
+    picked: list[PlaceCfg] = []
+    for _ in range(count):
+        i = int(np.argmax(gap))
+        picked.append(candidates[i][2])
+        gap = np.minimum(gap, np.hypot(*(uv - uv[i]).T))
+        gap[i] = -np.inf
+    return picked
 
 
 def _reachable(p: np.ndarray, rig: Rig, height: float, mount: CameraMount,

@@ -67,6 +67,28 @@ def test_drawn_places_are_seeded_in_view_and_reachable():
         assert math.hypot(u - 160, v - 120) >= 30
 
 
+def test_drawn_places_spread_over_the_view():
+    # farthest-first: no two recorded places as close as independent draws put some
+    rig = Rig()
+    intr, mount, limits = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
+    pose = camera_pose(home_rad(rig), mount)
+    import numpy as np
+
+    from hgtool.pinhole import to_camera
+
+    def closest_pair_px(places):
+        uv = np.array([intr.project(to_camera(np.array([[p.x_m, p.y_m, rig.sim.table_z_m]]), pose))[0]
+                       for p in places])
+        gaps = np.hypot(*(uv[:, None] - uv[None]).transpose(2, 0, 1))
+        return gaps[np.triu_indices(len(uv), 1)].min()
+
+    for seed in range(3):
+        spread = resolve_places(rig, 20, seed, intr, mount, limits)
+        uniform = resolve_places(rig, 20, seed, intr, mount, limits, spread=False)
+        assert spread[:5] == uniform[:5] == list(rig.trials.places)
+        assert closest_pair_px(spread) > 25 > closest_pair_px(uniform)
+
+
 def test_fewer_places_than_the_rig_has():
     rig = Rig()
     places = resolve_places(rig, 2, 0, rig_intrinsics(rig), rig_mount(rig), rig_limits(rig))
