@@ -299,8 +299,9 @@ def train(
         min=0.0, max=0.9, help="Share of trials held out (early stopping, figures).")] = 0.2,
     seed: Annotated[int, typer.Option(help="Seed of the split and the weights.")] = 0,
     teacher_forcing: Annotated[bool, typer.Option(
-        "--teacher-forcing", help="Feed level n the recorded lower-joint angles in training.")
-    ] = False,
+        "--teacher-forcing/--no-teacher-forcing",
+        help="Train level n on the recorded lower-joint angles, or on the lower levels' outputs.")
+    ] = True,
     include_failed: Annotated[bool, typer.Option(
         "--include-failed", help="Also learn from trials that timed out or were aborted.")] = False,
     settle_steps: Annotated[int, typer.Option(

@@ -116,6 +116,9 @@ def print_train_report(report: Any) -> None:
     final.add_row("mm", _f(mm["median"]), _f(mm["max"]))
     final.add_row("% of the path travelled", _f(pct["median"]), _f(pct["max"]))
     final.add_row("the paper (one sequence)", "4.40 %", "")
+    repeat = j["repeat_error_pct"]["median"]
+    if repeat is not None:
+        final.add_row("another demonstration from the same start", f"{repeat:.2f} %", "")
     err.print(final)
     where = f"; model written to {report.model}" if report.model else ""
     err.print(f"trained in {report.train_seconds:.1f} s{where}")

@@ -13,14 +13,13 @@ from safetensors.numpy import save_file
 from hgtool.errors import BadInput
 from hgtool.learn import model as model_mod
 from hgtool.learn.dataset import level_samples, load_trials, settled
-from hgtool.learn.model import Norm
-from hgtool.learn.policy import Net, Policy, load_policy, save_policy
+from hgtool.learn.model import Norm, fit_net
+from hgtool.learn.policy import Net, Policy, load_policy, one_step_level, save_policy
 from hgtool.learn.train import (
     TrainConfig,
     final_errors,
     fit_policy,
     learn,
-    rollout_level,
     split_trials,
     train_model,
 )
@@ -104,11 +103,10 @@ def test_dataset_layout_on_a_handmade_recording(tmp_path):
 
 
 def linear_net(w: list[float], bias: float = 0.0) -> Net:
-    """A 'net' whose step is exactly w·x + bias (tanh kept linear by tiny scaling)."""
-    k = 1e-4
+    """A 'net' whose step is exactly w·x + bias: the direct path only."""
     n = len(w)
-    return Net(w1=np.array([w]) * k, b1=np.zeros(1), w2=np.array([[1 / k]]), b2=np.array([bias]),
-               norm=Norm(np.zeros(n), np.ones(n), np.zeros(1), np.ones(1)))
+    return Net(w1=np.zeros((1, n)), b1=np.zeros(1), w2=np.zeros((1, 1)), b2=np.array([bias]),
+               ws=np.array([w], dtype=float), norm=Norm(np.zeros(n), np.ones(n), np.zeros(1), np.ones(1)))
 
 
 def test_each_level_is_fed_the_lower_levels_outputs():
@@ -146,18 +144,40 @@ def test_lower_levels_train_on_the_trained_levels_outputs(sim_trials, monkeypatc
 
     monkeypatch.setattr("hgtool.learn.train.fit_net", spy)
     train, val = split_trials(trials, 0.2, 0)
-    cfg = TrainConfig(epochs=20, rollout_epochs=5, hidden=8)
+    cfg = TrainConfig(epochs=20, rollout_epochs=5, hidden=8, teacher_forcing=False)
     policy, _ = fit_policy(train, val, cfg)
     recorded = np.concatenate([t.theta[1:, 0] for t in train])
     level2_lower = seen[1][:, 2]  # level 2: [obj (2), θ_1(t+1), ...]
-    # exactly the trained level 1's own rollout over each trial, not the recording
-    level1 = np.concatenate([rollout_level(policy.nets[0], t, np.zeros((t.steps, 0)), 1, 3)[1:]
+    # exactly the trained level 1's outputs on each step's inputs, not the recording
+    level1 = np.concatenate([one_step_level(policy.nets[0], t, np.zeros((t.steps, 0)), 1, 3)[:, 0]
                              for t in train])
     assert np.allclose(level2_lower, level1, atol=1e-12)
-    assert not np.allclose(level2_lower, recorded)
+    assert not np.allclose(level2_lower, recorded, rtol=0, atol=1e-7)
     seen.clear()
     fit_policy(train, val, TrainConfig(epochs=20, rollout_epochs=5, hidden=8, teacher_forcing=True))
     assert np.array_equal(seen[1][:, 2], recorded)
+
+
+def test_the_direct_path_holds_an_exact_linear_coupling():
+    # θ_5's step when the camera must keep looking down: −90° − θ_2(t+1) − θ_3(t+1) − θ_5(t)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 4)) * [0.3, 0.2, 0.5, 0.4]
+    d = -np.pi / 2 - x[:, :1] - x[:, 1:2] - x[:, 2:3] + 1e-3 * np.tanh(x[:, 3:4])
+    fit = fit_net(x[:300], d[:300], x[300:], d[300:], hidden=8, epochs=3, seed=0)
+    net = Net(**model_mod.net_weights(fit.net), norm=fit.norm)
+    # the coupling's terms span ~1 rad; what is left is the 1e-3 nonlinear part, or less
+    assert np.abs(net(x[300:]) - d[300:]).max() < 1e-3
+
+
+def test_the_learned_arm_keeps_the_camera_looking_down(sim_trials):
+    # joints 2, 3 and 5 share the camera's pitch; the teleoperation keeps it at −90°
+    _, (trials, _) = sim_trials
+    pitch = np.degrees(np.vstack([t.theta for t in trials])[:, [1, 2, 4]].sum(1))
+    assert np.allclose(pitch, -90.0, atol=1e-6)
+    policy, _ = learn(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL)
+    for tr in trials[:5]:
+        learned = policy.rollout(tr.obj, tr.theta[0], tr.steps)
+        assert np.abs(np.degrees(learned[:, [1, 2, 4]].sum(1)) + 90.0).max() < 0.05
 
 
 def test_short_training_learns_the_task(sim_trials, tmp_path):
@@ -171,6 +191,23 @@ def test_short_training_learns_the_task(sim_trials, tmp_path):
     _, val = split_trials(trials, SMALL.val_fraction, SMALL.seed)
     still = [e.final_mm for e in final_errors(hold_still(), val)]
     assert errs["final_error_mm"]["median"] < 0.35 * float(np.median(still))
+
+
+def test_repeats_are_the_other_trials_from_the_same_start(sim_trials):
+    from dataclasses import replace
+
+    from hgtool.learn.train import repeat_errors
+
+    _, (trials, _) = sim_trials
+    first = trials[0]
+    same = [t for t in trials if t.place == first.place and t.index != first.index]
+    (rep,) = repeat_errors([first], trials)
+    assert len(same) >= 2 and rep.trial == first.index and rep.final_mm > 0
+    # a trial repeated exactly (a copy under another number) ends 0 mm away
+    twin = replace(first, index=999)
+    (exact,) = repeat_errors([first], [first, twin])
+    assert exact.final_mm == 0.0
+    assert repeat_errors([first], [first]) == []  # nothing to compare with
 
 
 def hold_still() -> Policy:
@@ -269,9 +306,9 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
     assert code == 0, err
     data = json.loads(stdout)
     assert set(data) == {"model", "arch", "history", "trials", "joint_error_deg", "final_error_mm",
-                         "final_error_pct", "train_seconds"}
+                         "final_error_pct", "repeat_error_pct", "train_seconds"}
     assert data["trials"] == {"train": 12, "val": 3}
-    assert "% of the path travelled" in err
+    assert "% of the path travelled" in err and "another demonstration" in err
     code, _, err = run_cli(["train", str(path), "--out", str(out)], capsys)
     assert code == 2 and "already exists" in err
 

@@ -1,10 +1,11 @@
 """The paper's hierarchical network (Figure 3) and the flat baseline, trained with torch.
 
-One feedforward net per joint, one hidden layer (tanh), chained along the kinematic chain:
-level n's inputs include the next angles of joints 1..n−1 as levels 1..n−1 output them,
-so each level's output feeds the next. The levels are trained in sequence, level 1
-first, with backpropagation; level n's lower-level inputs come from the trained lower
-levels (or, with teacher forcing, from the recording).
+One feedforward net per joint (one tanh hidden layer beside a direct linear path),
+chained along the kinematic chain: level n's inputs include the next angles of joints
+1..n−1 as levels 1..n−1 output them, so each level's output feeds the next. The levels
+are trained in sequence, level 1 first, with backpropagation; in training, level n's
+lower-level inputs are the recorded angles (teacher forcing, the default) or the trained
+lower levels' outputs.
 
 Each net predicts its joint's *step*: next angle = θ_n(t) + d_mean + d_std · net(x̂), with
 x̂ the normalised input pattern. It is still the next commanded angle that a level
@@ -41,13 +42,48 @@ class Norm:
                    np.where(d_std > 1e-9, d_std, 1e-9))
 
 
-def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
-    return nn.Sequential(nn.Linear(inputs, hidden), nn.Tanh(), nn.Linear(hidden, outputs))
+class SkipNet(nn.Module):
+    """One hidden layer (tanh) beside a direct linear path from inputs to outputs:
+    y = w2 · tanh(w1 · x + b1) + b2 + ws · x.
+
+    The arm's joints are coupled, some of them exactly and linearly (to keep the camera
+    looking straight down, joints 2, 3 and 5 share its pitch: θ_5 = −90° − θ_2 − θ_3), and a
+    tanh layer learns an exact linear relation only approximately: 0.4–0.8° of pitch error
+    tilts the view by 3–6 px. The direct path is the ridge regression of the steps on the
+    inputs, fitted once and then fixed; the hidden layer learns what it leaves.
+    """
+
+    def __init__(self, inputs: int, hidden: int, outputs: int) -> None:
+        super().__init__()
+        self.hidden = nn.Linear(inputs, hidden)
+        self.out = nn.Linear(hidden, outputs)
+        self.skip = nn.Linear(inputs, outputs)
+        with torch.no_grad():  # the hidden layer starts as no correction at all
+            self.out.weight.zero_()
+            self.out.bias.zero_()
+            self.skip.weight.zero_()
+            self.skip.bias.zero_()
+        self.skip.requires_grad_(False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.out(torch.tanh(self.hidden(x))) + self.skip(x)
+
+    def fit_linear(self, x: np.ndarray, y: np.ndarray, ridge: float = 1e-6) -> None:
+        """The direct path: least squares of y on x (normalised), with a little ridge
+        (``ridge`` × samples), because successive past angles are nearly collinear and an
+        unregularised fit balances large opposite weights that a rollout amplifies."""
+        a = np.hstack([x, np.ones((len(x), 1))])
+        reg = ridge * len(x) * np.eye(a.shape[1])
+        reg[-1, -1] = 0.0  # not the intercept
+        coef = np.linalg.solve(a.T @ a + reg, a.T @ y)
+        with torch.no_grad():
+            self.skip.weight.copy_(torch.as_tensor(coef[:-1].T, dtype=torch.float32))
+            self.skip.bias.copy_(torch.as_tensor(coef[-1], dtype=torch.float32))
 
 
 @dataclass(frozen=True)
 class FitResult:
-    net: nn.Sequential
+    net: SkipNet
     norm: Norm
     epochs: int  # epochs run (early stopping may end sooner)
     best_epoch: int
@@ -61,8 +97,10 @@ class BestWeights:
         self.net, self.loss, self.epoch = net, loss, epoch
         self.saved = [p.detach().clone() for p in net.parameters()]
 
+    MIN_GAIN = 1e-3  # an epoch counts as progress if it cuts the best loss by 0.1 %
+
     def update(self, loss: float, epoch: int) -> None:
-        if loss < self.loss - 1e-9:
+        if loss < self.loss * (1 - self.MIN_GAIN) - 1e-12:
             self.loss, self.epoch = loss, epoch
             self.saved = [p.detach().clone() for p in self.net.parameters()]
 
@@ -76,13 +114,14 @@ class BestWeights:
 
 
 def fit_net(x_train: np.ndarray, d_train: np.ndarray, x_val: np.ndarray, d_val: np.ndarray,
-            hidden: int, epochs: int, seed: int, batch: int = 256, lr: float = 3e-3,
+            hidden: int, epochs: int, seed: int, batch: int = 512, lr: float = 3e-3,
             patience: int = 40, on_epoch: Callable[[int], None] | None = None) -> FitResult:
     """Train one net on steps ``d`` = next − current angle, stopping early on ``x_val``."""
     norm = Norm.fit(x_train, d_train)
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
-    net = mlp(x_train.shape[1], hidden, d_train.shape[1])
+    net = SkipNet(x_train.shape[1], hidden, d_train.shape[1])
+    net.fit_linear((x_train - norm.x_mean) / norm.x_std, (d_train - norm.d_mean) / norm.d_std)
 
     def tensors(x: np.ndarray, d: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         return (torch.as_tensor((x - norm.x_mean) / norm.x_std, dtype=torch.float32),
@@ -90,9 +129,10 @@ def fit_net(x_train: np.ndarray, d_train: np.ndarray, x_val: np.ndarray, d_val: 
 
     xt, dt = tensors(x_train, d_train)
     xv, dv = tensors(x_val, d_val) if len(x_val) else (xt, dt)
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=lr)
     loss_fn = nn.MSELoss()
-    best = BestWeights(net)
+    with torch.no_grad():  # the direct path alone is the first candidate
+        best = BestWeights(net, float(loss_fn(net(xv), dv)))
     epoch = 0
     for epoch in range(1, epochs + 1):
         order = torch.randperm(len(xt), generator=gen)
@@ -113,15 +153,13 @@ def fit_net(x_train: np.ndarray, d_train: np.ndarray, x_val: np.ndarray, d_val: 
     return FitResult(net, norm, epoch, best.epoch, best.loss)
 
 
-def net_weights(net: nn.Sequential) -> dict[str, np.ndarray]:
-    """The two layers' weights as float32 arrays: w1 (H×in), b1, w2 (out×H), b2."""
-    first, last = net[0], net[2]
-    return {
-        "w1": first.weight.detach().numpy().astype(np.float32),
-        "b1": first.bias.detach().numpy().astype(np.float32),
-        "w2": last.weight.detach().numpy().astype(np.float32),
-        "b2": last.bias.detach().numpy().astype(np.float32),
-    }
+def net_weights(net: SkipNet) -> dict[str, np.ndarray]:
+    """The weights as float32 arrays: w1 (H×in), b1, w2 (out×H), b2, ws (out×in)."""
+    def arr(p: torch.Tensor) -> np.ndarray:
+        return p.detach().numpy().astype(np.float32)
+
+    return {"w1": arr(net.hidden.weight), "b1": arr(net.hidden.bias), "w2": arr(net.out.weight),
+            "b2": arr(net.out.bias + net.skip.bias), "ws": arr(net.skip.weight)}
 
 
 @dataclass(frozen=True)
@@ -150,21 +188,26 @@ class Sequences:
         return cls(padded(obj, steps), padded(lower, steps), padded(theta, steps + 1), mask)
 
 
-def rollout_loss(net: nn.Sequential, norm: Norm, seq: Sequences, history: int) -> torch.Tensor:
+def rollout_loss(net: SkipNet, norm: Norm, seq: Sequences, history: int) -> torch.Tensor:
     """Mean squared error (in step-std units) of the net's own rollout against the recording."""
     x_mean = torch.as_tensor(norm.x_mean, dtype=torch.float32)
     x_std = torch.as_tensor(norm.x_std, dtype=torch.float32)
     d_mean = torch.as_tensor(norm.d_mean, dtype=torch.float32)
     d_std = torch.as_tensor(norm.d_std, dtype=torch.float32)
     steps = seq.obj.shape[1]
+    fixed = torch.cat([seq.obj, seq.lower], dim=2)  # the inputs the rollout does not change
+    n_fixed = fixed.shape[2]
+    fixed = (fixed - x_mean[:n_fixed]) / x_std[:n_fixed]
+    h_mean, h_std = x_mean[n_fixed:], x_std[n_fixed:]
     hist = seq.theta[:, :1, :].transpose(1, 2).repeat(1, 1, history + 1)  # (B, K, H+1)
-    err = seq.obj.new_zeros(())
+    out = []
     for t in range(steps):
-        x = torch.cat([seq.obj[:, t], seq.lower[:, t], hist.flatten(1)], dim=1)
-        nxt = hist[:, :, 0] + d_mean + d_std * net((x - x_mean) / x_std)
+        x = torch.cat([fixed[:, t], (hist.flatten(1) - h_mean) / h_std], dim=1)
+        nxt = hist[:, :, 0] + d_mean + d_std * net(x)
         hist = torch.cat([nxt[:, :, None], hist[:, :, :-1]], dim=2)
-        err = err + ((((nxt - seq.theta[:, t + 1]) / d_std) ** 2).sum(1) * seq.mask[:, t]).sum()
-    return err / (seq.mask.sum() * seq.theta.shape[2])
+        out.append(nxt)
+    err = ((torch.stack(out, dim=1) - seq.theta[:, 1:]) / d_std) ** 2  # (B, T, K)
+    return (err.sum(2) * seq.mask).sum() / (seq.mask.sum() * seq.theta.shape[2])
 
 
 def fit_rollout(fit: FitResult, train: Sequences, val: Sequences, history: int, epochs: int,
@@ -173,7 +216,7 @@ def fit_rollout(fit: FitResult, train: Sequences, val: Sequences, history: int, 
     """Fine-tune a net on its own rollouts (backpropagation through the unrolled trials), so
     that the sequence it produces, not just each single step, follows the teacher's."""
     net, norm = fit.net, fit.norm
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=lr)
     with torch.no_grad():
         best = BestWeights(net, float(rollout_loss(net, norm, val, history)))
     epoch = 0

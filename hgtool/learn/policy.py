@@ -26,23 +26,24 @@ from hgtool.learn.dataset import Trial, flat_inputs, level_inputs
 from hgtool.learn.model import Norm
 
 FORMAT = "hgtool.model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: each net has a direct linear path (ws)
 
 
 @dataclass(frozen=True)
 class Net:
-    """One trained net in numpy: step = d_mean + d_std · (w2 · tanh(w1 · x̂ + b1) + b2)."""
+    """One trained net in numpy: step = d_mean + d_std · (w2 · tanh(w1 · x̂ + b1) + b2 + ws · x̂)."""
 
     w1: np.ndarray
     b1: np.ndarray
     w2: np.ndarray
     b2: np.ndarray
+    ws: np.ndarray
     norm: Norm
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         xn = (x - self.norm.x_mean) / self.norm.x_std
         h = np.tanh(xn @ self.w1.T + self.b1)
-        return self.norm.d_mean + self.norm.d_std * (h @ self.w2.T + self.b2)
+        return self.norm.d_mean + self.norm.d_std * (h @ self.w2.T + self.b2 + xn @ self.ws.T)
 
 
 @dataclass
@@ -90,22 +91,26 @@ class Policy:
 
     def one_step(self, trial: Trial) -> np.ndarray:
         """θ(t+1) predicted for t = 0..T−1 from the recorded inputs (levels chained)."""
-        t = np.arange(trial.steps)
-        current = trial.theta[:-1]
         if self.arch == "flat":
-            return current + self.nets[0](flat_inputs(trial, self.history))
-        lower = np.zeros((len(t), 0))
-        for n, net in enumerate(self.nets):
-            x = level_inputs(trial.obj, lower, trial.theta[:, n], t, self.history)
-            lower = np.hstack([lower, current[:, n : n + 1] + net(x)])
+            return trial.theta[:-1] + self.nets[0](flat_inputs(trial, self.history))
+        lower = np.zeros((trial.steps, 0))
+        for n, net in enumerate(self.nets, start=1):
+            lower = np.hstack([lower, one_step_level(net, trial, lower, n, self.history)])
         return lower
+
+
+def one_step_level(net: Net, trial: Trial, lower: np.ndarray, n: int, history: int) -> np.ndarray:
+    """Level n's θ_n(t+1) for t = 0..T−1 from the recorded inputs at each step, given the
+    lower levels' θ_1..θ_{n−1}(t+1) (``lower``), shape (T, 1)."""
+    x = level_inputs(trial.obj, lower, trial.theta[:, n - 1], np.arange(trial.steps), history)
+    return trial.theta[:-1, n - 1 : n] + net(x)
 
 
 def save_policy(path: Path, policy: Policy) -> None:
     tensors: dict[str, np.ndarray] = {}
     norms: dict[str, dict[str, list[float]]] = {}
     for i, net in enumerate(policy.nets, start=1):
-        for name in ("w1", "b1", "w2", "b2"):
+        for name in ("w1", "b1", "w2", "b2", "ws"):
             tensors[f"net{i}.{name}"] = np.ascontiguousarray(getattr(net, name), dtype=np.float32)
         norms[f"net{i}"] = {k: [float(v) for v in getattr(net.norm, k)]
                             for k in ("x_mean", "x_std", "d_mean", "d_std")}
@@ -144,7 +149,7 @@ def load_policy(path: Path | str) -> Policy:
         for i in range(1, int(header["nets"]) + 1):
             n = header["normalisation"][f"net{i}"]
             norm = Norm(*(np.asarray(n[k], dtype=float) for k in ("x_mean", "x_std", "d_mean", "d_std")))
-            nets.append(Net(*(tensors[f"net{i}.{k}"].astype(float) for k in ("w1", "b1", "w2", "b2")),
+            nets.append(Net(*(tensors[f"net{i}.{k}"].astype(float) for k in ("w1", "b1", "w2", "b2", "ws")),
                             norm=norm))
         return Policy(header["arch"], int(header["history"]), tuple(header["joint_names"]), nets,
                       header)

@@ -34,7 +34,7 @@ from hgtool.learn.dataset import (
     settled,
 )
 from hgtool.learn.model import Sequences, fit_net, fit_rollout, net_weights
-from hgtool.learn.policy import Net, Policy, save_policy
+from hgtool.learn.policy import Net, Policy, one_step_level, save_policy
 
 Arch = Literal["hierarchical", "flat"]
 JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
@@ -49,7 +49,7 @@ class TrainConfig:
     rollout_epochs: int = 150
     val_fraction: float = 0.2
     seed: int = 0
-    teacher_forcing: bool = False
+    teacher_forcing: bool = True  # level n learns from the recorded lower angles
     include_failed: bool = False
     settle_steps: int = 15  # steps of holding still appended to centred trials (learning only)
 
@@ -83,6 +83,7 @@ class Report:
     train_seconds: float
     model: str | None = None
     epochs: list[int] = field(default_factory=list)
+    repeats: list[TrialError] = field(default_factory=list)  # other demonstrations, same place
 
     def summary(self, values: Sequence[float]) -> dict[str, float | None]:
         if not values:
@@ -99,6 +100,7 @@ class Report:
             "joint_error_deg": self.joint_error_deg,
             "final_error_mm": {"median": mm["median"], "max": mm["max"]},
             "final_error_pct": {"median": pct["median"], "max": pct["max"]},
+            "repeat_error_pct": {"median": self.summary([e.final_pct for e in self.repeats])["median"]},
             "train_seconds": round(self.train_seconds, 3),
         }
 
@@ -122,8 +124,11 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     """Train the nets: the hierarchy level by level, or the flat baseline at once.
 
     Each net is first fitted one step at a time, then fine-tuned on its own rollouts over
-    whole trials (``rollout_epochs``). Level n's lower-level inputs are the trained lower
-    levels' rollouts, as they will be when the model runs (teacher forcing: the recording).
+    whole trials (``rollout_epochs``). Level n learns from the recorded angles of the lower
+    joints (teacher forcing): the arm's joints are coupled, and the relation level n must
+    learn is the one between the recorded angles. Without teacher forcing it is fed the
+    trained lower levels' outputs at each step instead, whose small errors it then learns
+    to ignore, and the coupling comes out loose (a camera that tilts and misses).
     """
     if cfg.history < 0:
         raise BadInput(f"--history: expected 0 or more, got {cfg.history}")
@@ -156,7 +161,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         return Policy("flat", cfg.history, JOINT_NAMES, [net]), [epochs]
     nets: list[Net] = []
     epochs_run: list[int] = []
-    # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels produce them (rollouts)
+    # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels output them
     lower_tr = [np.zeros((t.steps, 0)) for t in train]
     lower_va = [np.zeros((t.steps, 0)) for t in val_set]
     tf = cfg.teacher_forcing
@@ -177,8 +182,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         epochs_run.append(epochs)
         for trials, lower in ((train, lower_tr), (val_set, lower_va)):
             for i, tr in enumerate(trials):
-                own = rollout_level(net, tr, lower[i], n, cfg.history)
-                lower[i] = np.hstack([lower[i], own[1:, None]])
+                lower[i] = np.hstack([lower[i], one_step_level(net, tr, lower[i], n, cfg.history)])
     return Policy("hierarchical", cfg.history, JOINT_NAMES, nets), epochs_run
 
 
@@ -190,15 +194,6 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                       [settled(t, cfg.settle_steps) for t in val], cfg, progress)
 
 
-def rollout_level(net: Net, trial: Trial, lower: np.ndarray, n: int, history: int) -> np.ndarray:
-    """Level n's own sequence θ_n(0..T) over a trial, given its lower-level inputs."""
-    theta = np.empty(trial.steps + 1)
-    theta[0] = trial.theta[0, n - 1]
-    hist = np.full(history + 1, theta[0])
-    for t in range(trial.steps):
-        theta[t + 1] = hist[0] + net(np.concatenate([trial.obj[t], lower[t], hist]))[0]
-        hist = np.concatenate([[theta[t + 1]], hist[:-1]])
-    return theta
 
 
 def ee_path(theta: np.ndarray) -> np.ndarray:
@@ -220,6 +215,25 @@ def final_errors(policy: Policy, trials: Sequence[Trial]) -> list[TrialError]:
     for tr in trials:
         learned = policy.rollout(tr.obj, tr.theta[0], tr.steps)
         mm, pct, path_mm = final_error(end_effector(learned[-1])[:3, 3], ee_path(tr.theta))
+        out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
+    return out
+
+
+def repeat_errors(held_out: Sequence[Trial], trials: Sequence[Trial]) -> list[TrialError]:
+    """The paper's figure for a second demonstration instead of the model: for each held-out
+    trial, the median distance between its end and the ends of the other trials from the
+    same start (same recording and place), in mm and % of its path. It is how far apart
+    a person's own repeats end: a model replaying a trial cannot be expected to come much
+    closer to that one trial's end."""
+    out = []
+    for tr in held_out:
+        others = [o for o in trials if o.source == tr.source and o.place == tr.place
+                  and o.index != tr.index]
+        if not others:
+            continue
+        path = ee_path(tr.theta)
+        errs = [final_error(end_effector(o.theta[-1])[:3, 3], path) for o in others]
+        mm, pct, path_mm = (float(np.median([e[i] for e in errs])) for i in range(3))
         out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
     return out
 
@@ -272,7 +286,8 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
     policy, epochs = learn(train, val, cfg, progress)  # the figures: on the trials as recorded
     seconds = time.perf_counter() - t0
     report = Report(cfg.arch, cfg.history, len(train), len(val), joint_errors(policy, train, val),
-                    final_errors(policy, val), seconds, str(out) if out else None, epochs)
+                    final_errors(policy, val), seconds, str(out) if out else None, epochs,
+                    repeat_errors(val, trials))
     if out is not None:
         policy.header = {
             "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
