@@ -591,6 +591,32 @@ def bench_learning(
                           "variants": [r.to_json() for r in results]}))
 
 
+@bench.command("replay")
+def bench_replay(
+    seeds: Annotated[int, typer.Option(min=1, help="Recordings: seeds 1..N, one model each.")] = 3,
+    replay_seeds: Annotated[int, typer.Option(
+        min=1, help="Sets of new places per model: seeds 1..M.")] = 2,
+    trials: Annotated[int, typer.Option(min=2, help="Trials per recording.")] = 100,
+    places: Annotated[int, typer.Option(min=1, help="Places per recording.")] = 20,
+    new_places: Annotated[int, typer.Option(min=1, help="New places per replay.")] = 20,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Record, train and replay on new places, N × M times: success rate and time to centre
+    against the simulated operator's, and the held-out end error (about 80 s per seed)."""
+    from hgtool.bench.replay import run_pipeline, summary
+    from hgtool.rig import load_rig
+
+    rig = load_rig(config)
+    with ui.err.status("bench replay") as status:
+        runs = run_pipeline(rig, range(1, seeds + 1), range(1, replay_seeds + 1), trials=trials,
+                            places=places, new_places=new_places, on_step=status.update)
+    summ = summary(runs)
+    ui.print_replay_bench(runs, summ, new_places)
+    if as_json:
+        print(json.dumps({"runs": [r.to_json() for r in runs], "summary": summ}))
+
+
 @bench.command("inference")
 def bench_inference(
     model: Annotated[Path, typer.Argument(help="A model file from hgtool train.", show_default=False)],

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from rich import box
 from rich.console import Console
 from rich.live import Live
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -136,6 +137,29 @@ def print_learning_bench(results: Any, trials: int, folds: int) -> None:
                       _f(j["train_seconds"], 1), _f(j["step_ms"]["p50"], 4))
     table.add_row("the paper", "4.40", "", "", "", "", "", style="dim")
     err.print(table)
+
+
+def print_replay_bench(runs: Any, summary: dict[str, Any], new_places: int) -> None:
+    table = Table(title=f"learned models on {new_places} new places each (dry runs)",
+                  title_justify="left", box=box.SIMPLE_HEAD,
+                  caption="rec/rep seed: of the recording / of the new places; ok: centred; "
+                  "model/human: median time to centre, the model's and the simulated person's; "
+                  "held out, train, reps: end error (% of path) of the held-out trials' dry "
+                  "runs, of train's open-loop figure, and of the person's own repeats",
+                  caption_justify="left")
+    # short headers: the table fits 80 columns; the caption says what they are
+    for col in ("rec\nseed", "rep\nseed", "ok\n%", "model\nms", "human\nms", "ratio",
+                "held\nout %", "train\n%", "reps\n%", "train\ns"):
+        table.add_column(col, justify="right")
+    for r in runs:
+        table.add_row(str(r.record_seed), str(r.replay_seed), f"{100 * r.success_rate:.0f}",
+                      _f(r.model_ms, 0), _f(r.operator_ms, 0), _f(r.time_ratio, 2),
+                      _f(r.held_out_final_pct), _f(r.train_final_pct), _f(r.repeat_final_pct),
+                      _f(r.train_seconds, 0))
+    err.print(table)
+    err.print(f"median success {100 * (summary['success_rate_median'] or 0):.0f}% (worst "
+              f"{100 * (summary['success_rate_min'] or 0):.0f}%), median time ratio "
+              f"{_f(summary['time_ratio_median'], 2)} of the simulated operator's", markup=False)
 
 
 def print_devices(found: dict[str, list[dict[str, Any]]]) -> None:

@@ -9,6 +9,7 @@ from conftest import run_cli
 
 from hgtool.bench.calibrate import weights
 from hgtool.bench.stats import compare, faster_pct, spread, table_one, table_row
+from hgtool.rig import Rig
 from hgtool.trials import plan_trials
 
 NAN = math.nan
@@ -101,3 +102,20 @@ def test_bench_loop_short_run(capsys):
     assert {"capture", "detect", "guidance", "force write", "joystick read", "arm write",
             "log encode (writer)", "log write (writer)"} <= stages
     assert set(data["paced"]) >= {"work_ms", "ticks_over_budget", "cpu_pct", "rate_hz"}
+
+
+def test_replay_bench_runs_the_whole_pipeline():
+    from hgtool.bench.replay import run_pipeline, summary
+    from hgtool.learn.train import TrainConfig
+
+    steps: list[str] = []
+    runs = run_pipeline(Rig(), [4], [1, 2], trials=8, places=8, new_places=2,
+                        cfg=TrainConfig(epochs=40, rollout_epochs=5, hidden=8), on_step=steps.append)
+    assert [(r.record_seed, r.replay_seed) for r in runs] == [(4, 1), (4, 2)]
+    for r in runs:
+        assert 0.0 <= r.success_rate <= 1.0 and r.operator_ms and r.operator_ms > 0
+        assert r.held_out_final_pct is not None and r.train_final_pct is not None
+        assert r.time_ratio is None or r.time_ratio > 0
+    assert runs[0].train_seconds == runs[1].train_seconds  # one model for both sets of places
+    assert any("training" in s for s in steps)
+    assert summary(runs)["success_rate_min"] == min(r.success_rate for r in runs)

@@ -1,0 +1,96 @@
+"""How well the learned task carries to places never shown: the whole pipeline, repeated.
+
+For each recording seed S: ``record --sim --trials N --places K --seed S``, ``train``
+(default configuration), then for each replay seed R: ``replay --dry-run --places P
+--seed R`` (P new places, uniform draws away from the training ones) against the
+simulated operator at the same places, and ``replay --dry-run --held-out``. One run per
+(S, R): what varies between runs is the people's noise, the places and the weights.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hgtool.errors import RunFault
+from hgtool.learn.dataset import load_trials
+from hgtool.learn.policy import load_policy
+from hgtool.learn.train import TrainConfig, train_on
+from hgtool.record import RecordOptions, Session
+from hgtool.replay import dry_run
+from hgtool.rig import Rig
+
+
+@dataclass(frozen=True)
+class PipelineRun:
+    record_seed: int
+    replay_seed: int
+    success_rate: float
+    model_ms: float | None  # median time to centre of the centred replays
+    operator_ms: float | None  # the simulated operator's, at the same places
+    held_out_final_pct: float | None  # dry runs of the held-out trials (closed loop)
+    train_final_pct: float | None  # train's figure (open loop, held-out trials)
+    repeat_final_pct: float | None  # the same figure for the person's own repeats
+    train_seconds: float
+
+    @property
+    def time_ratio(self) -> float | None:
+        if self.model_ms is None or not self.operator_ms:
+            return None
+        return self.model_ms / self.operator_ms
+
+    def to_json(self) -> dict[str, object]:
+        return {**asdict(self), "time_ratio": self.time_ratio}
+
+
+def run_pipeline(rig: Rig, record_seeds: Sequence[int], replay_seeds: Sequence[int], *,
+                 trials: int = 100, places: int = 20, new_places: int = 20,
+                 cfg: TrainConfig | None = None,
+                 on_step: Callable[[str], None] = lambda what: None) -> list[PipelineRun]:
+    cfg = cfg or TrainConfig()
+    runs: list[PipelineRun] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for s in record_seeds:
+            rec = Path(tmp) / f"record-{s}.mcap"
+            on_step(f"seed {s}: recording {trials} trials over {places} places")
+            result = Session(rig, RecordOptions(out=rec, trials=trials, places=places, seed=s,
+                                                command="bench replay")).run()
+            if result.fault:
+                raise RunFault(result.fault)
+            on_step(f"seed {s}: training")
+            model = Path(tmp) / f"model-{s}.safetensors"
+            loaded, sources = load_trials([rec])
+            report = train_on(loaded, sources, cfg, model)
+            policy = load_policy(model)
+            on_step(f"seed {s}: replaying the held-out trials")
+            held = dry_run(policy, rig, Path(tmp) / f"held-{s}.mcap", recording=rec,
+                           held_out=True).to_json()
+            figures = report.to_json()
+            train_pct = figures["final_error_pct"]["median"]
+            repeat_pct = figures["repeat_error_pct"]["median"]
+            for r in replay_seeds:
+                on_step(f"seed {s}: {new_places} new places, replay seed {r}")
+                res = dry_run(policy, rig, Path(tmp) / f"places-{s}-{r}.mcap", places=new_places,
+                              seed=r).to_json()
+                runs.append(PipelineRun(
+                    s, r, float(res["success_rate"]), res["time_to_center_ms"]["median"],
+                    res.get("operator_time_to_center_ms", {}).get("median"),
+                    held.get("final_error_pct"), train_pct, repeat_pct, report.train_seconds))
+    return runs
+
+
+def summary(runs: Sequence[PipelineRun]) -> dict[str, float | None]:
+    """Medians over the runs, and the worst run's success."""
+    def median(values: list[float | None]) -> float | None:
+        ok = [v for v in values if v is not None and not math.isnan(v)]
+        return float(np.median(ok)) if ok else None
+
+    return {"success_rate_median": median([r.success_rate for r in runs]),
+            "success_rate_min": min(r.success_rate for r in runs) if runs else None,
+            "time_ratio_median": median([r.time_ratio for r in runs]),
+            "held_out_final_pct_median": median([r.held_out_final_pct for r in runs])}
