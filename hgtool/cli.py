@@ -603,7 +603,7 @@ def bench_replay(
     as_json: JsonOpt = False,
 ) -> None:
     """Record, train and replay on new places, N × M times: success rate and time to centre
-    against the simulated operator's, and the held-out end error (about 80 s per seed)."""
+    against the simulated operator's, and the held-out end error (about 50 s per seed)."""
     from hgtool.bench.replay import run_pipeline, summary
     from hgtool.rig import load_rig
 
