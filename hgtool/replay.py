@@ -29,7 +29,7 @@ from hgtool.errors import BadInput, RunFault
 from hgtool.guidance.vision import Target
 from hgtool.learn.dataset import Trial, load_trials
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import ee_path, final_error
+from hgtool.learn.train import ee_path, final_error, repeat_errors
 from hgtool.log.schemas import joint_states
 from hgtool.record import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.rig import PlaceCfg, Rig
@@ -164,6 +164,7 @@ class ReplayResult:
     out: Path | None
     trials: list[ReplayTrial]
     operator_ms: list[float] = field(default_factory=list)  # the simulated operator, same places
+    repeat_pct: list[float] = field(default_factory=list)  # the person's own repeats (train's figure)
     fault: str | None = None
 
     def to_json(self) -> dict[str, Any]:
@@ -181,6 +182,8 @@ class ReplayResult:
         times = [t.time_ms for t in self.trials if t.centered]
         out["success_rate"] = sum(t.centered for t in self.trials) / max(len(self.trials), 1)
         out["time_to_center_ms"] = {"median": q(times, 50), "p90": q(times, 90)}
+        if self.repeat_pct:
+            out["repeat_error_pct"] = q(self.repeat_pct, 50)
         if self.operator_ms:
             out["operator_time_to_center_ms"] = {"median": q(self.operator_ms, 50),
                                                  "p90": q(self.operator_ms, 90)}
@@ -268,6 +271,8 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
         trials.append(rt)
     mode = "open-loop" if open_loop else "dry-run"
     res = ReplayResult(mode, out, trials, fault=result.fault)
+    if taught and recording is not None:  # how far the person's own repeats end apart
+        res.repeat_pct = [e.final_pct for e in repeat_errors(taught, load_trials([recording])[0])]
     if places is not None and recording is None and place is None:
         res.operator_ms = operator_times(rig, spots, seed)
     return res

@@ -288,6 +288,8 @@ def print_replay(result: Any) -> None:
     if "final_error_mm" in j:
         line += (f"; final error median {_f(j['final_error_mm'])} mm, "
                  f"{_f(j['final_error_pct'])}% of the path")
+    if "repeat_error_pct" in j:
+        line += f" (the person's own repeats from the same start: {_f(j['repeat_error_pct'])}%)"
     err.print(line)
 
 
