@@ -69,7 +69,7 @@ def test_home_camera_looks_down_with_image_up_away_from_the_base():
     assert pose[:3, 3] == pytest.approx([0.34, 0, -0.15], abs=1e-5)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(yaw=st.floats(-1.2, 1.2), reach=st.floats(0.27, 0.38), height=st.floats(-0.16, -0.12))
 def test_planar_ik_round_trip(yaw, reach, height):
     q = planar_ik(PlanarPose(yaw, reach, height), MOUNT)

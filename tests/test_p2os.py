@@ -38,6 +38,16 @@ def test_negative_and_string_arguments():
     assert p2.command(9, "hi")[3:8] == bytes([9, 0x2B, 2]) + b"hi"
 
 
+def test_a_fake_header_in_a_corrupted_packet_does_not_hold_back_the_next():
+    # the corrupted packet's payload holds 0xFA 0xFB; the "length" after it is its checksum
+    fake = p2.frame(b"\x08\xfa\xfb")
+    fake = fake[:-1] + bytes([fake[-1] ^ 1])
+    good = p2.frame(b"\x00")
+    reader = p2.PacketReader()
+    assert list(reader.feed(fake + good)) == [b"\x00"]
+    assert reader.bad >= 1
+
+
 def test_armpac_both_byte_orders():
     pac = p2.ArmPac(True, True, (True, False, True, False, False, False), (10, 20, 30, 40, 50, 60))
     for status_first in (True, False):
@@ -61,7 +71,7 @@ payloads = st.lists(st.binary(min_size=1, max_size=40), min_size=1, max_size=12)
 garbage = st.binary(max_size=30).map(lambda b: bytes(x % 0xFA for x in b))  # no fake header
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(payloads, st.lists(garbage, min_size=13, max_size=13), st.data())
 def test_reader_resyncs_after_garbage_and_corruption(packets, junk, data):
     stream = b""

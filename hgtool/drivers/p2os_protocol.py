@@ -84,7 +84,13 @@ def joint_arg(joint: int, value: int) -> int:
 
 class PacketReader:
     """Splits a byte stream into payloads; after garbage or a bad checksum it drops bytes up
-    to the next 0xFA 0xFB and carries on."""
+    to the next 0xFA 0xFB and carries on.
+
+    Payloads may hold 0xFA 0xFB themselves (a position of 250 next to 251), so after a
+    corrupted packet the next header found can be a fake one whose length byte promises
+    more than has come. Waiting for it would hold back the real packets behind it; if a
+    complete packet with a good checksum already follows, the fake is dropped instead.
+    """
 
     def __init__(self) -> None:
         self.buffer = bytearray()
@@ -113,7 +119,13 @@ class PacketReader:
                 del buf[:2]
                 continue
             if len(buf) < 3 + n:
-                return
+                later = _complete_packet_at(buf, 2)
+                if later is None:
+                    return
+                self.bad += 1
+                self.dropped += later
+                del buf[:later]
+                continue
             payload = bytes(buf[3 : 1 + n])
             chk = (buf[1 + n] << 8) | buf[2 + n]
             if chk != checksum(payload):
@@ -123,6 +135,18 @@ class PacketReader:
                 continue
             del buf[: 3 + n]
             yield payload
+
+
+def _complete_packet_at(buf: bytearray, start: int) -> int | None:
+    """Where the first complete packet with a good checksum begins at or after ``start``."""
+    k = buf.find(HEADER, start)
+    while k >= 0:
+        if len(buf) >= k + 3 and 3 <= buf[k + 2] <= MAX_N and len(buf) >= k + 3 + buf[k + 2]:
+            n = buf[k + 2]
+            if (buf[k + 1 + n] << 8) | buf[k + 2 + n] == checksum(bytes(buf[k + 3 : k + 1 + n])):
+                return k
+        k = buf.find(HEADER, k + 1)
+    return None
 
 
 @dataclass(frozen=True)
