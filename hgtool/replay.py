@@ -190,9 +190,8 @@ class ReplayResult:
         return out
 
 
-def held_out_trials(policy: Policy, recording: Path) -> list[Trial]:
-    """The trials of ``recording`` that the model held out in training."""
-    trials, _ = load_trials([recording])
+def held_out_trials(policy: Policy, trials: Sequence[Trial]) -> list[Trial]:
+    """The trials (of a recording) that the model held out in training."""
     held = {(Path(s).name, i) for s, i in policy.header.get("val_trials", [])}
     return [t for t in trials if (Path(t.source).name, t.index) in held]
 
@@ -232,9 +231,11 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
             open_loop: bool = False) -> ReplayResult:
     """Replay on the simulated rig; see the module's docs for the modes."""
     taught: list[Trial] = []
+    recorded: list[Trial] = []
     if recording is not None:
-        taught = held_out_trials(policy, recording) if held_out else \
-            [t for t in load_trials([recording], include_failed=True)[0] if t.index == trial]
+        recorded = load_trials([recording], include_failed=True)[0]
+        taught = held_out_trials(policy, recorded) if held_out else \
+            [t for t in recorded if t.index == trial]
         if not taught:
             what = "held-out trials of this model" if held_out else f"trial {trial}"
             raise BadInput(f"{recording}: no {what}")
@@ -272,7 +273,7 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
     mode = "open-loop" if open_loop else "dry-run"
     res = ReplayResult(mode, out, trials, fault=result.fault)
     if taught and recording is not None:  # how far the person's own repeats end apart
-        res.repeat_pct = [e.final_pct for e in repeat_errors(taught, load_trials([recording])[0])]
+        res.repeat_pct = [e.final_pct for e in repeat_errors(taught, [t for t in recorded if t.centered])]
     if places is not None and recording is None and place is None:
         res.operator_ms = operator_times(rig, spots, seed)
     return res
