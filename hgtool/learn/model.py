@@ -120,15 +120,17 @@ def fit_net(x_train: np.ndarray, d_train: np.ndarray, x_val: np.ndarray, d_val: 
     norm = Norm.fit(x_train, d_train)
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
-    net = SkipNet(x_train.shape[1], hidden, d_train.shape[1])
-    net.fit_linear((x_train - norm.x_mean) / norm.x_std, (d_train - norm.d_mean) / norm.d_std)
+    def normalised(x: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (x - norm.x_mean) / norm.x_std, (d - norm.d_mean) / norm.d_std
 
     def tensors(x: np.ndarray, d: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        return (torch.as_tensor((x - norm.x_mean) / norm.x_std, dtype=torch.float32),
-                torch.as_tensor((d - norm.d_mean) / norm.d_std, dtype=torch.float32))
+        return torch.as_tensor(x, dtype=torch.float32), torch.as_tensor(d, dtype=torch.float32)
 
-    xt, dt = tensors(x_train, d_train)
-    xv, dv = tensors(x_val, d_val) if len(x_val) else (xt, dt)
+    xn, dn = normalised(x_train, d_train)
+    net = SkipNet(x_train.shape[1], hidden, d_train.shape[1])
+    net.fit_linear(xn, dn)  # in float64, before the float32 copies
+    xt, dt = tensors(xn, dn)
+    xv, dv = tensors(*normalised(x_val, d_val)) if len(x_val) else (xt, dt)
     opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=lr)
     loss_fn = nn.MSELoss()
     with torch.no_grad():  # the direct path alone is the first candidate

@@ -27,6 +27,7 @@ from hgtool.learn.model import Norm
 
 FORMAT = "hgtool.model"
 FORMAT_VERSION = 2  # 2: each net has a direct linear path (ws)
+WEIGHTS = ("w1", "b1", "w2", "b2", "ws")  # each net's tensors in the file, in Net's order
 
 
 @dataclass(frozen=True)
@@ -110,7 +111,7 @@ def save_policy(path: Path, policy: Policy) -> None:
     tensors: dict[str, np.ndarray] = {}
     norms: dict[str, dict[str, list[float]]] = {}
     for i, net in enumerate(policy.nets, start=1):
-        for name in ("w1", "b1", "w2", "b2", "ws"):
+        for name in WEIGHTS:
             tensors[f"net{i}.{name}"] = np.ascontiguousarray(getattr(net, name), dtype=np.float32)
         norms[f"net{i}"] = {k: [float(v) for v in getattr(net.norm, k)]
                             for k in ("x_mean", "x_std", "d_mean", "d_std")}
@@ -149,7 +150,7 @@ def load_policy(path: Path | str) -> Policy:
         for i in range(1, int(header["nets"]) + 1):
             n = header["normalisation"][f"net{i}"]
             norm = Norm(*(np.asarray(n[k], dtype=float) for k in ("x_mean", "x_std", "d_mean", "d_std")))
-            nets.append(Net(*(tensors[f"net{i}.{k}"].astype(float) for k in ("w1", "b1", "w2", "b2", "ws")),
+            nets.append(Net(*(tensors[f"net{i}.{k}"].astype(float) for k in WEIGHTS),
                             norm=norm))
         return Policy(header["arch"], int(header["history"]), tuple(header["joint_names"]), nets,
                       header)

@@ -194,8 +194,6 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                       [settled(t, cfg.settle_steps) for t in val], cfg, progress)
 
 
-
-
 def ee_path(theta: np.ndarray) -> np.ndarray:
     """End-effector positions (m) along a joint-angle sequence."""
     return np.array([end_effector(q)[:3, 3] for q in theta])
