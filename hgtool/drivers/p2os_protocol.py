@@ -110,41 +110,46 @@ class PacketReader:
             if start:
                 self.dropped += start
                 del buf[:start]
-            if len(buf) < 3:
-                return
-            n = buf[2]
-            if n < 3 or n > MAX_N:
-                self.bad += 1
-                self.dropped += 2
-                del buf[:2]
-                continue
-            if len(buf) < 3 + n:
+            found = _packet_at(buf, 0)
+            if found is _INCOMPLETE:
                 later = _complete_packet_at(buf, 2)
                 if later is None:
                     return
                 self.bad += 1
                 self.dropped += later
                 del buf[:later]
-                continue
-            payload = bytes(buf[3 : 1 + n])
-            chk = (buf[1 + n] << 8) | buf[2 + n]
-            if chk != checksum(payload):
+            elif found is None:
                 self.bad += 1
                 self.dropped += 2
                 del buf[:2]  # resync: look for the next header after this one
-                continue
-            del buf[: 3 + n]
-            yield payload
+            else:
+                del buf[: len(found) + 5]
+                yield found
+
+
+_INCOMPLETE = object()  # not all of the packet has come yet
+
+
+def _packet_at(buf: bytearray, k: int) -> bytes | object | None:
+    """The payload of the packet whose header is at ``k``; None if its length or checksum
+    is bad; ``_INCOMPLETE`` if more bytes are needed to tell."""
+    if len(buf) < k + 3:
+        return _INCOMPLETE
+    n = buf[k + 2]
+    if n < 3 or n > MAX_N:
+        return None
+    if len(buf) < k + 3 + n:
+        return _INCOMPLETE
+    payload = bytes(buf[k + 3 : k + 1 + n])
+    return payload if (buf[k + 1 + n] << 8) | buf[k + 2 + n] == checksum(payload) else None
 
 
 def _complete_packet_at(buf: bytearray, start: int) -> int | None:
     """Where the first complete packet with a good checksum begins at or after ``start``."""
     k = buf.find(HEADER, start)
     while k >= 0:
-        if len(buf) >= k + 3 and 3 <= buf[k + 2] <= MAX_N and len(buf) >= k + 3 + buf[k + 2]:
-            n = buf[k + 2]
-            if (buf[k + 1 + n] << 8) | buf[k + 2 + n] == checksum(bytes(buf[k + 3 : k + 1 + n])):
-                return k
+        if isinstance(_packet_at(buf, k), bytes):
+            return k
         k = buf.find(HEADER, k + 1)
     return None
 
