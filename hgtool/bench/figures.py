@@ -44,9 +44,7 @@ def figure7(groups: Sequence[tuple[str, Sequence[TrialSeries]]], path: Path) -> 
         ax.set_ylabel("distance (px)")
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time since the trial's start (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure8(groups: Sequence[tuple[str, Sequence[TrialSeries]]], path: Path) -> None:
@@ -63,9 +61,7 @@ def figure8(groups: Sequence[tuple[str, Sequence[TrialSeries]]], path: Path) -> 
                     ms=3)
         _top_view(ax, label)
     axes[0][0].set_ylabel("x (mm, forward)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def figure_replay(trials, path: Path) -> None:
@@ -86,9 +82,7 @@ def figure_replay(trials, path: Path) -> None:
             ax.plot(xy[0, 1] * 1000, xy[0, 0] * 1000, "s", color="k", ms=3)
         _top_view(ax, label)
     axes[0][0].set_ylabel("x (mm, forward)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def plot_recording(series: Sequence[TrialSeries], path: Path, title: str) -> None:
@@ -111,6 +105,12 @@ def plot_recording(series: Sequence[TrialSeries], path: Path, title: str) -> Non
         left.legend(fontsize=7)
     _top_view(right, "end-effector path")
     right.set_ylabel("x (mm, forward)")
+    _save(fig, path)
+
+
+def _save(fig, path: Path) -> None:
+    """Write a figure as PNG; the bounding box takes in every label (tight_layout alone
+    left the lowest axis label of the side-by-side panels cut off)."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
