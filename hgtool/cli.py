@@ -548,6 +548,9 @@ def bench_learning(
     sim: Annotated[int | None, typer.Option(
         "--sim", min=2, help="Record this many fresh simulated trials and use those.")] = None,
     folds: Annotated[int, typer.Option(min=2, help="k of the k-fold comparison.")] = 5,
+    sequences: Annotated[int, typer.Option(
+        min=0, help="Also run the paper's test on this many trials: each learned alone, "
+        "then replayed on itself (0: skip it).")] = 5,
     history: Annotated[int, typer.Option(min=0)] = 3,
     hidden: Annotated[int, typer.Option(min=1)] = 32,
     epochs: Annotated[int, typer.Option(min=1)] = 300,
@@ -580,8 +583,8 @@ def bench_learning(
         base = TrainConfig(history=history, hidden=hidden, epochs=epochs,
                            rollout_epochs=rollout_epochs, seed=seed)
         with ui.err.status("training") as status:
-            results = compare(trials, sources, base, folds,
-                              on_fold=lambda name, f: status.update(f"{name}: fold {f + 1}/{folds}"))
+            results = compare(trials, sources, base, folds, sequences,
+                              on_fold=lambda name, f: status.update(f"{name}: run {f + 1}"))
     ui.print_learning_bench(results, len(trials), folds)
     if as_json:
         from hgtool.bench.learning import PAPER_FINAL_ERROR_PCT

@@ -165,6 +165,7 @@ class ReplayResult:
     trials: list[ReplayTrial]
     operator_ms: list[float] = field(default_factory=list)  # the simulated operator, same places
     repeat_pct: list[float] = field(default_factory=list)  # the person's own repeats (train's figure)
+    repeat_mean_pct: list[float] = field(default_factory=list)  # and their mean end
     fault: str | None = None
 
     def to_json(self) -> dict[str, Any]:
@@ -184,6 +185,7 @@ class ReplayResult:
         out["time_to_center_ms"] = {"median": q(times, 50), "p90": q(times, 90)}
         if self.repeat_pct:
             out["repeat_error_pct"] = q(self.repeat_pct, 50)
+            out["repeat_mean_error_pct"] = q(self.repeat_mean_pct, 50)
         if self.operator_ms:
             out["operator_time_to_center_ms"] = {"median": q(self.operator_ms, 50),
                                                  "p90": q(self.operator_ms, 90)}
@@ -273,7 +275,9 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
     mode = "open-loop" if open_loop else "dry-run"
     res = ReplayResult(mode, out, trials, fault=result.fault)
     if taught and recording is not None:  # how far the person's own repeats end apart
-        res.repeat_pct = [e.final_pct for e in repeat_errors(taught, [t for t in recorded if t.centered])]
+        centred = [t for t in recorded if t.centered]
+        res.repeat_pct = [e.final_pct for e in repeat_errors(taught, centred)]
+        res.repeat_mean_pct = [e.final_pct for e in repeat_errors(taught, centred, mean_end=True)]
     if places is not None and recording is None and place is None:
         res.operator_ms = operator_times(rig, spots, seed)
     return res

@@ -117,18 +117,29 @@ def print_train_report(report: Any) -> None:
     final.add_row("mm", _f(mm["median"]), _f(mm["max"]))
     final.add_row("% of the path travelled", _f(pct["median"]), _f(pct["max"]))
     final.add_row("the paper (one sequence)", "4.40 %", "")
-    repeat = j["repeat_error_pct"]["median"]
+    repeat, mean = j["repeat_error_pct"]["median"], j["repeat_mean_error_pct"]["median"]
     if repeat is not None:
         final.add_row("another demonstration from the same start", f"{repeat:.2f} %", "")
+    if mean is not None:
+        final.add_row("the mean end of those demonstrations", f"{mean:.2f} %", "")
     err.print(final)
     where = f"; model written to {report.model}" if report.model else ""
     err.print(f"trained in {report.train_seconds:.1f} s{where}")
 
 
 def print_learning_bench(results: Any, trials: int, folds: int) -> None:
+    from hgtool.bench.learning import ONE_SEQUENCE
+
+    paper_test = [r for r in results if r.name == ONE_SEQUENCE]
+    caption = (f"{ONE_SEQUENCE}: the hierarchy, each of {len(paper_test[0].final_pct)} trials "
+               "learned alone and replayed on itself, as the paper measured its 4.4 %; the "
+               "rows above it are held out" if paper_test else None)
     table = Table(title=f"{folds}-fold comparison over {trials} trials: final end-effector "
-                  "error (% of the path travelled; mm)", title_justify="left")
-    for col in ("variant", "median %", "p90 %", "median mm", "p90 mm", "train s", "step ms p50"):
+                  "error (% of the path travelled; mm)", title_justify="left", caption=caption,
+                  caption_justify="left", box=box.SIMPLE_HEAD)
+    table.add_column("variant", no_wrap=True)
+    # short headers: the table fits 80 columns
+    for col in ("median\n%", "p90\n%", "median\nmm", "p90\nmm", "train\ns", "step ms\np50"):
         table.add_column(col, justify="right")
     for r in results:
         j = r.to_json()
@@ -289,7 +300,8 @@ def print_replay(result: Any) -> None:
         line += (f"; final error median {_f(j['final_error_mm'])} mm, "
                  f"{_f(j['final_error_pct'])}% of the path")
     if "repeat_error_pct" in j:
-        line += f" (the person's own repeats from the same start: {_f(j['repeat_error_pct'])}%)"
+        line += (f" (the person's own repeats from the same start: {_f(j['repeat_error_pct'])}%;"
+                 f" their mean end: {_f(j['repeat_mean_error_pct'])}%)")
     err.print(line)
 
 

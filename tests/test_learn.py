@@ -10,6 +10,7 @@ import pytest
 from conftest import run_cli
 from safetensors.numpy import save_file
 
+from hgtool.bench.learning import ONE_SEQUENCE, one_sequence
 from hgtool.errors import BadInput
 from hgtool.learn import model as model_mod
 from hgtool.learn.dataset import level_samples, load_trials, settled
@@ -17,6 +18,7 @@ from hgtool.learn.model import Norm, fit_net
 from hgtool.learn.policy import Net, Policy, load_policy, one_step_level, save_policy
 from hgtool.learn.train import (
     TrainConfig,
+    ee_path,
     final_errors,
     fit_policy,
     learn,
@@ -208,6 +210,21 @@ def test_repeats_are_the_other_trials_from_the_same_start(sim_trials):
     (exact,) = repeat_errors([first], [first, twin])
     assert exact.final_mm == 0.0
     assert repeat_errors([first], [first]) == []  # nothing to compare with
+    # against the mean end of the others, exactly that distance
+    (mean,) = repeat_errors([first], trials, mean_end=True)
+    ends = np.array([ee_path(t.theta)[-1] for t in same])
+    assert mean.final_mm == pytest.approx(
+        1000 * np.linalg.norm(ends.mean(axis=0) - ee_path(first.theta)[-1]))
+    (mean_exact,) = repeat_errors([first], [first, twin], mean_end=True)
+    assert mean_exact.final_mm == 0.0
+
+
+def test_the_papers_test_learns_one_sequence_and_replays_it(sim_trials):
+    _, (trials, _) = sim_trials
+    res = one_sequence(trials, SMALL, 1)
+    (still,) = final_errors(hold_still(), trials[:1])  # the one picked: the first
+    assert res.name == ONE_SEQUENCE and len(res.final_pct) == 1
+    assert res.final_pct[0] < 0.1 * still.final_pct
 
 
 def hold_still() -> Policy:
@@ -306,9 +323,11 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
     assert code == 0, err
     data = json.loads(stdout)
     assert set(data) == {"model", "arch", "history", "trials", "joint_error_deg", "final_error_mm",
-                         "final_error_pct", "repeat_error_pct", "train_seconds"}
+                         "final_error_pct", "repeat_error_pct", "repeat_mean_error_pct",
+                         "train_seconds"}
     assert data["trials"] == {"train": 12, "val": 3}
     assert "% of the path travelled" in err and "another demonstration" in err
+    assert "the mean end of those" in err
     code, _, err = run_cli(["train", str(path), "--out", str(out)], capsys)
     assert code == 2 and "already exists" in err
 
@@ -316,10 +335,12 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
 def test_bench_learning_runs(sim_trials, capsys):
     path, _ = sim_trials
     code, stdout, err = run_cli(["bench", "learning", str(path), "--folds", "2", "--epochs", "20",
-                                 "--rollout-epochs", "3", "--hidden", "8", "--json"], capsys)
+                                 "--rollout-epochs", "3", "--hidden", "8", "--sequences", "2",
+                                 "--json"], capsys)
     assert code == 0, err
     data = json.loads(stdout)
     assert [v["name"] for v in data["variants"]] == ["hierarchical", "hierarchical, no history",
-                                                     "flat"]
-    assert all(v["trials"] == 15 for v in data["variants"])
+                                                     "flat", ONE_SEQUENCE]
+    assert [v["trials"] for v in data["variants"]] == [15, 15, 15, 2]
+    assert "the paper's test" in err
     assert data["paper_final_error_pct"] == 4.4

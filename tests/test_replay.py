@@ -118,6 +118,7 @@ def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
     # trial 5 started at the same place: the person's own repeat is the reference
     repeat = result.to_json()["repeat_error_pct"]
     assert len(result.repeat_pct) == 1 and repeat == pytest.approx(result.repeat_pct[0]) and repeat > 0
+    assert len(result.repeat_mean_pct) == 1 and result.to_json()["repeat_mean_error_pct"] > 0
     replayed = read_recording(out)
     assert set(TOPICS) >= {c for c in ("/camera/image", "/replay/prediction")}
     assert len(replayed.topic("/replay/prediction")) == taught.steps

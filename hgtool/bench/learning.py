@@ -4,6 +4,11 @@ the time one inference step takes.
 The variants, all through the same pipeline: the paper's hierarchy with history, the
 hierarchy without history (H = 0), and one flat net for all joints. Each fold's trials are
 held out in turn; the rest train (with their own held-out part for early stopping).
+
+Beside them, the paper's own test (section III): the hierarchy learns *one* teleoperated
+sequence and is then replayed on that same sequence. It asks less than the held-out
+figure (the model has seen the trial it is judged on), but it is what the paper's 4.4 %
+measures.
 """
 
 from __future__ import annotations
@@ -70,8 +75,32 @@ def step_time_ms(policy: Policy, steps: int = 2000) -> dict[str, float]:
     return {"p50": float(np.percentile(times, 50) / 1e6), "p99": float(np.percentile(times, 99) / 1e6)}
 
 
+ONE_SEQUENCE = "the paper's test"  # the hierarchy, one sequence learned and replayed on itself
+
+
+def one_sequence(trials: Sequence[Trial], base: TrainConfig, n: int,
+                 on_fold: Callable[[str, int], None] = lambda name, fold: None) -> VariantResult:
+    """The paper's test on ``n`` trials spread over the recording: each alone is learned,
+    then replayed (open loop) on itself."""
+    res = VariantResult(ONE_SEQUENCE, [], [], [], {})
+    picks = sorted(set(np.linspace(0, len(trials) - 1, n).round().astype(int).tolist()))
+    for f, i in enumerate(picks):
+        on_fold(ONE_SEQUENCE, f)
+        t0 = time.perf_counter()
+        policy, _ = learn([trials[i]], [], base)
+        res.train_seconds.append(time.perf_counter() - t0)
+        (e,) = final_errors(policy, [trials[i]])
+        res.final_pct.append(e.final_pct)
+        res.final_mm.append(e.final_mm)
+        if f == 0:
+            res.step_ms = step_time_ms(policy)
+    return res
+
+
 def compare(trials: Sequence[Trial], sources: Sequence[Source], base: TrainConfig, k: int,
+            sequences: int = 0,
             on_fold: Callable[[str, int], None] = lambda name, fold: None) -> list[VariantResult]:
+    """The k-fold comparison of the variants, then (``sequences`` > 0) the paper's test."""
     del sources
     results = []
     splits = folds(trials, k, base.seed)
@@ -92,4 +121,6 @@ def compare(trials: Sequence[Trial], sources: Sequence[Source], base: TrainConfi
             if f == 0:
                 res.step_ms = step_time_ms(policy)
         results.append(res)
+    if sequences > 0:
+        results.append(one_sequence(trials, base, sequences, on_fold))
     return results

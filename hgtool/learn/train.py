@@ -84,6 +84,7 @@ class Report:
     model: str | None = None
     epochs: list[int] = field(default_factory=list)
     repeats: list[TrialError] = field(default_factory=list)  # other demonstrations, same place
+    repeat_mean: list[TrialError] = field(default_factory=list)  # their mean end
 
     def summary(self, values: Sequence[float]) -> dict[str, float | None]:
         if not values:
@@ -101,6 +102,8 @@ class Report:
             "final_error_mm": {"median": mm["median"], "max": mm["max"]},
             "final_error_pct": {"median": pct["median"], "max": pct["max"]},
             "repeat_error_pct": {"median": self.summary([e.final_pct for e in self.repeats])["median"]},
+            "repeat_mean_error_pct": {
+                "median": self.summary([e.final_pct for e in self.repeat_mean])["median"]},
             "train_seconds": round(self.train_seconds, 3),
         }
 
@@ -217,12 +220,17 @@ def final_errors(policy: Policy, trials: Sequence[Trial]) -> list[TrialError]:
     return out
 
 
-def repeat_errors(held_out: Sequence[Trial], trials: Sequence[Trial]) -> list[TrialError]:
-    """The paper's figure for a second demonstration instead of the model: for each held-out
-    trial, the median distance between its end and the ends of the other trials from the
-    same start (same recording and place), in mm and % of its path. It is how far apart
-    a person's own repeats end: a model replaying a trial cannot be expected to come much
-    closer to that one trial's end."""
+def repeat_errors(held_out: Sequence[Trial], trials: Sequence[Trial],
+                  mean_end: bool = False) -> list[TrialError]:
+    """The paper's figure for the person instead of the model: for each held-out trial,
+    the median distance between its end and the ends of the other trials from the same
+    start (same recording and place), in mm and % of its path. It is how far apart a
+    person's own repeats end.
+
+    With ``mean_end``, the distance to the mean of those ends instead: what a replay that
+    ended at the person's average end from that start would score. A replay from the
+    start alone cannot know where this one trial's noise took it, so a model that
+    replays from the start can hardly be expected to come closer than that."""
     out = []
     for tr in held_out:
         others = [o for o in trials if o.source == tr.source and o.place == tr.place
@@ -230,7 +238,8 @@ def repeat_errors(held_out: Sequence[Trial], trials: Sequence[Trial]) -> list[Tr
         if not others:
             continue
         path = ee_path(tr.theta)
-        errs = [final_error(end_effector(o.theta[-1])[:3, 3], path) for o in others]
+        ends = np.array([end_effector(o.theta[-1])[:3, 3] for o in others])
+        errs = [final_error(e, path) for e in (ends.mean(axis=0)[None] if mean_end else ends)]
         mm, pct, path_mm = (float(np.median([e[i] for e in errs])) for i in range(3))
         out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
     return out
@@ -285,7 +294,7 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
     seconds = time.perf_counter() - t0
     report = Report(cfg.arch, cfg.history, len(train), len(val), joint_errors(policy, train, val),
                     final_errors(policy, val), seconds, str(out) if out else None, epochs,
-                    repeat_errors(val, trials))
+                    repeat_errors(val, trials), repeat_errors(val, trials, mean_end=True))
     if out is not None:
         policy.header = {
             "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
