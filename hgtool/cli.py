@@ -305,8 +305,9 @@ def train(
     include_failed: Annotated[bool, typer.Option(
         "--include-failed", help="Also learn from trials that timed out or were aborted.")] = False,
     settle_steps: Annotated[int, typer.Option(
-        min=0, help="Steps of holding still appended to each centred trial (learning only).")
-    ] = 15,
+        min=0, help="Steps of holding still appended to each centred trial (learning only): "
+        "for recordings whose trials end as soon as the object is centred (trials.settle_s = 0, "
+        "or made before hgtool recorded the settling).")] = 0,
     as_json: JsonOpt = False,
 ) -> None:
     """Learn the commanded joint-angle sequence with the paper's hierarchical network."""

@@ -474,9 +474,11 @@ class Session:
             if asked == "end":
                 raise SessionEnded
             outcome = "abort" if asked == "abort" else clock.update(tick.frame.t, tick.target)
-        self.stage.end()
         centered = outcome == "centered"
         time_ms = clock.time_to_center_ms if centered else math.nan
+        if centered and steps is None:
+            tick = self._settle(loop, tick.frame.t + self.rig.trials.settle_s, tick)
+        self.stage.end()
         elapsed = time_ms if centered else clock.elapsed_ms(tick.frame.t)
         loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
                                                    "guidance": spec.guided, "event": outcome,
@@ -484,6 +486,19 @@ class Session:
         self.results.append(TrialResult(spec.index, spec.place, spec.guided, centered, time_ms,
                                         outcome))
         loop.hold(self.home)
+
+    def _settle(self, loop: Loop, until: float, tick: Tick) -> Tick:
+        """The trial's tail after centring (``trials.settle_s``): the loop runs on as before
+        while the person comes to rest; an abort button ends the tail early."""
+        self._phase = "settling"
+        while tick.frame.t < until - 1e-9:
+            tick = self._tick(loop)
+            asked = self.stage.during(tick.joystick)
+            if asked == "end":
+                raise SessionEnded
+            if asked == "abort":
+                break
+        return tick
 
     def _end_by_person(self, loop: Loop) -> None:
         """The person ended the session: a trial that had begun is aborted."""

@@ -242,6 +242,10 @@ def _default_places() -> list[PlaceCfg]:
 
 class TrialsCfg(Section):
     hold_s: float = Field(0.1, ge=0, le=10)
+    settle_s: float = Field(0.5, ge=0, le=10)
+    """After the object is centred, the trial goes on this long, so that a demonstration
+    shows the person coming to rest on the target (which a learned model must copy to
+    stop there). The time to centre is not changed by it."""
     timeout_s: float = Field(10.0, gt=0, le=600)
     home_tolerance_deg: float = Field(1.0, gt=0, le=20)
     place_margin_px: float = Field(30.0, ge=0, le=200)

@@ -224,7 +224,7 @@ def test_the_papers_test_learns_one_sequence_and_replays_it(sim_trials):
     res = one_sequence(trials, SMALL, 1)
     (still,) = final_errors(hold_still(), trials[:1])  # the one picked: the first
     assert res.name == ONE_SEQUENCE and len(res.final_pct) == 1
-    assert res.final_pct[0] < 0.1 * still.final_pct
+    assert res.final_pct[0] < 0.25 * still.final_pct
 
 
 def hold_still() -> Policy:

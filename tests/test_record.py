@@ -38,6 +38,20 @@ def test_every_trial_centres_with_guidance(tmp_path):
     assert all(0 < t.time_ms < 10_000 for t in result.trials)
 
 
+@pytest.mark.parametrize("settle_s", [0.0, 0.5])
+def test_a_centred_trial_goes_on_while_the_person_comes_to_rest(tmp_path, settle_s):
+    rig = Rig().model_copy(update={"trials": Rig().trials.model_copy(update={"settle_s": settle_s})})
+    _, result = record(tmp_path / "r.mcap", trials=2, seed=3, rig=rig)
+    rec = read_recording(tmp_path / "r.mcap")
+    period = 1 / rig.camera.fps
+    for (start, end), trial in zip(rec.trial_spans(), result.trials, strict=True):
+        assert trial.centered and end.data["elapsed_ms"] == pytest.approx(trial.time_ms, abs=1e-3)
+        # centred once the stay lasted hold_s; the trial ends settle_s after that
+        span = (end.log_time - start.log_time) / 1e9
+        assert span == pytest.approx(trial.time_ms / 1000 + rig.trials.hold_s + settle_s,
+                                     abs=1.5 * period)
+
+
 def test_the_plain_mcap_reader_opens_it(recorded):
     path, result = recorded
     with path.open("rb") as f:

@@ -219,7 +219,8 @@ def level_samples(trials: Sequence[Trial], n: int, history: int,
 def settled(trial: Trial, steps: int) -> Trial:
     """The trial with ``steps`` more steps of holding still at its end.
 
-    A trial ends 0.1 s after the object reaches the centre, too soon for a net to learn
+    Without the settling tail (``trials.settle_s`` = 0, or a recording from before it), a
+    trial ends 0.1 s after the object reaches the centre, too soon for a net to learn
     that a centred object means *stop*; a person who has centred it does hold still, and
     while the arm is still the view does not change. Only centred trials are extended.
     """

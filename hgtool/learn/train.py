@@ -51,7 +51,7 @@ class TrainConfig:
     seed: int = 0
     teacher_forcing: bool = True  # level n learns from the recorded lower angles
     include_failed: bool = False
-    settle_steps: int = 15  # steps of holding still appended to centred trials (learning only)
+    settle_steps: int = 0  # steps of holding still appended to centred trials (learning only)
 
 
 @dataclass(frozen=True)
@@ -192,7 +192,8 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
 def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
           progress: Progress = Progress()) -> tuple[Policy, list[int]]:
     """The training pipeline on split trials: learn from trials that end the way a person
-    ends them, holding still once centred (``settle_steps``); then :func:`fit_policy`."""
+    ends them, holding still once centred (``settle_steps``, for recordings without the
+    settling tail); then :func:`fit_policy`."""
     return fit_policy([settled(t, cfg.settle_steps) for t in train],
                       [settled(t, cfg.settle_steps) for t in val], cfg, progress)
 
