@@ -469,10 +469,7 @@ class Session:
         self._check(loop)
         outcome: str | None = clock.update(tick.frame.t, tick.target)
         while outcome is None:
-            tick = self._tick(loop)
-            asked = self.stage.during(tick.joystick)
-            if asked == "end":
-                raise SessionEnded
+            tick, asked = self._tick_asking(loop)
             outcome = "abort" if asked == "abort" else clock.update(tick.frame.t, tick.target)
         centered = outcome == "centered"
         time_ms = clock.time_to_center_ms if centered else math.nan
@@ -492,13 +489,19 @@ class Session:
         while the person comes to rest; an abort button ends the tail early."""
         self._phase = "settling"
         while tick.frame.t < until - 1e-9:
-            tick = self._tick(loop)
-            asked = self.stage.during(tick.joystick)
-            if asked == "end":
-                raise SessionEnded
+            tick, asked = self._tick_asking(loop)
             if asked == "abort":
                 break
         return tick
+
+    def _tick_asking(self, loop: Loop) -> tuple[Tick, str | None]:
+        """One tick of a trial, and what the person asked for with the buttons (an end of
+        the session is raised as :class:`SessionEnded`)."""
+        tick = self._tick(loop)
+        asked = self.stage.during(tick.joystick)
+        if asked == "end":
+            raise SessionEnded
+        return tick, asked
 
     def _end_by_person(self, loop: Loop) -> None:
         """The person ended the session: a trial that had begun is aborted."""

@@ -48,6 +48,19 @@ class VariantResult:
     train_seconds: list[float]
     step_ms: dict[str, float]
 
+    def run(self, train: Sequence[Trial], val: Sequence[Trial], test: Sequence[Trial],
+            cfg: TrainConfig) -> None:
+        """One training run: its time, its end errors on ``test``, and (the first time) the
+        time of one inference step."""
+        t0 = time.perf_counter()
+        policy, _ = learn(train, val, cfg)
+        self.train_seconds.append(time.perf_counter() - t0)
+        for e in final_errors(policy, test):
+            self.final_pct.append(e.final_pct)
+            self.final_mm.append(e.final_mm)
+        if not self.step_ms:
+            self.step_ms = step_time_ms(policy)
+
     def to_json(self) -> dict[str, object]:
         def stats(v: list[float]) -> dict[str, float]:
             return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90))}
@@ -86,14 +99,7 @@ def one_sequence(trials: Sequence[Trial], base: TrainConfig, n: int,
     picks = sorted(set(np.linspace(0, len(trials) - 1, n).round().astype(int).tolist()))
     for f, i in enumerate(picks):
         on_fold(ONE_SEQUENCE, f)
-        t0 = time.perf_counter()
-        policy, _ = learn([trials[i]], [], base)
-        res.train_seconds.append(time.perf_counter() - t0)
-        (e,) = final_errors(policy, [trials[i]])
-        res.final_pct.append(e.final_pct)
-        res.final_mm.append(e.final_mm)
-        if f == 0:
-            res.step_ms = step_time_ms(policy)
+        res.run([trials[i]], [], [trials[i]], base)
     return res
 
 
@@ -111,15 +117,7 @@ def compare(trials: Sequence[Trial], sources: Sequence[Source], base: TrainConfi
             held_set = set(held)
             rest = [t for i, t in enumerate(trials) if i not in held_set]
             test = [trials[i] for i in held]
-            train, val = split_trials(rest, base.val_fraction, base.seed + f)
-            t0 = time.perf_counter()
-            policy, _ = learn(train, val, variant.cfg)
-            res.train_seconds.append(time.perf_counter() - t0)
-            for e in final_errors(policy, test):
-                res.final_pct.append(e.final_pct)
-                res.final_mm.append(e.final_mm)
-            if f == 0:
-                res.step_ms = step_time_ms(policy)
+            res.run(*split_trials(rest, base.val_fraction, base.seed + f), test, variant.cfg)
         results.append(res)
     if sequences > 0:
         results.append(one_sequence(trials, base, sequences, on_fold))
