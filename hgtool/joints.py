@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
+import numpy as np
+
 
 class JointParams(Protocol):
     center: int
@@ -31,3 +33,14 @@ def limits_deg(joint: JointParams) -> tuple[float, float]:
     """The joint's angle range (lowest, highest) in degrees."""
     a, b = ticks_to_deg(joint.min, joint), ticks_to_deg(joint.max, joint)
     return (min(a, b), max(a, b))
+
+
+def measured_step(positions: np.ndarray) -> np.ndarray:
+    """Each joint's position resolution, as the arm's own reports show it: the median gap
+    between neighbouring distinct positions it was measured at (one tick for a servo that
+    reports ticks). ``positions``: (samples, joints); 0 for a joint that never moved."""
+    steps = []
+    for column in np.asarray(positions, dtype=float).T:
+        gaps = np.diff(np.unique(np.round(column[np.isfinite(column)], 9)))
+        steps.append(float(np.median(gaps)) if gaps.size else 0.0)
+    return np.array(steps)

@@ -29,7 +29,7 @@ from hgtool.errors import BadInput, RunFault
 from hgtool.guidance.vision import Target
 from hgtool.learn.dataset import Trial, load_trials
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import ee_path, final_error, repeat_errors
+from hgtool.learn.train import ee_path, final_error, repeat_errors, servo_steps
 from hgtool.log.schemas import joint_states
 from hgtool.record import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.rig import PlaceCfg, Rig
@@ -166,6 +166,7 @@ class ReplayResult:
     operator_ms: list[float] = field(default_factory=list)  # the simulated operator, same places
     repeat_pct: list[float] = field(default_factory=list)  # the person's own repeats (train's figure)
     repeat_mean_pct: list[float] = field(default_factory=list)  # and their mean end
+    servo_step_pct: list[float] = field(default_factory=list)  # the arm's resolution there
     fault: str | None = None
 
     def to_json(self) -> dict[str, Any]:
@@ -186,6 +187,8 @@ class ReplayResult:
         if self.repeat_pct:
             out["repeat_error_pct"] = q(self.repeat_pct, 50)
             out["repeat_mean_error_pct"] = q(self.repeat_mean_pct, 50)
+        if self.servo_step_pct:
+            out["servo_step_pct"] = q(self.servo_step_pct, 50)
         if self.operator_ms:
             out["operator_time_to_center_ms"] = {"median": q(self.operator_ms, 50),
                                                  "p90": q(self.operator_ms, 90)}
@@ -278,6 +281,8 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
         centred = [t for t in recorded if t.centered]
         res.repeat_pct = [e.final_pct for e in repeat_errors(taught, centred)]
         res.repeat_mean_pct = [e.final_pct for e in repeat_errors(taught, centred, mean_end=True)]
+    if taught:
+        res.servo_step_pct = [e.final_pct for e in servo_steps(taught)]
     if places is not None and recording is None and place is None:
         res.operator_ms = operator_times(rig, spots, seed)
     return res

@@ -122,6 +122,9 @@ def print_train_report(report: Any) -> None:
         final.add_row("another demonstration from the same start", f"{repeat:.2f} %", "")
     if mean is not None:
         final.add_row("the mean end of those demonstrations", f"{mean:.2f} %", "")
+    step = j["servo_step_pct"]["median"]
+    if step is not None:
+        final.add_row("one servo step at the end (the arm's resolution)", f"{step:.2f} %", "")
     err.print(final)
     where = f"; model written to {report.model}" if report.model else ""
     err.print(f"trained in {report.train_seconds:.1f} s{where}")
@@ -302,6 +305,8 @@ def print_replay(result: Any) -> None:
     if "repeat_error_pct" in j:
         line += (f" (the person's own repeats from the same start: {_f(j['repeat_error_pct'])}%;"
                  f" their mean end: {_f(j['repeat_mean_error_pct'])}%)")
+    if "servo_step_pct" in j:
+        line += f"; one servo step at the end: {_f(j['servo_step_pct'])}% of the path"
     err.print(line)
 
 

@@ -219,6 +219,27 @@ def test_repeats_are_the_other_trials_from_the_same_start(sim_trials):
     assert mean_exact.final_mm == 0.0
 
 
+def test_the_servo_step_is_one_tick_at_the_trials_end(sim_trials):
+    from dataclasses import replace
+
+    from hgtool.arm_model import end_effector
+    from hgtool.learn.train import servo_steps
+
+    _, (trials, _) = sim_trials
+    first = trials[0]
+    tick = np.radians(90 / 105)  # the simulated arm's default ticks per 90°
+    # measured from the recording's /arm/state: the joints that moved step one tick
+    assert first.joint_step[[0, 1, 2]] == pytest.approx([tick] * 3)
+    (step,) = servo_steps([first])
+    q, end = first.theta[-1], ee_path(first.theta)[-1]
+    moves = [1000 * np.linalg.norm(end_effector(q + np.eye(5)[j] * s)[:3, 3] - end)
+             for j, s in enumerate(first.joint_step)]
+    assert step.final_mm == pytest.approx(max(moves)) and step.final_mm > 3  # mm, base or shoulder
+    assert step.final_pct == pytest.approx(100 * step.final_mm / step.path_mm)
+    # no measurement, no figure
+    assert servo_steps([replace(first, joint_step=None)]) == []
+
+
 def test_the_papers_test_learns_one_sequence_and_replays_it(sim_trials):
     _, (trials, _) = sim_trials
     res = one_sequence(trials, SMALL, 1)
@@ -324,10 +345,11 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
     data = json.loads(stdout)
     assert set(data) == {"model", "arch", "history", "trials", "joint_error_deg", "final_error_mm",
                          "final_error_pct", "repeat_error_pct", "repeat_mean_error_pct",
-                         "train_seconds"}
+                         "servo_step_mm", "servo_step_pct", "train_seconds"}
     assert data["trials"] == {"train": 12, "val": 3}
     assert "% of the path travelled" in err and "another demonstration" in err
-    assert "the mean end of those" in err
+    assert "the mean end of those" in err and "one servo step at the end" in err
+    assert data["servo_step_pct"]["median"] > 0
     code, _, err = run_cli(["train", str(path), "--out", str(out)], capsys)
     assert code == 2 and "already exists" in err
 

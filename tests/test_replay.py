@@ -119,6 +119,7 @@ def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
     repeat = result.to_json()["repeat_error_pct"]
     assert len(result.repeat_pct) == 1 and repeat == pytest.approx(result.repeat_pct[0]) and repeat > 0
     assert len(result.repeat_mean_pct) == 1 and result.to_json()["repeat_mean_error_pct"] > 0
+    assert len(result.servo_step_pct) == 1 and result.to_json()["servo_step_pct"] > 0
     replayed = read_recording(out)
     assert set(TOPICS) >= {c for c in ("/camera/image", "/replay/prediction")}
     assert len(replayed.topic("/replay/prediction")) == taught.steps

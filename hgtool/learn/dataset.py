@@ -26,11 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from hgtool.errors import BadInput
+from hgtool.joints import measured_step
 from hgtool.log.reader import Recording, read_recording
 
 log = logging.getLogger(__name__)
 
-TOPICS = ("/trial", "/vision/target", "/arm/command", "/sim/truth")
+TOPICS = ("/trial", "/vision/target", "/arm/command", "/arm/state", "/sim/truth")
 N_JOINTS = 5
 
 
@@ -45,6 +46,7 @@ class Trial:
     obj: np.ndarray  # (T+1, 2) P_O^C: object offset from the image centre, px
     theta: np.ndarray  # (T+1, N) commanded joint angles, rad
     object_place: tuple[float, float, float] | None = None  # x, y (m), yaw (deg); simulation only
+    joint_step: np.ndarray | None = None  # (N,) the arm's resolution as measured (rad), per joint
 
     @property
     def steps(self) -> int:
@@ -104,13 +106,16 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
           np.nan if m.data["offset_v"] is None else m.data["offset_v"]] for m in targets]))
     truth = rec.topic("/sim/truth")
     truth_all = (np.array([m.log_time for m in truth], dtype=np.int64), truth)
+    states = rec.topic("/arm/state")
+    step = measured_step(np.array([[j["position"] for j in m.data["joints"][:N_JOINTS]]
+                                   for m in states], dtype=float)) if states else None
     out: list[Trial] = []
     for start, end in rec.trial_spans():
         outcome = end.data["event"] if end is not None else "abort"
         if outcome == "centered" or include_failed:
             trial = _cut(rec, start, end, cmd_t, theta_all, tgt_t, obj_all, truth_all)
             if trial is not None:
-                out.append(trial)
+                out.append(replace(trial, joint_step=step))
     return out
 
 

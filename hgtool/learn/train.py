@@ -85,6 +85,7 @@ class Report:
     epochs: list[int] = field(default_factory=list)
     repeats: list[TrialError] = field(default_factory=list)  # other demonstrations, same place
     repeat_mean: list[TrialError] = field(default_factory=list)  # their mean end
+    servo_step: list[TrialError] = field(default_factory=list)  # the arm's resolution there
 
     def summary(self, values: Sequence[float]) -> dict[str, float | None]:
         if not values:
@@ -104,6 +105,8 @@ class Report:
             "repeat_error_pct": {"median": self.summary([e.final_pct for e in self.repeats])["median"]},
             "repeat_mean_error_pct": {
                 "median": self.summary([e.final_pct for e in self.repeat_mean])["median"]},
+            "servo_step_mm": {"median": self.summary([e.final_mm for e in self.servo_step])["median"]},
+            "servo_step_pct": {"median": self.summary([e.final_pct for e in self.servo_step])["median"]},
             "train_seconds": round(self.train_seconds, 3),
         }
 
@@ -246,6 +249,24 @@ def repeat_errors(held_out: Sequence[Trial], trials: Sequence[Trial],
     return out
 
 
+def servo_steps(held_out: Sequence[Trial]) -> list[TrialError]:
+    """The arm's resolution where each held-out trial ends: the largest move of the
+    end-effector that one step of a single joint makes at the trial's last pose (the step
+    as measured from the arm's own reports, :func:`hgtool.joints.measured_step`), in mm and
+    % of the trial's path. The arm stands, and the camera sees, only on that grid, so an
+    end error well under it cannot be told from zero, by a model or by the person."""
+    out = []
+    for tr in held_out:
+        if tr.joint_step is None or not np.any(tr.joint_step > 0):
+            continue
+        path, q = ee_path(tr.theta), tr.theta[-1]
+        moved = [end_effector(q + np.eye(len(q))[j] * step)[:3, 3]
+                 for j, step in enumerate(tr.joint_step) if step > 0]
+        mm, pct, path_mm = max((final_error(m, path) for m in moved), key=lambda e: e[0])
+        out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
+    return out
+
+
 def joint_errors(policy: Policy, train: Sequence[Trial],
                  val: Sequence[Trial]) -> dict[str, dict[str, float]]:
     """One-step RMS error (deg) per joint, on the training and the held-out trials."""
@@ -295,7 +316,8 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
     seconds = time.perf_counter() - t0
     report = Report(cfg.arch, cfg.history, len(train), len(val), joint_errors(policy, train, val),
                     final_errors(policy, val), seconds, str(out) if out else None, epochs,
-                    repeat_errors(val, trials), repeat_errors(val, trials, mean_end=True))
+                    repeat_errors(val, trials), repeat_errors(val, trials, mean_end=True),
+                    servo_steps(val))
     if out is not None:
         policy.header = {
             "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
