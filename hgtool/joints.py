@@ -7,9 +7,8 @@ joints 1-3 there).
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
-
-import numpy as np
 
 
 class JointParams(Protocol):
@@ -35,12 +34,7 @@ def limits_deg(joint: JointParams) -> tuple[float, float]:
     return (min(a, b), max(a, b))
 
 
-def measured_step(positions: np.ndarray) -> np.ndarray:
-    """Each joint's position resolution, as the arm's own reports show it: the median gap
-    between neighbouring distinct positions it was measured at (one tick for a servo that
-    reports ticks). ``positions``: (samples, joints); 0 for a joint that never moved."""
-    steps = []
-    for column in np.asarray(positions, dtype=float).T:
-        gaps = np.diff(np.unique(np.round(column[np.isfinite(column)], 9)))
-        steps.append(float(np.median(gaps)) if gaps.size else 0.0)
-    return np.array(steps)
+
+def tick_rad(joint: JointParams) -> float:
+    """One tick of the joint, in radians: the finest step the controller can command."""
+    return math.radians(90.0 / joint.ticks_per_90)

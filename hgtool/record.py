@@ -8,12 +8,13 @@ holds and then does what the rig file says, and the recording is closed as a val
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import shlex
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -132,10 +133,15 @@ def check_out(path: Path) -> None:
         raise BadInput(f"{path}: folder {path.parent} does not exist")
 
 
-def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock, disk: Any = None) -> McapLog:
+def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock, disk: Any = None,
+             arm_step: Sequence[float] | None = None) -> McapLog:
+    """The recording, with its metadata: the version, the rig file, the command, the seed,
+    and the arm's finest step per joint (``joint_step_rad``, where the arm tells it)."""
     check_out(path)
     metadata = {"version": __version__, "config": rig.to_toml(), "command": opts.command,
                 "seed": str(opts.seed)}
+    if arm_step is not None:
+        metadata["joint_step_rad"] = json.dumps([float(s) for s in arm_step])
     try:
         return McapLog(path, metadata, blocking=clock.virtual, disk=disk)
     except OSError as exc:
@@ -311,7 +317,8 @@ class Session:
             self.view = self._open_view()
             disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
                 self.faults.at else None
-            log_file = open_log(self.opts.out, self.rig, self.opts, self.clock, disk)
+            log_file = open_log(self.opts.out, self.rig, self.opts, self.clock, disk,
+                                getattr(self.arm, "step_rad", None))
         except BaseException:
             for device in reversed(opened):
                 device.close()

@@ -21,7 +21,7 @@ from hgtool.arm_model import (
     planar_pose,
     rotation_to_quaternion,
 )
-from hgtool.joints import deg_to_ticks, limits_deg, measured_step, ticks_to_deg
+from hgtool.joints import deg_to_ticks, limits_deg, tick_rad, ticks_to_deg
 from hgtool.rig import JointCfg, Rig
 from hgtool.sim.servo import ServoBank
 from hgtool.sim.world import home_rad, rig_limits, rig_mount
@@ -102,19 +102,7 @@ def test_tick_conversion_matches_aria():
     assert deg_to_ticks(-200, j) == 233  # clamped to max
     assert ticks_to_deg(23, j) == pytest.approx(90.0)
     assert limits_deg(j) == pytest.approx((-90.0, 90.0))
-
-
-def test_measured_step_is_one_tick_of_a_servo_that_reports_ticks():
-    j = JointCfg(name="j1", sign=-1)
-    tick = math.radians(90 / j.ticks_per_90)
-    # a joint that visited ticks 128, 127, 125 (one skipped on the way), 126 and back
-    ticks = [128, 128, 127, 125, 126, 127, 128]
-    moved = np.radians([ticks_to_deg(t, j) for t in ticks])
-    still = np.zeros(len(ticks))
-    assert measured_step(np.column_stack([moved, still])) == pytest.approx([tick, 0.0])
-    # a finely measured joint (SSC-32 pulse widths) has a fine step
-    fine = np.radians(np.linspace(0, 10, 1001))
-    assert measured_step(fine[:, None])[0] == pytest.approx(math.radians(0.01))
+    assert tick_rad(j) == pytest.approx(math.radians(ticks_to_deg(127, j) - ticks_to_deg(128, j)))
 
 
 def test_quaternion_of_known_rotations():

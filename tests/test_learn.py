@@ -228,8 +228,8 @@ def test_the_servo_step_is_one_tick_at_the_trials_end(sim_trials):
     _, (trials, _) = sim_trials
     first = trials[0]
     tick = np.radians(90 / 105)  # the simulated arm's default ticks per 90°
-    # measured from the recording's /arm/state: the joints that moved step one tick
-    assert first.joint_step[[0, 1, 2]] == pytest.approx([tick] * 3)
+    # as the simulated arm told the recording: one tick a joint
+    assert first.joint_step == pytest.approx([tick] * 5)
     (step,) = servo_steps([first])
     q, end = first.theta[-1], ee_path(first.theta)[-1]
     moves = [1000 * np.linalg.norm(end_effector(q + np.eye(5)[j] * s)[:3, 3] - end)

@@ -136,6 +136,21 @@ def test_handshake_limits_and_state(controller):
         arm.close()
 
 
+def test_the_step_and_limits_come_from_the_arm_not_the_rig_file():
+    flash = fast_rig()  # this arm's FLASH: 100 ticks per 90° on the base
+    joints = [j.model_copy(update={"ticks_per_90": 100}) if j.name == "j1" else j
+              for j in flash.arm.joints]
+    sim = P2OSController(flash.model_copy(update={"arm": flash.arm.model_copy(
+        update={"joints": joints})}), init_s=0.05).start()
+    arm = P2OSArm(sim.path, fast_rig().arm)  # the rig file still says 105
+    try:
+        assert arm.step_rad == pytest.approx([math.radians(0.9)] + [math.radians(90 / 105)] * 4)
+        assert math.degrees(arm.limits.high[0]) == pytest.approx(0.9 * (233 - 128))
+    finally:
+        arm.close()
+        sim.stop()
+
+
 def test_positions_are_clamped_and_sent_only_when_changed(controller):
     arm = P2OSArm(controller.path, fast_rig().arm)
     try:

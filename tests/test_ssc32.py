@@ -1,5 +1,6 @@
 """The SSC-32 driver against the pty-simulated controller, through pyserial."""
 
+import json
 import math
 import time
 from pathlib import Path
@@ -7,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from hgtool.drivers.ssc32 import SSC32Arm, deg_to_us, us_to_deg
+from hgtool.log.reader import read_recording
 from hgtool.rig import load_rig
 from hgtool.sim.pty_arm import SSC32Controller
 
@@ -67,5 +69,9 @@ def test_a_session_through_the_real_driver(tmp_path):
                                             command="test", view=False)).run()
         assert result.fault is None
         assert [t.centered for t in result.trials] == [True, True]
+        # the finest step a move can ask for, one µs, goes with the recording
+        meta = read_recording(tmp_path / "r.mcap", topics=()).metadata["hgtool"]
+        assert json.loads(meta["joint_step_rad"]) == pytest.approx(
+            [math.radians(90 / j.us_per_90) for j in RIG.arm.joints[:5]])
     finally:
         sim.stop()

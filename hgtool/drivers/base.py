@@ -83,3 +83,6 @@ class Arm(Protocol):
     def close(self) -> None:
         """End the session as the rig file says (park, stop or home), then release."""
         ...
+
+    # Optional, read with getattr: ``limits`` (JointLimits, from the arm itself where it can
+    # tell) and ``step_rad`` (j1..j5: the finest step each joint can be commanded by).

@@ -30,7 +30,7 @@ from hgtool.drivers import p2os_protocol as p2
 from hgtool.drivers.base import ArmState
 from hgtool.drivers.serial_port import SerialLink
 from hgtool.errors import RunFault
-from hgtool.joints import deg_to_ticks, limits_deg, ticks_to_deg
+from hgtool.joints import deg_to_ticks, limits_deg, tick_rad, ticks_to_deg
 from hgtool.rig import ArmCfg
 
 log = logging.getLogger(__name__)
@@ -178,6 +178,11 @@ class P2OSArm(SerialLink):
         """Joints 1-5's limits (rad), from the arm's own ARM_INFO."""
         lo, hi = zip(*(limits_deg(j) for j in self.joints[:5]), strict=True)
         return JointLimits(np.radians(lo), np.radians(hi))
+
+    @property
+    def step_rad(self) -> tuple[float, ...]:
+        """One tick of each of joints 1-5 (rad), from the arm's own ARM_INFO."""
+        return tuple(tick_rad(j) for j in self.joints[:5])
 
     def command(self, positions: Sequence[float]) -> None:
         self._check()

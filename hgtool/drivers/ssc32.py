@@ -112,6 +112,12 @@ class SSC32Arm(SerialLink):
             hi.append(max(a, b))
         return JointLimits(np.radians(lo), np.radians(hi))
 
+    @property
+    def step_rad(self) -> tuple[float, ...]:
+        """One µs of pulse width on each of joints 1-5 (rad), the finest step a move can
+        ask for (positions read back with QP are coarser: 10 µs)."""
+        return tuple(math.radians(90.0 / j.us_per_90) for j in self.cfg.joints[:5])
+
     def command(self, positions: Sequence[float]) -> None:
         self._check()
         parts = []

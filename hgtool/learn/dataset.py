@@ -18,6 +18,7 @@ and the target is Î¸_n(t+1). Before the trial's first step the history repeats Î
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
@@ -26,12 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from hgtool.errors import BadInput
-from hgtool.joints import measured_step
 from hgtool.log.reader import Recording, read_recording
 
 log = logging.getLogger(__name__)
 
-TOPICS = ("/trial", "/vision/target", "/arm/command", "/arm/state", "/sim/truth")
+TOPICS = ("/trial", "/vision/target", "/arm/command", "/sim/truth")
 N_JOINTS = 5
 
 
@@ -46,7 +46,7 @@ class Trial:
     obj: np.ndarray  # (T+1, 2) P_O^C: object offset from the image centre, px
     theta: np.ndarray  # (T+1, N) commanded joint angles, rad
     object_place: tuple[float, float, float] | None = None  # x, y (m), yaw (deg); simulation only
-    joint_step: np.ndarray | None = None  # (N,) the arm's resolution as measured (rad), per joint
+    joint_step: np.ndarray | None = None  # (N,) the arm's finest step per joint (rad), if recorded
 
     @property
     def steps(self) -> int:
@@ -106,9 +106,8 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
           np.nan if m.data["offset_v"] is None else m.data["offset_v"]] for m in targets]))
     truth = rec.topic("/sim/truth")
     truth_all = (np.array([m.log_time for m in truth], dtype=np.int64), truth)
-    states = rec.topic("/arm/state")
-    step = measured_step(np.array([[j["position"] for j in m.data["joints"][:N_JOINTS]]
-                                   for m in states], dtype=float)) if states else None
+    step = rec.metadata.get("hgtool", {}).get("joint_step_rad")  # older recordings lack it
+    step = np.array(json.loads(step), dtype=float)[:N_JOINTS] if step else None
     out: list[Trial] = []
     for start, end in rec.trial_spans():
         outcome = end.data["event"] if end is not None else "abort"

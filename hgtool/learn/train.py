@@ -252,9 +252,9 @@ def repeat_errors(held_out: Sequence[Trial], trials: Sequence[Trial],
 def servo_steps(held_out: Sequence[Trial]) -> list[TrialError]:
     """The arm's resolution where each held-out trial ends: the largest move of the
     end-effector that one step of a single joint makes at the trial's last pose (the step
-    as measured from the arm's own reports, :func:`hgtool.joints.measured_step`), in mm and
-    % of the trial's path. The arm stands, and the camera sees, only on that grid, so an
-    end error well under it cannot be told from zero, by a model or by the person."""
+    the arm reported when the recording began: one tick of a Pioneer Arm, from its
+    ARM_INFO), in mm and % of the trial's path. The arm stands, and the camera sees it,
+    only on that grid, so an end error well under it cannot be told from zero."""
     out = []
     for tr in held_out:
         if tr.joint_step is None or not np.any(tr.joint_step > 0):

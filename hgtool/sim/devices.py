@@ -10,6 +10,7 @@ import numpy as np
 from hgtool.clock import Clock
 from hgtool.drivers.base import ArmState, Frame, JoystickState
 from hgtool.errors import RunFault
+from hgtool.joints import tick_rad
 from hgtool.sim.faults import Faults
 from hgtool.sim.world import SimWorld
 
@@ -97,6 +98,11 @@ class SimArm:
     def _check(self) -> None:
         if self.faults.due("arm", self.clock.now() - self.t0):
             raise RunFault("arm: stopped answering (no status for 1.0 s)")
+
+    @property
+    def step_rad(self) -> tuple[float, ...]:
+        """One tick of each of joints 1-5, as the simulated controller counts them."""
+        return tuple(tick_rad(s.joint) for s in self.world.servos.servos[:5])
 
     def command(self, positions: Sequence[float]) -> None:
         self._check()
