@@ -28,6 +28,13 @@ ConfigOpt = Annotated[
                  dir_okay=False),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
+FoxgloveOpt = Annotated[bool, typer.Option(
+    "--foxglove", help="Also stream every topic live to the Foxglove app (WebSocket; needs "
+    "pip install 'hgtool[foxglove]').")]
+FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535,
+                                              help="Its port (0: any free one).")]
+FoxgloveHostOpt = Annotated[str, typer.Option(
+    "--foxglove-host", help="Its address: loopback unless you say otherwise.")]
 
 
 def _timestamped(prefix: str) -> Path:
@@ -98,6 +105,9 @@ def record(
                                            help="Its port (0: any free one).")] = 8090,
     view_host: Annotated[str, typer.Option(
         "--view-host", help="Its address: loopback unless you say otherwise.")] = "127.0.0.1",
+    foxglove: FoxgloveOpt = False,
+    foxglove_port: FoxglovePortOpt = 8765,
+    foxglove_host: FoxgloveHostOpt = "127.0.0.1",
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -121,7 +131,8 @@ def record(
                          joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
                          baud=baud, faults=tuple(fault or ()), view=view, view_port=view_port,
                          command_noise_deg=command_noise,
-                         view_host=view_host,
+                         view_host=view_host, foxglove_host=foxglove_host,
+                         foxglove_port=foxglove_port if foxglove else None,
                          say=ui.say)
     with ui.status_line() as status:
         result = Session(rig, opts, status=status).run()
@@ -379,6 +390,9 @@ def replay(
     ] = None,
     arm_protocol: Annotated[str | None, typer.Option(
         "--arm-protocol", help="Live: p2os or ssc32 (default: the rig file's).")] = None,
+    foxglove: FoxgloveOpt = False,
+    foxglove_port: FoxglovePortOpt = 8765,
+    foxglove_host: FoxgloveHostOpt = "127.0.0.1",
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -402,6 +416,9 @@ def replay(
     if recording is not None and trial is None and not held_out:
         raise BadInput("--recording: say which trial (--trial N) or --held-out")
     if dry_run:
+        if foxglove:
+            raise BadInput("--foxglove streams a live replay; a dry run is recorded to --out: "
+                           "open that in Foxglove")
         result = run_dry(policy, rig, out, recording=recording, trial=trial, held_out=held_out,
                          place=_xy(place, "--place"), places=places, steps=steps, seed=seed,
                          open_loop=open_loop)
@@ -413,7 +430,8 @@ def replay(
         result = live(policy, rig, out, model=str(model), speed=speed, confirm=confirm,
                       say=ui.say,
                       steps=steps, sim=sim, camera=camera, joystick=joystick, arm_port=arm_port,
-                      arm_protocol=arm_protocol, place=_xy(place, "--place"), seed=seed)
+                      arm_protocol=arm_protocol, place=_xy(place, "--place"), seed=seed,
+                      foxglove=(foxglove_host, foxglove_port) if foxglove else None)
         if result.out is None:
             err.print("declined: nothing moved")
     if plot is not None and result.trials:
@@ -469,6 +487,9 @@ def bench_loop_cmd(
     viewers: Annotated[list[int] | None, typer.Option(
         "--viewers", help="Also run paced with the live view and this many clients watching "
         "(repeatable: --viewers 0 --viewers 1 --viewers 3).")] = None,
+    foxglove_clients: Annotated[list[int] | None, typer.Option(
+        "--foxglove-clients", help="Also run paced, streaming to Foxglove with this many "
+        "clients subscribed to every topic (repeatable; needs hgtool[foxglove]).")] = None,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -482,7 +503,8 @@ def bench_loop_cmd(
     except ValueError:
         raise BadInput(f"--resolution: expected WxH such as 320x240, got {resolution!r}") from None
     with err.status(f"running the loop twice for {seconds:.0f} s"):
-        result = bench_loop(load_rig(config), (w, h), seconds, tuple(viewers or ()))
+        result = bench_loop(load_rig(config), (w, h), seconds, tuple(viewers or ()),
+                            tuple(foxglove_clients or ()))
     ui.print_loop_bench(result)
     if as_json:
         print(json.dumps(result))

@@ -63,6 +63,8 @@ class RecordOptions:
     command_noise_deg: float = 0.0  # disturb the arm's commands during trials (see Disturbance)
     view_host: str = "127.0.0.1"
     view_port: int = 8090  # 0: any free port
+    foxglove_port: int | None = None  # stream the topics live to the Foxglove app (0: any port)
+    foxglove_host: str = "127.0.0.1"
 
 
 @dataclass(frozen=True)
@@ -228,6 +230,7 @@ class Session:
         self._phase = "starting"
         self._trial_t0 = 0.0
         self.view: Any = None
+        self.foxglove: Any = None  # the live stream to the Foxglove app, if asked for
 
     def _open_arm(self) -> Arm:
         rig, kind = self.rig, self.sources["arm"]
@@ -290,6 +293,16 @@ class Session:
         (self.opts.say or log.warning)(f"live view: {view.url}")
         return view
 
+    def _open_foxglove(self) -> Any:
+        if self.opts.foxglove_port is None:
+            return None
+        from hgtool.log.foxglove_live import FoxgloveLive
+
+        live = FoxgloveLive(self.opts.foxglove_host, self.opts.foxglove_port)
+        (self.opts.say or log.warning)(
+            f"Foxglove: {live.url} (in the app: Open connection, Foxglove WebSocket)")
+        return live
+
     def run(self) -> RecordResult:
         wall0 = time.monotonic()
         self._deadline = None if self.opts.stop_after_s is None else wall0 + self.opts.stop_after_s
@@ -315,6 +328,7 @@ class Session:
             opened += [self.camera, self.haptics]
             # the view before the recording: a busy port must not leave an empty file behind
             self.view = self._open_view()
+            self.foxglove = self._open_foxglove()
             disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
                 self.faults.at else None
             log_file = open_log(self.opts.out, self.rig, self.opts, self.clock, disk,
@@ -322,9 +336,12 @@ class Session:
         except BaseException:
             for device in reversed(opened):
                 device.close()
-            if self.view is not None:
-                self.view.close()
+            for stream in (self.view, self.foxglove):
+                if stream is not None:
+                    stream.close()
             raise
+        if self.foxglove is not None:
+            log_file.mirror = self.foxglove.publish
         loop = Loop(self.rig, self.camera, self.haptics, self.arm, self.clock, log_file,
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
                     truth=self.world.truth if self.sources["camera"] == "sim" else None)
@@ -377,6 +394,8 @@ class Session:
                   ("end the arm's session", self.arm.close),
                   ("close the camera", self.camera.close),
                   ("close the recording", log_file.close)]
+        if self.foxglove is not None:  # after the recording: it streams the last messages too
+            steps.append(("stop the Foxglove stream", self.foxglove.close))
         interrupted = False
         for what, step in steps:
             try:

@@ -314,14 +314,17 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
          joystick: str | None = None, arm_port: str | None = None,
          arm_protocol: str | None = None, baud: int | None = None,
          place: tuple[float, float] | None = None, seed: int = 0, view: bool | None = None,
-         view_port: int = 8090) -> ReplayResult:
+         view_port: int = 8090, foxglove: tuple[str, int] | None = None) -> ReplayResult:
     """Replay on the rig's arm and camera, closed loop, behind the safety gates: the plan
     is confirmed before the arm is powered, the move to the start is slow, the model runs
-    only while the deadman is held, and any fault holds then stops or parks the arm."""
+    only while the deadman is held, and any fault holds then stops or parks the arm.
+    ``foxglove``: (host, port) to stream the replay's topics live to the Foxglove app."""
     opts = RecordOptions(out=out, trials=1, guidance="off", seed=seed, sim=sim, camera=camera,
                          joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
                          baud=baud, speed=speed, ramp_deg_s=10.0 * speed, say=say,
                          view=view, view_port=view_port,
+                         foxglove_host=foxglove[0] if foxglove else "127.0.0.1",
+                         foxglove_port=foxglove[1] if foxglove else None,
                          command=shlex.join(["hgtool", *sys.argv[1:]]))
     spot = PlaceCfg(x_m=place[0], y_m=place[1]) if place else rig.trials.places[0]
     deadman = rig.joystick.deadman_button or None

@@ -274,7 +274,12 @@ def print_loop_bench(r: dict[str, Any]) -> None:
         v, work = run["stages_ms"]["view (hand-over)"], run["work_ms"]
         err.print(f"{run['mode']}: tick work p50 {work['p50']:.3f} ms, p99 {work['p99']:.3f} ms "
                   f"(the view's hand-over: p50 {v['p50']:.4f}, p99 {v['p99']:.4f} ms)")
-    for run in (fast, paced, *r.get("viewed", [])):
+    for run in r.get("streamed", []):
+        v, work = run["stages_ms"]["Foxglove stream (writer)"], run["work_ms"]
+        err.print(f"{run['mode']}: tick work p50 {work['p50']:.3f} ms, p99 {work['p99']:.3f} ms "
+                  f"(streaming a tick's messages, on the writer thread: p50 {v['p50']:.3f}, "
+                  f"p99 {v['p99']:.3f} ms)")
+    for run in (fast, paced, *r.get("viewed", []), *r.get("streamed", [])):
         err.print(f"{run['mode']}: {run['ticks']} ticks in {run['wall_s']:.1f} s "
                   f"({run['rate_hz']:.0f} per s), {run['ticks_over_budget']} over the budget, "
                   f"CPU {run['cpu_pct']:.0f}% of one core, dropped frames {run['dropped_frames']}")

@@ -104,6 +104,17 @@ def test_bench_loop_short_run(capsys):
     assert set(data["paced"]) >= {"work_ms", "ticks_over_budget", "cpu_pct", "rate_hz"}
 
 
+def test_bench_loop_with_a_foxglove_client(capsys):
+    code, stdout, err = run_cli(["bench", "loop", "--seconds", "1", "--foxglove-clients", "1",
+                                 "--json"], capsys)
+    assert code == 0, err
+    (run,) = json.loads(stdout)["streamed"]
+    assert run["mode"] == "paced, Foxglove, 1 client(s)" and run["ticks"] >= 1
+    # the writer handed every tick's batch to the stream, and timed it
+    assert run["stages_ms"]["Foxglove stream (writer)"]["p50"] > 0
+    assert "streaming a tick's messages" in " ".join(err.split())
+
+
 def test_replay_bench_runs_the_whole_pipeline():
     from hgtool.bench.replay import run_pipeline, summary
     from hgtool.learn.train import TrainConfig

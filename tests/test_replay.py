@@ -227,3 +227,11 @@ class TestLiveThroughTheSimulatedArm:
         # a stretch of identical commands: the arm held
         runs = max(len(list(g)) for _, g in __import__("itertools").groupby(j1))
         assert runs >= 10
+
+
+def test_a_dry_run_is_not_streamed_but_recorded(model_and_recording, capsys):
+    from conftest import run_cli
+
+    model, _ = model_and_recording
+    code, _, err = run_cli(["replay", str(model), "--dry-run", "--foxglove"], capsys)
+    assert code == 2 and "--foxglove streams a live replay" in err and "Traceback" not in err

@@ -10,6 +10,8 @@ between receiving the frame and queueing its messages.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import resource
 import tempfile
 import threading
@@ -20,6 +22,7 @@ from typing import Any
 
 from hgtool.bench.stats import summary_ms
 from hgtool.log.reader import read_recording
+from hgtool.log.schemas import TOPICS
 from hgtool.loop import STAGES
 from hgtool.record import RecordOptions, Session
 from hgtool.rig import CameraCfg, Rig
@@ -45,19 +48,50 @@ def _watch(session: Session, stop: threading.Event) -> None:
             pass
 
 
+def _watch_foxglove(session: Session, stop: threading.Event) -> None:
+    """A client of the Foxglove stream, as the app is: subscribes to every topic, reads."""
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    while getattr(session, "foxglove", None) is None and not stop.is_set():
+        time.sleep(0.01)
+    if stop.is_set():
+        return
+    # the session stops the server when its time is up: that ends this client
+    with contextlib.suppress(ConnectionClosed, OSError), connect(
+            session.foxglove.url, subprotocols=["foxglove.sdk.v1"],  # type: ignore[list-item]
+            max_size=None) as ws:
+        channels: list[int] = []
+        while len(channels) < len(TOPICS):
+            msg = ws.recv(timeout=5)
+            if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+                channels += [c["id"] for c in json.loads(msg)["channels"]]
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": i, "channelId": c} for i, c in enumerate(channels)]}))
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                ws.recv(timeout=0.2)
+
+
 def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
-             viewers: int | None = None) -> dict[str, Any]:
-    """``viewers``: serve the live view and have that many clients watch it."""
+             viewers: int | None = None, foxglove: int | None = None) -> dict[str, Any]:
+    """``viewers``: serve the live view and have that many clients watch it; ``foxglove``:
+    stream to the Foxglove app, with that many clients subscribed to every topic."""
     name = "paced" if paced else "fast"
     if viewers is not None:
         name = f"paced, view, {viewers} viewer(s)"
+    if foxglove is not None:
+        name = f"paced, Foxglove, {foxglove} client(s)"
     opts = RecordOptions(out=tmp / f"loop-{name}.mcap", trials=100_000, seed=0, realtime=paced,
                          stop_after_s=seconds, command="bench loop", view=viewers is not None,
-                         view_port=0, say=lambda s: None)
+                         view_port=0, foxglove_port=0 if foxglove is not None else None,
+                         say=lambda s: None)
     session = Session(rig, opts)
     stop = threading.Event()
     watchers = [threading.Thread(target=_watch, args=(session, stop), daemon=True)
                 for _ in range(viewers or 0)]
+    watchers += [threading.Thread(target=_watch_foxglove, args=(session, stop), daemon=True)
+                 for _ in range(foxglove or 0)]
     for w in watchers:
         w.start()
     cpu0, wall0 = _cpu_s(), time.monotonic()
@@ -77,6 +111,8 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
     out = {NAMES[s]: summary_ms(v, 0.001) for s, v in stages.items()}
     out["log encode (writer)"] = summary_ms(log.encode_us, 0.001)
     out["log write (writer)"] = summary_ms(log.write_us, 0.001)
+    if foxglove is not None:
+        out["Foxglove stream (writer)"] = summary_ms(log.mirror_us, 0.001)
     return {
         "mode": name,
         "ticks": result.frames, "wall_s": wall,
@@ -90,7 +126,7 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
 
 
 def bench_loop(rig: Rig, resolution: tuple[int, int], seconds: float,
-               viewers: tuple[int, ...] = ()) -> dict[str, Any]:
+               viewers: tuple[int, ...] = (), foxglove: tuple[int, ...] = ()) -> dict[str, Any]:
     w, h = resolution
     rig = rig.model_copy(update={"camera": CameraCfg(**(rig.camera.model_dump() |
                                                          {"width": w, "height": h}))})
@@ -98,6 +134,8 @@ def bench_loop(rig: Rig, resolution: tuple[int, int], seconds: float,
         fast = run_once(rig, seconds, False, Path(tmp))
         paced = run_once(rig, seconds, True, Path(tmp))
         viewed = [run_once(rig, seconds, True, Path(tmp), n) for n in viewers]
+        streamed = [run_once(rig, seconds, True, Path(tmp), foxglove=n) for n in foxglove]
     # the fastest rate at which the whole pipeline (loop and writer) kept up
     return {"resolution": f"{w}x{h}", "budget_ms": 1000.0 / rig.camera.fps, "fast": fast,
-            "paced": paced, "viewed": viewed, "sustainable_hz": fast["rate_hz"]}
+            "paced": paced, "viewed": viewed, "streamed": streamed,
+            "sustainable_hz": fast["rate_hz"]}

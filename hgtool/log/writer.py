@@ -149,6 +149,10 @@ class McapLog:
         # per batch (one tick's messages), on the writer thread: encoding, then writing (µs)
         self.encode_us: list[float] = []
         self.write_us: list[float] = []
+        self.mirror_us: list[float] = []  # and handing it to the mirror, if there is one
+        # also hand each encoded message to this (topic, log time, bytes), on the writer
+        # thread: the live stream to the Foxglove app (hgtool.log.foxglove_live)
+        self.mirror: Callable[[str, int, bytes], None] | None = None
         self.error: BaseException | None = None  # the session must stop (see _run)
         self._broken = False  # nothing more can be written
         self._closed = False
@@ -196,6 +200,7 @@ class McapLog:
                         self._write(topic, t_ns, data)
                     self.encode_us.append((t1 - t0) / 1e3)
                     self.write_us.append((time.perf_counter_ns() - t1) / 1e3)
+                    self._mirror(encoded)
                 if time.monotonic() - last_flush >= self._flush_s:
                     self._writer.flush()
                     last_flush = time.monotonic()
@@ -207,6 +212,19 @@ class McapLog:
             finally:
                 if batch is not None:
                     self._queue.task_done()
+
+    def _mirror(self, encoded: list[tuple[str, int, bytes]]) -> None:
+        """Pass the batch on to the mirror; one that fails is dropped, the file goes on."""
+        if self.mirror is None:
+            return
+        t0 = time.perf_counter_ns()
+        try:
+            for topic, t_ns, data in encoded:
+                self.mirror(topic, t_ns, data)
+            self.mirror_us.append((time.perf_counter_ns() - t0) / 1e3)
+        except Exception as exc:
+            log.warning("the live stream stopped (the recording goes on): %s", exc)
+            self.mirror = None
 
     def _write(self, topic: str, t_ns: int, data: bytes) -> None:
         channel = self._channels[topic]
