@@ -33,6 +33,7 @@ from hgtool.learn.train import ee_path, final_error, repeat_errors, servo_steps
 from hgtool.log.schemas import joint_states
 from hgtool.record import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.rig import PlaceCfg, Rig
+from hgtool.sim.operator import SimOperator
 from hgtool.sim.world import SimWorld, rig_intrinsics, rig_limits, rig_mount
 from hgtool.trials import resolve_places
 
@@ -125,25 +126,33 @@ class PolicyController:
 
 
 class ReplayStage:
-    """Puts the simulated object at the trial's place (if the camera is simulated)."""
+    """Puts the simulated object at the trial's place (if the camera is simulated), and
+    tells who holds the deadman: the person at a real stick, or the simulated hand, which
+    holds it down while the replay runs (``hand``: the simulated person, if the stick is
+    simulated)."""
 
-    def __init__(self, world: SimWorld | None, say: Callable[[str], None] | None = None) -> None:
-        self.world, self.say = world, say
+    def __init__(self, world: SimWorld | None, say: Callable[[str], None] | None = None,
+                 deadman: str | None = None, hand: SimOperator | None = None) -> None:
+        self.world, self.say, self.deadman, self.hand = world, say, deadman, hand
 
     def prepare(self, index, total, place_index, place, wait) -> None:
         if self.world is not None:
             self.world.place_object(place)
         if self.say is not None:
             self.say(f"replay {index + 1}/{total}")
+            if self.deadman and self.hand is None:
+                self.say(f"hold {self.deadman} to run the model; let go and the arm holds")
 
     def begin(self, t: float, guided: bool) -> None:
-        pass
+        if self.deadman and self.hand is not None:
+            self.hand.buttons = (self.deadman,)
 
     def during(self, stick: JoystickState) -> str | None:
         return None
 
     def end(self) -> None:
-        pass
+        if self.hand is not None:
+            self.hand.buttons = ()
 
 
 @dataclass
@@ -332,7 +341,9 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
         controller=lambda s: PolicyController(policy, s.limits, deadman=deadman,
                                               measured=lambda: s.arm.state().positions,
                                               lost_s=0.5, fps=rig.camera.fps),
-        stage=lambda s: ReplayStage(s.world if s.sources["camera"] == "sim" else None, say),
+        stage=lambda s: ReplayStage(s.world if s.sources["camera"] == "sim" else None, say,
+                                    deadman, s.world.operator if s.sources["joystick"] == "sim"
+                                    else None),
         places=[spot], steps=[steps] if steps else None,
         confirm=lambda s: confirm(plan_text(s, policy, model, speed)))
     session = Session(rig, opts, hooks=hooks)
@@ -340,5 +351,6 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
         result = session.run()
     except NotConfirmed:
         return ReplayResult("live", None, [], fault=None)
-    trials = [ReplayTrial("live", t.centered, t.time_ms, 0) for t in result.trials]
+    ran = session.loop.controller.steps  # the model's steps (none while the deadman was up)
+    trials = [ReplayTrial("live", t.centered, t.time_ms, ran) for t in result.trials]
     return ReplayResult("live", out, trials, fault=result.fault)

@@ -189,6 +189,16 @@ class TestLiveThroughTheSimulatedArm:
         assert 23 in j1  # +90° is tick 23 (sign −1); nothing beyond it was ever sent
         assert min(j1) >= 23
 
+    def test_the_simulated_hand_holds_the_deadman(self, tmp_path):
+        said: list[str] = []
+        result, sent = self.run(tmp_path, stepping(0.5), steps=8, rig=self.rig, say=said.append)
+        assert self.rig.joystick.deadman_button == "BTN_TRIGGER" and result.fault is None
+        (trial,) = result.trials
+        assert trial.steps == 8  # the model ran every step: the hand held the button down
+        assert len(read_recording(tmp_path / "live.mcap").topic("/replay/prediction")) == 8
+        assert any(s[0] == p2.ARM_POS for s in sent)
+        assert not any("hold BTN_TRIGGER" in s for s in said)  # nobody to tell: it is simulated
+
     def test_releasing_the_deadman_holds(self, tmp_path, monkeypatch):
         evdev = pytest.importorskip("evdev")
         from evdev import ecodes as ec
@@ -214,9 +224,11 @@ class TestLiveThroughTheSimulatedArm:
                 return self.read_one()
 
         monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: Hand())
+        said: list[str] = []
         result, _ = self.run(tmp_path, stepping(0.5), steps=30, rig=self.rig,
-                             joystick="/dev/input/event7")
+                             joystick="/dev/input/event7", say=said.append)
         assert result.fault is None
+        assert "hold BTN_TRIGGER to run the model; let go and the arm holds" in said
         rec = read_recording(tmp_path / "live.mcap")
         start = rec.topic("/trial")[0].log_time
         commands = [(m.log_time, m.data["joints"][0]["position"]) for m in rec.topic("/arm/command")

@@ -79,7 +79,7 @@ class SimHaptics:
         self._check()
         self.world.advance_to(self.clock.now())
         x, y = self.world.operator.stick
-        return JoystickState(x=x, y=y)
+        return JoystickState(x=x, y=y, buttons=self.world.operator.buttons)
 
     def close(self) -> None:
         self.world.force = (0.0, 0.0)

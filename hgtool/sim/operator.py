@@ -51,6 +51,7 @@ class SimOperator:
         self.t_onset = math.inf
         self.t_felt = math.inf
         self.gain = cfg.visual_gain
+        self.buttons: tuple[str, ...] = ()  # the buttons the hand holds down
 
     def _practised(self, first: float, final: float) -> float:
         return final + (first - final) * math.exp(-self.trials_done / self.cfg.practice_trials)
