@@ -35,7 +35,7 @@ from hgtool.record import Hooks, NotConfirmed, RecordOptions, RecordResult, Sess
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.operator import SimOperator
 from hgtool.sim.world import SimWorld, rig_intrinsics, rig_limits, rig_mount
-from hgtool.trials import resolve_places
+from hgtool.trials import centred_at_end, resolve_places
 
 JOINTS = ("j1", "j2", "j3", "j4", "j5")
 
@@ -173,6 +173,7 @@ class ReplayResult:
     out: Path | None
     trials: list[ReplayTrial]
     operator_ms: list[float] = field(default_factory=list)  # the simulated operator, same places
+    operator_centred: list[bool] = field(default_factory=list)  # the taught trials, at their end
     repeat_pct: list[float] = field(default_factory=list)  # the person's own repeats (train's figure)
     repeat_mean_pct: list[float] = field(default_factory=list)  # and their mean end
     servo_step_pct: list[float] = field(default_factory=list)  # the arm's resolution there
@@ -192,6 +193,8 @@ class ReplayResult:
             out["final_error_pct"] = q([t.final_pct for t in self.trials], 50)
         times = [t.time_ms for t in self.trials if t.centered]
         out["success_rate"] = sum(t.centered for t in self.trials) / max(len(self.trials), 1)
+        if self.operator_centred:  # the same judgement of the person's own trials
+            out["operator_success_rate"] = sum(self.operator_centred) / len(self.operator_centred)
         out["time_to_center_ms"] = {"median": q(times, 50), "p90": q(times, 90)}
         if self.repeat_pct:
             out["repeat_error_pct"] = q(self.repeat_pct, 50)
@@ -292,6 +295,10 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
         res.repeat_mean_pct = [e.final_pct for e in repeat_errors(taught, centred, mean_end=True)]
     if taught:
         res.servo_step_pct = [e.final_pct for e in servo_steps(taught)]
+        if steps is None:  # as long as the person's trials: judged as they ended
+            res.operator_centred = [
+                centred_at_end(t.t_ns / 1e9, t.obj, rig.vision.center_area_px, rig.trials.hold_s)
+                for t in taught]
     if places is not None and recording is None and place is None:
         res.operator_ms = operator_times(rig, spots, seed)
     return res

@@ -9,6 +9,7 @@ from the first frame to the start of that final stay.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -146,12 +147,16 @@ class TrialClock:
                 self.stay_start = t
         else:
             self.stay_start = None
-        held = self.stay_start is not None and t - self.stay_start >= self.hold_s - 1e-9
+        held = self.held(t)
         if held and self.stop_when_centred:
             return "centered"
         if t - self.t_start >= self.timeout_s:
             return "centered" if held else "timeout"
         return None
+
+    def held(self, t: float) -> bool:
+        """Whether the object has stayed in '□' for ``hold_s`` up to ``t``."""
+        return self.stay_start is not None and t - self.stay_start >= self.hold_s - 1e-9
 
     def elapsed_ms(self, t: float) -> float:
         return (t - self.t_start) * 1000.0
@@ -159,3 +164,14 @@ class TrialClock:
     @property
     def time_to_center_ms(self) -> float:
         return math.nan if self.stay_start is None else (self.stay_start - self.t_start) * 1000.0
+
+
+def centred_at_end(t_s: Sequence[float], offsets: Sequence[Sequence[float]],
+                   center_area_px: float, hold_s: float) -> bool:
+    """Whether a recorded trial (frame times, s; the object's offsets, px) ended with the
+    object held in '□', as a fixed-length replay's outcome is judged."""
+    clock = TrialClock(center_area_px, hold_s, math.inf, stop_when_centred=False)
+    clock.start(t_s[0])
+    for t, (u, v) in zip(t_s, offsets, strict=True):
+        clock.update(t, Target(detected=True, offset_u=float(u), offset_v=float(v)))
+    return clock.held(t_s[-1])

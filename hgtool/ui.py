@@ -299,6 +299,9 @@ def print_replay(result: Any) -> None:
                   _f(r.final_mm), _f(r.final_pct))
     err.print(t)
     line = f"success {100 * j['success_rate']:.0f}%"
+    if "operator_success_rate" in j:
+        line += (f" (centred at the end; the person, in those trials: "
+                 f"{100 * j['operator_success_rate']:.0f}%)")
     tc = j["time_to_center_ms"]
     line += f", time to centre median {_f(tc['median'], 0)} ms, p90 {_f(tc['p90'], 0)} ms"
     if "operator_time_to_center_ms" in j:

@@ -22,6 +22,7 @@ from hgtool.replay import PolicyController, dry_run, live
 from hgtool.rig import Rig
 from hgtool.sim.pty_arm import P2OSController
 from hgtool.sim.world import home_rad, rig_limits
+from hgtool.trials import centred_at_end
 
 HOME = home_rad(Rig())
 SEEN = Target(True, 200, 100, 40, -20, 20, 20, 400)
@@ -120,6 +121,9 @@ def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
     assert len(result.repeat_pct) == 1 and repeat == pytest.approx(result.repeat_pct[0]) and repeat > 0
     assert len(result.repeat_mean_pct) == 1 and result.to_json()["repeat_mean_error_pct"] > 0
     assert len(result.servo_step_pct) == 1 and result.to_json()["servo_step_pct"] > 0
+    # the person's own trial, judged as the replay is: centred (held in '□') at its end
+    assert result.operator_centred == [centred_at_end(taught.t_ns / 1e9, taught.obj, 10.0, 0.1)]
+    assert result.to_json()["operator_success_rate"] in (0.0, 1.0)
     replayed = read_recording(out)
     assert set(TOPICS) >= {c for c in ("/camera/image", "/replay/prediction")}
     assert len(replayed.topic("/replay/prediction")) == taught.steps

@@ -9,7 +9,7 @@ from hgtool.errors import BadInput
 from hgtool.guidance.vision import NOT_FOUND, Target
 from hgtool.rig import Rig
 from hgtool.sim.world import home_rad, rig_intrinsics, rig_limits, rig_mount
-from hgtool.trials import TrialClock, plan_trials, resolve_places
+from hgtool.trials import TrialClock, centred_at_end, plan_trials, resolve_places
 
 
 def at(du: float, dv: float) -> Target:
@@ -44,6 +44,16 @@ def test_losing_the_object_breaks_the_stay_and_timeout_ends():
     assert clock.stay_start is None
     assert clock.update(2.0, at(40, 0)) == "timeout"
     assert math.isnan(clock.time_to_center_ms)
+
+
+def test_a_recorded_trial_is_centred_at_its_end_only_if_held_there():
+    t = [0.0, 0.1, 0.2, 0.233, 0.267, 0.3]
+    came_to_rest = [(40, 0), (20, 0), (9, 0), (4, -2), (1, 1), (0, 0)]
+    assert centred_at_end(t, came_to_rest, 10.0, hold_s=0.1)
+    overshot = [*came_to_rest[:-1], (-17.8, 5.2)]  # inside, then out again at the last frame
+    assert not centred_at_end(t, overshot, 10.0, hold_s=0.1)
+    just_arrived = [*came_to_rest[:-2], (30, 0), (2, 2)]  # in for less than hold_s
+    assert not centred_at_end(t, just_arrived, 10.0, hold_s=0.1)
 
 
 def test_drawn_places_are_seeded_in_view_and_reachable():
