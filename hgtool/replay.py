@@ -177,6 +177,7 @@ class ReplayResult:
     repeat_pct: list[float] = field(default_factory=list)  # the person's own repeats (train's figure)
     repeat_mean_pct: list[float] = field(default_factory=list)  # and their mean end
     servo_step_pct: list[float] = field(default_factory=list)  # the arm's resolution there
+    servo_rounding_pct: list[float] = field(default_factory=list)  # the taught end, rounded to it
     fault: str | None = None
 
     def to_json(self) -> dict[str, Any]:
@@ -201,6 +202,7 @@ class ReplayResult:
             out["repeat_mean_error_pct"] = q(self.repeat_mean_pct, 50)
         if self.servo_step_pct:
             out["servo_step_pct"] = q(self.servo_step_pct, 50)
+            out["servo_rounding_pct"] = q(self.servo_rounding_pct, 50)
         if self.operator_ms:
             out["operator_time_to_center_ms"] = {"median": q(self.operator_ms, 50),
                                                  "p90": q(self.operator_ms, 90)}
@@ -295,6 +297,7 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
         res.repeat_mean_pct = [e.final_pct for e in repeat_errors(taught, centred, mean_end=True)]
     if taught:
         res.servo_step_pct = [e.final_pct for e in servo_steps(taught)]
+        res.servo_rounding_pct = [e.final_pct for e in servo_steps(taught, rounded=True)]
         if steps is None:  # as long as the person's trials: judged as they ended
             res.operator_centred = [
                 centred_at_end(t.t_ns / 1e9, t.obj, rig.vision.center_area_px, rig.trials.hold_s)

@@ -125,6 +125,8 @@ def print_train_report(report: Any) -> None:
     step = j["servo_step_pct"]["median"]
     if step is not None:
         final.add_row("one servo step at the end (the arm's resolution)", f"{step:.2f} %", "")
+        final.add_row("the person's end, rounded to the servo step",
+                      f"{j['servo_rounding_pct']['median']:.2f} %", "")
     err.print(final)
     where = f"; model written to {report.model}" if report.model else ""
     err.print(f"trained in {report.train_seconds:.1f} s{where}")
@@ -314,7 +316,8 @@ def print_replay(result: Any) -> None:
         line += (f" (the person's own repeats from the same start: {_f(j['repeat_error_pct'])}%;"
                  f" their mean end: {_f(j['repeat_mean_error_pct'])}%)")
     if "servo_step_pct" in j:
-        line += f"; one servo step at the end: {_f(j['servo_step_pct'])}% of the path"
+        line += (f"; one servo step at the end: {_f(j['servo_step_pct'])}% of the path, the "
+                 f"person's end rounded to it: {_f(j['servo_rounding_pct'])}%")
     err.print(line)
 
 

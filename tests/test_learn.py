@@ -236,7 +236,14 @@ def test_the_servo_step_is_one_tick_at_the_trials_end(sim_trials):
              for j, s in enumerate(first.joint_step)]
     assert step.final_mm == pytest.approx(max(moves)) and step.final_mm > 3  # mm, base or shoulder
     assert step.final_pct == pytest.approx(100 * step.final_mm / step.path_mm)
-    # no measurement, no figure
+    # rounded: the end the arm stands at for the commanded one, a whole tick on every joint
+    (rounded,) = servo_steps([first], rounded=True)
+    stand = np.round(q / tick) * tick
+    assert rounded.final_mm == pytest.approx(1000 * np.linalg.norm(end_effector(stand)[:3, 3] - end))
+    assert 0 < rounded.final_mm < step.final_mm  # under half a step a joint: under one step
+    exact = replace(first, theta=np.vstack([first.theta[:-1], stand]))  # an end on the grid
+    assert servo_steps([exact], rounded=True)[0].final_mm == pytest.approx(0.0, abs=1e-9)
+    # no step recorded, no figure
     assert servo_steps([replace(first, joint_step=None)]) == []
 
 
@@ -345,10 +352,11 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
     data = json.loads(stdout)
     assert set(data) == {"model", "arch", "history", "trials", "joint_error_deg", "final_error_mm",
                          "final_error_pct", "repeat_error_pct", "repeat_mean_error_pct",
-                         "servo_step_mm", "servo_step_pct", "train_seconds"}
+                         "servo_step_mm", "servo_step_pct", "servo_rounding_pct", "train_seconds"}
     assert data["trials"] == {"train": 12, "val": 3}
     assert "% of the path travelled" in err and "another demonstration" in err
     assert "the mean end of those" in err and "one servo step at the end" in err
+    assert "rounded to the servo step" in err
     assert data["servo_step_pct"]["median"] > 0
     code, _, err = run_cli(["train", str(path), "--out", str(out)], capsys)
     assert code == 2 and "already exists" in err

@@ -86,6 +86,7 @@ class Report:
     repeats: list[TrialError] = field(default_factory=list)  # other demonstrations, same place
     repeat_mean: list[TrialError] = field(default_factory=list)  # their mean end
     servo_step: list[TrialError] = field(default_factory=list)  # the arm's resolution there
+    servo_rounding: list[TrialError] = field(default_factory=list)  # the end, rounded to it
 
     def summary(self, values: Sequence[float]) -> dict[str, float | None]:
         if not values:
@@ -107,6 +108,8 @@ class Report:
                 "median": self.summary([e.final_pct for e in self.repeat_mean])["median"]},
             "servo_step_mm": {"median": self.summary([e.final_mm for e in self.servo_step])["median"]},
             "servo_step_pct": {"median": self.summary([e.final_pct for e in self.servo_step])["median"]},
+            "servo_rounding_pct": {
+                "median": self.summary([e.final_pct for e in self.servo_rounding])["median"]},
             "train_seconds": round(self.train_seconds, 3),
         }
 
@@ -249,19 +252,29 @@ def repeat_errors(held_out: Sequence[Trial], trials: Sequence[Trial],
     return out
 
 
-def servo_steps(held_out: Sequence[Trial]) -> list[TrialError]:
+def servo_steps(held_out: Sequence[Trial], rounded: bool = False) -> list[TrialError]:
     """The arm's resolution where each held-out trial ends: the largest move of the
     end-effector that one step of a single joint makes at the trial's last pose (the step
     the arm reported when the recording began: one tick of a Pioneer Arm, from its
     ARM_INFO), in mm and % of the trial's path. The arm stands, and the camera sees it,
-    only on that grid, so an end error well under it cannot be told from zero."""
+    only on that grid, so an end error well under it cannot be told from zero.
+
+    With ``rounded``, instead: the distance from the trial's commanded end to the pose
+    the arm takes for it (each joint rounded to its step, as the driver sends it). A
+    replay that knew to the step where the person's arm ended would still be about that
+    far from the person's command: where in its step a command lay, no camera shows."""
     out = []
     for tr in held_out:
-        if tr.joint_step is None or not np.any(tr.joint_step > 0):
+        step = tr.joint_step
+        if step is None or not np.any(step > 0):
             continue
         path, q = ee_path(tr.theta), tr.theta[-1]
-        moved = [end_effector(q + np.eye(len(q))[j] * step)[:3, 3]
-                 for j, step in enumerate(tr.joint_step) if step > 0]
+        if rounded:
+            moved = [end_effector(np.where(step > 0, np.round(q / np.where(step > 0, step, 1.0))
+                                           * step, q))[:3, 3]]
+        else:
+            moved = [end_effector(q + np.eye(len(q))[j] * s)[:3, 3]
+                     for j, s in enumerate(step) if s > 0]
         mm, pct, path_mm = max((final_error(m, path) for m in moved), key=lambda e: e[0])
         out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
     return out
@@ -317,7 +330,7 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
     report = Report(cfg.arch, cfg.history, len(train), len(val), joint_errors(policy, train, val),
                     final_errors(policy, val), seconds, str(out) if out else None, epochs,
                     repeat_errors(val, trials), repeat_errors(val, trials, mean_end=True),
-                    servo_steps(val))
+                    servo_steps(val), servo_steps(val, rounded=True))
     if out is not None:
         policy.header = {
             "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
