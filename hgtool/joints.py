@@ -34,7 +34,6 @@ def limits_deg(joint: JointParams) -> tuple[float, float]:
     return (min(a, b), max(a, b))
 
 
-
 def tick_rad(joint: JointParams) -> float:
     """One tick of the joint, in radians: the finest step the controller can command."""
     return math.radians(90.0 / joint.ticks_per_90)

@@ -35,9 +35,9 @@ STEP = 33_333_333
 NAMES = ("j1", "j2", "j3", "j4", "j5", "gripper")
 
 
-def handmade(path: Path) -> None:
+def handmade(path: Path, **metadata: str) -> None:
     """Two trials by hand: angles θ_n(t) = 10·n + t (rad, for easy reading), object at (t, −t)."""
-    log = McapLog(path, {"version": "test"}, blocking=True)
+    log = McapLog(path, {"version": "test", **metadata}, blocking=True)
     items = []
     k = 0
     for trial, (steps, outcome) in enumerate([(4, "centered"), (3, "timeout")]):
@@ -75,6 +75,18 @@ def test_settling_appends_stillness_to_centred_trials_only(tmp_path):
     assert np.all(np.diff(longer.t_ns) > 0)
     both, _ = load_trials([path], include_failed=True)
     assert settled(both[1], 3) is both[1]  # a trial that timed out is left as it was
+
+
+def test_the_arms_step_comes_from_the_metadata_and_bad_values_are_one_line(tmp_path):
+    handmade(tmp_path / "old.mcap")
+    assert load_trials([tmp_path / "old.mcap"])[0][0].joint_step is None  # before it was kept
+    handmade(tmp_path / "ok.mcap", joint_step_rad="[0.015, 0.015, 0.015, 0.015, 0.015]")
+    assert load_trials([tmp_path / "ok.mcap"])[0][0].joint_step.tolist() == [0.015] * 5
+    for bad in ("[0.015, 0.015]", "tick", "[0.01, 0.01, 0.01, 0.01, -1]"):
+        path = tmp_path / f"bad{len(bad)}.mcap"
+        handmade(path, joint_step_rad=bad)
+        with pytest.raises(BadInput, match=r"metadata hgtool.joint_step_rad: expected a list"):
+            load_trials([path])
 
 
 def test_dataset_layout_on_a_handmade_recording(tmp_path):

@@ -106,8 +106,7 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
           np.nan if m.data["offset_v"] is None else m.data["offset_v"]] for m in targets]))
     truth = rec.topic("/sim/truth")
     truth_all = (np.array([m.log_time for m in truth], dtype=np.int64), truth)
-    step = rec.metadata.get("hgtool", {}).get("joint_step_rad")  # older recordings lack it
-    step = np.array(json.loads(step), dtype=float)[:N_JOINTS] if step else None
+    step = joint_step(rec)
     out: list[Trial] = []
     for start, end in rec.trial_spans():
         outcome = end.data["event"] if end is not None else "abort"
@@ -116,6 +115,21 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
             if trial is not None:
                 out.append(replace(trial, joint_step=step))
     return out
+
+
+def joint_step(rec: Recording) -> np.ndarray | None:
+    """The arm's finest step per joint (rad), from the metadata (older recordings lack it)."""
+    text = rec.metadata.get("hgtool", {}).get("joint_step_rad")
+    if text is None:
+        return None
+    try:
+        step = np.array(json.loads(text), dtype=float)
+    except (ValueError, TypeError):
+        step = np.array([])
+    if step.ndim != 1 or len(step) < N_JOINTS or not np.all(np.isfinite(step) & (step >= 0)):
+        raise BadInput(f"{rec.path}: metadata hgtool.joint_step_rad: expected a list of "
+                       f"{N_JOINTS} or more steps (rad, ≥ 0), got {text[:60]!r}")
+    return step[:N_JOINTS]
 
 
 def _carry_forward(obj: np.ndarray) -> np.ndarray:

@@ -10,15 +10,12 @@ behind loses the oldest messages (the server's backlog), never the loop's time.
 from __future__ import annotations
 
 import json
-import logging
 from typing import Any
 
 from hgtool.errors import BadInput
 from hgtool.log.schemas import SCHEMAS, TOPICS
 
-log = logging.getLogger(__name__)
-
-BACKLOG = 256  # messages per client (about one second of every topic at 30 fps)
+BACKLOG = 400  # messages per client: about a second of every topic at 30 fps
 
 
 class FoxgloveLive:
