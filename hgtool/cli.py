@@ -28,13 +28,18 @@ ConfigOpt = Annotated[
                  dir_okay=False),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
+ViewOpt = Annotated[bool | None, typer.Option(
+    "--view/--no-view", help="Serve the live view in the browser (default: on with any real "
+    "device).")]
+# the port and host options of the live view and the Foxglove stream share their help
+_PORT_HELP, _HOST_HELP = "Its port (0: any free one).", "Its address: loopback unless you say otherwise."
+ViewPortOpt = Annotated[int, typer.Option("--view-port", min=0, max=65535, help=_PORT_HELP)]
+ViewHostOpt = Annotated[str, typer.Option("--view-host", help=_HOST_HELP)]
 FoxgloveOpt = Annotated[bool, typer.Option(
     "--foxglove", help="Also stream every topic live to the Foxglove app (WebSocket; needs "
     "pip install 'hgtool[foxglove]').")]
-FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535,
-                                              help="Its port (0: any free one).")]
-FoxgloveHostOpt = Annotated[str, typer.Option(
-    "--foxglove-host", help="Its address: loopback unless you say otherwise.")]
+FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535, help=_PORT_HELP)]
+FoxgloveHostOpt = Annotated[str, typer.Option("--foxglove-host", help=_HOST_HELP)]
 
 
 def _timestamped(prefix: str) -> Path:
@@ -98,13 +103,9 @@ def record(
         "--command-noise", min=0.0, max=10.0, help="Disturb the arm's commands by this many "
         "degrees (slow noise) while the person drives, so that the recording teaches a "
         "learned policy how to correct (default 0: none).")] = 0.0,
-    view: Annotated[bool | None, typer.Option(
-        "--view/--no-view", help="Serve the live view in the browser (default: on with any "
-        "real device).")] = None,
-    view_port: Annotated[int, typer.Option("--view-port", min=0, max=65535,
-                                           help="Its port (0: any free one).")] = 8090,
-    view_host: Annotated[str, typer.Option(
-        "--view-host", help="Its address: loopback unless you say otherwise.")] = "127.0.0.1",
+    view: ViewOpt = None,
+    view_port: ViewPortOpt = 8090,
+    view_host: ViewHostOpt = "127.0.0.1",
     foxglove: FoxgloveOpt = False,
     foxglove_port: FoxglovePortOpt = 8765,
     foxglove_host: FoxgloveHostOpt = "127.0.0.1",
@@ -390,6 +391,9 @@ def replay(
     ] = None,
     arm_protocol: Annotated[str | None, typer.Option(
         "--arm-protocol", help="Live: p2os or ssc32 (default: the rig file's).")] = None,
+    view: ViewOpt = None,
+    view_port: ViewPortOpt = 8090,
+    view_host: ViewHostOpt = "127.0.0.1",
     foxglove: FoxgloveOpt = False,
     foxglove_port: FoxglovePortOpt = 8765,
     foxglove_host: FoxgloveHostOpt = "127.0.0.1",
@@ -416,9 +420,9 @@ def replay(
     if recording is not None and trial is None and not held_out:
         raise BadInput("--recording: say which trial (--trial N) or --held-out")
     if dry_run:
-        if foxglove:
-            raise BadInput("--foxglove streams a live replay; a dry run is recorded to --out: "
-                           "open that in Foxglove")
+        if foxglove or view:
+            raise BadInput(f"{'--foxglove' if foxglove else '--view'} watches a live replay; a "
+                           "dry run is recorded to --out: open that in Foxglove")
         result = run_dry(policy, rig, out, recording=recording, trial=trial, held_out=held_out,
                          place=_xy(place, "--place"), places=places, steps=steps, seed=seed,
                          open_loop=open_loop)
@@ -431,6 +435,7 @@ def replay(
                       say=ui.say,
                       steps=steps, sim=sim, camera=camera, joystick=joystick, arm_port=arm_port,
                       arm_protocol=arm_protocol, place=_xy(place, "--place"), seed=seed,
+                      view=view, view_port=view_port, view_host=view_host,
                       foxglove=(foxglove_host, foxglove_port) if foxglove else None)
         if result.out is None:
             err.print("declined: nothing moved")

@@ -333,7 +333,8 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
          joystick: str | None = None, arm_port: str | None = None,
          arm_protocol: str | None = None, baud: int | None = None,
          place: tuple[float, float] | None = None, seed: int = 0, view: bool | None = None,
-         view_port: int = 8090, foxglove: tuple[str, int] | None = None) -> ReplayResult:
+         view_port: int = 8090, view_host: str = "127.0.0.1",
+         foxglove: tuple[str, int] | None = None) -> ReplayResult:
     """Replay on the rig's arm and camera, closed loop, behind the safety gates: the plan
     is confirmed before the arm is powered, the move to the start is slow, the model runs
     only while the deadman is held, and any fault holds then stops or parks the arm.
@@ -341,7 +342,7 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
     opts = RecordOptions(out=out, trials=1, guidance="off", seed=seed, sim=sim, camera=camera,
                          joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
                          baud=baud, speed=speed, ramp_deg_s=10.0 * speed, say=say,
-                         view=view, view_port=view_port,
+                         view=view, view_port=view_port, view_host=view_host,
                          foxglove_host=foxglove[0] if foxglove else "127.0.0.1",
                          foxglove_port=foxglove[1] if foxglove else None,
                          command=shlex.join(["hgtool", *sys.argv[1:]]))

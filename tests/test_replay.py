@@ -1,6 +1,7 @@
 """replay: the model in the loop, its safety gates, and the live path through the simulated
 P2OS arm (asserted on the bytes the arm received)."""
 
+import json
 import math
 
 import numpy as np
@@ -251,4 +252,17 @@ def test_a_dry_run_is_not_streamed_but_recorded(model_and_recording, capsys):
 
     model, _ = model_and_recording
     code, _, err = run_cli(["replay", str(model), "--dry-run", "--foxglove"], capsys)
-    assert code == 2 and "--foxglove streams a live replay" in err and "Traceback" not in err
+    assert code == 2 and "--foxglove watches a live replay" in err and "Traceback" not in err
+
+
+def test_a_live_replay_serves_the_view_where_asked(model_and_recording, capsys, tmp_path):
+    from conftest import run_cli
+
+    model, _ = model_and_recording
+    code, stdout, err = run_cli(["replay", str(model), "--sim", "--yes", "--steps", "5",
+                                 "--view", "--view-port", "0", "--out", str(tmp_path / "l.mcap"),
+                                 "--json"], capsys)
+    assert code == 0, err
+    assert "live view: http://127.0.0.1:" in err
+    assert "to run the model" not in err  # the hand that holds the deadman is simulated
+    assert json.loads(stdout)["steps"] == 5
