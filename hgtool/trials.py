@@ -174,4 +174,4 @@ def centred_at_end(t_s: Sequence[float], offsets: Sequence[Sequence[float]],
     clock.start(t_s[0])
     for t, (u, v) in zip(t_s, offsets, strict=True):
         clock.update(t, Target(detected=True, offset_u=float(u), offset_v=float(v)))
-    return clock.held(t_s[-1])
+    return bool(clock.held(float(t_s[-1])))

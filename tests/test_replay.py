@@ -125,7 +125,7 @@ def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
     assert 0 <= result.to_json()["servo_rounding_pct"] < result.to_json()["servo_step_pct"]
     # the person's own trial, judged as the replay is: centred (held in '□') at its end
     assert result.operator_centred == [centred_at_end(taught.t_ns / 1e9, taught.obj, 10.0, 0.1)]
-    assert result.to_json()["operator_success_rate"] in (0.0, 1.0)
+    assert type(result.to_json()["operator_success_rate"]) is float  # plain JSON, not numpy
     replayed = read_recording(out)
     assert set(TOPICS) >= {c for c in ("/camera/image", "/replay/prediction")}
     assert len(replayed.topic("/replay/prediction")) == taught.steps
