@@ -589,7 +589,7 @@ def bench_learning(
     """Compare hierarchical, hierarchical without history, and flat, by k-fold cross-validation."""
     import tempfile
 
-    from hgtool.bench.learning import compare
+    from hgtool.bench.learning import compare, references
     from hgtool.learn.dataset import load_trials
     from hgtool.learn.train import TrainConfig
 
@@ -613,13 +613,15 @@ def bench_learning(
         with ui.err.status("training") as status:
             results = compare(trials, sources, base, folds, sequences,
                               on_fold=lambda name, f: status.update(f"{name}: run {f + 1}"))
-    ui.print_learning_bench(results, len(trials), folds)
+    refs = references(trials)
+    ui.print_learning_bench(results, len(trials), folds, refs)
     if as_json:
         from hgtool.bench.learning import PAPER_FINAL_ERROR_PCT
 
         print(json.dumps({"trials": len(trials), "folds": folds,
                           "paper_final_error_pct": PAPER_FINAL_ERROR_PCT,
-                          "variants": [r.to_json() for r in results]}))
+                          "variants": [r.to_json() for r in results],
+                          "references": [r.to_json() for r in refs]}))
 
 
 @bench.command("replay")

@@ -132,13 +132,20 @@ def print_train_report(report: Any) -> None:
     err.print(f"trained in {report.train_seconds:.1f} s{where}")
 
 
-def print_learning_bench(results: Any, trials: int, folds: int) -> None:
+def print_learning_bench(results: Any, trials: int, folds: int, refs: Any = ()) -> None:
     from hgtool.bench.learning import ONE_SEQUENCE
 
     paper_test = [r for r in results if r.name == ONE_SEQUENCE]
-    caption = (f"{ONE_SEQUENCE}: the hierarchy, each of {len(paper_test[0].final_pct)} trials "
-               "learned alone and replayed on itself, as the paper measured its 4.4 %; the "
-               "rows above it are held out" if paper_test else None)
+    captions = []
+    if paper_test:
+        captions.append(f"{ONE_SEQUENCE}: the hierarchy, each of {len(paper_test[0].final_pct)} "
+                        "trials learned alone and replayed on itself, as the paper measured its "
+                        "4.4 %; the rows above it are held out")
+    if refs:
+        captions.append("below the paper: no model, the same figure over every trial for the "
+                        "person's repeats from the same start, their mean end, and the person's "
+                        "end rounded to the arm's servo step")
+    caption = ". ".join(captions) or None
     table = Table(title=f"{folds}-fold comparison over {trials} trials: final end-effector "
                   "error (% of the path travelled; mm)", title_justify="left", caption=caption,
                   caption_justify="left", box=box.SIMPLE_HEAD)
@@ -152,6 +159,11 @@ def print_learning_bench(results: Any, trials: int, folds: int) -> None:
                       _f(j["final_error_mm"]["median"]), _f(j["final_error_mm"]["p90"]),
                       _f(j["train_seconds"], 1), _f(j["step_ms"]["p50"], 4))
     table.add_row("the paper", "4.40", "", "", "", "", "", style="dim")
+    for ref in refs:  # what the person and the arm allow, to read the rows above against
+        j = ref.to_json()
+        table.add_row(ref.name, _f(j["final_error_pct"]["median"]), _f(j["final_error_pct"]["p90"]),
+                      _f(j["final_error_mm"]["median"]), _f(j["final_error_mm"]["p90"]), "", "",
+                      style="dim")
     err.print(table)
 
 

@@ -386,3 +386,8 @@ def test_bench_learning_runs(sim_trials, capsys):
     assert [v["trials"] for v in data["variants"]] == [15, 15, 15, 2]
     assert "the paper's test" in err
     assert data["paper_final_error_pct"] == 4.4
+    # beside them, what the person and the arm allow, over every trial
+    refs = {r["name"]: r for r in data["references"]}
+    assert list(refs) == ["the person's repeats", "their mean end", "rounded to the servo step"]
+    assert all(r["trials"] == 15 and r["final_error_pct"]["median"] > 0 for r in refs.values())
+    assert "rounded to the servo step" in err

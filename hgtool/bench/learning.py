@@ -21,7 +21,15 @@ import numpy as np
 
 from hgtool.learn.dataset import Source, Trial
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import TrainConfig, final_errors, learn, split_trials
+from hgtool.learn.train import (
+    TrainConfig,
+    TrialError,
+    final_errors,
+    learn,
+    repeat_errors,
+    servo_steps,
+    split_trials,
+)
 
 PAPER_FINAL_ERROR_PCT = 4.4
 
@@ -62,13 +70,37 @@ class VariantResult:
             self.step_ms = step_time_ms(policy)
 
     def to_json(self) -> dict[str, object]:
-        def stats(v: list[float]) -> dict[str, float]:
-            return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90))}
-
-        return {"name": self.name, "final_error_pct": stats(self.final_pct),
-                "final_error_mm": stats(self.final_mm),
+        return {"name": self.name, "final_error_pct": _stats(self.final_pct),
+                "final_error_mm": _stats(self.final_mm),
                 "train_seconds": float(np.mean(self.train_seconds)), "step_ms": self.step_ms,
                 "trials": len(self.final_pct)}
+
+
+def _stats(v: Sequence[float]) -> dict[str, float]:
+    return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90))}
+
+
+@dataclass
+class Reference:
+    """The same figure, for something other than a model, to read the variants against."""
+
+    name: str
+    errors: list[TrialError]
+
+    def to_json(self) -> dict[str, object]:
+        return {"name": self.name, "final_error_pct": _stats([e.final_pct for e in self.errors]),
+                "final_error_mm": _stats([e.final_mm for e in self.errors]),
+                "trials": len(self.errors)}
+
+
+def references(trials: Sequence[Trial]) -> list[Reference]:
+    """What the person and the arm allow, over every trial: the person's repeats (each trial
+    against the others from its start), their mean end, and the person's end rounded to
+    the arm's servo step (see :func:`hgtool.learn.train.servo_steps`); those that apply."""
+    found = [Reference("the person's repeats", repeat_errors(trials, trials)),
+             Reference("their mean end", repeat_errors(trials, trials, mean_end=True)),
+             Reference("rounded to the servo step", servo_steps(trials, rounded=True))]
+    return [r for r in found if r.errors]
 
 
 def folds(trials: Sequence[Trial], k: int, seed: int) -> list[list[int]]:
