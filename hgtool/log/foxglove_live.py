@@ -27,13 +27,7 @@ class FoxgloveLive:
         except ImportError:
             raise BadInput("--foxglove needs foxglove-sdk: pip install 'hgtool[foxglove]'") from None
         self._context = foxglove.Context()  # our own: nothing else in the process logs to it
-        try:
-            self._server = foxglove.start_server(name=name, host=host, port=port,
-                                                 context=self._context,
-                                                 message_backlog_size=BACKLOG)
-        except Exception as exc:  # the SDK raises its own error type for a busy port
-            raise BadInput(f"--foxglove-port {port}: cannot serve Foxglove on {host}: {exc}") from None
-        self.host = host
+        # the channels first: a server that could not be given them is never started
         self._channels: dict[str, Any] = {
             topic: foxglove.Channel(
                 topic, message_encoding="json", context=self._context,
@@ -41,6 +35,13 @@ class FoxgloveLive:
                                        data=json.dumps(SCHEMAS[schema]).encode()))
             for topic, schema in TOPICS.items()
         }
+        try:
+            self._server = foxglove.start_server(name=name, host=host, port=port,
+                                                 context=self._context,
+                                                 message_backlog_size=BACKLOG)
+        except Exception as exc:  # the SDK raises its own error type for a busy port
+            raise BadInput(f"--foxglove-port {port}: cannot serve Foxglove on {host}: {exc}") from None
+        self.host = host
 
     @property
     def port(self) -> int:
