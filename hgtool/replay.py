@@ -174,6 +174,7 @@ class ReplayResult:
     trials: list[ReplayTrial]
     operator_ms: list[float] = field(default_factory=list)  # the simulated operator, same places
     operator_centred: list[bool] = field(default_factory=list)  # the taught trials, at their end
+    train_places: int | None = None  # new places: how many places the model learned from
     repeat_pct: list[float] = field(default_factory=list)  # the person's own repeats (train's figure)
     repeat_mean_pct: list[float] = field(default_factory=list)  # and their mean end
     servo_step_pct: list[float] = field(default_factory=list)  # the arm's resolution there
@@ -203,6 +204,8 @@ class ReplayResult:
         if self.servo_step_pct:
             out["servo_step_pct"] = q(self.servo_step_pct, 50)
             out["servo_rounding_pct"] = q(self.servo_rounding_pct, 50)
+        if self.train_places is not None:
+            out["train_places"] = self.train_places
         if self.operator_ms:
             out["operator_time_to_center_ms"] = {"median": q(self.operator_ms, 50),
                                                  "p90": q(self.operator_ms, 90)}
@@ -302,8 +305,9 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
             res.operator_centred = [
                 centred_at_end(t.t_ns / 1e9, t.obj, rig.vision.center_area_px, rig.trials.hold_s)
                 for t in taught]
-    if places is not None and recording is None and place is None:
+    if recording is None and place is None:  # new places (20 unless --places says)
         res.operator_ms = operator_times(rig, spots, seed)
+        res.train_places = len(policy.header.get("train_places", []))
     return res
 
 

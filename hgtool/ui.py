@@ -331,6 +331,9 @@ def print_replay(result: Any) -> None:
         line += (f"; one servo step at the end: {_f(j['servo_step_pct'])}% of the path, the "
                  f"person's end rounded to it: {_f(j['servo_rounding_pct'])}%")
     err.print(line)
+    if j.get("train_places") is not None and j["success_rate"] < 0.95 and j["train_places"] < 20:
+        err.print(f"the model learned from {j['train_places']} places; for places it never saw, "
+                  "teach it more of them (hgtool record --places 20)")
 
 
 def print_inspection(found: Any) -> None:

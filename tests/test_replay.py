@@ -147,6 +147,7 @@ def test_open_loop_and_new_places(model_and_recording, tmp_path):
     assert all(all(math.hypot(float(t.label.split()[1][:-1]) - x, float(t.label.split()[2]) - y) > 0.02
                    for x, y in trained) for t in spots.trials)
     assert len(spots.operator_ms) == 2
+    assert spots.to_json()["train_places"] == len(trained) > 0
 
 
 class TestLiveThroughTheSimulatedArm:
