@@ -364,7 +364,8 @@ def replay(
                      ] = None,
     places: Annotated[int | None, typer.Option(
         "--places", min=1, help="K new places (none near the training ones): success rate and "
-        "time to centre against the simulated operator's.")] = None,
+        "time to centre against the simulated operator's (a dry run with no other mode: "
+        "20).")] = None,
     steps: Annotated[int | None, typer.Option("--steps", min=1, help="Frames per replay.")] = None,
     open_loop: Annotated[bool, typer.Option(
         "--open-loop", help="Feed the trial's recorded object positions instead of the camera.")
