@@ -19,7 +19,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -366,6 +366,7 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
         result = session.run()
     except NotConfirmed:
         return ReplayResult("live", None, [], fault=None)
-    ran = session.loop.controller.steps  # the model's steps (none while the deadman was up)
+    # the model's steps (none while the deadman was up)
+    ran = cast(PolicyController, session.loop.controller).steps
     trials = [ReplayTrial("live", t.centered, t.time_ms, ran) for t in result.trials]
     return ReplayResult("live", out, trials, fault=result.fault)

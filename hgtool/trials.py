@@ -166,7 +166,7 @@ class TrialClock:
         return math.nan if self.stay_start is None else (self.stay_start - self.t_start) * 1000.0
 
 
-def centred_at_end(t_s: Sequence[float], offsets: Sequence[Sequence[float]],
+def centred_at_end(t_s: Sequence[float] | np.ndarray, offsets: Sequence[Sequence[float]] | np.ndarray,
                    center_area_px: float, hold_s: float) -> bool:
     """Whether a recorded trial (frame times, s; the object's offsets, px) ended with the
     object held in '□', as a fixed-length replay's outcome is judged."""
