@@ -26,6 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# joint angles (rad) or any such vector: a list, a tuple or an array
+Vector = Sequence[float] | np.ndarray
+
 L1, L2, L3, L4, L5 = 0.06875, 0.16, 0.0, 0.13775, 0.11321
 # (θ offset, d, a, α) per joint
 DH = (
@@ -54,7 +57,7 @@ def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     )
 
 
-def link_frames(q: Sequence[float]) -> list[np.ndarray]:
+def link_frames(q: Vector) -> list[np.ndarray]:
     """Poses (4×4, base frame) of frames 1..5 for joint angles ``q`` (rad, 5 values)."""
     frames = []
     pose = np.eye(4)
@@ -64,7 +67,7 @@ def link_frames(q: Sequence[float]) -> list[np.ndarray]:
     return frames
 
 
-def end_effector(q: Sequence[float]) -> np.ndarray:
+def end_effector(q: Vector) -> np.ndarray:
     """Pose (4×4) of the gripper frame in the base frame."""
     return link_frames(q)[-1]
 
@@ -82,7 +85,7 @@ class CameraMount:
         return pose
 
 
-def camera_pose(q: Sequence[float], mount: CameraMount) -> np.ndarray:
+def camera_pose(q: Vector, mount: CameraMount) -> np.ndarray:
     """Pose (4×4) of the camera frame (x right, y down in the image, z optical axis)."""
     return end_effector(q) @ mount.in_gripper()
 
@@ -96,7 +99,7 @@ class PlanarPose:
     height: float  # m, camera z in the base frame
 
 
-def planar_pose(q: Sequence[float], mount: CameraMount) -> PlanarPose:
+def planar_pose(q: Vector, mount: CameraMount) -> PlanarPose:
     """The planar coordinates of pose ``q`` (exact when the camera looks straight down)."""
     p = camera_pose(q, mount)[:3, 3]
     yaw = q[0]
@@ -131,11 +134,11 @@ class JointLimits:
     low: np.ndarray
     high: np.ndarray
 
-    def contains(self, q: Sequence[float]) -> bool:
+    def contains(self, q: Vector) -> bool:
         q = np.asarray(q)
         return bool(np.all(q >= self.low - 1e-9) and np.all(q <= self.high + 1e-9))
 
-    def clamp(self, q: Sequence[float]) -> np.ndarray:
+    def clamp(self, q: Vector) -> np.ndarray:
         return np.clip(np.asarray(q, dtype=float), self.low, self.high)
 
 

@@ -12,11 +12,18 @@ from typing import Protocol
 
 
 class JointParams(Protocol):
-    center: int
-    ticks_per_90: int
-    min: int
-    max: int
-    sign: int
+    """A joint's tick conversion (read-only: the rig file's joints and ARM_INFO's fit)."""
+
+    @property
+    def center(self) -> int: ...
+    @property
+    def ticks_per_90(self) -> int: ...
+    @property
+    def min(self) -> int: ...
+    @property
+    def max(self) -> int: ...
+    @property
+    def sign(self) -> int: ...
 
 
 def ticks_to_deg(ticks: float, joint: JointParams) -> float:

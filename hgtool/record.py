@@ -229,6 +229,7 @@ class Session:
         self._spec: TrialSpec | None = None
         self._phase = "starting"
         self._trial_t0 = 0.0
+        self._t0 = 0.0  # when the session began, on its clock
         self.view: Any = None
         self.foxglove: Any = None  # the live stream to the Foxglove app, if asked for
 
@@ -307,7 +308,7 @@ class Session:
         wall0 = time.monotonic()
         self._deadline = None if self.opts.stop_after_s is None else wall0 + self.opts.stop_after_s
         check_out(self.opts.out)
-        t0 = self.clock.now()
+        t0 = self._t0 = self.clock.now()
         self.world = SimWorld(self.rig, self.opts.seed, t0)
         self.arm = self._open_arm()
         self.limits = getattr(self.arm, "limits", None) or rig_limits(self.rig)
@@ -316,8 +317,9 @@ class Session:
             if self.hooks.confirm is not None:
                 if not self.hooks.confirm(self):
                     raise NotConfirmed
-                if hasattr(self.arm, "power_on") and not self.arm.powered:
-                    self.arm.power_on()
+                power_on = getattr(self.arm, "power_on", None)  # an arm that waits for it
+                if power_on is not None and not getattr(self.arm, "powered", True):
+                    power_on()
             self.places = self.hooks.places or resolve_places(
                 self.rig, self.opts.places, self.opts.seed, self.intrinsics, self.mount,
                 self.limits)
@@ -548,5 +550,5 @@ class Session:
         self._status_mark = (now, tick.frame.seq)
         spec = self._spec
         self.status(Status(spec.index + 1, len(self.plan), spec.place + 1, spec.guided,
-                           tick.frame.t - self.camera.t0, fps, self.camera.dropped_frames,
+                           tick.frame.t - self._t0, fps, self.camera.dropped_frames,
                            self._phase))

@@ -8,6 +8,7 @@ what was expected (see :func:`load_rig`).
 from __future__ import annotations
 
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -88,7 +89,7 @@ def _default_joints() -> list[JointCfg]:
     # Documented simulated values (no public default table exists): a symmetric ±90° range
     # on every joint, 105 ticks per 90° (0.857°/tick), one tick per 20 ms (43°/s). Joints
     # 1-3 count ticks against the angle, as ARIA and Player convert them.
-    signs = (-1, -1, -1, 1, 1)
+    signs: tuple[Literal[-1, 1], ...] = (-1, -1, -1, 1, 1)
     joints = [JointCfg(name=f"j{i + 1}", sign=s) for i, s in enumerate(signs)]
     # The elbow folds further down than up (-130°..+50°), so that the camera can come
     # close to the base while it looks straight down.
@@ -199,6 +200,19 @@ class GuidanceCfg(Section):
         return self
 
 
+def triple(values: list[int]) -> tuple[int, int, int]:
+    """A colour or HSV bound of the rig file (validated to three values) as a 3-tuple."""
+    a, b, c = values
+    return (a, b, c)
+
+
+StickAxis = Literal["x", "y", "twist", "throttle"]
+
+
+def _default_joint_axes() -> dict[StickAxis, int]:
+    return {"x": 1, "y": 2}
+
+
 class MappingCfg(Section):
     mode: Literal["planar", "joint"] = "planar"
     deadzone: float = Field(0.06, ge=0, lt=1)
@@ -206,9 +220,8 @@ class MappingCfg(Section):
     reach_rate_m_s: float = Field(0.08, gt=0, le=1)
     reach_min_m: float = Field(0.27, gt=0)
     reach_max_m: float = Field(0.385, gt=0)
-    joint_axes: dict[Literal["x", "y", "twist", "throttle"], Annotated[int, Field(ge=1, le=5)]] = (
-        Field(default_factory=lambda: {"x": 1, "y": 2})
-    )
+    joint_axes: dict[StickAxis, Annotated[int, Field(ge=1, le=5)]] = Field(
+        default_factory=_default_joint_axes)
     joint_rate_deg_s: float = Field(30.0, gt=0, le=180)
 
     @model_validator(mode="after")
@@ -319,7 +332,7 @@ def _allowed_keys(loc: tuple[int | str, ...]) -> list[str]:
     return sorted(model.model_fields)
 
 
-def describe_error(error: dict[str, Any]) -> str:
+def describe_error(error: Mapping[str, Any]) -> str:
     """One validation error as 'key: what was expected, got what'."""
     loc = tuple(error["loc"])
     kind = error["type"]

@@ -73,11 +73,11 @@ def draw_overlay(image: np.ndarray, target: Any, force: Any, stick: Any, center:
         tip = (cx + force.fx * length, cy - force.fy * length)  # stick forward = image up
         cv2.arrowedLine(out, p(cx, cy), p(*tip), CYAN, 2, cv2.LINE_AA, 4, 0.25)
     h, w = image.shape[:2]
-    box = max(24, h // 6)
-    x0, y0 = w - box - 6, h - box - 6  # the stick, seen from above, bottom right
-    cv2.rectangle(out, (x0, y0), (x0 + box, y0 + box), WHITE, 1)
+    side = max(24, h // 6)
+    x0, y0 = w - side - 6, h - side - 6  # the stick, seen from above, bottom right
+    cv2.rectangle(out, (x0, y0), (x0 + side, y0 + side), WHITE, 1)
     if stick is not None:
-        sx, sy = x0 + box / 2 * (1 + stick.x), y0 + box / 2 * (1 - stick.y)
+        sx, sy = x0 + side / 2 * (1 + stick.x), y0 + side / 2 * (1 - stick.y)
         cv2.circle(out, p(sx, sy), 3 * s, WHITE, -1, cv2.LINE_AA, 4)
     cv2.putText(out, caption, (6, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, WHITE, 1, cv2.LINE_AA)
     return out

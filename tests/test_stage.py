@@ -146,3 +146,53 @@ def test_fftest_turns_answers_into_signs():
     signs = run_fftest(lambda fx, fy, s: played.append((fx, fy, s)), lambda q: next(answers),
                        0.5, 1.0)
     assert played == [(0.5, 0.0, 1.0), (0.0, 0.5, 1.0)] and signs == (-1.0, 1.0)
+
+
+def test_a_real_camera_session_reports_its_status(tmp_path, monkeypatch):
+    """A camera driver (here a video file) with a person at a real stick, and the status
+    line the command shows: the session reports without asking the camera for anything
+    that only the simulated one has."""
+    evdev = pytest.importorskip("evdev")
+    import cv2
+    import numpy as np
+    from evdev import ecodes as ec
+    from test_evdev_haptics import FakeStick
+
+    from hgtool.clock import VirtualClock
+
+    clip = tmp_path / "clip.avi"
+    video = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), 30, (320, 240))
+    for i in range(60):
+        frame = np.full((240, 320, 3), 150, np.uint8)
+        cv2.circle(frame, (100 + i, 120), 10, (40, 70, 225), -1)
+        video.write(frame)
+    video.release()
+
+    class Person(FakeStick):
+        """Starts a trial at the third read of the stick, ends the session at the 30th."""
+
+        reads, in_read = 0, False
+
+        def read_one(self):
+            if self.events:
+                return self.events.popleft()
+            if self.in_read:
+                self.in_read = False
+                return None
+            self.in_read = True
+            self.reads += 1
+            code = {3: ec.BTN_TRIGGER, 30: ec.BTN_BASE}.get(self.reads)
+            if code is not None:
+                self.events.append(evdev.InputEvent(0, 0, ec.EV_KEY, code, 1))
+            return self.read_one()
+
+    monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: Person())
+    monkeypatch.setattr("hgtool.record.WallClock", VirtualClock)
+    statuses = []
+    session = Session(Rig(), RecordOptions(out=tmp_path / "r.mcap", trials=2, sim=True,
+                                           camera=str(clip), joystick="/dev/input/event7",
+                                           say=lambda s: None, command="test", view=False),
+                      status=statuses.append)
+    result = session.run()
+    assert result.fault is None, result.fault
+    assert statuses and statuses[-1].trial == 1 and statuses[-1].elapsed_s >= 0

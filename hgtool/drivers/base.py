@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+
+from hgtool.arm_model import Vector
 
 
 @dataclass(frozen=True)
@@ -68,9 +69,10 @@ class Haptics(Protocol):
 
 
 class Arm(Protocol):
-    joint_names: tuple[str, ...]
+    @property
+    def joint_names(self) -> tuple[str, ...]: ...
 
-    def command(self, positions: Sequence[float]) -> None:
+    def command(self, positions: Vector) -> None:
         """Move toward joint positions (rad, j1..j5 and the gripper) at the servo speed."""
         ...
 

@@ -19,13 +19,13 @@ import math
 import queue
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import serial
 
-from hgtool.arm_model import JointLimits
+from hgtool.arm_model import JointLimits, Vector
 from hgtool.drivers import p2os_protocol as p2
 from hgtool.drivers.base import ArmState
 from hgtool.drivers.serial_port import SerialLink
@@ -184,7 +184,7 @@ class P2OSArm(SerialLink):
         """One tick of each of joints 1-5 (rad), from the arm's own ARM_INFO."""
         return tuple(tick_rad(j) for j in self.joints[:5])
 
-    def command(self, positions: Sequence[float]) -> None:
+    def command(self, positions: Vector) -> None:
         self._check()
         for i, (rad, joint) in enumerate(zip(positions, self.joints, strict=False)):
             ticks = deg_to_ticks(math.degrees(rad), joint)  # clamped to the arm's min/max

@@ -123,6 +123,7 @@ class PacketReader:
                 self.dropped += 2
                 del buf[:2]  # resync: look for the next header after this one
             else:
+                assert isinstance(found, bytes)
                 del buf[: len(found) + 5]
                 yield found
 

@@ -16,7 +16,8 @@ def open_port(port: str, baud: int, timeout_s: float,
     try:
         return open_serial(port, baudrate=baud, timeout=timeout_s, write_timeout=1.0)
     except (serial.SerialException, OSError) as exc:
-        reason = os.strerror(exc.errno) if getattr(exc, "errno", None) else str(exc)
+        errno = getattr(exc, "errno", None)
+        reason = os.strerror(errno) if isinstance(errno, int) and errno else str(exc)
         raise RunFault(f"arm: cannot open {port}: {reason}") from None
 
 

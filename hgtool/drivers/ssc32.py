@@ -18,12 +18,12 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import numpy as np
 import serial
 
-from hgtool.arm_model import JointLimits
+from hgtool.arm_model import JointLimits, Vector
 from hgtool.drivers.base import ArmState
 from hgtool.drivers.serial_port import SerialLink
 from hgtool.errors import RunFault
@@ -118,7 +118,7 @@ class SSC32Arm(SerialLink):
         ask for (positions read back with QP are coarser: 10 µs)."""
         return tuple(math.radians(90.0 / j.us_per_90) for j in self.cfg.joints[:5])
 
-    def command(self, positions: Sequence[float]) -> None:
+    def command(self, positions: Vector) -> None:
         self._check()
         parts = []
         for i, (rad, joint) in enumerate(zip(positions, self.cfg.joints, strict=False)):

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from collections import deque
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +20,7 @@ from safetensors import SafetensorError, safe_open
 from safetensors.numpy import save_file
 
 from hgtool import __version__
+from hgtool.arm_model import Vector
 from hgtool.errors import BadInput
 from hgtool.learn.dataset import Trial, flat_inputs, level_inputs
 from hgtool.learn.model import Norm
@@ -61,11 +61,11 @@ class Policy:
 
     # -- step by step (closed loop) ------------------------------------------------------
 
-    def start(self, theta0: Sequence[float]) -> list[deque[float]]:
+    def start(self, theta0: Vector) -> list[deque[float]]:
         """The joints' histories at the start of a sequence: θ(0) repeated."""
         return [deque([float(a)] * (self.history + 1), maxlen=self.history + 1) for a in theta0]
 
-    def step(self, state: list[deque[float]], obj: Sequence[float]) -> np.ndarray:
+    def step(self, state: list[deque[float]], obj: Vector) -> np.ndarray:
         """θ(t+1) from P_O^C(t) and the histories; the histories move on by one step."""
         obj = np.asarray(obj, dtype=float)
         hist = [np.fromiter(h, float) for h in state]  # each: θ_n(t), θ_n(t−1), …
@@ -80,7 +80,7 @@ class Policy:
             h.appendleft(float(a))
         return nxt
 
-    def rollout(self, obj: np.ndarray, theta0: Sequence[float], steps: int) -> np.ndarray:
+    def rollout(self, obj: np.ndarray, theta0: Vector, steps: int) -> np.ndarray:
         """The learned sequence θ(0..T) from θ(0), fed the object positions ``obj`` (open loop)."""
         state = self.start(theta0)
         out = [np.asarray(theta0, dtype=float)]

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
+from hgtool.arm_model import Vector
 from hgtool.clock import Clock
 from hgtool.drivers.base import ArmState, Frame, JoystickState
 from hgtool.errors import RunFault
@@ -104,7 +104,7 @@ class SimArm:
         """One tick of each of joints 1-5, as the simulated controller counts them."""
         return tuple(tick_rad(s.joint) for s in self.world.servos.servos[:5])
 
-    def command(self, positions: Sequence[float]) -> None:
+    def command(self, positions: Vector) -> None:
         self._check()
         self.world.advance_to(self.clock.now())
         self.world.servos.set_targets_deg(np.degrees(np.asarray(positions, dtype=float)))

@@ -11,6 +11,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from hgtool.arm_model import Vector
 from hgtool.joints import JointParams, deg_to_ticks, ticks_to_deg
 
 
@@ -40,7 +41,7 @@ class ServoBank:
     """All the arm's servos; angles in degrees, positions in ticks."""
 
     def __init__(self, joints: Sequence[JointParams], speeds_ms: Sequence[float],
-                 start_deg: Sequence[float], t0: float = 0.0) -> None:
+                 start_deg: Vector, t0: float = 0.0) -> None:
         self.servos = [
             Servo(j, s, deg_to_ticks(d, j), deg_to_ticks(d, j), t0)
             for j, s, d in zip(joints, speeds_ms, start_deg, strict=True)
@@ -59,7 +60,7 @@ class ServoBank:
             servo.next_step = self.t + servo.speed_ms / 1000.0
         servo.target = int(min(max(ticks, servo.joint.min), servo.joint.max))
 
-    def set_targets_deg(self, degrees: Sequence[float]) -> None:
+    def set_targets_deg(self, degrees: Vector) -> None:
         for i, deg in enumerate(degrees):
             self.set_target_ticks(i, deg_to_ticks(deg, self.servos[i].joint))
 
@@ -71,7 +72,7 @@ class ServoBank:
         for servo in self.servos:
             servo.target = servo.position
 
-    def jump_to_deg(self, degrees: Sequence[float]) -> None:
+    def jump_to_deg(self, degrees: Vector) -> None:
         """Put the joints at ``degrees`` at once (a reset between simulated runs)."""
         for servo, deg in zip(self.servos, degrees, strict=False):
             servo.position = servo.target = deg_to_ticks(deg, servo.joint)

@@ -15,7 +15,7 @@ import numpy as np
 from hgtool.arm_model import CameraMount, JointLimits, camera_pose, link_frames
 from hgtool.joints import limits_deg, ticks_to_deg
 from hgtool.pinhole import Intrinsics, to_camera
-from hgtool.rig import PlaceCfg, Rig
+from hgtool.rig import PlaceCfg, Rig, triple
 from hgtool.sim.camera import Renderer, SceneObject
 from hgtool.sim.operator import SimOperator
 from hgtool.sim.servo import ServoBank
@@ -49,7 +49,7 @@ class SimWorld:
         self.intrinsics = rig_intrinsics(rig)
         self.mount = rig_mount(rig)
         sim = rig.sim
-        self.renderer = Renderer(self.intrinsics, tuple(sim.table_bgr), tuple(sim.object_bgr),
+        self.renderer = Renderer(self.intrinsics, triple(sim.table_bgr), triple(sim.object_bgr),
                                  sim.noise_std, seed=int(rng.integers(2**31)))
         joints = rig.arm.joints
         gripper = joints[5]
