@@ -159,9 +159,10 @@ def sim_arm(
     import time
 
     from hgtool.rig import load_rig
-    from hgtool.sim.pty_arm import P2OSController, SSC32Controller
+    from hgtool.sim.pty_arm import Controller, P2OSController, SSC32Controller
 
     rig = load_rig(config)
+    sim: Controller
     if protocol == "p2os":
         sim = P2OSController(rig, init_s=init_s)
     elif protocol == "ssc32":

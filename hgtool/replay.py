@@ -236,7 +236,8 @@ def draw_new_places(rig: Rig, policy: Policy, count: int, seed: int) -> list[Pla
 
 
 def _session(rig: Rig, policy: Policy, out: Path, places: list[PlaceCfg], *, seed: int,
-             steps: list[int] | None, obj: np.ndarray | None) -> tuple[Session, RecordResult]:
+             steps: list[int] | None,
+             obj: Sequence[np.ndarray] | None) -> tuple[Session, RecordResult]:
     """A dry run: the simulated rig, the policy in place of the person."""
     opts = RecordOptions(out=out, trials=len(places), guidance="off", seed=seed,
                          command=shlex.join(["hgtool", *sys.argv[1:]]))

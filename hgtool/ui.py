@@ -38,7 +38,7 @@ class status_line:
         assert self.live is not None
         self.live.update(text, refresh=True)
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, *exc: Any) -> None:
         if self.live is not None:
             self.live.__exit__(*exc)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import threading
 from collections.abc import Callable
+from typing import NoReturn
 
 import serial
 
@@ -39,7 +40,7 @@ class SerialLink:
         except (serial.SerialException, OSError) as exc:
             self._fail(f"arm: serial write failed on {self.port_name}: {exc}")
 
-    def _fail(self, message: str) -> None:
+    def _fail(self, message: str) -> NoReturn:
         self.fault = message
         raise RunFault(message)
 

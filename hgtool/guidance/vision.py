@@ -89,8 +89,8 @@ class Detector:
         if lo[0] <= hi[0]:
             mask = cv2.inRange(hsv, lo, hi)
         else:  # the hue range wraps around 180
-            mask = cv2.inRange(hsv, lo, (179, hi[1], hi[2]))
-            mask |= cv2.inRange(hsv, (0, lo[1], lo[2]), hi)
+            mask = cv2.bitwise_or(cv2.inRange(hsv, lo, (179, hi[1], hi[2])),
+                                  cv2.inRange(hsv, (0, lo[1], lo[2]), hi))
         if self.kernel is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self.kernel)
         return mask

@@ -150,8 +150,8 @@ def load_policy(path: Path | str) -> Policy:
         for i in range(1, int(header["nets"]) + 1):
             n = header["normalisation"][f"net{i}"]
             norm = Norm(*(np.asarray(n[k], dtype=float) for k in ("x_mean", "x_std", "d_mean", "d_std")))
-            nets.append(Net(*(tensors[f"net{i}.{k}"].astype(float) for k in WEIGHTS),
-                            norm=norm))
+            w1, b1, w2, b2, ws = (tensors[f"net{i}.{k}"].astype(float) for k in WEIGHTS)
+            nets.append(Net(w1, b1, w2, b2, ws, norm))
         return Policy(header["arch"], int(header["history"]), tuple(header["joint_names"]), nets,
                       header)
     except (KeyError, TypeError, ValueError) as exc:

@@ -156,7 +156,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         return Net(**net_weights(result.net), norm=result.norm), result.epochs
 
     if cfg.arch == "flat":
-        def seqs(trials: Sequence[Trial]) -> Callable[[], Sequences]:
+        def flat_seqs(trials: Sequence[Trial]) -> Callable[[], Sequences]:
             return lambda: Sequences.pad([t.obj[:-1] for t in trials],
                                          [np.zeros((t.steps, 0)) for t in trials],
                                          [t.theta for t in trials])
@@ -166,7 +166,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                           np.vstack([t.theta[1:] - t.theta[:-1] for t in train]),
                           np.vstack([flat_inputs(t, cfg.history) for t in val_set]),
                           np.vstack([t.theta[1:] - t.theta[:-1] for t in val_set]),
-                          seqs(train), seqs(val_set), cfg.seed)
+                          flat_seqs(train), flat_seqs(val_set), cfg.seed)
         return Policy("flat", cfg.history, JOINT_NAMES, [net]), [epochs]
     nets: list[Net] = []
     epochs_run: list[int] = []

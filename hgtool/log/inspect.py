@@ -37,7 +37,8 @@ class Inspection:
 
     @property
     def span_ns(self) -> tuple[int, int] | None:
-        times = [(t.first, t.last) for t in self.topics.values() if t.first is not None]
+        times = [(t.first, t.last) for t in self.topics.values()
+                 if t.first is not None and t.last is not None]
         if not times:
             return None
         return (min(a for a, _ in times), max(b for _, b in times))

@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any, cast
 
 import cv2
 import numpy as np
@@ -128,7 +128,9 @@ class McapLog:
                  flush_s: float = 1.0, max_queue: int = 4096, disk: Any = None) -> None:
         self.path = path
         self._file = GuardedFile(path, disk)
-        self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        # GuardedFile has the file methods the writer uses (write, tell, flush)
+        self._writer = Writer(cast(IO[bytes], self._file), chunk_size=CHUNK_SIZE,
+                              compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"hgtool {__version__}")
         self._channels: dict[str, int] = {}
         schema_ids = {

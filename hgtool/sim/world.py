@@ -105,7 +105,7 @@ class SimWorld:
         self.operator.see(t, self.object_offset_px(pose))
         return self.renderer.render(self.object, pose)
 
-    def truth(self) -> Callable[[], dict[str, list[float]]]:
+    def truth(self) -> Callable[[], dict[str, float | list[float]]]:
         """The true object, end-effector and camera positions now (base frame, m), computed
         later: the kinematics run on the log's writer thread, off the loop's hot path."""
         q = self.joints_rad()[:5]
@@ -113,7 +113,7 @@ class SimWorld:
         yaw = math.degrees(self.object.yaw)
         mount = self.mount
 
-        def message() -> dict[str, list[float]]:
+        def message() -> dict[str, float | list[float]]:
             frames = link_frames(q)
             cam = (frames[-1] @ mount.in_gripper())[:3, 3]
             return {"object": obj, "object_yaw_deg": yaw,
