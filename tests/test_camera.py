@@ -85,3 +85,35 @@ def test_live_capture_thread_keeps_the_newest_and_counts(video, monkeypatch):
             cam.read()
     assert cam.dropped_frames > 0
     cam.close()
+
+
+def clip_of(path, size, frames=3):
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, size)
+    for _ in range(frames):
+        out.write(np.full((size[1], size[0], 3), 120, np.uint8))
+    out.release()
+    return path
+
+
+def test_another_size_of_the_same_shape_is_scaled_to_the_rig_files(tmp_path, monkeypatch):
+    clip = clip_of(tmp_path / "vga.avi", (640, 480))
+    cam = open_camera(str(clip), 320, 240, 30, 1.0, VirtualClock())
+    assert (cam.width, cam.height) == (320, 240) and cam.read().image.shape == (240, 320, 3)
+    cam.close()
+    # a live camera that can only give 640x480: scaled on its capture thread
+    real = cv2.VideoCapture
+    monkeypatch.setattr(cv2, "VideoCapture", lambda src, api=None: real(str(clip)))
+    live = LiveCamera("0", 320, 240, 30, 1.0, WallClock())
+    assert live.read().image.shape == (240, 320, 3)
+    live.close()
+
+
+def test_another_shape_is_one_clear_line(tmp_path, monkeypatch):
+    clip = clip_of(tmp_path / "wide.avi", (320, 180))
+    with pytest.raises(BadInput, match=r"gives 320x180, not the rig file's 320x240, and not of "
+                                       r"that shape: set camera.width and camera.height"):
+        open_camera(str(clip), 320, 240, 30, 1.0, VirtualClock())
+    real = cv2.VideoCapture
+    monkeypatch.setattr(cv2, "VideoCapture", lambda src, api=None: real(str(clip)))
+    with pytest.raises(BadInput, match="camera 0: gives 320x180"):
+        LiveCamera("0", 320, 240, 30, 1.0, WallClock())

@@ -7,6 +7,10 @@ repeat frames in low light) as repeated. No new frame for ``timeout_s`` is a cam
 
 A video file is read frame by frame in order, each stamped at the file's frame rate on
 the loop's clock: the same file gives the same run.
+
+Either way the loop gets frames of the rig file's size, on which the camera's intrinsics
+and every setting in pixels rest (the centre area, the force per pixel): a camera or file
+that gives another size of the same shape is scaled to it; another shape is refused.
 """
 
 from __future__ import annotations
@@ -34,7 +38,21 @@ def open_camera(source: str, width: int, height: int, fps: float, timeout_s: flo
                 clock: Clock) -> LiveCamera | VideoFileCamera:
     if is_device(source):
         return LiveCamera(source, width, height, fps, timeout_s, clock)
-    return VideoFileCamera(Path(source), clock)
+    return VideoFileCamera(Path(source), clock, (width, height))
+
+
+def must_scale(got: tuple[int, int], want: tuple[int, int], source: str) -> bool:
+    """Whether frames of size ``got`` are to be scaled to ``want``, the rig file's size;
+    a different shape (aspect ratio) cannot be, and is refused."""
+    if got == want:
+        return False
+    (gw, gh), (ww, wh) = got, want
+    if abs(gw * wh - gh * ww) > 0.01 * gw * wh:
+        raise BadInput(f"camera {source}: gives {gw}x{gh}, not the rig file's {ww}x{wh}, and "
+                       "not of that shape: set camera.width and camera.height to a size it gives")
+    log.warning("camera %s gives %dx%d: its frames are scaled to the rig file's %dx%d",
+                source, gw, gh, ww, wh)
+    return True
 
 
 class LiveCamera:
@@ -48,11 +66,14 @@ class LiveCamera:
         self.cap.set(cv2.CAP_PROP_FRAME_WIDTH, width)
         self.cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
         self.cap.set(cv2.CAP_PROP_FPS, fps)
-        self.width = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH)) or width
-        self.height = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) or height
-        if (self.width, self.height) != (width, height):
-            log.warning("camera %s gives %dx%d, not the %dx%d asked for", source, self.width,
-                        self.height, width, height)
+        got = (int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH)) or width,
+               int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) or height)
+        try:
+            self.scale = must_scale(got, (width, height), source)
+        except BadInput:
+            self.cap.release()
+            raise
+        self.width, self.height = width, height  # what read() gives
         self._cond = threading.Condition()
         self._latest: Frame | None = None
         self._taken = -1  # seq of the last frame the loop took
@@ -79,6 +100,8 @@ class LiveCamera:
                     np.array_equal(image, previous):
                 self.repeated += 1
             previous = image
+            if self.scale:  # on this thread: the loop gets the frame ready
+                image = cv2.resize(image, (self.width, self.height), interpolation=cv2.INTER_AREA)
             with self._cond:
                 if self._latest is not None and self._latest.seq != self._taken:
                     self._dropped += 1  # replaced before the loop took it
@@ -110,7 +133,8 @@ class LiveCamera:
 
 
 class VideoFileCamera:
-    def __init__(self, path: Path, clock: Clock) -> None:
+    def __init__(self, path: Path, clock: Clock, size: tuple[int, int] | None = None) -> None:
+        """``size``: the rig file's frame size (default: the file's own)."""
         if not path.is_file():
             raise BadInput(f"{path}: no such video file (--camera takes a device index, "
                            "/dev/videoN or a video file)")
@@ -119,8 +143,13 @@ class VideoFileCamera:
         if not self.cap.isOpened():
             raise BadInput(f"{path}: OpenCV cannot read this video file")
         self.fps = self.cap.get(cv2.CAP_PROP_FPS) or 30.0
-        self.width = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH))
-        self.height = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        got = (int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+        try:
+            self.scale = size is not None and must_scale(got, size, str(path))
+        except BadInput:
+            self.cap.release()
+            raise
+        self.width, self.height = size if size is not None else got
         self.t0_ns = round(clock.now() * 1e9)
         self.seq = -1
         self.repeated = 0
@@ -129,6 +158,8 @@ class VideoFileCamera:
         ok, image = self.cap.read()
         if not ok:
             raise RunFault(f"camera: the video {self.path} ended after {self.seq + 1} frames")
+        if self.scale:
+            image = cv2.resize(image, (self.width, self.height), interpolation=cv2.INTER_AREA)
         self.seq += 1
         t_ns = self.t0_ns + round(self.seq * 1e9 / self.fps)
         self.clock.sleep_until(t_ns / 1e9)
