@@ -140,6 +140,8 @@ class ReplayStage:
             self.world.place_object(place)
         if self.say is not None:
             self.say(f"replay {index + 1}/{total}")
+            if self.world is None:  # a real camera: the person puts the object there
+                self.say(f"put the object at x {place.x_m:.3f} m, y {place.y_m:.3f} m (base frame)")
             if self.deadman and self.hand is None:
                 self.say(f"hold {self.deadman} to run the model; let go and the arm holds")
 

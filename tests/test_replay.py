@@ -22,7 +22,7 @@ from hgtool.record import RecordOptions, Session
 from hgtool.replay import PolicyController, dry_run, live
 from hgtool.rig import Rig
 from hgtool.sim.pty_arm import P2OSController
-from hgtool.sim.world import home_rad, rig_limits
+from hgtool.sim.world import SimWorld, home_rad, rig_limits
 from hgtool.trials import centred_at_end
 
 HOME = home_rad(Rig())
@@ -267,3 +267,19 @@ def test_a_live_replay_serves_the_view_where_asked(model_and_recording, capsys, 
     assert "live view: http://127.0.0.1:" in err
     assert "to run the model" not in err  # the hand that holds the deadman is simulated
     assert json.loads(stdout)["steps"] == 5
+
+
+def test_a_live_replay_tells_the_person_where_the_object_goes_and_what_to_hold():
+    from hgtool.replay import ReplayStage
+    from hgtool.rig import PlaceCfg
+
+    said: list[str] = []
+    spot = PlaceCfg(x_m=0.375, y_m=-0.045)
+    ReplayStage(None, said.append, "BTN_TRIGGER").prepare(0, 1, 0, spot, lambda done: None)
+    assert said == ["replay 1/1", "put the object at x 0.375 m, y -0.045 m (base frame)",
+                    "hold BTN_TRIGGER to run the model; let go and the arm holds"]
+    said.clear()
+    world = SimWorld(Rig(), 0, 0.0)  # a simulated camera and hand: nothing to tell
+    ReplayStage(world, said.append, "BTN_TRIGGER", world.operator).prepare(
+        0, 1, 0, spot, lambda done: None)
+    assert said == ["replay 1/1"]
