@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,10 @@ from hgtool.sim.faults import Faults, SimDisk
 from hgtool.sim.world import SimWorld, home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.stage import HumanStage, SessionEnded, SimStage, Stage
 from hgtool.trials import GuidanceMode, TrialClock, TrialSpec, plan_trials, resolve_places
+
+if TYPE_CHECKING:  # imported when used: the view and the Foxglove stream are optional
+    from hgtool.log.foxglove_live import FoxgloveLive
+    from hgtool.view import LiveView
 
 log = logging.getLogger(__name__)
 
@@ -230,8 +234,8 @@ class Session:
         self._phase = "starting"
         self._trial_t0 = 0.0
         self._t0 = 0.0  # when the session began, on its clock
-        self.view: Any = None
-        self.foxglove: Any = None  # the live stream to the Foxglove app, if asked for
+        self.view: LiveView | None = None
+        self.foxglove: FoxgloveLive | None = None  # the live stream to the Foxglove app
 
     def _open_arm(self) -> Arm:
         rig, kind = self.rig, self.sources["arm"]
@@ -277,7 +281,7 @@ class Session:
             self.camera.close()
             raise
 
-    def _open_view(self) -> Any:
+    def _open_view(self) -> LiveView | None:
         on = self.opts.view
         if on is None:
             on = any(v != "sim" for v in self.sources.values())
@@ -294,7 +298,7 @@ class Session:
         (self.opts.say or log.warning)(f"live view: {view.url}")
         return view
 
-    def _open_foxglove(self) -> Any:
+    def _open_foxglove(self) -> FoxgloveLive | None:
         if self.opts.foxglove_port is None:
             return None
         from hgtool.log.foxglove_live import FoxgloveLive
@@ -440,6 +444,7 @@ class Session:
     def _publish(self, tick: Tick) -> None:
         """Hand the tick to the live view (inside the loop's timed work: its cost shows)."""
         spec = self._spec
+        assert self.view is not None  # set as the loop's publisher only with a view
         self.view.publish(tick.frame, tick.target, tick.force, tick.joystick, {
             "trial": spec.index + 1 if spec else 0, "trials": len(self.plan),
             "place": spec.place + 1 if spec else 0, "guided": bool(spec and spec.guided),

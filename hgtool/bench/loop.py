@@ -39,11 +39,11 @@ def _cpu_s() -> float:
 
 def _watch(session: Session, stop: threading.Event) -> None:
     """A viewer of the live view's stream: reads and discards its JPEGs."""
-    while getattr(session, "view", None) is None and not stop.is_set():
+    while (view := session.view) is None and not stop.is_set():
         time.sleep(0.01)
-    if stop.is_set():
+    if view is None:
         return
-    with urllib.request.urlopen(session.view.url + "stream.mjpg", timeout=5) as r:
+    with urllib.request.urlopen(view.url + "stream.mjpg", timeout=5) as r:
         while not stop.is_set() and r.read1(65536):
             pass
 
@@ -53,13 +53,13 @@ def _watch_foxglove(session: Session, stop: threading.Event) -> None:
     from websockets.exceptions import ConnectionClosed
     from websockets.sync.client import connect
 
-    while getattr(session, "foxglove", None) is None and not stop.is_set():
+    while (live := session.foxglove) is None and not stop.is_set():
         time.sleep(0.01)
-    if stop.is_set():
+    if live is None:
         return
     # the session stops the server when its time is up: that ends this client
     with contextlib.suppress(ConnectionClosed, OSError), connect(
-            session.foxglove.url, subprotocols=["foxglove.sdk.v1"],  # type: ignore[list-item]
+            live.url, subprotocols=["foxglove.sdk.v1"],  # type: ignore[list-item]
             max_size=None) as ws:
         channels: list[int] = []
         while len(channels) < len(TOPICS):
