@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from rich import box
 from rich.console import Console
@@ -11,6 +12,15 @@ from rich.live import Live
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 from rich.text import Text
+
+if TYPE_CHECKING:  # only for the annotations: the commands import what they run
+    from hgtool.bench.centering import StudyResult
+    from hgtool.bench.learning import Reference, VariantResult
+    from hgtool.bench.replay import PipelineRun
+    from hgtool.learn.train import Report
+    from hgtool.log.inspect import Inspection
+    from hgtool.record import RecordResult, Status
+    from hgtool.replay import ReplayResult
 
 err = Console(stderr=True)
 
@@ -30,7 +40,7 @@ class status_line:
             self.live.__enter__()
         return self.update if self.live is not None else None
 
-    def update(self, s: Any) -> None:
+    def update(self, s: Status) -> None:
         text = Text.assemble(
             (f"trial {s.trial}/{s.trials}", "bold"), f"  place {s.place}  ",
             ("guided" if s.guided else "unguided", "green" if s.guided else "yellow"),
@@ -43,7 +53,7 @@ class status_line:
             self.live.__exit__(*exc)
 
 
-def print_record_summary(result: Any) -> None:
+def print_record_summary(result: RecordResult) -> None:
     table = Table(title=f"{result.out}", title_justify="left")
     for col in ("trial", "place", "guidance", "centred", "time to centre (ms)"):
         table.add_column(col, justify="right")
@@ -99,7 +109,7 @@ def _f(x: float | None, digits: int = 2) -> str:
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
-def print_train_report(report: Any) -> None:
+def print_train_report(report: Report) -> None:
     j = report.to_json()
     table = Table(title=f"{report.arch}, H={report.history}: {j['trials']['train']} training, "
                   f"{j['trials']['val']} held-out trials", title_justify="left")
@@ -132,7 +142,8 @@ def print_train_report(report: Any) -> None:
     err.print(f"trained in {report.train_seconds:.1f} s{where}")
 
 
-def print_learning_bench(results: Any, trials: int, folds: int, refs: Any = ()) -> None:
+def print_learning_bench(results: Sequence[VariantResult], trials: int, folds: int,
+                         refs: Sequence[Reference] = ()) -> None:
     from hgtool.bench.learning import ONE_SEQUENCE
 
     paper_test = [r for r in results if r.name == ONE_SEQUENCE]
@@ -167,7 +178,7 @@ def print_learning_bench(results: Any, trials: int, folds: int, refs: Any = ()) 
     err.print(table)
 
 
-def print_replay_bench(runs: Any, summary: dict[str, Any], new_places: int) -> None:
+def print_replay_bench(runs: Sequence[PipelineRun], summary: dict[str, Any], new_places: int) -> None:
     table = Table(title=f"learned models on {new_places} new places each (dry runs)",
                   title_justify="left", box=box.SIMPLE_HEAD,
                   caption="rec/rep seed: of the recording / of the new places; ok: centred; "
@@ -244,7 +255,7 @@ def print_arm_bench(r: dict[str, Any]) -> None:
     err.print(t)
 
 
-def print_table_one(study: Any) -> None:
+def print_table_one(study: StudyResult) -> None:
     from hgtool.bench.stats import PAPER, PAPER_FASTER_PCT
 
     t = study.table
@@ -300,7 +311,7 @@ def print_loop_bench(r: dict[str, Any]) -> None:
     err.print(f"sustainable rate (loop and writer together): {r['sustainable_hz']:.0f} frames/s")
 
 
-def print_replay(result: Any) -> None:
+def print_replay(result: ReplayResult) -> None:
     j = result.to_json()
     if not result.trials:
         return
@@ -336,7 +347,7 @@ def print_replay(result: Any) -> None:
                   "teach it more of them (hgtool record --places 20)")
 
 
-def print_inspection(found: Any) -> None:
+def print_inspection(found: Inspection) -> None:
     j = found.to_json()
     state = "complete" if j["complete"] else "CUT SHORT (hgtool recover rescues it)"
     err.print(f"{j['file']}: {state}, {j['duration_s']:.1f} s; hgtool {j['version']}, seed "

@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -69,7 +70,7 @@ class VariantResult:
         if not self.step_ms:
             self.step_ms = step_time_ms(policy)
 
-    def to_json(self) -> dict[str, object]:
+    def to_json(self) -> dict[str, Any]:
         return {"name": self.name, "final_error_pct": _stats(self.final_pct),
                 "final_error_mm": _stats(self.final_mm),
                 "train_seconds": float(np.mean(self.train_seconds)), "step_ms": self.step_ms,
@@ -87,7 +88,7 @@ class Reference:
     name: str
     errors: list[TrialError]
 
-    def to_json(self) -> dict[str, object]:
+    def to_json(self) -> dict[str, Any]:
         return {"name": self.name, "final_error_pct": _stats([e.final_pct for e in self.errors]),
                 "final_error_mm": _stats([e.final_mm for e in self.errors]),
                 "trials": len(self.errors)}
