@@ -148,10 +148,12 @@ def test_fftest_turns_answers_into_signs():
     assert played == [(0.5, 0.0, 1.0), (0.0, 0.5, 1.0)] and signs == (-1.0, 1.0)
 
 
-def test_a_real_camera_session_reports_its_status(tmp_path, monkeypatch):
+@pytest.mark.parametrize("arm", ["sim", "p2os"])
+def test_a_real_camera_session_reports_its_status(tmp_path, monkeypatch, arm):
     """A camera driver (here a video file) with a person at a real stick, and the status
     line the command shows: the session reports without asking the camera for anything
-    that only the simulated one has."""
+    that only the simulated one has. With ``p2os``, every device goes through its real
+    driver: the arm is the pty-simulated controller behind the P2OS driver."""
     evdev = pytest.importorskip("evdev")
     import cv2
     import numpy as np
@@ -162,9 +164,9 @@ def test_a_real_camera_session_reports_its_status(tmp_path, monkeypatch):
 
     clip = tmp_path / "clip.avi"
     video = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), 30, (320, 240))
-    for i in range(60):
+    for i in range(300):
         frame = np.full((240, 320, 3), 150, np.uint8)
-        cv2.circle(frame, (100 + i, 120), 10, (40, 70, 225), -1)
+        cv2.circle(frame, (100 + i % 100, 120), 10, (40, 70, 225), -1)
         video.write(frame)
     video.release()
 
@@ -189,10 +191,30 @@ def test_a_real_camera_session_reports_its_status(tmp_path, monkeypatch):
     monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: Person())
     monkeypatch.setattr("hgtool.record.WallClock", VirtualClock)
     statuses = []
-    session = Session(Rig(), RecordOptions(out=tmp_path / "r.mcap", trials=2, sim=True,
-                                           camera=str(clip), joystick="/dev/input/event7",
-                                           say=lambda s: None, command="test", view=False),
-                      status=statuses.append)
-    result = session.run()
+    rig, controller = Rig(), None
+    if arm == "p2os":
+        from test_p2os import fast_rig
+
+        from hgtool.sim.pty_arm import P2OSController
+
+        rig = fast_rig()
+        controller = P2OSController(rig, init_s=0.05).start()
+    try:
+        session = Session(rig, RecordOptions(
+            out=tmp_path / "r.mcap", trials=2, sim=True, camera=str(clip),
+            joystick="/dev/input/event7", arm_port=controller.path if controller else None,
+            arm_protocol="p2os" if controller else None, say=lambda s: None, command="test",
+            view=False), status=statuses.append)
+        result = session.run()
+    finally:
+        if controller is not None:
+            controller.stop()
     assert result.fault is None, result.fault
     assert statuses and statuses[-1].trial == 1 and statuses[-1].elapsed_s >= 0
+    rec = read_recording(tmp_path / "r.mcap")
+    assert rec.complete and rec.topic("/trial")[0].data["event"] == "start"
+    if controller is not None:  # the arm really was driven through its protocol
+        from hgtool.drivers import p2os_protocol as p2
+
+        sent = list(p2.PacketReader().feed(bytes(controller.received)))
+        assert bytes([p2.ARM_INFO]) in sent and bytes([p2.ARM_POWER, 0x3B, 1, 0]) in sent
