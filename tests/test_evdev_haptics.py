@@ -66,6 +66,27 @@ class FakeStick:
         return self.events.popleft() if self.events else None
 
 
+class ScriptedStick(FakeStick):
+    """A person's hand on the fake stick: at the n-th read() (one per frame), the button
+    events ``script[n]`` arrive, as (code, value) pairs (1 pressed, 0 released)."""
+
+    def __init__(self, script):
+        super().__init__()
+        self.script, self.reads, self.in_read = script, 0, False
+
+    def read_one(self):
+        if self.events:
+            return self.events.popleft()
+        if self.in_read:  # this read() has drained its events
+            self.in_read = False
+            return None
+        self.in_read = True
+        self.reads += 1
+        self.events.extend(evdev.InputEvent(0, 0, ec.EV_KEY, code, value)
+                           for code, value in self.script.get(self.reads, []))
+        return self.read_one()
+
+
 class Clock:
     def __init__(self):
         self.t = 100.0

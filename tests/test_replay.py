@@ -207,30 +207,14 @@ class TestLiveThroughTheSimulatedArm:
         assert not any("hold BTN_TRIGGER" in s for s in said)  # nobody to tell: it is simulated
 
     def test_releasing_the_deadman_holds(self, tmp_path, monkeypatch):
-        evdev = pytest.importorskip("evdev")
+        pytest.importorskip("evdev")
         from evdev import ecodes as ec
-        from test_evdev_haptics import FakeStick
+        from test_evdev_haptics import ScriptedStick
 
-        class Hand(FakeStick):
-            """Holds the trigger for reads 1-12, lets go for 13-24, holds it again after."""
-
-            reads, in_read = 0, False
-
-            def read_one(self):
-                if self.events:
-                    return self.events.popleft()
-                if self.in_read:
-                    self.in_read = False
-                    return None
-                self.in_read = True
-                self.reads += 1
-                if self.reads in (1, 25):
-                    self.events.append(evdev.InputEvent(0, 0, ec.EV_KEY, ec.BTN_TRIGGER, 1))
-                if self.reads == 13:
-                    self.events.append(evdev.InputEvent(0, 0, ec.EV_KEY, ec.BTN_TRIGGER, 0))
-                return self.read_one()
-
-        monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: Hand())
+        # holds the trigger for reads 1-12, lets go for 13-24, holds it again after
+        hand = ScriptedStick({1: [(ec.BTN_TRIGGER, 1)], 13: [(ec.BTN_TRIGGER, 0)],
+                              25: [(ec.BTN_TRIGGER, 1)]})
+        monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: hand)
         said: list[str] = []
         result, _ = self.run(tmp_path, stepping(0.5), steps=30, rig=self.rig,
                              joystick="/dev/input/event7", say=said.append)

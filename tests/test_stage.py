@@ -86,37 +86,16 @@ class TestHumanStage:
 def test_a_session_with_a_person_at_a_real_stick(tmp_path, monkeypatch):
     """Simulated camera and arm, a real stick driver (on a scripted fake device): the person
     starts trial 1, aborts it, starts trial 2, and ends the session."""
-    evdev = pytest.importorskip("evdev")
+    pytest.importorskip("evdev")
     from evdev import ecodes as ec
-    from test_evdev_haptics import FakeStick
+    from test_evdev_haptics import ScriptedStick
 
     from hgtool.clock import VirtualClock
 
-    def press(code, down):
-        return [evdev.InputEvent(0, 0, ec.EV_KEY, code, int(down))]
-
-    script = {3: press(ec.BTN_TRIGGER, True), 4: press(ec.BTN_TRIGGER, False),
-              20: press(ec.BTN_THUMB, True), 21: press(ec.BTN_THUMB, False),
-              40: press(ec.BTN_TRIGGER, True), 41: press(ec.BTN_TRIGGER, False),
-              60: press(ec.BTN_BASE, True)}
-
-    class Person(FakeStick):
-        """Gives the script's events for the n-th read() of the stick (one per frame)."""
-
-        reads, in_read = 0, False
-
-        def read_one(self):
-            if self.events:
-                return self.events.popleft()
-            if self.in_read:  # this read() has drained its events
-                self.in_read = False
-                return None
-            self.in_read = True
-            self.reads += 1
-            self.events.extend(script.get(self.reads, []))
-            return self.read_one()
-
-    stick = Person()
+    stick = ScriptedStick({3: [(ec.BTN_TRIGGER, 1)], 4: [(ec.BTN_TRIGGER, 0)],
+                           20: [(ec.BTN_THUMB, 1)], 21: [(ec.BTN_THUMB, 0)],
+                           40: [(ec.BTN_TRIGGER, 1)], 41: [(ec.BTN_TRIGGER, 0)],
+                           60: [(ec.BTN_BASE, 1)]})
     monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: stick)
     monkeypatch.setattr("hgtool.record.WallClock", VirtualClock)  # no need to wait in a test
     said = []
@@ -154,11 +133,11 @@ def test_a_real_camera_session_reports_its_status(tmp_path, monkeypatch, arm):
     line the command shows: the session reports without asking the camera for anything
     that only the simulated one has. With ``p2os``, every device goes through its real
     driver: the arm is the pty-simulated controller behind the P2OS driver."""
-    evdev = pytest.importorskip("evdev")
+    pytest.importorskip("evdev")
     import cv2
     import numpy as np
     from evdev import ecodes as ec
-    from test_evdev_haptics import FakeStick
+    from test_evdev_haptics import ScriptedStick
 
     from hgtool.clock import VirtualClock
 
@@ -170,25 +149,9 @@ def test_a_real_camera_session_reports_its_status(tmp_path, monkeypatch, arm):
         video.write(frame)
     video.release()
 
-    class Person(FakeStick):
-        """Starts a trial at the third read of the stick, ends the session at the 30th."""
-
-        reads, in_read = 0, False
-
-        def read_one(self):
-            if self.events:
-                return self.events.popleft()
-            if self.in_read:
-                self.in_read = False
-                return None
-            self.in_read = True
-            self.reads += 1
-            code = {3: ec.BTN_TRIGGER, 30: ec.BTN_BASE}.get(self.reads)
-            if code is not None:
-                self.events.append(evdev.InputEvent(0, 0, ec.EV_KEY, code, 1))
-            return self.read_one()
-
-    monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: Person())
+    # the person starts a trial at the third read of the stick, ends the session at the 30th
+    stick = ScriptedStick({3: [(ec.BTN_TRIGGER, 1)], 30: [(ec.BTN_BASE, 1)]})
+    monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: stick)
     monkeypatch.setattr("hgtool.record.WallClock", VirtualClock)
     statuses = []
     rig, controller = Rig(), None
