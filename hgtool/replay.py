@@ -29,7 +29,7 @@ from hgtool.errors import BadInput, RunFault
 from hgtool.guidance.vision import Target
 from hgtool.learn.dataset import Trial, load_trials
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import ee_path, final_error, repeat_errors, servo_steps
+from hgtool.learn.train import Yardsticks, ee_path, final_error
 from hgtool.log.schemas import joint_states
 from hgtool.record import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.rig import PlaceCfg, Rig
@@ -177,10 +177,7 @@ class ReplayResult:
     operator_ms: list[float] = field(default_factory=list)  # the simulated operator, same places
     operator_centred: list[bool] = field(default_factory=list)  # the taught trials, at their end
     train_places: int | None = None  # new places: how many places the model learned from
-    repeat_pct: list[float] = field(default_factory=list)  # the person's own repeats (train's figure)
-    repeat_mean_pct: list[float] = field(default_factory=list)  # and their mean end
-    servo_step_pct: list[float] = field(default_factory=list)  # the arm's resolution there
-    servo_rounding_pct: list[float] = field(default_factory=list)  # the taught end, rounded to it
+    yardsticks: Yardsticks | None = None  # recorded trials: train's figures, for the taught ones
     fault: str | None = None
 
     def to_json(self) -> dict[str, Any]:
@@ -200,12 +197,13 @@ class ReplayResult:
         if self.operator_centred:  # the same judgement of the person's own trials
             out["operator_success_rate"] = sum(self.operator_centred) / len(self.operator_centred)
         out["time_to_center_ms"] = {"median": q(times, 50), "p90": q(times, 90)}
-        if self.repeat_pct:
-            out["repeat_error_pct"] = q(self.repeat_pct, 50)
-            out["repeat_mean_error_pct"] = q(self.repeat_mean_pct, 50)
-        if self.servo_step_pct:
-            out["servo_step_pct"] = q(self.servo_step_pct, 50)
-            out["servo_rounding_pct"] = q(self.servo_rounding_pct, 50)
+        y = self.yardsticks
+        if y is not None and y.repeats:
+            out["repeat_error_pct"] = q([e.final_pct for e in y.repeats], 50)
+            out["repeat_mean_error_pct"] = q([e.final_pct for e in y.repeat_mean], 50)
+        if y is not None and y.servo_step:
+            out["servo_step_pct"] = q([e.final_pct for e in y.servo_step], 50)
+            out["servo_rounding_pct"] = q([e.final_pct for e in y.servo_rounding], 50)
         if self.train_places is not None:
             out["train_places"] = self.train_places
         if self.operator_ms:
@@ -297,13 +295,8 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
         trials.append(rt)
     mode = "open-loop" if open_loop else "dry-run"
     res = ReplayResult(mode, out, trials, fault=result.fault)
-    if taught and recording is not None:  # how far the person's own repeats end apart
-        centred = [t for t in recorded if t.centered]
-        res.repeat_pct = [e.final_pct for e in repeat_errors(taught, centred)]
-        res.repeat_mean_pct = [e.final_pct for e in repeat_errors(taught, centred, mean_end=True)]
-    if taught:
-        res.servo_step_pct = [e.final_pct for e in servo_steps(taught)]
-        res.servo_rounding_pct = [e.final_pct for e in servo_steps(taught, rounded=True)]
+    if taught:  # what the person's own repeats and the arm's step allow
+        res.yardsticks = Yardsticks.of(taught, [t for t in recorded if t.centered])
         if steps is None:  # as long as the person's trials: judged as they ended
             res.operator_centred = [
                 centred_at_end(t.t_ns / 1e9, t.obj, rig.vision.center_area_px, rig.trials.hold_s)

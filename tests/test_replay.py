@@ -119,9 +119,10 @@ def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
     assert r.final_mm >= 0 and not math.isnan(r.final_pct)
     # trial 5 started at the same place: the person's own repeat is the reference
     repeat = result.to_json()["repeat_error_pct"]
-    assert len(result.repeat_pct) == 1 and repeat == pytest.approx(result.repeat_pct[0]) and repeat > 0
-    assert len(result.repeat_mean_pct) == 1 and result.to_json()["repeat_mean_error_pct"] > 0
-    assert len(result.servo_step_pct) == 1 and result.to_json()["servo_step_pct"] > 0
+    y = result.yardsticks
+    assert len(y.repeats) == 1 and repeat == pytest.approx(y.repeats[0].final_pct) and repeat > 0
+    assert len(y.repeat_mean) == 1 and result.to_json()["repeat_mean_error_pct"] > 0
+    assert len(y.servo_step) == 1 and result.to_json()["servo_step_pct"] > 0
     assert 0 <= result.to_json()["servo_rounding_pct"] < result.to_json()["servo_step_pct"]
     # the person's own trial, judged as the replay is: centred (held in '□') at its end
     assert result.operator_centred == [centred_at_end(taught.t_ns / 1e9, taught.obj, 10.0, 0.1)]

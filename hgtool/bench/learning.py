@@ -25,10 +25,9 @@ from hgtool.learn.policy import Policy
 from hgtool.learn.train import (
     TrainConfig,
     TrialError,
+    Yardsticks,
     final_errors,
     learn,
-    repeat_errors,
-    servo_steps,
     split_trials,
 )
 
@@ -95,12 +94,13 @@ class Reference:
 
 
 def references(trials: Sequence[Trial]) -> list[Reference]:
-    """What the person and the arm allow, over every trial: the person's repeats (each trial
-    against the others from its start), their mean end, and the person's end rounded to
-    the arm's servo step (see :func:`hgtool.learn.train.servo_steps`); those that apply."""
-    found = [Reference("the person's repeats", repeat_errors(trials, trials)),
-             Reference("their mean end", repeat_errors(trials, trials, mean_end=True)),
-             Reference("rounded to the servo step", servo_steps(trials, rounded=True))]
+    """What the person and the arm allow, over every trial (each against the others from
+    its start; :class:`hgtool.learn.train.Yardsticks`): the person's repeats, their mean
+    end, and the person's end rounded to the arm's servo step; those that apply."""
+    y = Yardsticks.of(trials, trials)
+    found = [Reference("the person's repeats", y.repeats),
+             Reference("their mean end", y.repeat_mean),
+             Reference("rounded to the servo step", y.servo_rounding)]
     return [r for r in found if r.errors]
 
 

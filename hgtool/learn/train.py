@@ -73,6 +73,25 @@ class TrialError:
 
 
 @dataclass
+class Yardsticks:
+    """What the person and the arm allow, per held-out trial, to read a model's end error
+    against: the person's repeats from the same start and their mean end
+    (:func:`repeat_errors`), one servo step at the end and the person's end rounded to it
+    (:func:`servo_steps`)."""
+
+    repeats: list[TrialError] = field(default_factory=list)
+    repeat_mean: list[TrialError] = field(default_factory=list)
+    servo_step: list[TrialError] = field(default_factory=list)
+    servo_rounding: list[TrialError] = field(default_factory=list)
+
+    @classmethod
+    def of(cls, held_out: Sequence[Trial], trials: Sequence[Trial]) -> Yardsticks:
+        """For ``held_out``, the repeats among ``trials``."""
+        return cls(repeat_errors(held_out, trials), repeat_errors(held_out, trials, mean_end=True),
+                   servo_steps(held_out), servo_steps(held_out, rounded=True))
+
+
+@dataclass
 class Report:
     arch: str
     history: int
@@ -83,10 +102,7 @@ class Report:
     train_seconds: float
     model: str | None = None
     epochs: list[int] = field(default_factory=list)
-    repeats: list[TrialError] = field(default_factory=list)  # other demonstrations, same place
-    repeat_mean: list[TrialError] = field(default_factory=list)  # their mean end
-    servo_step: list[TrialError] = field(default_factory=list)  # the arm's resolution there
-    servo_rounding: list[TrialError] = field(default_factory=list)  # the end, rounded to it
+    yardsticks: Yardsticks = field(default_factory=Yardsticks)
 
     def summary(self, values: Sequence[float]) -> dict[str, float | None]:
         if not values:
@@ -97,19 +113,23 @@ class Report:
     def to_json(self) -> dict[str, Any]:
         mm = self.summary([e.final_mm for e in self.final])
         pct = self.summary([e.final_pct for e in self.final])
+        y = self.yardsticks
+
+        def median(errs: list[TrialError], of_mm: bool = False) -> dict[str, float | None]:
+            return {"median": self.summary([e.final_mm if of_mm else e.final_pct
+                                            for e in errs])["median"]}
+
         return {
             "model": self.model, "arch": self.arch, "history": self.history,
             "trials": {"train": self.trials_train, "val": self.trials_val},
             "joint_error_deg": self.joint_error_deg,
             "final_error_mm": {"median": mm["median"], "max": mm["max"]},
             "final_error_pct": {"median": pct["median"], "max": pct["max"]},
-            "repeat_error_pct": {"median": self.summary([e.final_pct for e in self.repeats])["median"]},
-            "repeat_mean_error_pct": {
-                "median": self.summary([e.final_pct for e in self.repeat_mean])["median"]},
-            "servo_step_mm": {"median": self.summary([e.final_mm for e in self.servo_step])["median"]},
-            "servo_step_pct": {"median": self.summary([e.final_pct for e in self.servo_step])["median"]},
-            "servo_rounding_pct": {
-                "median": self.summary([e.final_pct for e in self.servo_rounding])["median"]},
+            "repeat_error_pct": median(y.repeats),
+            "repeat_mean_error_pct": median(y.repeat_mean),
+            "servo_step_mm": median(y.servo_step, of_mm=True),
+            "servo_step_pct": median(y.servo_step),
+            "servo_rounding_pct": median(y.servo_rounding),
             "train_seconds": round(self.train_seconds, 3),
         }
 
@@ -329,8 +349,7 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
     seconds = time.perf_counter() - t0
     report = Report(cfg.arch, cfg.history, len(train), len(val), joint_errors(policy, train, val),
                     final_errors(policy, val), seconds, str(out) if out else None, epochs,
-                    repeat_errors(val, trials), repeat_errors(val, trials, mean_end=True),
-                    servo_steps(val), servo_steps(val, rounded=True))
+                    Yardsticks.of(val, trials))
     if out is not None:
         policy.header = {
             "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
