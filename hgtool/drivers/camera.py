@@ -41,18 +41,25 @@ def open_camera(source: str, width: int, height: int, fps: float, timeout_s: flo
     return VideoFileCamera(Path(source), clock, (width, height))
 
 
-def must_scale(got: tuple[int, int], want: tuple[int, int], source: str) -> bool:
-    """Whether frames of size ``got`` are to be scaled to ``want``, the rig file's size;
-    a different shape (aspect ratio) cannot be, and is refused."""
+def must_scale(cap: cv2.VideoCapture, want: tuple[int, int], source: str) -> bool:
+    """Whether the frames of ``cap`` are to be scaled to ``want``, the rig file's size; a
+    different shape (aspect ratio) cannot be, and is refused (``cap`` is then released)."""
+    got = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) or want[0],
+           int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) or want[1])
     if got == want:
         return False
     (gw, gh), (ww, wh) = got, want
     if abs(gw * wh - gh * ww) > 0.01 * gw * wh:
+        cap.release()
         raise BadInput(f"camera {source}: gives {gw}x{gh}, not the rig file's {ww}x{wh}, and "
                        "not of that shape: set camera.width and camera.height to a size it gives")
     log.warning("camera %s gives %dx%d: its frames are scaled to the rig file's %dx%d",
                 source, gw, gh, ww, wh)
     return True
+
+
+def resized(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
 class LiveCamera:
@@ -66,13 +73,7 @@ class LiveCamera:
         self.cap.set(cv2.CAP_PROP_FRAME_WIDTH, width)
         self.cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
         self.cap.set(cv2.CAP_PROP_FPS, fps)
-        got = (int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH)) or width,
-               int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) or height)
-        try:
-            self.scale = must_scale(got, (width, height), source)
-        except BadInput:
-            self.cap.release()
-            raise
+        self.scale = must_scale(self.cap, (width, height), source)
         self.width, self.height = width, height  # what read() gives
         self._cond = threading.Condition()
         self._latest: Frame | None = None
@@ -101,7 +102,7 @@ class LiveCamera:
                 self.repeated += 1
             previous = image
             if self.scale:  # on this thread: the loop gets the frame ready
-                image = cv2.resize(image, (self.width, self.height), interpolation=cv2.INTER_AREA)
+                image = resized(image, (self.width, self.height))
             with self._cond:
                 if self._latest is not None and self._latest.seq != self._taken:
                     self._dropped += 1  # replaced before the loop took it
@@ -143,13 +144,9 @@ class VideoFileCamera:
         if not self.cap.isOpened():
             raise BadInput(f"{path}: OpenCV cannot read this video file")
         self.fps = self.cap.get(cv2.CAP_PROP_FPS) or 30.0
-        got = (int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
-        try:
-            self.scale = size is not None and must_scale(got, size, str(path))
-        except BadInput:
-            self.cap.release()
-            raise
-        self.width, self.height = size if size is not None else got
+        self.scale = size is not None and must_scale(self.cap, size, str(path))
+        self.width, self.height = size if size is not None else (
+            int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         self.t0_ns = round(clock.now() * 1e9)
         self.seq = -1
         self.repeated = 0
@@ -159,7 +156,7 @@ class VideoFileCamera:
         if not ok:
             raise RunFault(f"camera: the video {self.path} ended after {self.seq + 1} frames")
         if self.scale:
-            image = cv2.resize(image, (self.width, self.height), interpolation=cv2.INTER_AREA)
+            image = resized(image, (self.width, self.height))
         self.seq += 1
         t_ns = self.t0_ns + round(self.seq * 1e9 / self.fps)
         self.clock.sleep_until(t_ns / 1e9)
