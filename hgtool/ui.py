@@ -164,17 +164,15 @@ def print_learning_bench(results: Sequence[VariantResult], trials: int, folds: i
     # short headers: the table fits 80 columns
     for col in ("median\n%", "p90\n%", "median\nmm", "p90\nmm", "train\ns", "step ms\np50"):
         table.add_column(col, justify="right")
+    def errors(j: dict[str, Any]) -> list[str]:
+        return [_f(j[k][q]) for k in ("final_error_pct", "final_error_mm") for q in ("median", "p90")]
+
     for r in results:
         j = r.to_json()
-        table.add_row(r.name, _f(j["final_error_pct"]["median"]), _f(j["final_error_pct"]["p90"]),
-                      _f(j["final_error_mm"]["median"]), _f(j["final_error_mm"]["p90"]),
-                      _f(j["train_seconds"], 1), _f(j["step_ms"]["p50"], 4))
+        table.add_row(r.name, *errors(j), _f(j["train_seconds"], 1), _f(j["step_ms"]["p50"], 4))
     table.add_row("the paper", "4.40", "", "", "", "", "", style="dim")
     for ref in refs:  # what the person and the arm allow, to read the rows above against
-        j = ref.to_json()
-        table.add_row(ref.name, _f(j["final_error_pct"]["median"]), _f(j["final_error_pct"]["p90"]),
-                      _f(j["final_error_mm"]["median"]), _f(j["final_error_mm"]["p90"]), "", "",
-                      style="dim")
+        table.add_row(ref.name, *errors(ref.to_json()), "", "", style="dim")
     err.print(table)
 
 
