@@ -163,8 +163,8 @@ class VisionCfg(Section):
 class GainPair(Section):
     """The paper's k_pc (positive) and k_nc (negative) coefficients for one category."""
 
-    k_pc: float = Field(gt=0)
-    k_nc: float = Field(lt=0)
+    k_pc: float = Field(ge=0)
+    k_nc: float = Field(le=0)
 
 
 class GuidanceCfg(Section):
@@ -179,6 +179,9 @@ class GuidanceCfg(Section):
     """Offsets over this many object sizes are 'far'."""
     too_close_sizes: float = Field(1.0, gt=0)
     """Offsets under this many object sizes (but outside the centre area) are 'too close'."""
+    coefficient_rule: Literal["approach", "literal"] = "approach"
+    """k_pc at or beyond the waypoint along the approach (the same on either side of the
+    centre), or as the paper's x_joy ≥ x_offset reads on the signed axes."""
     far: GainPair = GainPair(k_pc=0.6, k_nc=-0.9)
     near: GainPair = GainPair(k_pc=1.2, k_nc=-1.6)
     too_close: GainPair = GainPair(k_pc=0.8, k_nc=-1.0)

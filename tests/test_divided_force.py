@@ -9,6 +9,8 @@ import itertools
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hgtool.guidance.divided_force import (
     CamToJoy,
@@ -142,3 +144,35 @@ def test_shape_force_keeps_direction():
     assert shape_force(0.0, 0.0, 0.15, 0.8) == (0.0, 0.0)
     fx, fy = shape_force(0.03, 0.04, 0.15, 0.8)  # |F| = 0.05 → 0.15
     assert (fx, fy) == pytest.approx((0.09, 0.12))
+
+
+class TestCoefficientRule:
+    """k_pc or k_nc by where the stick is along the approach, whichever side the object is on."""
+
+    def test_left_and_right_get_the_same_strength(self):
+        right = guidance().step(target(220, 120), (0.0, 0.0), DT)  # 60 px right: near
+        left = guidance().step(target(100, 120), (0.0, 0.0), DT)  # 60 px left
+        # both short of the waypoint: k_nc's strength, −1.6·(80 − 110) = 48 → 0.48
+        assert right.fx == pytest.approx(0.48) and left.fx == pytest.approx(-0.48)
+        assert right.k[0] == left.k[0] == -1.6
+
+    def test_the_literal_reading_differs_by_side(self):
+        cfg = {"coefficient_rule": "literal"}
+        right = guidance(**cfg).step(target(220, 120), (0.0, 0.0), DT)
+        left = guidance(**cfg).step(target(100, 120), (0.0, 0.0), DT)
+        # right: 0 < waypoint → k_nc, 0.48; left: 0 ≥ a negative waypoint → k_pc,
+        # 1.2·(0.5·100 − 80) = −36 → −0.36
+        assert (right.fx, left.fx) == pytest.approx((0.48, -0.36))
+
+    @given(u=st.floats(-150, 150), v=st.floats(-110, 110), jx=st.floats(-1, 1),
+           jy=st.floats(-1, 1), size=st.floats(8, 60), steps=st.integers(1, 20))
+    @settings(max_examples=200, deadline=None)
+    def test_mirrored_offsets_get_mirrored_forces(self, u, v, jx, jy, size, steps):
+        a, b = guidance(), guidance()
+        for _ in range(steps):
+            fa = a.step(target(160 + u, 120 + v, size), (jx, jy), DT)
+            fb = b.step(target(160 - u, 120 + v, size), (-jx, jy), DT)  # mirrored left-right
+        assert fb.fx == pytest.approx(-fa.fx, abs=1e-9)
+        assert fb.fy == pytest.approx(fa.fy, abs=1e-9)
+        assert fb.k == fa.k and fb.category == fa.category
+        assert b.waypoint == pytest.approx((-a.waypoint[0], a.waypoint[1]), abs=1e-12)

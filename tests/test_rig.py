@@ -29,12 +29,13 @@ def test_resolved_config_round_trips_through_toml(tmp_path):
 
 @pytest.mark.parametrize(("text", "expected"), [
     ("[guidance]\nsigmaa = 0.5\n",
-     "guidance.sigmaa: unknown key (expected one of: axis_signs, far,"),
+     "guidance.sigmaa: unknown key (expected one of: axis_signs, coefficient_rule, far,"),
     ("[guidance]\nsigma = 'half'\n", "guidance.sigma: expected a valid number, got 'half'"),
     ("[guidance]\nsigma = 1.5\n", "guidance.sigma: expected less than 1, got 1.5"),
     ("[camera]\nwidth = 320.5\n", "camera.width: expected a valid integer, got 320.5"),
     ("[mapping]\nmode = 'cartesian'\n", "mapping.mode: expected 'planar' or 'joint', got 'cartesian'"),
-    ("[guidance.near]\nk_pc = 1.0\nk_nc = 0.5\n", "guidance.near.k_nc: expected less than 0, got 0.5"),
+    ("[guidance.near]\nk_pc = 1.0\nk_nc = 0.5\n",
+     "guidance.near.k_nc: expected less than or equal to 0, got 0.5"),
     ("[[trials.places]]\nx_m = 0.3\n", "trials.places[0].y_m: required key is missing"),
     ("[vision]\nhsv_low = [1, 2]\n", "vision.hsv_low: List should have at least 3 items"),
     ("[arm]\nhome_deg = [0, 0, 0, 0, 120]\n", "arm: home_deg[4] expected within j5's limits"),

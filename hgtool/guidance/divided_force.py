@@ -18,8 +18,15 @@ Where the paper is ambiguous, hgtool chooses (and the rig file can change):
   x_o = σ/(1 − σ)·x_center.
 - k_nc is negative, as "positive and negative coefficients" says, so both branches pull
   the same way and only their strength differs: k_pc while the stick is at or beyond the
-  waypoint on that axis (x_joy ≥ x_offset, in the stick's own axes, as written), |k_nc|
-  while it is below it.
+  waypoint, |k_nc| while it is short of it.
+- *At or beyond* is measured along the direction of the approach (``coefficient_rule =
+  "approach"``, the default): on each axis, x_joy ≥ x_offset when the object lies on that
+  axis's positive side and x_joy ≤ x_offset when it lies on the negative side. So the
+  same offset to the left or to the right, with the stick as far short of the waypoint,
+  gets the same coefficient and a mirrored force. Read literally (``"literal"``), the
+  comparison x_joy ≥ x_offset is made on the signed axes whichever side the object is
+  on: short of the waypoint on the right is k_nc, on the left k_pc, so the force is
+  stronger on one side than on the other for no reason the paper gives.
 - Each coefficient pair is chosen by the distance category, in units of the object's own
   size in the image (which makes the force independent of object size and distance):
   ``far`` beyond ``far_sizes``, ``too_close`` within ``too_close_sizes`` (yet outside the
@@ -47,10 +54,18 @@ from hgtool.rig import GainPair, GuidanceCfg
 CATEGORIES = ("far", "near", "too_close", "centered", "none")
 
 
+def beyond(joy: float, offset: float, approach: float = 1.0) -> bool:
+    """Whether the stick is at or beyond the waypoint along ``approach`` (its sign: the
+    direction in which the stick must go toward the object on this axis; +1 is the
+    paper's literal x_joy ≥ x_offset; 0: no approach on this axis, so nowhere to fall short)."""
+    return approach == 0 or (joy - offset) * (-1.0 if approach < 0 else 1.0) >= 0
+
+
 def divided_force_axis(o: float, center: float, joy: float, offset: float, sigma: float,
-                       k_pc: float, k_nc: float) -> float:
-    """One axis of the paper's equations before T_Cam→Joy: k·((1−σ)·o − σ·c) or k·(σ·c − (1−σ)·o)."""
-    if joy >= offset:
+                       k_pc: float, k_nc: float, approach: float = 1.0) -> float:
+    """One axis of the paper's equations before T_Cam→Joy: k_pc·((1−σ)·o − σ·c) at or
+    beyond the waypoint (see :func:`beyond`), k_nc·(σ·c − (1−σ)·o) short of it."""
+    if beyond(joy, offset, approach):
         return k_pc * ((1.0 - sigma) * o - sigma * center)
     return k_nc * (sigma * center - (1.0 - sigma) * o)
 
@@ -153,10 +168,15 @@ class DividedForceGuidance:
         self._advance_waypoint(target, dt)
         gains = self.gains(cat)
         (jx, jy), (wx, wy) = joy, self.waypoint
-        ex = divided_force_axis(target.u, self.center[0], jx, wx, cfg.sigma, gains.k_pc, gains.k_nc)
-        ey = divided_force_axis(target.v, self.center[1], jy, wy, cfg.sigma, gains.k_pc, gains.k_nc)
-        kx = gains.k_pc if jx >= wx else gains.k_nc
-        ky = gains.k_pc if jy >= wy else gains.k_nc
+        # the approach in stick space: where the stick must go to bring the camera over it
+        ax, ay = self.t.direction(target.offset_u, target.offset_v) \
+            if cfg.coefficient_rule == "approach" else (1.0, 1.0)
+        ex = divided_force_axis(target.u, self.center[0], jx, wx, cfg.sigma, gains.k_pc,
+                                gains.k_nc, ax)
+        ey = divided_force_axis(target.v, self.center[1], jy, wy, cfg.sigma, gains.k_pc,
+                                gains.k_nc, ay)
+        kx = gains.k_pc if beyond(jx, wx, ax) else gains.k_nc
+        ky = gains.k_pc if beyond(jy, wy, ay) else gains.k_nc
         fx, fy = shape_force(*self.t(ex, ey), cfg.min_force, cfg.max_force)
         if not enabled:
             fx = fy = 0.0
