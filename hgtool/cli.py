@@ -519,12 +519,13 @@ def bench_loop_cmd(
 
 @bench.command("calibrate")
 def bench_calibrate(
-    seeds: Annotated[int, typer.Option(min=1, help="Simulated people to average over.")] = 8,
+    seeds: Annotated[int, typer.Option(min=1, help="Simulated people to average over.")] = 16,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Fit the simulated person's hesitation to the paper's unguided row, then predict the
-    guided row with the fitted person."""
+    """Fit the simulated person to the paper's unguided row (how long they wait with no
+    idea which way to push, how much a trial teaches the next), then predict the guided
+    row with the fitted person: the force reaches them only through what it tells."""
     from hgtool.bench.calibrate import TARGET, calibrate, measure
     from hgtool.bench.stats import PAPER
     from hgtool.rig import load_rig
@@ -534,19 +535,23 @@ def bench_calibrate(
         fit = calibrate(rig, range(seeds), progress=status.update)
         status.update("predicting the guided row")
         guided = measure(rig.model_copy(update={"operator": fit.operator}), "on", range(seeds))
-    for h0, h1, rows in fit.steps:
-        err.print(f"hesitation {h0:.3f} → {h1:.3f} s: unguided {rows.first:.0f} / {rows.last:.0f} ms")
-    err.print(f"fitted: hesitation_s = {fit.operator.hesitation_s}, hesitation_final_s = "
-              f"{fit.operator.hesitation_final_s} (over {seeds} simulated people)")
+    for decision, rate, rows in fit.steps:
+        err.print(f"decision {decision:.3f} s, practice rate {rate:.4f}: unguided "
+                  f"{rows.first:.0f} / {rows.last:.0f} ms")
+    err.print(f"fitted: decision_s = {fit.operator.decision_s}, practice_rate = "
+              f"{fit.operator.practice_rate} (over {seeds} simulated people)")
     err.print(f"unguided {fit.unguided.first:.0f} / {fit.unguided.last:.0f} ms "
               f"(paper {TARGET[0]:.0f} / {TARGET[1]:.0f}); guided, predicted: "
               f"{guided.first:.0f} / {guided.last:.0f} ms (paper "
               f"{PAPER['guided']['first10_ms']:.0f} / {PAPER['guided']['last10_ms']:.0f})")
     if as_json:
-        print(json.dumps({"hesitation_s": fit.operator.hesitation_s,
-                          "hesitation_final_s": fit.operator.hesitation_final_s, "seeds": seeds,
+        print(json.dumps({"decision_s": fit.operator.decision_s,
+                          "practice_rate": fit.operator.practice_rate, "seeds": seeds,
                           "unguided_ms": [fit.unguided.first, fit.unguided.last],
                           "guided_predicted_ms": [guided.first, guided.last],
+                          "steps": [{"decision_s": d, "practice_rate": r,
+                                     "unguided_ms": [rows.first, rows.last]}
+                                    for d, r, rows in fit.steps],
                           "paper": PAPER}))
 
 

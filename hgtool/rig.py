@@ -270,17 +270,36 @@ class TrialsCfg(Section):
 
 
 class OperatorCfg(Section):
-    """The simulated person. Where each default comes from is said in sim/operator.py."""
+    """The simulated person. docs/operator-model.md says where each default comes from."""
 
     reaction_s: float = Field(0.2, ge=0, le=2)
+    """Visual reaction time: the person acts on what they saw this long ago."""
     haptic_reaction_s: float = Field(0.13, ge=0, le=2)
+    """The same for what they feel: touch is answered sooner than sight."""
     perception_noise_px: float = Field(2.0, ge=0, le=50)
-    hesitation_s: float = Field(2.656, ge=0, le=10)
-    hesitation_final_s: float = Field(1.016, ge=0, le=10)
-    visual_gain: float = Field(0.9, gt=0, le=20)
-    visual_gain_final: float = Field(1.3, gt=0, le=20)
-    practice_trials: float = Field(6.0, gt=0, le=1000)
+    decision_s: float = Field(1.8225, ge=0, le=30)
+    """With no evidence of which way to push, the person tries a guess after this long (fitted)."""
+    decision_jitter: float = Field(0.2, ge=0, le=1)
+    practice_rate: float = Field(0.0448, ge=0, le=1)
+    """How far one trial's conclusion moves the next trial's starting belief and trust (fitted)."""
+    prior_belief: float = Field(0.0, ge=-1, le=1)
+    """A newcomer's belief that pushing toward the object brings it to the centre (0: no idea)."""
+    evidence_px: float = Field(15.0, gt=0, le=500)
+    """Object motion in the view (px) that takes the person from unsure to sure."""
+    tentative: float = Field(0.4, ge=0, le=1)
+    """Share of the full gain with which an unsure person pushes."""
+    force_trust: float = Field(0.5, ge=0, le=1)
+    """How far a newcomer believes what an unfamiliar force says."""
+    force_decision_s: float = Field(0.4, gt=0, le=10)
+    """A fully trusted, clearly felt force decides the direction in this long (a choice reaction)."""
+    force_direction: float = Field(0.1, gt=0, le=1)
+    """A force component (of the maximum) whose sign is felt clearly."""
+    visual_gain: float = Field(1.1, gt=0, le=20)
+    """Stick deflection per 100 px of seen offset, when sure."""
     max_deflection: float = Field(0.75, gt=0, le=1)
+    min_push: float = Field(0.15, ge=0, le=1)
+    """The least deflection a person gives while the object looks off centre: a nudge past
+    the stick's deadzone (they feel when nothing moves)."""
     settle_px: float = Field(6.0, ge=0, le=100)
     mass: float = Field(0.02, gt=0, le=10)
     hand_stiffness: float = Field(2.0, gt=0, le=1000)

@@ -46,7 +46,7 @@ class SimStage:
         self.world.place_object(place)
 
     def begin(self, t: float, guided: bool) -> None:
-        self.world.operator.start_trial(t, guided)
+        self.world.operator.start_trial(t)  # the person knows only what the force tells
 
     def during(self, stick: JoystickState) -> str | None:
         return None

@@ -7,7 +7,7 @@ import math
 import pytest
 from conftest import run_cli
 
-from hgtool.bench.calibrate import weights
+from hgtool.bench import calibrate as cal
 from hgtool.bench.stats import compare, faster_pct, spread, table_one, table_row
 from hgtool.rig import Rig
 from hgtool.trials import plan_trials
@@ -63,10 +63,25 @@ def test_the_papers_protocol_order():
     assert all(p.guided for p in plan)
 
 
-def test_practice_weights():
-    wf, wl = weights(6.0)
-    assert wf == pytest.approx(sum(math.exp(-k / 6) for k in range(10)) / 10)
-    assert wl == pytest.approx(sum(math.exp(-k / 6) for k in range(10, 20)) / 10)
+def test_calibration_finds_the_parameters_that_give_the_papers_unguided_row(monkeypatch):
+    # a stand-in for the sessions: rows affine in the two fitted parameters, plus a wobble
+    # (the sessions' noise), with the paper's row at decision 1.9 s, practice rate 0.05
+    def rows(rig, guidance, seeds, jobs=None):
+        d, r = rig.operator.decision_s, rig.operator.practice_rate
+        wobble = 15.0 * math.sin(40 * d + 300 * r)
+        return cal.Rows(3165 + 900 * (d - 1.9) - 4000 * (r - 0.05) + wobble,
+                        2383 + 500 * (d - 1.9) - 9000 * (r - 0.05) - wobble)
+
+    monkeypatch.setattr(cal, "measure", rows)
+    start = Rig().operator.model_copy(update={"decision_s": 1.2, "practice_rate": 0.03})
+    fit = cal.calibrate(Rig().model_copy(update={"operator": start}), range(4))
+    assert cal.within(fit.unguided, cal.TARGET, 2.0)
+    assert fit.operator.decision_s == pytest.approx(1.9, abs=0.1)
+    assert fit.operator.practice_rate == pytest.approx(0.05, abs=0.006)
+    assert fit.unguided == rows(Rig().model_copy(update={"operator": fit.operator}), "off", [])
+    # nothing but the two parameters was changed
+    assert fit.operator.model_dump(exclude={"decision_s", "practice_rate"}) == \
+        start.model_dump(exclude={"decision_s", "practice_rate"})
 
 
 def test_bench_centering_short_run(tmp_path, capsys):

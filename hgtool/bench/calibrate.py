@@ -1,33 +1,32 @@
-"""Fit the simulated person to the paper's unguided row of Table I.
+"""Fit the simulated person to the paper's unguided row of Table I, and only to it.
 
 Two numbers (the unguided first-10 and last-10 means, 3165 and 2383 ms) fix two free
-parameters: the hesitation before the first movement at the first trial
-(``hesitation_s``) and after practice (``hesitation_final_s``). The other parameters that
-do not involve the force keep their sourced values (reaction 0.2 s, practice time
-constant, noise; see docs/operator-model.md). The guided row is then the model's
-prediction, not a fit.
+parameters, neither of which involves the force: how long a person with no evidence of
+which way to push waits before trying a guess (``decision_s``), and how much one trial
+teaches the next (``practice_rate``). Every other parameter keeps its a-priori value
+(docs/operator-model.md). The guided row is then the model's prediction, not a fit: the
+force reaches the person only through what it tells them.
 
-Trial k's hesitation is ``final + (first − final)·exp(−k/τ)``, so the two half means are
-linear in (first, final) with weights w = mean exp(−k/τ) over each half: a Newton step on
-that 2×2 system, with the times measured on simulated sessions averaged over several
-people (seeds), converges in a few steps.
+The times are measured on simulated sessions averaged over several people (seeds); the
+fit takes Newton steps with a Jacobian from finite differences (the two rows are smooth
+but not linear in the parameters), and stops within ``tolerance`` of the paper.
 """
 
 from __future__ import annotations
 
 import math
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
+from hgtool.bench.people import run_people
 from hgtool.bench.stats import PAPER, mean_or_nan
-from hgtool.record import RecordOptions, Session
 from hgtool.rig import OperatorCfg, Rig
 
 TARGET = (PAPER["unguided"]["first10_ms"], PAPER["unguided"]["last10_ms"])
+FITTED = ("decision_s", "practice_rate")
+_BOUNDS = {"decision_s": (0.0, 30.0), "practice_rate": (0.0, 1.0)}
 
 
 @dataclass(frozen=True)
@@ -36,55 +35,79 @@ class Rows:
     last: float
 
 
-def measure(rig: Rig, guidance: str, seeds: Sequence[int], trials: int = 20) -> Rows:
+def measure(rig: Rig, guidance: str, seeds: Sequence[int], trials: int = 20,
+            jobs: int | None = None) -> Rows:
     """Mean first-half and second-half times over simulated people (one session each)."""
     firsts: list[float] = []
     lasts: list[float] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for seed in seeds:
-            opts = RecordOptions(out=Path(tmp) / f"{guidance}-{seed}.mcap", trials=trials,
-                                 guidance=guidance, seed=seed, command="calibrate")  # type: ignore[arg-type]
-            result = Session(rig, opts).run()
-            times = [t.time_ms for t in result.trials]
-            firsts += times[: trials // 2]
-            lasts += times[trials // 2 :]
+    for result in run_people(rig, guidance, seeds, trials=trials, command="hgtool bench calibrate",  # type: ignore[arg-type]
+                             jobs=jobs):
+        times = [t.time_ms for t in result.trials]
+        firsts += times[: trials // 2]
+        lasts += times[trials // 2 :]
     return Rows(mean_or_nan(firsts), mean_or_nan(lasts))
-
-
-def weights(tau: float, trials: int = 20) -> tuple[float, float]:
-    k = np.arange(trials)
-    w = np.exp(-k / tau)
-    return float(w[: trials // 2].mean()), float(w[trials // 2 :].mean())
 
 
 @dataclass(frozen=True)
 class Fit:
     operator: OperatorCfg
     unguided: Rows
-    steps: list[tuple[float, float, Rows]]
+    steps: list[tuple[float, float, Rows]]  # (decision_s, practice_rate, the rows they gave)
 
 
-def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 5, tolerance: float = 0.01,
-              progress: Callable[[str], None] = lambda s: None) -> Fit:
+def _with(op: OperatorCfg, values: Sequence[float] | np.ndarray) -> OperatorCfg:
+    update = {}
+    for name, v in zip(FITTED, values, strict=True):
+        lo, hi = _BOUNDS[name]
+        update[name] = round(min(max(float(v), lo), hi), 4)
+    return op.model_copy(update=update)
+
+
+def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 4, tolerance: float = 0.02,
+              progress: Callable[[str], None] = lambda s: None, jobs: int | None = None) -> Fit:
+    """Each iteration measures a star of five points around the current guess (the guess,
+    and a step up and down in each parameter), fits the two rows as an affine function of
+    the parameters by least squares (which averages the sessions' noise over the five),
+    and moves to where that fit meets the paper; the steps shrink by half each time."""
     op = rig.operator
-    wf, wl = weights(op.practice_trials)
-    # d(first, last)/d(first hesitation, final hesitation), in ms per s
-    jac = np.array([[wf, 1 - wf], [wl, 1 - wl]]) * 1000.0
-    steps = []
+    target = np.array(TARGET)
+    steps: list[tuple[float, float, Rows]] = []
+
+    def rows_of(o: OperatorCfg) -> np.ndarray:
+        r = measure(rig.model_copy(update={"operator": o}), "off", seeds, jobs=jobs)
+        steps.append((o.decision_s, o.practice_rate, r))
+        return np.array([r.first, r.last])
+
+    h = np.array([0.3 * max(op.decision_s, 0.5), 0.4 * max(op.practice_rate, 0.02)])
+    rows = None
     for i in range(iterations):
-        progress(f"step {i + 1}: hesitation {op.hesitation_s:.3f} → {op.hesitation_final_s:.3f} s")
-        rows = measure(rig.model_copy(update={"operator": op}), "off", seeds)
-        steps.append((op.hesitation_s, op.hesitation_final_s, rows))
-        err = np.array([TARGET[0] - rows.first, TARGET[1] - rows.last])
-        if np.all(np.abs(err) <= tolerance * np.array(TARGET)):
+        x = np.array([op.decision_s, op.practice_rate])
+        progress(f"step {i + 1}: decision {x[0]:.3f} s, practice rate {x[1]:.4f}")
+        y = rows_of(op)
+        rows = steps[-1][2]  # what ``op`` gives
+        if np.all(np.abs(target - y) <= tolerance * target):
             break
-        d0, d1 = np.linalg.solve(jac, err)
-        op = op.model_copy(update={"hesitation_s": round(max(0.0, op.hesitation_s + d0), 3),
-                                   "hesitation_final_s": round(max(0.0, op.hesitation_final_s + d1), 3)})
+        xs, ys = [x], [y]
+        for j in range(2):
+            for sign in (-1.0, 1.0):
+                probe = x.copy()
+                probe[j] += sign * h[j]
+                ys.append(rows_of(_with(op, probe)))
+                xs.append(np.array([steps[-1][0], steps[-1][1]]))
+        a = np.hstack([np.array(xs), np.ones((len(xs), 1))])
+        coef, *_ = np.linalg.lstsq(a, np.array(ys), rcond=None)  # rows ≈ [x, 1] · coef
+        try:
+            best = np.linalg.solve(coef[:2].T, target - coef[2])
+        except np.linalg.LinAlgError:
+            break
+        # stay within twice the star: the affine fit holds only near it
+        op = _with(op, x + np.clip(best - x, -2 * h, 2 * h))
+        h = h / 2
     else:
-        rows = measure(rig.model_copy(update={"operator": op}), "off", seeds)
-        steps.append((op.hesitation_s, op.hesitation_final_s, rows))
-    return Fit(op, steps[-1][2], steps)
+        rows_of(op)
+        rows = steps[-1][2]
+    assert rows is not None
+    return Fit(op, rows, steps)
 
 
 def within(rows: Rows, target: tuple[float, float], pct: float) -> bool:

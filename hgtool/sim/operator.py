@@ -1,33 +1,59 @@
-"""The simulated person: watches the camera view, holds the stick, feels the force.
+"""The simulated person: watches the view, holds the stick, feels the force, and works out
+which way to push. docs/operator-model.md says what it models and where each number comes
+from; this is the summary.
 
-Perception: the person sees where the object is in the image (its true projection, since a
-person does not see through our detector), with Gaussian noise of ``perception_noise_px``,
-and acts on what they saw ``reaction_s`` ago (visual reaction time, about 0.2 s).
+**Perception.** The person sees where the object truly projects (not through hgtool's
+detector), with Gaussian noise of ``perception_noise_px``, and acts on what they saw
+``reaction_s`` ago; they feel the stick's force ``haptic_reaction_s`` after it is rendered.
 
-Decision: aim the stick where the object is (right of centre → right, above → forward),
-proportional to the seen offset (``visual_gain`` per 100 px, capped at ``max_deflection``),
-and let go once it looks centred (within ``settle_px``). Without guidance the person first
-hesitates, choosing a direction (``hesitation_s``); with guidance the force tells the
-direction, so they start ``haptic_reaction_s`` after first feeling it (touch is answered
-faster than sight, about 0.13 s) unless their hesitation ends sooner.
+**The mapping problem** (the paper: "the operator has to decide where to move the arm").
+The camera rides on the arm, so for a newcomer it is a guess whether pushing the stick
+toward the side of the view the object is on brings it to the centre (the camera goes to
+the object) or takes it away (the object goes with the stick). Per stick axis the person
+holds a belief ``b`` in [-1, 1]: +1 sure of the first, -1 sure of the second, 0 no idea.
+Offsets are in the stick's frame, ``o = (du, -dv)``: right and up of the centre positive.
 
-Practice: hesitation and gain move from their first-trial to their final values with a
-time constant of ``practice_trials`` trials (the paper's operators were faster in their
-last 10 trials, with and without guidance).
+**Evidence.** Two channels move the belief:
 
-Hand and stick: a mass–spring–damper in stick units, the hand a spring of stiffness
-``hand_stiffness`` toward the intended deflection, so the guidance force (``force_gain`` ×
-the commanded fraction) physically moves the stick; ``motor_noise`` is a slow tremor
-(Ornstein–Uhlenbeck, 0.2 s). The stick stops at ±1.
+- *Eyes*: while the stick is deflected beyond the mapping's deadzone, the person sees the
+  object move in the view; motion toward the centre while pushing toward the object
+  supports +1. ``evidence_px`` of such motion during a deliberate push (a quarter of the
+  stick's travel) is one whole unit (unsure to sure); during a slighter push, in
+  proportion.
+- *Touch*: a felt force says which way to push, and the person believes it as far as they
+  trust it (``trust`` per axis, starting at ``force_trust``): a force component ``f`` gives
+  ``trust · min(1, |f| / force_direction) / force_decision_s`` per second toward the side
+  it points to. Once the eyes have gathered a whole unit against what the force says on
+  an axis, the person stops listening to it there for the rest of the trial.
 
-The defaults are placeholders chosen to give centring times of the paper's order (2–3 s);
-the force-free ones are to be fitted to the paper's unguided row (Table I).
+The force has no other way in: the person does not know whether a trial is guided. A zero
+force tells nothing (and the person is then exactly the unguided one); a wrong one
+misleads until the eyes overrule it. The force also pushes the stick physically (below).
+
+**Decision.** The person moves an axis once ``|b|`` reaches a bound that falls from 1 at the
+trial's first frame to 0 after ``decision_s`` (±``decision_jitter``, per trial): an urgency
+bound. With no evidence at all, they then try a guess (their prior's side, or a coin).
+
+**Action.** Aim the stick proportionally to the seen offset (``visual_gain`` per 100 px, on
+the side the belief says), boldly when sure and tentatively when not (a share
+``tentative`` of the gain at b = 0), capped at ``max_deflection``; let go within
+``settle_px`` of the centre.
+
+**Practice.** At a trial's end the next trial's starting belief moves by ``practice_rate``
+toward the belief the person ended with, and their trust in the force toward how much of
+what it said the eyes confirmed (delta rule, one rate for both).
+
+**Hand and stick.** A mass-spring-damper in stick units: the hand is a spring
+(``hand_stiffness``) toward the intended deflection, so the force (``force_gain`` × the
+rendered fraction) physically moves the stick, and a relaxed hand most of all;
+``motor_noise`` is a slow tremor (Ornstein-Uhlenbeck, 0.2 s). The stick stops at ±1.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
+from typing import TypeVar
 
 import numpy as np
 
@@ -35,74 +61,181 @@ from hgtool.rig import OperatorCfg
 
 _SUBSTEP_S = 0.002
 _TREMOR_TAU_S = 0.2
+# Evidence adds up beyond certainty (the belief is its clip to [-1, 1]), so that noise in
+# the last few frames cannot undo what was seen clearly; capped, so that a change of the
+# mapping could still be learnt within a trial.
+_EVIDENCE_MAX = 4.0
+# A push of a quarter of the stick's travel beyond its deadzone is a deliberate one: what
+# the eyes see then counts in full, after a slighter push in proportion (the likelihood
+# ratio of the two mappings grows with the push).
+_DELIBERATE = 0.25
+Offset = tuple[float, float]
+
+
+T = TypeVar("T")
+
+
+def _delayed(line: deque[tuple[float, T]], t: float) -> T | None:
+    """The newest entry of a time-ordered delay line at or before ``t`` (older ones dropped)."""
+    while len(line) > 1 and line[1][0] <= t:
+        line.popleft()
+    if not line or line[0][0] > t:
+        return None
+    return line[0][1]
 
 
 class SimOperator:
-    def __init__(self, cfg: OperatorCfg, rng: np.random.Generator) -> None:
-        self.cfg = cfg
-        self.rng = rng
+    def __init__(self, cfg: OperatorCfg, rng: np.random.Generator, deadzone: float = 0.06) -> None:
+        self.cfg, self.rng, self.deadzone = cfg, rng, deadzone
         self.trials_done = 0
         self.px = self.py = self.vx = self.vy = 0.0
         self.nx = self.ny = 0.0  # tremor
-        self.percepts: deque[tuple[float, tuple[float, float] | None]] = deque()
+        self.percepts: deque[tuple[float, Offset | None]] = deque()  # (t, seen offset or None)
+        self.felt: deque[tuple[float, Offset]] = deque()  # (t, rendered force)
+        self.sticks: deque[tuple[float, Offset]] = deque()  # (t, stick), for what the eyes see
         self.active = False
-        self.guided = False
-        self.t_start = 0.0
-        self.t_onset = math.inf
-        self.t_felt = math.inf
-        self.gain = cfg.visual_gain
         self.buttons: tuple[str, ...] = ()  # the buttons the hand holds down
+        # what the person carries from trial to trial
+        self.prior = np.full(2, cfg.prior_belief)
+        self.trust = np.full(2, cfg.force_trust)
+        self._trial_state(0.0)
 
-    def _practised(self, first: float, final: float) -> float:
-        return final + (first - final) * math.exp(-self.trials_done / self.cfg.practice_trials)
+    def _trial_state(self, t: float) -> None:
+        self.t_start = t
+        self.belief = self.prior.copy()
+        self.decided = np.zeros(2, dtype=bool)
+        self.eyes = np.zeros(2)  # this trial's evidence from the eyes (+: supports +1)
+        self.touch = np.zeros((2, 2))  # force evidence felt for (+1, -1), per axis
+        self.vetoed = np.zeros(2, dtype=bool)  # the eyes overruled the force on this axis
+        self.last_seen: tuple[float, Offset] | None = None
+        self.decision_s = self.cfg.decision_s
+        self.guess = np.ones(2)
 
-    def start_trial(self, t: float, guided: bool) -> None:
+    def start_trial(self, t: float) -> None:
         cfg = self.cfg
-        self.active, self.guided, self.t_start = True, guided, t
-        jitter = max(0.0, 1.0 + 0.2 * float(self.rng.standard_normal()))
-        hesitation = self._practised(cfg.hesitation_s, cfg.hesitation_final_s) * jitter
-        self.t_onset = t + hesitation
-        self.t_felt = math.inf
-        self.gain = self._practised(cfg.visual_gain, cfg.visual_gain_final)
+        self.active = True
+        self._trial_state(t)
+        jitter = max(0.05, 1.0 + cfg.decision_jitter * float(self.rng.standard_normal()))
+        self.decision_s = cfg.decision_s * jitter
+        coin = self.rng.random(2) < 0.5
+        self.guess = np.where(self.prior > 0, 1.0, np.where(self.prior < 0, -1.0,
+                                                             np.where(coin, 1.0, -1.0)))
         self.percepts.clear()
+        self.felt.clear()
+        self.sticks.clear()
 
     def end_trial(self) -> None:
-        """The trial is over: the person lets go of the stick."""
+        """The trial is over: the person lets go of the stick, and learns from it."""
+        if self.active:
+            rate = self.cfg.practice_rate
+            self.prior += rate * (self.certainty - self.prior)
+            felt = self.touch.sum(axis=1)
+            side = np.where(self.certainty >= 0, 0, 1)  # which way the person concluded
+            agreed = self.touch[np.arange(2), side]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                agreement = np.where(felt > 0, agreed / np.where(felt > 0, felt, 1.0), self.trust)
+            self.trust += rate * (agreement - self.trust)
         self.active = False
         self.trials_done += 1
 
     def see(self, t: float, offset_px: tuple[float, float] | None) -> None:
-        """What the camera view shows at time ``t``: the object's offset, or None if out of view."""
+        """What the camera view shows at ``t``: the object's offset from the image centre
+        (px, u right, v down), or None if it is out of view."""
         if offset_px is not None and self.cfg.perception_noise_px > 0:
             n = self.rng.standard_normal(2) * self.cfg.perception_noise_px
             offset_px = (offset_px[0] + float(n[0]), offset_px[1] + float(n[1]))
         self.percepts.append((t, offset_px))
 
-    def _percept(self, t: float) -> tuple[float, float] | None:
-        """The latest percept old enough to be acted on at ``t``."""
-        ready = t - self.cfg.reaction_s
-        while len(self.percepts) > 1 and self.percepts[1][0] <= ready:
-            self.percepts.popleft()
-        if not self.percepts or self.percepts[0][0] > ready:
+    def _seen(self, t: float) -> Offset | None:
+        """The newest percept old enough to be acted on at ``t``, in the stick's frame."""
+        seen = _delayed(self.percepts, t - self.cfg.reaction_s)
+        if seen is None:
             return None
-        return self.percepts[0][1]
+        du, dv = seen
+        return (float(du), -float(dv))
 
-    def intent(self, t: float) -> tuple[float, float]:
-        """Where the person means to hold the stick at time ``t``."""
-        if not self.active or t < min(self.t_onset, self.t_felt + self.cfg.haptic_reaction_s):
+    def bound(self, t: float) -> float:
+        """The urgency bound the belief must reach for the person to move (1 → 0)."""
+        if self.decision_s <= 0:
+            return 0.0
+        return max(0.0, 1.0 - (t - self.t_start) / self.decision_s)
+
+    def _observe(self, t: float, dt: float) -> Offset | None:
+        """Update the belief with what the eyes and the hand tell at ``t``; the seen offset."""
+        cfg = self.cfg
+        seen = self._seen(t)
+        when = t - cfg.reaction_s
+        if seen is not None and self.last_seen is not None:
+            t_prev, prev = self.last_seen
+            if when > t_prev:
+                stick = _delayed(self.sticks, t_prev)
+                if stick is not None:
+                    for i in range(2):
+                        # how far the push went beyond the deadzone, as a share of a
+                        # deliberate push: a slight push explains little of what moves
+                        s = stick[i]
+                        push = (abs(s) - self.deadzone) / (1.0 - self.deadzone) / _DELIBERATE
+                        if push > 0:
+                            # pushed along +o: motion toward the centre supports +1
+                            e = -(seen[i] - prev[i]) * math.copysign(min(push, 1.0), s) \
+                                / cfg.evidence_px
+                            self.eyes[i] += e
+                            self.belief[i] += e
+        if seen is not None and (self.last_seen is None or when > self.last_seen[0]):
+            self.last_seen = (when, seen)
+        force = _delayed(self.felt, t - cfg.haptic_reaction_s)
+        if force is not None and seen is not None and dt > 0:
+            for i in range(2):
+                f = force[i]
+                if f == 0.0 or abs(seen[i]) <= cfg.settle_px:
+                    continue
+                side = 1.0 if (f > 0) == (seen[i] > 0) else -1.0  # the force says push along o?
+                rate = min(1.0, abs(f) / cfg.force_direction) / cfg.force_decision_s
+                self.touch[i, 0 if side > 0 else 1] += rate * dt
+                if self.vetoed[i]:
+                    continue
+                if self.eyes[i] * side <= -1.0:  # the eyes have seen it point the wrong way
+                    self.vetoed[i] = True
+                    continue
+                self.belief[i] += side * self.trust[i] * rate * dt
+        np.clip(self.belief, -_EVIDENCE_MAX, _EVIDENCE_MAX, out=self.belief)
+        return seen
+
+    def _aim(self, seen: Offset, vigor: np.ndarray | tuple[float, float]) -> tuple[float, float]:
+        """The stick for a seen offset (stick frame), ``vigor`` per axis signed by the
+        belief: proportional, capped at ``max_deflection``; nothing within ``settle_px``."""
+        cfg = self.cfg
+        if abs(seen[0]) <= cfg.settle_px and abs(seen[1]) <= cfg.settle_px:
             return (0.0, 0.0)
-        seen = self._percept(t)
+        ix, iy = (float(vigor[i]) * cfg.visual_gain * seen[i] / 100.0 for i in range(2))
+        norm = math.hypot(ix, iy)
+        if 0 < norm < cfg.min_push:  # a nudge: at least past the deadzone, or nothing moves
+            ix, iy = ix * cfg.min_push / norm, iy * cfg.min_push / norm
+        elif norm > cfg.max_deflection:
+            ix, iy = ix * cfg.max_deflection / norm, iy * cfg.max_deflection / norm
+        return (ix, iy)
+
+    def practised_intent(self, offset_px: tuple[float, float]) -> tuple[float, float]:
+        """Where a practised person, sure that pushing toward the object brings it to the
+        centre (as the planar mapping does), would hold the stick seeing the object at
+        ``offset_px`` (px from the image centre, u right, v down): what they would answer
+        if asked at that state (the labels of :mod:`hgtool.learn.dagger`)."""
+        return self._aim((offset_px[0], -offset_px[1]), (1.0, 1.0))
+
+    def intent(self, t: float, dt: float = 0.0) -> tuple[float, float]:
+        """Where the person means to hold the stick at ``t`` (and what they learnt by then)."""
+        if not self.active:
+            return (0.0, 0.0)
+        seen = self._observe(t, dt)
         if seen is None:
             return (0.0, 0.0)
-        du, dv = seen
-        if abs(du) <= self.cfg.settle_px and abs(dv) <= self.cfg.settle_px:
-            return (0.0, 0.0)
-        # right of centre → push right; above centre (v < 0) → push forward
-        ix, iy = self.gain * du / 100.0, -self.gain * dv / 100.0
-        norm = math.hypot(ix, iy)
-        if norm > self.cfg.max_deflection:
-            ix, iy = ix * self.cfg.max_deflection / norm, iy * self.cfg.max_deflection / norm
-        return (ix, iy)
+        cfg = self.cfg
+        belief = self.certainty
+        self.decided |= np.abs(belief) >= self.bound(t) - 1e-12
+        side = np.where(belief != 0, np.sign(belief), self.guess)
+        vigor = np.where(self.decided, side * (cfg.tentative + (1.0 - cfg.tentative)
+                                               * np.abs(belief)), 0.0)
+        return self._aim(seen, vigor)
 
     def advance(self, t0: float, t1: float, force: tuple[float, float]) -> None:
         """Move hand and stick from ``t0`` to ``t1`` under the force (fractions of maximum)."""
@@ -110,9 +243,10 @@ class SimOperator:
             return
         cfg = self.cfg
         fx, fy = force
-        if self.guided and self.active and math.hypot(fx, fy) > 0 and self.t_felt == math.inf:
-            self.t_felt = t0
-        ix, iy = self.intent(t0)
+        if self.active:
+            self.felt.append((t0, (fx, fy)))
+            self.sticks.append((t0, (self.px, self.py)))
+        ix, iy = self.intent(t0, t1 - t0)
         if self.active and cfg.motor_noise > 0:
             a = math.exp(-(t1 - t0) / _TREMOR_TAU_S)
             n = self.rng.standard_normal(2) * cfg.motor_noise * math.sqrt(1 - a * a)
@@ -122,6 +256,11 @@ class SimOperator:
         k, c, m, g = cfg.hand_stiffness, cfg.damping, cfg.mass, cfg.force_gain
         if not self.active:
             k = k * 0.5  # the stick returns to rest on its own, more slowly
+        elif not self.decided.all():
+            # an axis not yet decided is held at rest, and given to the force only as far
+            # as the person trusts it: they push back against the rest
+            fx, fy = (f if self.decided[i] else f * float(self.trust[i])
+                      for i, f in enumerate((fx, fy)))
         px, py, vx, vy = self.px, self.py, self.vx, self.vy
         steps = max(1, math.ceil((t1 - t0) / _SUBSTEP_S))
         h = (t1 - t0) / steps
@@ -135,6 +274,11 @@ class SimOperator:
             if abs(py) > 1.0:
                 py, vy = math.copysign(1.0, py), 0.0
         self.px, self.py, self.vx, self.vy = px, py, vx, vy
+
+    @property
+    def certainty(self) -> np.ndarray:
+        """The belief per axis in [-1, 1] (the evidence, clipped)."""
+        return np.clip(self.belief, -1.0, 1.0)
 
     @property
     def stick(self) -> tuple[float, float]:

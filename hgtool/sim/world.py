@@ -56,7 +56,8 @@ class SimWorld:
         self.gripper_home_deg = ticks_to_deg(gripper.max, gripper)  # open
         self.servos = ServoBank(joints, [j.speed_ms for j in joints],
                                 [*rig.arm.home_deg, self.gripper_home_deg], t0)
-        self.operator = SimOperator(rig.operator, np.random.default_rng(int(rng.integers(2**31))))
+        self.operator = SimOperator(rig.operator, np.random.default_rng(int(rng.integers(2**31))),
+                                   rig.mapping.deadzone)
         self.object = self._scene_object(rig.trials.places[0])
         self.force = (0.0, 0.0)
         self.t = t0

@@ -1,0 +1,55 @@
+"""Sessions of several simulated people, run side by side on the machine's cores.
+
+Each simulated person is one seeded session on the simulated rig; the sessions share
+nothing, so they run in separate processes and give the same results, in the same order,
+whatever the number of processes.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from hgtool.record import RecordOptions, RecordResult, Session
+from hgtool.rig import Rig
+from hgtool.trials import GuidanceMode
+
+
+def _one(rig: Rig, opts: RecordOptions) -> RecordResult:
+    return Session(rig, opts).run()
+
+
+def default_jobs(sessions: int) -> int:
+    return max(1, min(sessions, os.cpu_count() or 1))
+
+
+def run_people(rig: Rig, guidance: GuidanceMode, seeds: Sequence[int], *, trials: int = 20,
+               places: int | None = None, out: Path | None = None, name: str = "person",
+               command: str = "hgtool bench", jobs: int | None = None,
+               done: Callable[[int], None] = lambda k: None) -> list[RecordResult]:
+    """One session per seed, ``trials`` each; recordings to ``out/NAME-K.mcap`` (K from 1),
+    or to a temporary folder that is removed. ``done(k)`` after the k-th session ends."""
+    jobs = default_jobs(len(seeds)) if jobs is None else jobs
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = out if out is not None else Path(tmp)
+        opts = [RecordOptions(out=folder / f"{name}-{k + 1}.mcap", trials=trials, places=places,
+                              guidance=guidance, seed=seed, command=command)
+                for k, seed in enumerate(seeds)]
+        if jobs <= 1:
+            results = []
+            for k, o in enumerate(opts):
+                results.append(_one(rig, o))
+                done(k + 1)
+            return results
+        # spawn: a fresh interpreter per worker, whatever threads this process runs
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(_one, rig, o) for o in opts]
+            results = []
+            for k, f in enumerate(futures):
+                results.append(f.result())
+                done(k + 1)
+            return results
