@@ -166,12 +166,30 @@ class TrialClock:
         return math.nan if self.stay_start is None else (self.stay_start - self.t_start) * 1000.0
 
 
-def centred_at_end(t_s: Sequence[float] | np.ndarray, offsets: Sequence[Sequence[float]] | np.ndarray,
-                   center_area_px: float, hold_s: float) -> bool:
-    """Whether a recorded trial (frame times, s; the object's offsets, px) ended with the
-    object held in '□', as a fixed-length replay's outcome is judged."""
+@dataclass(frozen=True)
+class Judgement:
+    """How one trial of fixed length ended, judged by where the object truly was."""
+
+    held: bool  # in '□' in every frame of the last ``last_s``: centred, and still centred
+    reached: bool  # it stayed in '□' for ``hold_s`` at some time
+    time_to_center_ms: float  # from the first frame to the start of the first such stay
+
+
+def judge(t_s: Sequence[float] | np.ndarray, offsets: Sequence[Sequence[float]] | np.ndarray,
+          center_area_px: float, hold_s: float, last_s: float) -> Judgement:
+    """Judge a trial from its frame times (s) and the object's offsets from the image
+    centre (px; NaN where it was out of view): the simulation's truth in a dry run, so
+    that success does not depend on hgtool's own detector."""
+    t = np.asarray(t_s, dtype=float)
+    o = np.asarray(offsets, dtype=float).reshape(-1, 2)
     clock = TrialClock(center_area_px, hold_s, math.inf, stop_when_centred=False)
-    clock.start(t_s[0])
-    for t, (u, v) in zip(t_s, offsets, strict=True):
-        clock.update(t, Target(detected=True, offset_u=float(u), offset_v=float(v)))
-    return bool(clock.held(float(t_s[-1])))
+    clock.start(float(t[0]))
+    first = math.nan
+    for ti, (u, v) in zip(t, o, strict=True):
+        seen = not (math.isnan(u) or math.isnan(v))
+        clock.update(float(ti), Target(detected=seen, offset_u=float(u), offset_v=float(v)))
+        if math.isnan(first) and clock.held(float(ti)):
+            first = clock.time_to_center_ms
+    inside = np.all(np.abs(o) <= center_area_px, axis=1)  # NaN compares false: not inside
+    tail = t > t[-1] - last_s + 1e-9
+    return Judgement(bool(np.all(inside[tail])), not math.isnan(first), first)

@@ -9,7 +9,7 @@ from hgtool.errors import BadInput
 from hgtool.guidance.vision import NOT_FOUND, Target
 from hgtool.rig import Rig
 from hgtool.sim.world import home_rad, rig_intrinsics, rig_limits, rig_mount
-from hgtool.trials import TrialClock, centred_at_end, plan_trials, resolve_places
+from hgtool.trials import TrialClock, judge, plan_trials, resolve_places
 
 
 def at(du: float, dv: float) -> Target:
@@ -46,14 +46,24 @@ def test_losing_the_object_breaks_the_stay_and_timeout_ends():
     assert math.isnan(clock.time_to_center_ms)
 
 
-def test_a_recorded_trial_is_centred_at_its_end_only_if_held_there():
-    t = [0.0, 0.1, 0.2, 0.233, 0.267, 0.3]
-    came_to_rest = [(40, 0), (20, 0), (9, 0), (4, -2), (1, 1), (0, 0)]
-    assert centred_at_end(t, came_to_rest, 10.0, hold_s=0.1)
-    overshot = [*came_to_rest[:-1], (-17.8, 5.2)]  # inside, then out again at the last frame
-    assert not centred_at_end(t, overshot, 10.0, hold_s=0.1)
-    just_arrived = [*came_to_rest[:-2], (30, 0), (2, 2)]  # in for less than hold_s
-    assert not centred_at_end(t, just_arrived, 10.0, hold_s=0.1)
+def test_a_trial_succeeds_only_if_still_centred_over_its_last_half_second():
+    t = [k / 30 for k in range(60)]  # 2 s at 30 fps
+    approach = [(max(0.0, 60 - 3 * k), 0.0) for k in range(60)]  # inside '□' from frame 17
+    ok = judge(t, approach, 10.0, hold_s=0.1, last_s=0.5)
+    assert ok.held and ok.reached
+    # reached at frame 17 (the first inside), the stay lasting hold_s from there
+    assert ok.time_to_center_ms == pytest.approx(1000 * 17 / 30)
+    drifted = [*approach[:50], *[(12.0, 0.0)] * 10]  # out again in the last 0.33 s
+    j = judge(t, drifted, 10.0, hold_s=0.1, last_s=0.5)
+    assert j.reached and not j.held
+    lost = [*approach[:55], *[(math.nan, math.nan)] * 5]  # out of view: not centred
+    assert not judge(t, lost, 10.0, hold_s=0.1, last_s=0.5).held
+    passing = [(60 - 3 * k, 0.0) for k in range(60)]  # through '□' in less than hold_s? no:
+    # 7 frames (0.23 s) inside on the way past: reached, not held
+    p = judge(t, passing, 10.0, hold_s=0.1, last_s=0.5)
+    assert p.reached and not p.held
+    never = judge(t, [(40.0, 0.0)] * 60, 10.0, hold_s=0.1, last_s=0.5)
+    assert not never.reached and math.isnan(never.time_to_center_ms)
 
 
 def test_drawn_places_are_seeded_in_view_and_reachable():

@@ -118,6 +118,9 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "hgtool.SimTruth": _obj("hgtool.SimTruth", {
         "object": _arr({"type": "number"}), "object_yaw_deg": _NUM,
         "end_effector": _arr({"type": "number"}), "camera": _arr({"type": "number"}),
+        "object_px": {"type": ["array", "null"], "items": {"type": "number"},
+                      "description": "the object's centre as it truly projects, px from the "
+                      "image centre (u right, v down); null when out of view"},
     }),
 }
 

@@ -45,3 +45,23 @@ def trial_series(rec: Recording) -> list[TrialSeries]:
                                (tgt_t[lo:hi] - start.log_time) / 1e9, dist[lo:hi], ee,
                                float(d["elapsed_ms"]) if centred else math.nan))
     return out
+
+
+def trial_truth(rec: Recording) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """Per finished trial of a simulated recording: its number, the frame times (s) and
+    where the object truly projected (px from the image centre; NaN out of view), from
+    ``/sim/truth``. Trials without it (a recording made before hgtool logged it, or of a
+    real camera) are left out."""
+    truths = [m for m in rec.topic("/sim/truth") if "object_px" in m.data]
+    t_ns = np.array([m.log_time for m in truths], dtype=np.int64)
+    px = np.array([m.data["object_px"] if m.data["object_px"] is not None else [math.nan] * 2
+                   for m in truths], dtype=float).reshape(-1, 2)
+    out = []
+    for start, end in rec.trial_spans():
+        if end is None:
+            continue
+        lo = np.searchsorted(t_ns, start.log_time, "left")
+        hi = np.searchsorted(t_ns, end.log_time, "right")
+        if hi > lo:
+            out.append((int(start.data["trial"]), (t_ns[lo:hi] - start.log_time) / 1e9, px[lo:hi]))
+    return out

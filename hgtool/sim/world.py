@@ -88,9 +88,10 @@ class SimWorld:
     def camera_pose(self) -> np.ndarray:
         return camera_pose(self.joints_rad()[:5], self.mount)
 
-    def object_offset_px(self, pose: np.ndarray) -> tuple[float, float] | None:
+    def object_offset_px(self, pose: np.ndarray,
+                         obj: SceneObject | None = None) -> tuple[float, float] | None:
         """Where the object's centre appears, from the image centre (None when out of view)."""
-        cam = to_camera(self.object.center(), pose)
+        cam = to_camera((obj or self.object).center(), pose)
         if cam[0, 2] <= 1e-3:
             return None
         u, v = self.intrinsics.project(cam)[0]
@@ -106,19 +107,23 @@ class SimWorld:
         self.operator.see(t, self.object_offset_px(pose))
         return self.renderer.render(self.object, pose)
 
-    def truth(self) -> Callable[[], dict[str, float | list[float]]]:
+    def truth(self) -> Callable[[], dict[str, float | list[float] | None]]:
         """The true object, end-effector and camera positions now (base frame, m), computed
         later: the kinematics run on the log's writer thread, off the loop's hot path."""
         q = self.joints_rad()[:5]
-        obj = [self.object.x, self.object.y, self.object.z]
-        yaw = math.degrees(self.object.yaw)
+        placed = self.object  # as it is now: the object may be placed anew before this runs
+        obj = [placed.x, placed.y, placed.z]
+        yaw = math.degrees(placed.yaw)
         mount = self.mount
 
-        def message() -> dict[str, float | list[float]]:
+        def message() -> dict[str, float | list[float] | None]:
             frames = link_frames(q)
-            cam = (frames[-1] @ mount.in_gripper())[:3, 3]
+            pose = frames[-1] @ mount.in_gripper()
+            seen = self.object_offset_px(pose, placed)
             return {"object": obj, "object_yaw_deg": yaw,
                     "end_effector": [float(v) for v in frames[-1][:3, 3]],
-                    "camera": [float(v) for v in cam]}
+                    "camera": [float(v) for v in pose[:3, 3]],
+                    # where the object's centre truly projects: what success is judged by
+                    "object_px": None if seen is None else [seen[0], seen[1]]}
 
         return message
