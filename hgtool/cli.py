@@ -364,10 +364,14 @@ def replay(
     place: Annotated[str | None, typer.Option("--place", help="The object at X,Y (m, base frame).")
                      ] = None,
     places: Annotated[int | None, typer.Option(
-        "--places", min=1, help="K new places (none near the training ones): success rate and "
-        "time to centre against the simulated operator's (a dry run with no other mode: "
-        "20).")] = None,
+        "--places", min=1, help="K new places (none near the training ones), 5 s each: how "
+        "many end held in the centre area (by the simulation's truth), reached it, and how "
+        "soon, beside the simulated person and the hand-written visual servo at the same "
+        "places (a dry run with no other mode: 20).")] = None,
     steps: Annotated[int | None, typer.Option("--steps", min=1, help="Frames per replay.")] = None,
+    controller: Annotated[str, typer.Option(
+        "--controller", help="Dry run: what drives the arm: the model, or visual-servo (the "
+        "hand-written baseline, alone).")] = "model",
     open_loop: Annotated[bool, typer.Option(
         "--open-loop", help="Feed the trial's recorded object positions instead of the camera.")
     ] = False,
@@ -427,7 +431,7 @@ def replay(
                            "dry run is recorded to --out: open that in Foxglove")
         result = run_dry(policy, rig, out, recording=recording, trial=trial, held_out=held_out,
                          place=_xy(place, "--place"), places=places, steps=steps, seed=seed,
-                         open_loop=open_loop)
+                         open_loop=open_loop, controller=controller)
     else:
         def confirm(plan: str) -> bool:
             err.print(plan, markup=False, highlight=False)

@@ -17,7 +17,7 @@ import shlex
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
@@ -26,16 +26,20 @@ import numpy as np
 from hgtool.arm_model import JointLimits
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
+from hgtool.guidance.mapping import make_mapping
 from hgtool.guidance.vision import Target
 from hgtool.learn.dataset import Trial, load_trials
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import Yardsticks, ee_path, final_error
+from hgtool.learn.train import TrialError, Yardsticks, ee_path, ee_path_mm, final_error
+from hgtool.log.reader import read_recording
 from hgtool.log.schemas import joint_states
+from hgtool.log.series import trial_truth
 from hgtool.record import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.operator import SimOperator
 from hgtool.sim.world import SimWorld, rig_intrinsics, rig_limits, rig_mount
-from hgtool.trials import centred_at_end, resolve_places
+from hgtool.trials import Judgement, judge, resolve_places
+from hgtool.visual_servo import VisualServo
 
 JOINTS = ("j1", "j2", "j3", "j4", "j5")
 
@@ -157,16 +161,40 @@ class ReplayStage:
             self.hand.buttons = ()
 
 
+LAST_S = 0.5  # a fixed-length replay succeeds if the object is in '□' over its last 0.5 s
+PLACES_SECONDS = 5.0  # how long each replay at a new place runs (``--steps`` overrides)
+
+
 @dataclass
 class ReplayTrial:
     label: str
-    centered: bool
-    time_ms: float
+    centered: bool  # held: in '□' over the last 0.5 s, by the simulation's truth
+    time_ms: float  # to the first stay of hold_s in '□' (NaN if it never reached it)
     steps: int
     final_mm: float = math.nan
     final_pct: float = math.nan
     taught_xy: np.ndarray | None = None
     learned_xy: np.ndarray | None = None
+    reached: bool = False
+
+
+def _q(values: Sequence[float], p: float) -> float | None:
+    ok = [v for v in values if not math.isnan(v)]
+    return float(np.percentile(ok, p)) if ok else None
+
+
+@dataclass
+class Outcomes:
+    """How the trials at a set of places ended (judged by truth): held, reached, how soon."""
+
+    judgements: list[Judgement]
+
+    def to_json(self) -> dict[str, Any]:
+        n = max(len(self.judgements), 1)
+        times = [j.time_to_center_ms for j in self.judgements if j.reached]
+        return {"success_rate": sum(j.held for j in self.judgements) / n,
+                "reached_rate": sum(j.reached for j in self.judgements) / n,
+                "time_to_center_ms": {"median": _q(times, 50), "p90": _q(times, 90)}}
 
 
 @dataclass
@@ -174,41 +202,40 @@ class ReplayResult:
     mode: str
     out: Path | None
     trials: list[ReplayTrial]
-    operator_ms: list[float] = field(default_factory=list)  # the simulated operator, same places
-    operator_centred: list[bool] = field(default_factory=list)  # the taught trials, at their end
+    operator: Outcomes | None = None  # the simulated person at the same places, or in the taught trials
+    baseline: Outcomes | None = None  # the hand-written visual servo at the same places
     train_places: int | None = None  # new places: how many places the model learned from
     yardsticks: Yardsticks | None = None  # recorded trials: train's figures, for the taught ones
+    controller: str = "model"
     fault: str | None = None
 
-    def to_json(self) -> dict[str, Any]:
-        def q(values: list[float], p: float) -> float | None:
-            ok = [v for v in values if not math.isnan(v)]
-            return float(np.percentile(ok, p)) if ok else None
+    @property
+    def outcomes(self) -> Outcomes:
+        return Outcomes([Judgement(t.centered, t.reached, t.time_ms) for t in self.trials])
 
-        out: dict[str, Any] = {"mode": self.mode, "steps": sum(t.steps for t in self.trials),
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"mode": self.mode, "controller": self.controller,
+                               "steps": sum(t.steps for t in self.trials),
                                "out": str(self.out) if self.out else None,
                                "trials": len(self.trials)}
         finals = [t.final_mm for t in self.trials if not math.isnan(t.final_mm)]
         if finals:
-            out["final_error_mm"] = q(finals, 50)
-            out["final_error_pct"] = q([t.final_pct for t in self.trials], 50)
-        times = [t.time_ms for t in self.trials if t.centered]
-        out["success_rate"] = sum(t.centered for t in self.trials) / max(len(self.trials), 1)
-        if self.operator_centred:  # the same judgement of the person's own trials
-            out["operator_success_rate"] = sum(self.operator_centred) / len(self.operator_centred)
-        out["time_to_center_ms"] = {"median": q(times, 50), "p90": q(times, 90)}
+            out["final_error_mm"] = _q(finals, 50)
+            out["final_error_pct"] = _q([t.final_pct for t in self.trials], 50)
+        out.update(self.outcomes.to_json())
+        if self.operator is not None:  # the same judgement of the person
+            out.update({f"operator_{k}": v for k, v in self.operator.to_json().items()})
+        if self.baseline is not None:
+            out["baseline"] = self.baseline.to_json()
         y = self.yardsticks
         if y is not None and y.repeats:
-            out["repeat_error_pct"] = q([e.final_pct for e in y.repeats], 50)
-            out["repeat_mean_error_pct"] = q([e.final_pct for e in y.repeat_mean], 50)
+            out["repeat_error_pct"] = _q([e.final_pct for e in y.repeats], 50)
+            out["repeat_mean_error_pct"] = _q([e.final_pct for e in y.repeat_mean], 50)
         if y is not None and y.servo_step:
-            out["servo_step_pct"] = q([e.final_pct for e in y.servo_step], 50)
-            out["servo_rounding_pct"] = q([e.final_pct for e in y.servo_rounding], 50)
+            out["servo_step_pct"] = _q([e.final_pct for e in y.servo_step], 50)
+            out["servo_rounding_pct"] = _q([e.final_pct for e in y.servo_rounding], 50)
         if self.train_places is not None:
             out["train_places"] = self.train_places
-        if self.operator_ms:
-            out["operator_time_to_center_ms"] = {"median": q(self.operator_ms, 50),
-                                                 "p90": q(self.operator_ms, 90)}
         return out
 
 
@@ -218,10 +245,10 @@ def held_out_trials(policy: Policy, trials: Sequence[Trial]) -> list[Trial]:
     return [t for t in trials if (Path(t.source).name, t.index) in held]
 
 
-def draw_new_places(rig: Rig, policy: Policy, count: int, seed: int) -> list[PlaceCfg]:
+def draw_new_places(rig: Rig, policy: Policy | None, count: int, seed: int) -> list[PlaceCfg]:
     """``count`` places from where the object starts in view, none within 2 cm of a
-    training place."""
-    taken = [tuple(p) for p in policy.header.get("train_places", [])]
+    training place (of ``policy``, if any)."""
+    taken = [tuple(p) for p in policy.header.get("train_places", [])] if policy else []
     intr, mount, limits = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
     one = rig.model_copy(update={"trials": rig.trials.model_copy(
         update={"places": rig.trials.places[:1]})})
@@ -235,24 +262,111 @@ def draw_new_places(rig: Rig, policy: Policy, count: int, seed: int) -> list[Pla
     raise BadInput(f"--places {count}: only {len(fresh)} places found away from the training ones")
 
 
-def _session(rig: Rig, policy: Policy, out: Path, places: list[PlaceCfg], *, seed: int,
-             steps: list[int] | None,
-             obj: Sequence[np.ndarray] | None) -> tuple[Session, RecordResult]:
-    """A dry run: the simulated rig, the policy in place of the person."""
-    opts = RecordOptions(out=out, trials=len(places), guidance="off", seed=seed,
-                         command=shlex.join(["hgtool", *sys.argv[1:]]))
-    hooks = Hooks(controller=lambda s: PolicyController(policy, s.limits, obj=obj,
-                                                        fps=rig.camera.fps, strict=False),
-                  stage=lambda s: ReplayStage(s.world), places=places, steps=steps)
-    session = Session(rig, opts, hooks=hooks)
-    return session, session.run()
+def judged(rig: Rig, recording: Path, last_s: float = LAST_S) -> dict[int, Judgement]:
+    """Every trial of a simulated recording by its number, judged by where the object
+    truly projected (``/sim/truth``), not by what the detector made of it."""
+    rec = read_recording(recording, topics=["/trial", "/sim/truth"])
+    return {index: judge(t_s, offsets, rig.vision.center_area_px, rig.trials.hold_s, last_s)
+            for index, t_s, offsets in trial_truth(rec)}
+
+
+ControllerFactory = Callable[[Session], Any]
+
+
+def policy_controller(policy: Policy, rig: Rig,
+                      obj: Sequence[np.ndarray] | None = None) -> ControllerFactory:
+    """The model as a dry run's controller: a bad output fails its trial, not the run."""
+    return lambda s: PolicyController(policy, s.limits, obj=obj, fps=rig.camera.fps, strict=False)
+
+
+def visual_servo(rig: Rig) -> ControllerFactory:
+    """The hand-written baseline, through the rig's teleoperation mapping."""
+    return lambda s: VisualServo(make_mapping(rig.mapping, s.mount, s.limits), rig.baseline)
+
+
+CONTROLLERS = ("model", "visual-servo")
+
+
+def run_at(rig: Rig, places: list[PlaceCfg], out: Path, *, seed: int, steps: list[int] | None,
+           controller: ControllerFactory | None = None,
+           command: str | None = None) -> RecordResult:
+    """A dry run at ``places``: ``controller`` drives the simulated arm (``None``: the
+    simulated person, guided, as in a recording), for ``steps`` frames a trial (``None``:
+    each trial as the person's protocol ends it)."""
+    opts = RecordOptions(out=out, trials=len(places), guidance="off" if controller else "on",
+                         seed=seed, command=command or shlex.join(["hgtool", *sys.argv[1:]]))
+    hooks = Hooks(controller=controller, stage=(lambda s: ReplayStage(s.world)) if controller
+                  else None, places=places, steps=steps)
+    return Session(rig, opts, hooks=hooks).run()
+
+
+def judged_at(rig: Rig, places: list[PlaceCfg], steps: int, seed: int,
+              controller: ControllerFactory | None, command: str) -> Outcomes:
+    """Run at ``places`` for ``steps`` frames each (in a temporary file) and judge them."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run.mcap"
+        result = run_at(rig, places, out, seed=seed, steps=[steps] * len(places),
+                        controller=controller, command=command)
+        if result.fault:
+            raise RunFault(f"{command}: {result.fault}")
+        return Outcomes(list(judged(rig, out).values()))
+
+
+def replay_at(rig: Rig, spots: list[PlaceCfg], lengths: list[int] | None, out: Path,
+              drive: ControllerFactory, seed: int,
+              taught: Sequence[Trial] = ()) -> tuple[list[ReplayTrial], str | None]:
+    """``drive`` at ``spots`` for ``lengths`` frames each (recorded to ``out``): each
+    trial judged by truth, and, for the ``taught`` trials it replays, its end against the
+    person's (the paper's figure, closed loop)."""
+    result = run_at(rig, spots, out, seed=seed, steps=lengths, controller=drive)
+    verdicts = judged(rig, out) if lengths is not None else {}
+    learned = {t.index: t for t in load_trials([out], include_failed=True)[0]}
+    trials = []
+    for i, r in enumerate(result.trials):
+        lt = learned.get(i)
+        learned_path = ee_path(lt.theta) if lt else None
+        v = verdicts.get(i) or Judgement(r.centered, r.centered, r.time_ms)
+        rt = ReplayTrial(f"place {spots[i].x_m:.3f}, {spots[i].y_m:.3f}", v.held,
+                         v.time_to_center_ms, lt.steps if lt else 0,
+                         learned_xy=learned_path[:, :2] if learned_path is not None else None,
+                         reached=v.reached)
+        if taught and learned_path is not None:
+            tt = taught[i]
+            taught_path = ee_path(tt.theta)
+            rt.label = f"trial {tt.index}"
+            rt.final_mm, rt.final_pct, _ = final_error(learned_path[-1], taught_path)
+            rt.taught_xy = taught_path[:, :2]
+        trials.append(rt)
+    return trials, result.fault
+
+
+def closed_loop_errors(policy: Policy, rig: Rig, taught: Sequence[Trial],
+                       seed: int = 0) -> list[TrialError]:
+    """The paper's end error of ``taught`` (simulated) trials with the model driving from
+    each one's start, closed loop through the camera, for as many steps as the person took."""
+    spots = [PlaceCfg(x_m=t.object_place[0], y_m=t.object_place[1], yaw_deg=t.object_place[2])
+             for t in taught if t.object_place is not None]
+    if len(spots) != len(taught) or not taught:
+        return []
+    with tempfile.TemporaryDirectory() as tmp:
+        trials, fault = replay_at(rig, spots, [t.steps for t in taught], Path(tmp) / "held.mcap",
+                                  policy_controller(policy, rig), seed, taught)
+    if fault:
+        raise RunFault(f"the held-out trials' dry run failed: {fault}")
+    return [TrialError(t.source, t.index, r.final_mm, r.final_pct, ee_path_mm(t))
+            for t, r in zip(taught, trials, strict=True)]
 
 
 def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = None,
             trial: int | None = None, held_out: bool = False, place: tuple[float, float] | None = None,
             places: int | None = None, steps: int | None = None, seed: int = 0,
-            open_loop: bool = False) -> ReplayResult:
-    """Replay on the simulated rig; see the module's docs for the modes."""
+            open_loop: bool = False, controller: str = "model",
+            baseline: bool = True) -> ReplayResult:
+    """Replay on the simulated rig; see the module's docs for the modes. ``controller``:
+    the model, or the hand-written visual servo in its place; ``baseline``: at new places,
+    also run the visual servo there (and, always, the simulated person)."""
+    if controller not in CONTROLLERS:
+        raise BadInput(f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
     taught: list[Trial] = []
     recorded: list[Trial] = []
     if recording is not None:
@@ -273,47 +387,28 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
     elif place is not None:
         spots, lengths = [PlaceCfg(x_m=place[0], y_m=place[1])], None
     else:
-        spots, lengths = draw_new_places(rig, policy, places or 20, seed), None
+        spots = draw_new_places(rig, policy, places or 20, seed)
+        lengths = [round(PLACES_SECONDS * rig.camera.fps)] * len(spots)
     if steps is not None:
         lengths = [steps] * len(spots)
     obj = [t.obj for t in taught] if open_loop else None
-    _, result = _session(rig, policy, out, spots, seed=seed, steps=lengths, obj=obj)
-    learned = {t.index: t for t in load_trials([out], include_failed=True)[0]}
-    trials = []
-    for i, r in enumerate(result.trials):
-        lt = learned.get(i)
-        learned_path = ee_path(lt.theta) if lt else None
-        rt = ReplayTrial(f"place {spots[i].x_m:.3f}, {spots[i].y_m:.3f}", r.centered, r.time_ms,
-                         lt.steps if lt else 0,
-                         learned_xy=learned_path[:, :2] if learned_path is not None else None)
-        if taught and learned_path is not None:
-            tt = taught[i]
-            taught_path = ee_path(tt.theta)
-            rt.label = f"trial {tt.index}"
-            rt.final_mm, rt.final_pct, _ = final_error(learned_path[-1], taught_path)
-            rt.taught_xy = taught_path[:, :2]
-        trials.append(rt)
+    drive = policy_controller(policy, rig, obj) if controller == "model" else visual_servo(rig)
+    trials, fault = replay_at(rig, spots, lengths, out, drive, seed, taught)
     mode = "open-loop" if open_loop else "dry-run"
-    res = ReplayResult(mode, out, trials, fault=result.fault)
+    res = ReplayResult(mode, out, trials, controller=controller, fault=fault)
     if taught:  # what the person's own repeats and the arm's step allow
         res.yardsticks = Yardsticks.of(taught, [t for t in recorded if t.centered])
-        if steps is None:  # as long as the person's trials: judged as they ended
-            res.operator_centred = [
-                centred_at_end(t.t_ns / 1e9, t.obj, rig.vision.center_area_px, rig.trials.hold_s)
-                for t in taught]
+        if steps is None and recording is not None:  # as long as the person's: judged alike
+            mine = judged(rig, recording)
+            res.operator = Outcomes([mine[t.index] for t in taught if t.index in mine])
     if recording is None and place is None:  # new places (20 unless --places says)
-        res.operator_ms = operator_times(rig, spots, seed)
+        assert lengths is not None
+        command = "replay: at the same places"
+        res.operator = judged_at(rig, spots, lengths[0], seed, None, command)
+        if baseline and controller == "model":
+            res.baseline = judged_at(rig, spots, lengths[0], seed, visual_servo(rig), command)
         res.train_places = len(policy.header.get("train_places", []))
     return res
-
-
-def operator_times(rig: Rig, spots: list[PlaceCfg], seed: int) -> list[float]:
-    """The simulated operator's times to centre (with guidance) at the same places."""
-    with tempfile.TemporaryDirectory() as tmp:
-        opts = RecordOptions(out=Path(tmp) / "operator.mcap", trials=len(spots), seed=seed,
-                             command="replay: the operator at the same places")
-        result = Session(rig, opts, hooks=Hooks(places=spots)).run()
-    return [t.time_ms for t in result.trials]
 
 
 def plan_text(session: Session, policy: Policy, model: str, speed: float) -> str:
@@ -364,5 +459,6 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
         return ReplayResult("live", None, [], fault=None)
     # the model's steps (none while the deadman was up)
     ran = cast(PolicyController, session.loop.controller).steps
-    trials = [ReplayTrial("live", t.centered, t.time_ms, ran) for t in result.trials]
+    trials = [ReplayTrial("live", t.centered, t.time_ms, ran, reached=t.centered)
+              for t in result.trials]
     return ReplayResult("live", out, trials, fault=result.fault)

@@ -308,6 +308,16 @@ class OperatorCfg(Section):
     motor_noise: float = Field(0.03, ge=0, le=1)
 
 
+class BaselineCfg(Section):
+    """The hand-written controller that every learned figure is read against: the object's
+    pixel offset, proportionally, as a stick deflection through the rig's teleoperation
+    mapping (a visual servo). Fixed here, never tuned on the places it is tested at."""
+
+    gain: float = Field(1.5, gt=0, le=20)
+    """Stick deflection per 100 px of offset (x right for u, y forward for −v)."""
+    max_deflection: float = Field(1.0, gt=0, le=1)
+
+
 class SimCfg(Section):
     table_z_m: float = Field(-0.40, le=0)
     table_bgr: list[Byte] = Field(default_factory=lambda: [150, 158, 166], min_length=3, max_length=3)
@@ -325,6 +335,7 @@ class Rig(Section):
     mapping: MappingCfg = MappingCfg()
     trials: TrialsCfg = TrialsCfg()
     operator: OperatorCfg = OperatorCfg()
+    baseline: BaselineCfg = BaselineCfg()
     sim: SimCfg = SimCfg()
 
     def to_toml(self) -> str:

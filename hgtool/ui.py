@@ -177,26 +177,32 @@ def print_learning_bench(results: Sequence[VariantResult], trials: int, folds: i
 
 
 def print_replay_bench(runs: Sequence[PipelineRun], summary: dict[str, Any], new_places: int) -> None:
-    table = Table(title=f"learned models on {new_places} new places each (dry runs)",
+    table = Table(title=f"learned models on {new_places} new places each (dry runs, 5 s each)",
                   title_justify="left", box=box.SIMPLE_HEAD,
-                  caption="rec/rep seed: of the recording / of the new places; ok: centred; "
-                  "model/human: median time to centre, the model's and the simulated person's; "
-                  "held out, train, reps: end error (% of path) of the held-out trials' dry "
-                  "runs, of train's open-loop figure, and of the person's own repeats",
+                  caption="rec/rep seed: of the recording / of the new places; held: in the "
+                  "centre area over the last 0.5 s (by the simulation's truth), for the model, "
+                  "the simulated person and the visual servo (servo); model/human/servo ms: "
+                  "median time to centre; held out, train, reps: end error (% of path) of the "
+                  "held-out trials' dry runs, of train's open-loop figure, and of the person's "
+                  "own repeats",
                   caption_justify="left")
     # short headers: the table fits 80 columns; the caption says what they are
-    for col in ("rec\nseed", "rep\nseed", "ok\n%", "model\nms", "human\nms", "ratio",
-                "held\nout %", "train\n%", "reps\n%", "train\ns"):
+    for col in ("rec\nseed", "rep\nseed", "held\n%", "human\n%", "servo\n%", "model\nms",
+                "human\nms", "servo\nms", "ratio", "held\nout %", "train\n%", "reps\n%",
+                "train\ns"):
         table.add_column(col, justify="right")
     for r in runs:
         table.add_row(str(r.record_seed), str(r.replay_seed), f"{100 * r.success_rate:.0f}",
-                      _f(r.model_ms, 0), _f(r.operator_ms, 0), _f(r.time_ratio, 2),
-                      _f(r.held_out_final_pct), _f(r.train_final_pct), _f(r.repeat_final_pct),
-                      _f(r.train_seconds, 0))
+                      f"{100 * r.operator_success_rate:.0f}", f"{100 * r.baseline_success_rate:.0f}",
+                      _f(r.model_ms, 0), _f(r.operator_ms, 0), _f(r.baseline_ms, 0),
+                      _f(r.time_ratio, 2), _f(r.held_out_final_pct), _f(r.train_final_pct),
+                      _f(r.repeat_final_pct), _f(r.train_seconds, 0))
     err.print(table)
-    err.print(f"median success {100 * (summary['success_rate_median'] or 0):.0f}% (worst "
-              f"{100 * (summary['success_rate_min'] or 0):.0f}%), median time ratio "
-              f"{_f(summary['time_ratio_median'], 2)} of the simulated operator's", markup=False)
+    err.print(f"median held {100 * (summary['success_rate_median'] or 0):.0f}% (worst "
+              f"{100 * (summary['success_rate_min'] or 0):.0f}%; the visual servo "
+              f"{100 * (summary['baseline_success_rate_median'] or 0):.0f}%, the person "
+              f"{100 * (summary['operator_success_rate_median'] or 0):.0f}%), median time ratio "
+              f"{_f(summary['time_ratio_median'], 2)} of the simulated person's", markup=False)
 
 
 def print_devices(found: dict[str, list[dict[str, Any]]]) -> None:
@@ -309,37 +315,46 @@ def print_loop_bench(r: dict[str, Any]) -> None:
     err.print(f"sustainable rate (loop and writer together): {r['sustainable_hz']:.0f} frames/s")
 
 
+def _outcome(j: dict[str, Any], prefix: str = "") -> str:
+    """'held 95%, reached 100%, in 1033 ms (p90 1400)' from replay's JSON figures."""
+    tc = j[f"{prefix}time_to_center_ms"]
+    return (f"held {100 * j[f'{prefix}success_rate']:.0f}%, reached "
+            f"{100 * j[f'{prefix}reached_rate']:.0f}%, in {_f(tc['median'], 0)} ms "
+            f"(p90 {_f(tc['p90'], 0)})")
+
+
 def print_replay(result: ReplayResult) -> None:
     j = result.to_json()
     if not result.trials:
         return
-    t = Table(title=f"replay ({j['mode']}): {result.out}", title_justify="left")
-    for col in ("", "centred", "time to centre (ms)", "steps", "final error (mm)",
+    t = Table(title=f"replay ({j['mode']}, {j['controller']}): {result.out}", title_justify="left")
+    for col in ("", "held", "time to centre (ms)", "steps", "final error (mm)",
                 "final error (% of path)"):
         t.add_column(col, justify="right")
     for r in result.trials:
-        t.add_row(r.label, "yes" if r.centered else "no", _f(r.time_ms, 0), str(r.steps),
-                  _f(r.final_mm), _f(r.final_pct))
+        t.add_row(r.label, "yes" if r.centered else ("reached" if r.reached else "no"),
+                  _f(r.time_ms, 0), str(r.steps), _f(r.final_mm), _f(r.final_pct))
     err.print(t)
-    line = f"success {100 * j['success_rate']:.0f}%"
+    who = "the model" if j["controller"] == "model" else "the visual servo"
+    lines = [f"{who}: {_outcome(j)}"]
     if "operator_success_rate" in j:
-        line += (f" (centred at the end; the person, in those trials: "
-                 f"{100 * j['operator_success_rate']:.0f}%)")
-    tc = j["time_to_center_ms"]
-    line += f", time to centre median {_f(tc['median'], 0)} ms, p90 {_f(tc['p90'], 0)} ms"
-    if "operator_time_to_center_ms" in j:
-        op = j["operator_time_to_center_ms"]
-        line += f" (the simulated operator: {_f(op['median'], 0)} / {_f(op['p90'], 0)} ms)"
+        lines.append(f"the simulated person: {_outcome(j, 'operator_')}")
+    if "baseline" in j:
+        lines.append(f"the visual servo (baseline): {_outcome(j['baseline'])}")
     if "final_error_mm" in j:
-        line += (f"; final error median {_f(j['final_error_mm'])} mm, "
-                 f"{_f(j['final_error_pct'])}% of the path")
-    if "repeat_error_pct" in j:
-        line += (f" (the person's own repeats from the same start: {_f(j['repeat_error_pct'])}%;"
-                 f" their mean end: {_f(j['repeat_mean_error_pct'])}%)")
-    if "servo_step_pct" in j:
-        line += (f"; one servo step at the end: {_f(j['servo_step_pct'])}% of the path, the "
-                 f"person's end rounded to it: {_f(j['servo_rounding_pct'])}%")
-    err.print(line)
+        line = (f"final error median {_f(j['final_error_mm'])} mm, "
+                f"{_f(j['final_error_pct'])}% of the path")
+        if "repeat_error_pct" in j:
+            line += (f" (the person's own repeats from the same start: {_f(j['repeat_error_pct'])}%;"
+                     f" their mean end: {_f(j['repeat_mean_error_pct'])}%)")
+        if "servo_step_pct" in j:
+            line += (f"; one servo step at the end: {_f(j['servo_step_pct'])}% of the path, the "
+                     f"person's end rounded to it: {_f(j['servo_rounding_pct'])}%")
+        lines.append(line)
+    for line in lines:
+        err.print(line, markup=False, highlight=False)
+    err.print("held: in the centre area over the last 0.5 s; reached: it stayed there 0.1 s "
+              "at some time (both by where the object truly was)", style="dim")
     if j.get("train_places") is not None and j["success_rate"] < 0.95 and j["train_places"] < 20:
         err.print(f"the model learned from {j['train_places']} places; for places it never saw, "
                   "teach it more of them (hgtool record --places 20)")

@@ -23,7 +23,6 @@ from hgtool.replay import PolicyController, dry_run, live
 from hgtool.rig import Rig
 from hgtool.sim.pty_arm import P2OSController
 from hgtool.sim.world import SimWorld, home_rad, rig_limits
-from hgtool.trials import centred_at_end
 
 HOME = home_rad(Rig())
 SEEN = Target(True, 200, 100, 40, -20, 20, 20, 400)
@@ -124,9 +123,11 @@ def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
     assert len(y.repeat_mean) == 1 and result.to_json()["repeat_mean_error_pct"] > 0
     assert len(y.servo_step) == 1 and result.to_json()["servo_step_pct"] > 0
     assert 0 <= result.to_json()["servo_rounding_pct"] < result.to_json()["servo_step_pct"]
-    # the person's own trial, judged as the replay is: centred (held in '□') at its end
-    assert result.operator_centred == [centred_at_end(taught.t_ns / 1e9, taught.obj, 10.0, 0.1)]
-    assert type(result.to_json()["operator_success_rate"]) is float  # plain JSON, not numpy
+    # the person's own trial, judged as the replay is: by truth, held over its last 0.5 s
+    assert result.operator is not None and len(result.operator.judgements) == 1
+    j = result.to_json()
+    assert type(j["operator_success_rate"]) is float  # plain JSON, not numpy
+    assert {"success_rate", "reached_rate", "time_to_center_ms"} <= set(j)
     replayed = read_recording(out)
     assert set(TOPICS) >= {c for c in ("/camera/image", "/replay/prediction")}
     assert len(replayed.topic("/replay/prediction")) == taught.steps
@@ -147,8 +148,13 @@ def test_open_loop_and_new_places(model_and_recording, tmp_path):
     trained = policy.header["train_places"]
     assert all(all(math.hypot(float(t.label.split()[1][:-1]) - x, float(t.label.split()[2]) - y) > 0.02
                    for x, y in trained) for t in spots.trials)
-    assert len(spots.operator_ms) == 2
-    assert spots.to_json()["train_places"] == len(trained) > 0
+    j = spots.to_json()
+    assert j["train_places"] == len(trained) > 0
+    # the person and the hand-written baseline at the same places, judged alike
+    assert spots.operator is not None and len(spots.operator.judgements) == 2
+    assert set(j["baseline"]) == {"success_rate", "reached_rate", "time_to_center_ms"}
+    for k in ("operator_success_rate", "operator_reached_rate", "operator_time_to_center_ms"):
+        assert k in j
 
 
 class TestLiveThroughTheSimulatedArm:

@@ -39,7 +39,7 @@ def test_resolved_config_round_trips_through_toml(tmp_path):
     ("[[trials.places]]\nx_m = 0.3\n", "trials.places[0].y_m: required key is missing"),
     ("[vision]\nhsv_low = [1, 2]\n", "vision.hsv_low: List should have at least 3 items"),
     ("[arm]\nhome_deg = [0, 0, 0, 0, 120]\n", "arm: home_deg[4] expected within j5's limits"),
-    ("colour = 'red'\n", "colour: unknown key (expected one of: arm, camera,"),
+    ("colour = 'red'\n", "colour: unknown key (expected one of: arm, baseline, camera,"),
     ("[camera\nwidth = 3\n", "TOML syntax error: "),
 ])
 def test_bad_files_get_one_line_naming_file_and_key(tmp_path, text, expected):

@@ -2,8 +2,9 @@
 
 For each recording seed S: ``record --sim --trials N --places K --seed S``, ``train``
 (default configuration), then for each replay seed R: ``replay --dry-run --places P
---seed R`` (P new places, uniform draws away from the training ones) against the
-simulated operator at the same places, and ``replay --dry-run --held-out``. One run per
+--seed R`` (P new places, uniform draws away from the training ones, 5 s each) against the
+simulated person and the hand-written visual servo at the same places, and ``replay
+--dry-run --held-out``. One run per
 (S, R): what varies between runs is the people's noise, the places and the weights.
 """
 
@@ -30,9 +31,13 @@ from hgtool.rig import Rig
 class PipelineRun:
     record_seed: int
     replay_seed: int
-    success_rate: float
-    model_ms: float | None  # median time to centre of the centred replays
-    operator_ms: float | None  # the simulated operator's, at the same places
+    success_rate: float  # held in '□' over the last 0.5 s of 5 s, by the simulation's truth
+    reached_rate: float
+    model_ms: float | None  # median time to centre of the replays that reached '□'
+    operator_ms: float | None  # the simulated person's, at the same places
+    operator_success_rate: float
+    baseline_success_rate: float  # the hand-written visual servo at the same places
+    baseline_ms: float | None
     held_out_final_pct: float | None  # dry runs of the held-out trials (closed loop)
     train_final_pct: float | None  # train's figure (open loop, held-out trials)
     repeat_final_pct: float | None  # the same figure for the person's own repeats
@@ -78,8 +83,11 @@ def run_pipeline(rig: Rig, record_seeds: Sequence[int], replay_seeds: Sequence[i
                 res = dry_run(policy, rig, Path(tmp) / f"places-{s}-{r}.mcap", places=new_places,
                               seed=r).to_json()
                 runs.append(PipelineRun(
-                    s, r, float(res["success_rate"]), res["time_to_center_ms"]["median"],
-                    res.get("operator_time_to_center_ms", {}).get("median"),
+                    s, r, float(res["success_rate"]), float(res["reached_rate"]),
+                    res["time_to_center_ms"]["median"],
+                    res["operator_time_to_center_ms"]["median"],
+                    float(res["operator_success_rate"]), float(res["baseline"]["success_rate"]),
+                    res["baseline"]["time_to_center_ms"]["median"],
                     held.get("final_error_pct"), train_pct, repeat_pct, report.train_seconds))
     return runs
 
@@ -92,5 +100,7 @@ def summary(runs: Sequence[PipelineRun]) -> dict[str, float | None]:
 
     return {"success_rate_median": median([r.success_rate for r in runs]),
             "success_rate_min": min(r.success_rate for r in runs) if runs else None,
+            "baseline_success_rate_median": median([r.baseline_success_rate for r in runs]),
+            "operator_success_rate_median": median([r.operator_success_rate for r in runs]),
             "time_ratio_median": median([r.time_ratio for r in runs]),
             "held_out_final_pct_median": median([r.held_out_final_pct for r in runs])}
