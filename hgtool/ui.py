@@ -111,8 +111,10 @@ def _f(x: float | None, digits: int = 2) -> str:
 
 def print_train_report(report: Report) -> None:
     j = report.to_json()
+    taught = "the simulated person's answers" if j["teacher"] == "person" else "the recorded commands"
     table = Table(title=f"{report.arch}, H={report.history}: {j['trials']['train']} training, "
-                  f"{j['trials']['val']} held-out trials", title_justify="left")
+                  f"{j['trials']['val']} held-out trials; learnt from {taught}",
+                  title_justify="left")
     table.add_column("joint")
     table.add_column("train error (deg)", justify="right")
     table.add_column("held-out error (deg)", justify="right")
@@ -120,8 +122,11 @@ def print_train_report(report: Report) -> None:
         table.add_row(name, _f(e["train"], 3), _f(e["val"], 3))
     err.print(table)
     mm, pct = j["final_error_mm"], j["final_error_pct"]
+    how = ("the model driving the simulated rig from each trial's start, closed loop"
+           if j["final_error_mode"] == "closed loop" else
+           "the model's own rollout fed the recorded object positions, open loop")
     final = Table(title="final end-effector error on the held-out trials (learned vs "
-                  "teleoperated sequence, last step)", title_justify="left")
+                  f"teleoperated sequence, last step; {how})", title_justify="left")
     for col in ("", "median", "max"):
         final.add_column(col, justify="right")
     final.add_row("mm", _f(mm["median"]), _f(mm["max"]))

@@ -16,6 +16,7 @@ from hgtool.learn import model as model_mod
 from hgtool.learn.dataset import level_samples, load_trials, settled
 from hgtool.learn.model import Norm, fit_net
 from hgtool.learn.policy import Net, Policy, load_policy, one_step_level, save_policy
+from hgtool.learn.teacher import PersonTeacher
 from hgtool.learn.train import (
     TrainConfig,
     ee_path,
@@ -284,7 +285,9 @@ def test_model_file_round_trip(sim_trials, tmp_path):
     assert header["camera"]["width"] == 320 and header["camera"]["f_px"] == pytest.approx(392.52, abs=0.01)
     assert header["hgtool_version"]
     # the saved model is the model: same outputs after the round trip
-    pol2, _ = learn(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL)
+    assert header["teacher"] == "person"  # a simulated recording: the person was asked
+    pol2, _ = learn(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL,
+                    teacher=PersonTeacher(Rig()))
     assert np.allclose(policy.one_step(trials[0]), pol2.one_step(trials[0]), atol=1e-6)
     save_policy(tmp_path / "again.safetensors", policy)
     again = load_policy(tmp_path / "again.safetensors")
@@ -364,7 +367,9 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
     data = json.loads(stdout)
     assert set(data) == {"model", "arch", "history", "trials", "joint_error_deg", "final_error_mm",
                          "final_error_pct", "repeat_error_pct", "repeat_mean_error_pct",
-                         "servo_step_mm", "servo_step_pct", "servo_rounding_pct", "train_seconds"}
+                         "servo_step_mm", "servo_step_pct", "servo_rounding_pct", "train_seconds",
+                         "final_error_mode", "teacher"}
+    assert (data["teacher"], data["final_error_mode"]) == ("person", "closed loop")
     assert data["trials"] == {"train": 12, "val": 3}
     assert "% of the path travelled" in err and "another demonstration" in err
     assert "the mean end of those" in err and "one servo step at the end" in err

@@ -63,6 +63,33 @@ class PlanarMapping:
                 break
         return self.q
 
+    def move(self, q: np.ndarray, js: JoystickState, dt: float,
+             height: float | None = None) -> np.ndarray:
+        """The change of the joint angles this stick asks for from pose ``q``, which may be
+        a little off the mapping's plane (where a learned policy may stand): the camera's
+        planar pose (base yaw, reach) moved by the stick, its height moved toward
+        ``height`` (default: kept) no faster than the reach rate, solved back onto the plane
+        (camera looking straight down). A push further beyond a reach limit moves nothing
+        along the reach; where a joint's limit forbids the pose, the nearest reach toward
+        the middle that the arm can take."""
+        cfg = self.cfg
+        here = planar_pose(q, self.mount)
+        dx, dy = deadzone(js.x, cfg.deadzone), deadzone(js.y, cfg.deadzone)
+        reach = here.reach + dy * cfg.reach_rate_m_s * dt
+        if (dy > 0 and here.reach >= cfg.reach_max_m) or (dy < 0 and here.reach <= cfg.reach_min_m):
+            reach = here.reach
+        rate = cfg.reach_rate_m_s * dt
+        z = here.height if height is None else here.height + min(max(height - here.height, -rate), rate)
+        yaw = here.yaw - dx * math.radians(cfg.yaw_rate_deg_s) * dt
+        there = self._solve(PlanarPose(yaw, reach, z))
+        back = math.copysign(rate, (cfg.reach_min_m + cfg.reach_max_m) / 2 - reach)
+        for k in range(1, 60):  # a frame's reach travel at a time, toward the middle
+            if there is not None:
+                break
+            there = self._solve(PlanarPose(yaw, reach + k * back, z))
+        q = np.asarray(q, dtype=float)
+        return np.zeros(len(q)) if there is None else there - q
+
 
 class JointMapping:
     def __init__(self, cfg: MappingCfg, limits: JointLimits) -> None:
@@ -80,6 +107,13 @@ class JointMapping:
             q[joint - 1] += deadzone(getattr(js, axis), self.cfg.deadzone) * rate
         self.q = self.limits.clamp(q)
         return self.q
+
+    def move(self, q: np.ndarray, js: JoystickState, dt: float,
+             height: float | None = None) -> np.ndarray:
+        """The change of the joint angles this stick asks for from pose ``q`` (each joint
+        by its own axis: no camera height to keep)."""
+        self.reset(q)
+        return self.step(js, dt) - np.asarray(q, dtype=float)
 
 
 def make_mapping(cfg: MappingCfg, mount: CameraMount,

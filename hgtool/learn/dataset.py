@@ -31,7 +31,7 @@ from hgtool.log.reader import Recording, read_recording
 
 log = logging.getLogger(__name__)
 
-TOPICS = ("/trial", "/vision/target", "/arm/command", "/sim/truth")
+TOPICS = ("/trial", "/vision/target", "/arm/command", "/sim/truth", "/guidance/force")
 N_JOINTS = 5
 
 
@@ -47,6 +47,13 @@ class Trial:
     theta: np.ndarray  # (T+1, N) commanded joint angles, rad
     object_place: tuple[float, float, float] | None = None  # x, y (m), yaw (deg); simulation only
     joint_step: np.ndarray | None = None  # (N,) the arm's finest step per joint (rad), if recorded
+    # (T, N) what a teacher would have commanded next at each step, where it is not what
+    # was commanded (states a learned policy visited, labelled by the person: see dagger)
+    target: np.ndarray | None = None
+    force: np.ndarray | None = None  # (T+1, 2) the guidance force rendered (fx, fy), if logged
+    # (T,) whether the teacher's hand pushes at each step (None: wherever its next
+    # command differs from the current one)
+    pushing: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -55,6 +62,18 @@ class Trial:
     @property
     def centered(self) -> bool:
         return self.outcome == "centered"
+
+    @property
+    def moves(self) -> np.ndarray:
+        """(T,) whether the arm is driven at each step, as the hold net learns it."""
+        if self.pushing is not None:
+            return self.pushing
+        return np.any(np.abs(self.next_theta - self.theta[:-1]) > 1e-9, axis=1)
+
+    @property
+    def next_theta(self) -> np.ndarray:
+        """(T, N) θ(t+1) to learn for t = 0..T−1: the teacher's labels, else what followed."""
+        return self.theta[1:] if self.target is None else self.target
 
 
 @dataclass(frozen=True)
@@ -106,6 +125,10 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
           np.nan if m.data["offset_v"] is None else m.data["offset_v"]] for m in targets]))
     truth = rec.topic("/sim/truth")
     truth_all = (np.array([m.log_time for m in truth], dtype=np.int64), truth)
+    forces = rec.topic("/guidance/force")
+    force_t = np.array([m.log_time for m in forces], dtype=np.int64)
+    force_all = np.array([[m.data["fx"] or 0.0, m.data["fy"] or 0.0] for m in forces],
+                         dtype=float).reshape(-1, 2)
     step = joint_step(rec)
     out: list[Trial] = []
     for start, end in rec.trial_spans():
@@ -113,7 +136,12 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
         if outcome == "centered" or include_failed:
             trial = _cut(rec, start, end, cmd_t, theta_all, tgt_t, obj_all, truth_all)
             if trial is not None:
-                out.append(replace(trial, joint_step=step))
+                felt = None
+                if len(force_t):  # the force at or just before each step
+                    k = np.clip(np.searchsorted(force_t, trial.t_ns, "right") - 1, 0,
+                                len(force_t) - 1)
+                    felt = force_all[k]
+                out.append(replace(trial, joint_step=step, force=felt))
     return out
 
 
@@ -227,9 +255,10 @@ def level_samples(trials: Sequence[Trial], n: int, history: int,
     xs, ys, cs = [], [], []
     for i, tr in enumerate(trials):
         t = np.arange(tr.steps)
-        lower = tr.theta[1:, : n - 1] if next_lower is None else next_lower[i]
+        nxt = tr.next_theta
+        lower = nxt[:, : n - 1] if next_lower is None else next_lower[i]
         xs.append(level_inputs(tr.obj, lower, tr.theta[:, n - 1], t, history))
-        ys.append(tr.theta[1:, n - 1 : n])
+        ys.append(nxt[:, n - 1 : n])
         cs.append(tr.theta[:-1, n - 1 : n])
     return LevelData(np.vstack(xs), np.vstack(ys), np.vstack(cs))
 
@@ -246,5 +275,31 @@ def settled(trial: Trial, steps: int) -> Trial:
         return trial
     period = int(np.median(np.diff(trial.t_ns))) if trial.steps else 33_333_333
     t_ns = np.concatenate([trial.t_ns, trial.t_ns[-1] + period * np.arange(1, steps + 1)])
-    return replace(trial, t_ns=t_ns, obj=np.vstack([trial.obj, np.repeat(trial.obj[-1:], steps, 0)]),
-                   theta=np.vstack([trial.theta, np.repeat(trial.theta[-1:], steps, 0)]))
+    def longer(a: np.ndarray) -> np.ndarray:
+        return np.vstack([a, np.repeat(a[-1:], steps, 0)])
+
+    return replace(trial, t_ns=t_ns, obj=longer(trial.obj), theta=longer(trial.theta),
+                   force=None if trial.force is None else longer(trial.force))
+
+
+def idle_start(trial: Trial) -> int:
+    """How many steps the trial begins with before its first commanded movement (the
+    person deciding which way to push, the arm held still)."""
+    moved = np.flatnonzero(np.any(np.abs(np.diff(trial.theta, axis=0)) > 1e-9, axis=1))
+    return int(moved[0]) if moved.size else 0
+
+
+def without_idle_start(trial: Trial) -> Trial:
+    """The trial from the last still step before its first movement on.
+
+    While a person decides which way to push, the view does not change and neither do the
+    commands: those steps teach a model that an offset at rest means *stay*, which it
+    cannot tell from the offset at rest that means *go* (when they end depends on the
+    person, not on anything the model sees). The model learns the movement; when it
+    starts is not a thing to copy."""
+    k = idle_start(trial)
+    if k == 0:
+        return trial
+    return replace(trial, t_ns=trial.t_ns[k:], obj=trial.obj[k:], theta=trial.theta[k:],
+                   force=None if trial.force is None else trial.force[k:],
+                   target=None if trial.target is None else trial.target[k:])

@@ -113,13 +113,52 @@ class BestWeights:
                 p.copy_(saved)
 
 
+LBFGS_CHUNK = 20  # iterations between looks at the held-out loss
+WEIGHT_DECAY = 1e-4  # a little L2 on the trained weights: full-batch fits do not stop on their own
+
+
+def lbfgs(net: nn.Module, train_loss: Callable[[], torch.Tensor],
+          val_loss: Callable[[], torch.Tensor], iterations: int, patience: int = 4,
+          on_epoch: Callable[[int], None] | None = None) -> tuple[BestWeights, int]:
+    """Full-batch L-BFGS (strong Wolfe line search) on ``train_loss`` + weight decay, in
+    chunks of :data:`LBFGS_CHUNK` iterations, keeping the weights of the best held-out loss
+    and stopping when ``patience`` chunks in a row bring no progress. The data are small
+    (thousands of steps, a few dozen weights per input): every step sees all of them, the
+    result does not depend on a batch order, and it takes a fraction of a second."""
+    params = [p for p in net.parameters() if p.requires_grad]
+    opt = torch.optim.LBFGS(params, lr=1.0, max_iter=LBFGS_CHUNK, history_size=20,
+                            line_search_fn="strong_wolfe")
+
+    def closure() -> torch.Tensor:
+        opt.zero_grad()
+        loss = train_loss() + WEIGHT_DECAY * sum((p**2).sum() for p in params)
+        loss.backward()
+        return loss
+
+    with torch.no_grad():
+        best = BestWeights(net, float(val_loss()))
+    done = 0
+    for chunk in range(1, max(1, iterations // LBFGS_CHUNK) + 1):
+        opt.step(closure)
+        done = chunk * LBFGS_CHUNK
+        with torch.no_grad():
+            best.update(float(val_loss()), done)
+        if on_epoch is not None:
+            on_epoch(done)
+        if best.patience_out(done, patience * LBFGS_CHUNK):
+            break
+    best.restore()
+    return best, done
+
+
 def fit_net(x_train: np.ndarray, d_train: np.ndarray, x_val: np.ndarray, d_val: np.ndarray,
-            hidden: int, epochs: int, seed: int, batch: int = 512, lr: float = 3e-3,
-            patience: int = 40, on_epoch: Callable[[int], None] | None = None) -> FitResult:
-    """Train one net on steps ``d`` = next − current angle, stopping early on ``x_val``."""
+            hidden: int, epochs: int, seed: int,
+            on_epoch: Callable[[int], None] | None = None) -> FitResult:
+    """Train one net on steps ``d`` = next − current angle (at most ``epochs`` L-BFGS
+    iterations over all of them), stopping early on ``x_val``."""
     norm = Norm.fit(x_train, d_train)
     torch.manual_seed(seed)
-    gen = torch.Generator().manual_seed(seed)
+
     def normalised(x: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return (x - norm.x_mean) / norm.x_std, (d - norm.d_mean) / norm.d_std
 
@@ -131,28 +170,10 @@ def fit_net(x_train: np.ndarray, d_train: np.ndarray, x_val: np.ndarray, d_val: 
     net.fit_linear(xn, dn)  # in float64, before the float32 copies
     xt, dt = tensors(xn, dn)
     xv, dv = tensors(*normalised(x_val, d_val)) if len(x_val) else (xt, dt)
-    opt = torch.optim.Adam([p for p in net.parameters() if p.requires_grad], lr=lr)
     loss_fn = nn.MSELoss()
-    with torch.no_grad():  # the direct path alone is the first candidate
-        best = BestWeights(net, float(loss_fn(net(xv), dv)))
-    epoch = 0
-    for epoch in range(1, epochs + 1):
-        order = torch.randperm(len(xt), generator=gen)
-        net.train()
-        for i in range(0, len(xt), batch):
-            idx = order[i : i + batch]
-            opt.zero_grad()
-            loss_fn(net(xt[idx]), dt[idx]).backward()
-            opt.step()
-        net.eval()
-        with torch.no_grad():
-            best.update(float(loss_fn(net(xv), dv)), epoch)
-        if on_epoch is not None:
-            on_epoch(epoch)
-        if best.patience_out(epoch, patience):
-            break
-    best.restore()
-    return FitResult(net, norm, epoch, best.epoch, best.loss)
+    best, done = lbfgs(net, lambda: loss_fn(net(xt), dt), lambda: loss_fn(net(xv), dv), epochs,
+                       on_epoch=on_epoch)
+    return FitResult(net, norm, done, best.epoch, best.loss)
 
 
 def net_weights(net: SkipNet) -> dict[str, np.ndarray]:
@@ -237,3 +258,44 @@ def fit_rollout(fit: FitResult, train: Sequences, val: Sequences, history: int, 
     best.restore()
     best_epoch = fit.epochs + best.epoch if best.epoch else fit.best_epoch  # over both phases
     return FitResult(net, norm, fit.epochs + epoch, best_epoch, best.loss)
+
+
+class HoldNet(nn.Module):
+    """Whether the person moves the arm at all this step: one tanh hidden layer, a logit."""
+
+    def __init__(self, inputs: int, hidden: int) -> None:
+        super().__init__()
+        self.hidden = nn.Linear(inputs, hidden)
+        self.out = nn.Linear(hidden, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.out(torch.tanh(self.hidden(x)))
+
+
+@dataclass(frozen=True)
+class HoldFit:
+    net: HoldNet
+    x_mean: np.ndarray
+    x_std: np.ndarray
+    epochs: int
+    val_loss: float
+
+
+def fit_hold(x_train: np.ndarray, moves_train: np.ndarray, x_val: np.ndarray,
+             moves_val: np.ndarray, hidden: int, epochs: int, seed: int) -> HoldFit:
+    """Train the hold net on ``moves`` (1: the teacher's next command differs from the
+    current one, 0: the arm is held) by cross-entropy, stopping early on the held-out set."""
+    x_mean, x_std = x_train.mean(axis=0), x_train.std(axis=0)
+    x_std = np.where(x_std > 1e-9, x_std, 1.0)
+    torch.manual_seed(seed)
+
+    def tensors(x: np.ndarray, y: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        return (torch.as_tensor((x - x_mean) / x_std, dtype=torch.float32),
+                torch.as_tensor(y.reshape(-1, 1), dtype=torch.float32))
+
+    xt, yt = tensors(x_train, moves_train)
+    xv, yv = tensors(x_val, moves_val) if len(x_val) else (xt, yt)
+    net = HoldNet(x_train.shape[1], hidden)
+    loss_fn = nn.BCEWithLogitsLoss()
+    best, done = lbfgs(net, lambda: loss_fn(net(xt), yt), lambda: loss_fn(net(xv), yv), epochs)
+    return HoldFit(net, x_mean, x_std, done, best.loss)

@@ -26,8 +26,10 @@ from hgtool.learn.dataset import Trial, flat_inputs, level_inputs
 from hgtool.learn.model import Norm
 
 FORMAT = "hgtool.model"
-FORMAT_VERSION = 2  # 2: each net has a direct linear path (ws)
+FORMAT_VERSION = 3  # 2: each net has a direct linear path (ws); 3: an optional hold net
+READS = (2, 3)
 WEIGHTS = ("w1", "b1", "w2", "b2", "ws")  # each net's tensors in the file, in Net's order
+HOLD_WEIGHTS = ("w1", "b1", "w2", "b2")
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,27 @@ class Net:
         return self.norm.d_mean + self.norm.d_std * (h @ self.w2.T + self.b2 + xn @ self.ws.T)
 
 
+@dataclass(frozen=True)
+class Hold:
+    """Whether the person would move the arm at all at this step, from what they see of the
+    object: logit = w2 · tanh(w1 · x̂ + b1) + b2, x = P_O^C(t). When it says no, every joint
+    keeps its angle: a person who has let go of the stick, the object looking centred."""
+
+    w1: np.ndarray
+    b1: np.ndarray
+    w2: np.ndarray
+    b2: np.ndarray
+    x_mean: np.ndarray
+    x_std: np.ndarray
+
+    def logit(self, x: np.ndarray) -> np.ndarray:
+        h = np.tanh(((x - self.x_mean) / self.x_std) @ self.w1.T + self.b1)
+        return (h @ self.w2.T + self.b2)[..., 0]
+
+    def moves(self, obj: np.ndarray) -> bool:
+        return bool(self.logit(obj) > 0.0)
+
+
 @dataclass
 class Policy:
     arch: str  # "hierarchical" or "flat"
@@ -54,6 +77,7 @@ class Policy:
     joint_names: tuple[str, ...]
     nets: list[Net]
     header: dict[str, Any] = field(default_factory=dict)
+    hold: Hold | None = None
 
     @property
     def joints(self) -> int:
@@ -69,7 +93,10 @@ class Policy:
         """θ(t+1) from P_O^C(t) and the histories; the histories move on by one step."""
         obj = np.asarray(obj, dtype=float)
         hist = [np.fromiter(h, float) for h in state]  # each: θ_n(t), θ_n(t−1), …
-        if self.arch == "flat":
+        current = np.array([h[0] for h in hist])
+        if self.hold is not None and not self.hold.moves(obj):
+            nxt = current
+        elif self.arch == "flat":
             nxt = np.array([h[0] for h in hist]) + self.nets[0](np.concatenate([obj, *hist]))
         else:
             nxt = np.empty(self.joints)
@@ -119,6 +146,12 @@ def save_policy(path: Path, policy: Policy) -> None:
               "hgtool_version": __version__, "arch": policy.arch, "history": policy.history,
               "joint_names": list(policy.joint_names), "nets": len(policy.nets),
               "normalisation": norms}
+    if policy.hold is not None:
+        for name in HOLD_WEIGHTS:
+            tensors[f"hold.{name}"] = np.ascontiguousarray(getattr(policy.hold, name),
+                                                           dtype=np.float32)
+        header["hold"] = {k: [float(v) for v in getattr(policy.hold, k)]
+                          for k in ("x_mean", "x_std")}
     save_file(tensors, str(path), metadata={"hgtool": json.dumps(header, sort_keys=True)})
 
 
@@ -141,7 +174,7 @@ def load_policy(path: Path | str) -> Policy:
         raise BadInput(f"{path}: not an hgtool model (its header is not JSON)") from None
     if header.get("format") != FORMAT:
         raise BadInput(f"{path}: not an hgtool model (format {header.get('format')!r})")
-    if header.get("format_version") != FORMAT_VERSION:
+    if header.get("format_version") not in READS:
         raise BadInput(f"{path}: model format version {header.get('format_version')} from hgtool "
                        f"{header.get('hgtool_version')}; this hgtool {__version__} reads "
                        f"version {FORMAT_VERSION}")
@@ -152,7 +185,12 @@ def load_policy(path: Path | str) -> Policy:
             norm = Norm(*(np.asarray(n[k], dtype=float) for k in ("x_mean", "x_std", "d_mean", "d_std")))
             w1, b1, w2, b2, ws = (tensors[f"net{i}.{k}"].astype(float) for k in WEIGHTS)
             nets.append(Net(w1, b1, w2, b2, ws, norm))
+        hold = None
+        if "hold" in header:
+            w = [tensors[f"hold.{k}"].astype(float) for k in HOLD_WEIGHTS]
+            hold = Hold(*w, *(np.asarray(header["hold"][k], dtype=float)
+                              for k in ("x_mean", "x_std")))
         return Policy(header["arch"], int(header["history"]), tuple(header["joint_names"]), nets,
-                      header)
+                      header, hold)
     except (KeyError, TypeError, ValueError) as exc:
         raise BadInput(f"{path}: damaged hgtool model (missing or bad {exc})") from None

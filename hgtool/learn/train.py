@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -32,9 +32,13 @@ from hgtool.learn.dataset import (
     level_samples,
     load_trials,
     settled,
+    without_idle_start,
 )
-from hgtool.learn.model import Sequences, fit_net, fit_rollout, net_weights
-from hgtool.learn.policy import Net, Policy, one_step_level, save_policy
+from hgtool.learn.model import Sequences, fit_hold, fit_net, fit_rollout, net_weights
+from hgtool.learn.policy import Hold, Net, Policy, one_step_level, save_policy
+from hgtool.learn.teacher import PersonTeacher
+from hgtool.rig import Rig, parse_rig
+from hgtool.sim.world import rig_intrinsics
 
 Arch = Literal["hierarchical", "flat"]
 JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
@@ -52,6 +56,14 @@ class TrainConfig:
     teacher_forcing: bool = True  # level n learns from the recorded lower angles
     include_failed: bool = False
     settle_steps: int = 0  # steps of holding still appended to centred trials (learning only)
+    cut_idle: bool = True  # learn from the first movement on (see dataset.without_idle_start)
+    # what the nets learn at each state: the simulated person's answer (learn.teacher), or
+    # the recorded command (the paper's way); auto: the person where the rig was simulated
+    teacher: Literal["auto", "person", "commands"] = "auto"
+    hold: bool = True  # also learn when the person lets go of the stick (policy.Hold)
+    hold_views: int = 2000  # with the person as teacher: views all over the image they judge
+    nearby: int = 2  # with the person as teacher: copies of each trial a little off its poses
+    nearby_deg: float = 1.5  # how far off (std per joint)
 
 
 @dataclass(frozen=True)
@@ -103,6 +115,11 @@ class Report:
     model: str | None = None
     epochs: list[int] = field(default_factory=list)
     yardsticks: Yardsticks = field(default_factory=Yardsticks)
+    # how ``final`` was measured: the model's own rollout fed the recorded object
+    # positions (open loop, as the paper extracted its sequence), or the model driving the
+    # simulated rig from each trial's start through the camera (closed loop)
+    final_mode: str = "open loop"
+    teacher: str = "commands"
 
     def summary(self, values: Sequence[float]) -> dict[str, float | None]:
         if not values:
@@ -125,6 +142,7 @@ class Report:
             "joint_error_deg": self.joint_error_deg,
             "final_error_mm": {"median": mm["median"], "max": mm["max"]},
             "final_error_pct": {"median": pct["median"], "max": pct["max"]},
+            "final_error_mode": self.final_mode, "teacher": self.teacher,
             "repeat_error_pct": median(y.repeats),
             "repeat_mean_error_pct": median(y.repeat_mean),
             "servo_step_mm": median(y.servo_step, of_mm=True),
@@ -175,6 +193,9 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         progress.level_end(result.epochs, result.best_epoch)
         return Net(**net_weights(result.net), norm=result.norm), result.epochs
 
+    # rollouts follow whole demonstrations; labelled states (dagger) teach single steps
+    shown = [t for t in train if t.target is None] or list(train)
+    val_shown = [t for t in val_set if t.target is None] or val_set
     if cfg.arch == "flat":
         def flat_seqs(trials: Sequence[Trial]) -> Callable[[], Sequences]:
             return lambda: Sequences.pad([t.obj[:-1] for t in trials],
@@ -183,30 +204,33 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
 
         progress.level_start("flat", total)
         net, epochs = fit(np.vstack([flat_inputs(t, cfg.history) for t in train]),
-                          np.vstack([t.theta[1:] - t.theta[:-1] for t in train]),
+                          np.vstack([t.next_theta - t.theta[:-1] for t in train]),
                           np.vstack([flat_inputs(t, cfg.history) for t in val_set]),
-                          np.vstack([t.theta[1:] - t.theta[:-1] for t in val_set]),
-                          flat_seqs(train), flat_seqs(val_set), cfg.seed)
+                          np.vstack([t.next_theta - t.theta[:-1] for t in val_set]),
+                          flat_seqs(shown), flat_seqs(val_shown), cfg.seed)
         return Policy("flat", cfg.history, JOINT_NAMES, [net]), [epochs]
     nets: list[Net] = []
     epochs_run: list[int] = []
     # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels output them
     lower_tr = [np.zeros((t.steps, 0)) for t in train]
     lower_va = [np.zeros((t.steps, 0)) for t in val_set]
+    shown_tr = [i for i, t in enumerate(train) if t.target is None] or list(range(len(train)))
+    shown_va = [i for i, t in enumerate(val_set) if t.target is None] or list(range(len(val_set)))
     tf = cfg.teacher_forcing
     for n in range(1, N_JOINTS + 1):
-        def seqs(trials: Sequence[Trial], lower: list[np.ndarray],
+        def seqs(trials: Sequence[Trial], lower: list[np.ndarray], which: list[int],
                  n: int = n) -> Callable[[], Sequences]:
             return lambda: Sequences.pad(
-                [t.obj[:-1] for t in trials],
-                [t.theta[1:, : n - 1] for t in trials] if tf else lower,
-                [t.theta[:, n - 1 : n] for t in trials])
+                [trials[i].obj[:-1] for i in which],
+                [trials[i].theta[1:, : n - 1] if tf else lower[i] for i in which],
+                [trials[i].theta[:, n - 1 : n] for i in which])
 
         dtr = level_samples(train, n, cfg.history, None if tf else lower_tr)
         dva = level_samples(val_set, n, cfg.history, None if tf else lower_va)
         progress.level_start(f"level {n} ({JOINT_NAMES[n - 1]})", total)
         net, epochs = fit(dtr.x, dtr.y - dtr.current, dva.x, dva.y - dva.current,
-                          seqs(train, lower_tr), seqs(val_set, lower_va), cfg.seed + n)
+                          seqs(train, lower_tr, shown_tr), seqs(val_set, lower_va, shown_va),
+                          cfg.seed + n)
         nets.append(net)
         epochs_run.append(epochs)
         for trials, lower in ((train, lower_tr), (val_set, lower_va)):
@@ -215,18 +239,66 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     return Policy("hierarchical", cfg.history, JOINT_NAMES, nets), epochs_run
 
 
+def prepared(trial: Trial, cfg: TrainConfig) -> Trial:
+    """A trial as the nets learn from it: from its first movement on (``cut_idle``), and
+    ending the way a person ends it, holding still once centred (``settle_steps``, for
+    recordings without the settling tail)."""
+    return settled(without_idle_start(trial) if cfg.cut_idle else trial, cfg.settle_steps)
+
+
 def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
-          progress: Progress = Progress()) -> tuple[Policy, list[int]]:
-    """The training pipeline on split trials: learn from trials that end the way a person
-    ends them, holding still once centred (``settle_steps``, for recordings without the
-    settling tail); then :func:`fit_policy`."""
-    return fit_policy([settled(t, cfg.settle_steps) for t in train],
-                      [settled(t, cfg.settle_steps) for t in val], cfg, progress)
+          progress: Progress = Progress(), teacher: PersonTeacher | None = None,
+          ) -> tuple[Policy, list[int]]:
+    """The training pipeline on split trials: :func:`prepared` trials, labelled by the
+    ``teacher`` if there is one (then the nets learn single steps: a rollout of recorded
+    angles is not what the teacher answers), then :func:`fit_policy` and the hold net."""
+    tr, va = [prepared(t, cfg) for t in train], [prepared(t, cfg) for t in val]
+    if teacher is not None:
+        rng = np.random.default_rng([cfg.seed, 0xA11])
+        near = [n for t in tr for n in teacher.nearby(t, cfg.nearby, math.radians(cfg.nearby_deg), rng)]
+        tr, va = teacher.label_all(tr) + near, teacher.label_all(va)
+        cfg = replace(cfg, rollout_epochs=0)
+    policy, epochs = fit_policy(tr, va, cfg, progress)
+    if cfg.hold:
+        policy.hold = fit_hold_policy(tr, va, cfg, teacher)
+    return policy, epochs
+
+
+def hold_samples(trials: Sequence[Trial]) -> tuple[np.ndarray, np.ndarray]:
+    """The hold net's samples: P_O^C(t) and whether the arm is driven at step t."""
+    x = np.vstack([t.obj[:-1] for t in trials])
+    return x, np.concatenate([t.moves for t in trials]).astype(float)
+
+
+def fit_hold_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
+                    teacher: PersonTeacher | None = None) -> Hold:
+    """The hold net, from the trials' steps; with a teacher, also from what the person
+    says of views all over the image (whether they would push, seeing the object there),
+    so that it knows places the demonstrations never passed."""
+    x_tr, m_tr = hold_samples(train)
+    x_va, m_va = hold_samples(val or train)
+    if teacher is not None:
+        x_more, m_more = teacher.views(cfg.hold_views, np.random.default_rng([cfg.seed, 0x401D]))
+        x_tr, m_tr = np.vstack([x_tr, x_more]), np.concatenate([m_tr, m_more])
+    fit = fit_hold(x_tr, m_tr, x_va, m_va, cfg.hidden, cfg.epochs, cfg.seed + 100)
+
+    def arr(p: torch.Tensor) -> np.ndarray:
+        return p.detach().numpy().astype(np.float32).astype(float)
+
+    net = fit.net
+    return Hold(arr(net.hidden.weight), arr(net.hidden.bias), arr(net.out.weight),
+                arr(net.out.bias), fit.x_mean, fit.x_std)
 
 
 def ee_path(theta: np.ndarray) -> np.ndarray:
     """End-effector positions (m) along a joint-angle sequence."""
     return np.array([end_effector(q)[:3, 3] for q in theta])
+
+
+def ee_path_mm(trial: Trial) -> float:
+    """How far the end-effector travelled along a trial's commanded path (mm)."""
+    path = ee_path(trial.theta)
+    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))) * 1000
 
 
 def final_error(learned_end: np.ndarray, taught_path: np.ndarray) -> tuple[float, float, float]:
@@ -306,7 +378,7 @@ def joint_errors(policy: Policy, train: Sequence[Trial],
     def rms(trials: Sequence[Trial]) -> np.ndarray:
         if not trials:
             return np.full(N_JOINTS, math.nan)
-        err = np.vstack([policy.one_step(t) - t.theta[1:] for t in trials])
+        err = np.vstack([policy.one_step(t) - t.next_theta for t in trials])
         return np.degrees(np.sqrt(np.mean(err**2, axis=0)))
 
     tr, va = rms(train), rms(val)
@@ -314,22 +386,37 @@ def joint_errors(policy: Policy, train: Sequence[Trial],
             for i, name in enumerate(JOINT_NAMES)}
 
 
-def camera_geometry(trials: Sequence[Trial]) -> dict[str, Any]:
-    """The rig's camera as its recordings describe it (from their metadata, if present)."""
+def recorded_rig(trials: Sequence[Trial]) -> Rig | None:
+    """The rig the first recording was made on (its metadata's rig file), if it says."""
     import tomllib
 
     from hgtool.log.reader import read_recording
-    from hgtool.rig import parse_rig
-    from hgtool.sim.world import rig_intrinsics
 
     rec = read_recording(trials[0].source, topics=())
     config = rec.metadata.get("hgtool", {}).get("config")
-    if config is None:
+    return None if config is None else parse_rig(tomllib.loads(config), trials[0].source)
+
+
+def camera_geometry(rig: Rig | None) -> dict[str, Any]:
+    """The rig's camera as its recordings describe it (from their metadata, if present)."""
+    if rig is None:
         return {}
-    rig = parse_rig(tomllib.loads(config), trials[0].source)
     intr = rig_intrinsics(rig)
     return {"width": intr.width, "height": intr.height, "f_px": intr.f,
             "fov_diag_deg": rig.camera.fov_diag_deg, "camera_offset_m": rig.arm.camera_offset_m}
+
+
+def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial]) -> PersonTeacher | None:
+    """The simulated person, where it can be asked (``teacher`` person, or auto on a
+    recording whose person was simulated); else None: the recorded commands."""
+    simulated = rig is not None and rig.joystick.device == "sim" and \
+        all(t.object_place is not None for t in trials)
+    if cfg.teacher == "commands" or (cfg.teacher == "auto" and not simulated):
+        return None
+    if rig is None or not simulated:
+        raise BadInput("--teacher person: the recordings' person was not simulated "
+                       "(only a simulated person can be asked; use --teacher commands)")
+    return PersonTeacher(rig)
 
 
 def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
@@ -344,15 +431,31 @@ def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
 def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfig,
              out: Path | None, progress: Progress = Progress()) -> Report:
     train, val = split_trials(trials, cfg.val_fraction, cfg.seed)
+    rig = recorded_rig(trials)
+    teacher = choose_teacher(cfg, rig, trials)
     t0 = time.perf_counter()
-    policy, epochs = learn(train, val, cfg, progress)  # the figures: on the trials as recorded
+    policy, epochs = learn(train, val, cfg, progress, teacher)
     seconds = time.perf_counter() - t0
-    report = Report(cfg.arch, cfg.history, len(train), len(val), joint_errors(policy, train, val),
-                    final_errors(policy, val), seconds, str(out) if out else None, epochs,
-                    Yardsticks.of(val, trials))
+    # the figures: on the trials as recorded, from their first movement (``cut_idle``: the
+    # end and the path are the same; the model is not asked when the person would start)
+    def shown(ts: Sequence[Trial]) -> list[Trial]:
+        out = [without_idle_start(t) for t in ts] if cfg.cut_idle else list(ts)
+        return teacher.label_all(out) if teacher is not None else out  # as it was taught
+
+    if teacher is not None:  # a policy that answers the view: judged driving, closed loop
+        from hgtool.replay import closed_loop_errors  # replay builds on learn, not back
+
+        final, mode = closed_loop_errors(policy, teacher.rig, val, cfg.seed), "closed loop"
+    else:
+        final, mode = final_errors(policy, shown(val)), "open loop"
+    report = Report(cfg.arch, cfg.history, len(train), len(val),
+                    joint_errors(policy, shown(train), shown(val)), final,
+                    seconds, str(out) if out else None, epochs, Yardsticks.of(val, trials),
+                    mode, "person" if teacher is not None else "commands")
     if out is not None:
         policy.header = {
             "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
+            "cut_idle": cfg.cut_idle, "settle_steps": cfg.settle_steps,
             "recordings": [{"path": s.path, "sha256": s.sha256, "trials": s.trials,
                             "complete": s.complete} for s in sources],
             "trials": {"train": len(train), "val": len(val)},
@@ -360,7 +463,8 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
             "val_trials": [[t.source, t.index] for t in val],
             "train_places": sorted({(round(t.object_place[0], 4), round(t.object_place[1], 4))
                                     for t in train if t.object_place is not None}),
-            "camera": camera_geometry(trials),
+            "camera": camera_geometry(rig),
+            "teacher": "person" if teacher is not None else "commands",
             # no timings: the same data and seed give the same file, byte for byte
             "metrics": {k: v for k, v in report.to_json().items() if k not in ("model", "train_seconds")},
             "inputs": "level n: [P_O^C(t) (px from the image centre, u right, v down), "

@@ -1,0 +1,144 @@
+"""The simulated person as a teacher: at every state of a demonstration, the command a
+person would give next from there.
+
+A demonstration's commands are what a person did about what they saw a moment before
+(their reaction time, their hand's lag), and much of each step is the step before it
+continued. A net fed the object's position and the arm's recent angles learns to copy
+that momentum rather than to answer the view (de Haan et al., 2019, call it causal
+confusion): from rest it hardly starts, once moving it does not stop. In DAgger's manner
+(Ross, Gordon and Bagnell, 2011), the expert is asked instead: at each state the
+simulated person says what they would command there, and the nets learn those answers.
+
+The answer is the practised person's decision (:meth:`SimOperator.practised_intent`: push
+toward where the object is, in proportion, at least a nudge; let go within ``settle_px``),
+plus, in a guided trial, the push of the force the person felt there on a hand at rest
+with it (``force_gain / hand_stiffness`` × the force), as a stick deflection taken through
+the rig's teleoperation mapping from the commanded pose. The states, and what the force
+did, are the demonstration's; the answer at each is the person's. Only a simulated rig's
+person can be asked: a real rig's recordings are learnt as recorded (``teacher =
+"commands"``, the paper's way).
+
+A net that has seen only the demonstrations' paths does not know what to do a little off
+them, where its own small errors take it. DAgger would let the policy drive and have the
+person label where it went; here the recording's own geometry does it without driving:
+where the object lay and where the camera sits on the arm tell what the view would be
+from any pose, so each demonstration is also shown moved a little within the mapping's
+plane (:meth:`PersonTeacher.nearby`), seen from there and labelled by the person. (Rounds
+of DAgger proper were tried as well, and made the policy worse: states it visits off the
+mapping's plane, where the camera's height or tilt has drifted, cannot be told apart by
+the lower levels of the hierarchy, whose inputs hold no other joint's angle.)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from hgtool.arm_model import PlanarPose, camera_pose, planar_ik, planar_pose
+from hgtool.drivers.base import JoystickState
+from hgtool.guidance.mapping import make_mapping
+from hgtool.learn.dataset import Trial
+from hgtool.pinhole import to_camera
+from hgtool.rig import Rig
+from hgtool.sim.operator import SimOperator
+from hgtool.sim.world import OBJECT_THICKNESS_M, home_rad, rig_intrinsics, rig_limits, rig_mount
+
+
+class PersonTeacher:
+    """Labels a rig's demonstrations with its simulated person's answers."""
+
+    def __init__(self, rig: Rig) -> None:
+        self.rig = rig
+        self.mount, self.intrinsics = rig_mount(rig), rig_intrinsics(rig)
+        self.mapping = make_mapping(rig.mapping, self.mount, rig_limits(rig))
+        self.person = SimOperator(rig.operator, np.random.default_rng(0), rig.mapping.deadzone)
+        self.dt = 1.0 / rig.camera.fps
+        op = rig.operator
+        self.push = op.force_gain / op.hand_stiffness  # stick per unit of force, hand at rest
+        # the camera's height the mapping keeps (every trial starts at home)
+        home = planar_pose(home_rad(rig), rig_mount(rig))
+        self.height = home.height
+        self.height_scale = home.reach  # a yaw of one radian moves the camera this far
+
+    def stick(self, offset_px: np.ndarray, force: np.ndarray | None) -> JoystickState:
+        """What the person would hold: their decision, plus the push of the force felt."""
+        ix, iy = self.person.practised_intent((float(offset_px[0]), float(offset_px[1])))
+        if force is not None and (ix or iy):
+            ix, iy = ix + self.push * float(force[0]), iy + self.push * float(force[1])
+        return JoystickState(x=max(-1.0, min(1.0, ix)), y=max(-1.0, min(1.0, iy)))
+
+    def answer(self, q: np.ndarray, offset_px: np.ndarray, force: np.ndarray | None) -> np.ndarray:
+        """The person's next command from pose ``q`` seeing the object at ``offset_px``
+        (px, u right, v down) and feeling ``force``: q moved as the mapping moves it."""
+        stick = self.stick(offset_px, force)
+        if stick.x == 0.0 and stick.y == 0.0:
+            return np.asarray(q, dtype=float)  # let go: the arm stays where it is
+        return q + self.mapping.move(q, stick, self.dt, self.height)
+
+    def pushes(self, offset_px: np.ndarray) -> bool:
+        """Whether the person's hand pushes at all, seeing the object there (or has let go)."""
+        ix, iy = self.person.practised_intent((float(offset_px[0]), float(offset_px[1])))
+        return bool(ix or iy)
+
+    def views(self, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """``count`` offsets drawn all over the image (px from its centre) and whether the
+        person would push, seeing the object there."""
+        w, h = self.intrinsics.width, self.intrinsics.height
+        offsets = rng.uniform([-w / 2, -h / 2], [w / 2, h / 2], size=(count, 2))
+        return offsets, np.array([self.pushes(o) for o in offsets], dtype=float)
+
+    def label(self, trial: Trial) -> Trial:
+        """The trial with ``target`` and ``pushing``: the person's next command at each of
+        its states, and whether their hand pushes there."""
+        out = np.empty((trial.steps, trial.theta.shape[1]))
+        for t in range(trial.steps):
+            felt = trial.force[t] if trial.guided and trial.force is not None else None
+            out[t] = self.answer(trial.theta[t], trial.obj[t], felt)
+        return replace(trial, target=out,
+                       pushing=np.array([self.pushes(o) for o in trial.obj[:-1]]))
+
+    def label_all(self, trials: Sequence[Trial]) -> list[Trial]:
+        return [self.label(t) for t in trials]
+
+    def seen_from(self, q: np.ndarray, place: tuple[float, float, float]) -> np.ndarray | None:
+        """Where the object at ``place`` (x, y m, yaw deg) appears from pose ``q``: offset
+        from the image centre (px), None if out of view."""
+        obj = np.array([[place[0], place[1], self.rig.sim.table_z_m + OBJECT_THICKNESS_M]])
+        cam = to_camera(obj, camera_pose(q, self.mount))
+        if cam[0, 2] <= 1e-3:
+            return None
+        u, v = self.intrinsics.project(cam)[0]
+        if not (0 <= u < self.intrinsics.width and 0 <= v < self.intrinsics.height):
+            return None
+        cx, cy = self.intrinsics.center
+        return np.array([u - cx, v - cy])
+
+    def nearby(self, trial: Trial, copies: int, sigma_rad: float,
+               rng: np.random.Generator) -> list[Trial]:
+        """``copies`` of the trial with its path moved a little within the mapping's plane
+        (the base yaw by one random offset of ``sigma_rad`` per copy, the reach by as
+        much at the camera's height, the camera still looking down), where the object is
+        seen from there (the geometry the recording holds: where the object lay, the
+        camera on the arm), labelled by the person: states a little off every path shown,
+        and what a person does there."""
+        if trial.object_place is None:
+            return []
+        out = []
+        for _ in range(copies):
+            dyaw, dreach = rng.normal(0.0, sigma_rad), rng.normal(0.0, sigma_rad) * self.height_scale
+            theta = []
+            for q in trial.theta:
+                p = planar_pose(q, self.mount)
+                moved = planar_ik(PlanarPose(p.yaw + dyaw, p.reach + dreach, p.height), self.mount)
+                theta.append(moved if moved is not None else q)
+            theta_a = np.array(theta)
+            seen = [self.seen_from(q, trial.object_place) for q in theta_a]
+            if any(s is None for s in seen):
+                continue
+            obj = np.array(seen)
+            labels = np.array([self.answer(q, o, None) for q, o in zip(theta_a[:-1], obj[:-1], strict=True)])
+            out.append(replace(trial, obj=obj, theta=theta_a, force=None, target=labels,
+                               pushing=np.array([self.pushes(o) for o in obj[:-1]])))
+        return out
