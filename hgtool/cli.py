@@ -305,7 +305,8 @@ def train(
     arch: Annotated[str, typer.Option(help="hierarchical (the paper's) or flat.")] = "hierarchical",
     history: Annotated[int, typer.Option(min=0, help="Past angles H per joint in the input.")] = 3,
     hidden: Annotated[int, typer.Option(min=1, help="Hidden units of each net.")] = 32,
-    epochs: Annotated[int, typer.Option(min=1, help="Most one-step epochs per net.")] = 300,
+    epochs: Annotated[int, typer.Option(
+        min=1, help="Most one-step iterations per net (full-batch L-BFGS).")] = 300,
     rollout_epochs: Annotated[int, typer.Option(
         min=0, help="Most epochs fine-tuning each net on its own rollouts (0: none).")] = 150,
     val_fraction: Annotated[float, typer.Option(
@@ -321,6 +322,16 @@ def train(
         min=0, help="Steps of holding still appended to each centred trial (learning only): "
         "for recordings whose trials end as soon as the object is centred (trials.settle_s = 0, "
         "or made before hgtool recorded the settling).")] = 0,
+    teacher: Annotated[str, typer.Option(
+        "--teacher", help="What the nets learn at each state: person (the simulated person's "
+        "answer there; simulated recordings only), commands (the recorded command, the "
+        "paper's way), or auto (person where the person was simulated).")] = "auto",
+    cut_idle: Annotated[bool, typer.Option(
+        "--cut-idle/--keep-idle", help="Learn each trial from its first movement on (the "
+        "person deciding which way to push is not a thing a model can see).")] = True,
+    hold: Annotated[bool, typer.Option(
+        "--hold/--no-hold", help="Also learn when the person lets go of the stick (every "
+        "joint then keeps its angle).")] = True,
     as_json: JsonOpt = False,
 ) -> None:
     """Learn the commanded joint-angle sequence with the paper's hierarchical network."""
@@ -328,10 +339,13 @@ def train(
 
     if arch not in ("hierarchical", "flat"):
         raise BadInput(f"--arch: expected hierarchical or flat, got {arch!r}")
+    if teacher not in ("auto", "person", "commands"):
+        raise BadInput(f"--teacher: expected auto, person or commands, got {teacher!r}")
     cfg = TrainConfig(arch=arch, history=history, hidden=hidden, epochs=epochs,  # type: ignore[arg-type]
                       rollout_epochs=rollout_epochs, val_fraction=val_fraction, seed=seed,
                       teacher_forcing=teacher_forcing, include_failed=include_failed,
-                      settle_steps=settle_steps)
+                      settle_steps=settle_steps, teacher=teacher, cut_idle=cut_idle,  # type: ignore[arg-type]
+                      hold=hold)
     with ui.level_progress() as progress:
         report = train_model(recordings, cfg, out, progress)
     ui.print_train_report(report)
