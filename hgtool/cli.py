@@ -481,9 +481,14 @@ def bench_centering(
     places: Annotated[int, typer.Option(min=1, help="Places the trials rotate over.")] = 5,
     seed: Annotated[int, typer.Option(help="Seed of the first simulated person.")] = 0,
     people: Annotated[int, typer.Option(
-        min=1, help="Simulated people per condition, pooled (a real study has one).")] = 5,
+        min=1, help="Simulated people per condition, pooled (a real study has one).")] = 10,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the outputs.",
                                       file_okay=False)] = Path("centering"),
+    variants: Annotated[bool, typer.Option(
+        "--variants", help="Simulated people only: also run the guided condition with the "
+        "guidance changed one way at a time (zero gains, reversed, 90° off, no minimum force, "
+        "one gain pair, the literal coefficient rule) and with the person's channels cut, side "
+        "by side (variants.md).")] = False,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -492,16 +497,33 @@ def bench_centering(
     Writes to the folder: table1.md, trials.csv, summary.json, figure7.png, figure8.png, and
     every trial's recording (guided-N.mcap, unguided-N.mcap for simulated person N).
     """
+    import shlex
+
     from hgtool.bench.centering import run_study
+    from hgtool.bench.stats import PAPER
+    from hgtool.bench.variants import run_variants, variants_markdown
     from hgtool.rig import load_rig
 
+    if variants and operator != "sim":
+        raise BadInput("--variants: the variants are run with simulated people (--operator sim)")
+    rig = load_rig(config)
+    rows = []
     with ui.status_line() as status:
-        study = run_study(load_rig(config), out, operator=operator, trials=trials, places=places,
-                          seed=seed, people=people, status=status,
-                          say=ui.say)
+        study = run_study(rig, out, operator=operator, trials=trials, places=places,
+                          seed=seed, people=people, status=status, say=ui.say)
+        if variants:
+            rows = run_variants(rig, study.table["unguided"]["mean_ms"], people=study.people,
+                                seed=seed, trials=trials, places=places,
+                                command=shlex.join(["hgtool", *sys.argv[1:]]), status=status)
+            (out / "variants.md").write_text(variants_markdown(rows, study.table["unguided"], PAPER))
     ui.print_table_one(study)
+    if rows:
+        ui.print_variants(rows, study.table["unguided"])
     if as_json:
-        print(json.dumps(study.to_json()))
+        result = study.to_json()
+        if rows:
+            result["variants"] = [r.to_json() for r in rows]
+        print(json.dumps(result))
 
 
 @bench.command("loop")

@@ -17,6 +17,7 @@ if TYPE_CHECKING:  # only for the annotations: the commands import what they run
     from hgtool.bench.centering import StudyResult
     from hgtool.bench.learning import Reference, VariantResult
     from hgtool.bench.replay import PipelineRun
+    from hgtool.bench.variants import VariantRow
     from hgtool.learn.train import Report
     from hgtool.log.inspect import Inspection
     from hgtool.record import RecordResult, Status
@@ -40,7 +41,11 @@ class status_line:
             self.live.__enter__()
         return self.update if self.live is not None else None
 
-    def update(self, s: Status) -> None:
+    def update(self, s: Status | str) -> None:
+        if isinstance(s, str):  # a line of progress
+            assert self.live is not None
+            self.live.update(Text(s), refresh=True)
+            return
         text = Text.assemble(
             (f"trial {s.trial}/{s.trials}", "bold"), f"  place {s.place}  ",
             ("guided" if s.guided else "unguided", "green" if s.guided else "yellow"),
@@ -282,6 +287,23 @@ def print_table_one(study: StudyResult) -> None:
     test = study.test
     err.print(f"{test.name}: t = {test.statistic:.2f}, p = {test.p_value:.3g}; timeouts: "
               f"{study.timeouts}; outputs in {study.out}/")
+
+
+def print_variants(rows: Sequence[VariantRow], unguided: dict[str, float]) -> None:
+    table = Table(title="guidance designs, side by side (the same simulated people)",
+                  title_justify="left", box=box.SIMPLE_HEAD,
+                  caption="faster: of the whole mean, against the unguided people; below the "
+                  "line, the simulated person with one of the force's ways in cut",
+                  caption_justify="left")
+    for col in ("variant", "first half", "second half", "all", "faster", "timeouts"):
+        table.add_column(col, justify="left" if col == "variant" else "right")
+    table.add_row("no force (unguided)", _f(unguided["first10_ms"], 0),
+                  _f(unguided["last10_ms"], 0), _f(unguided["mean_ms"], 0), "", "")
+    for r, after in zip(rows, [*rows[1:], None], strict=True):
+        table.add_row(r.name, _f(r.first_ms, 0), _f(r.last_ms, 0), _f(r.mean_ms, 0),
+                      f"{_f(r.faster_pct, 0)}%", str(r.timeouts),
+                      end_section=after is not None and after.person and not r.person)
+    err.print(table)
 
 
 def print_loop_bench(r: dict[str, Any]) -> None:

@@ -66,7 +66,7 @@ def test_the_papers_protocol_order():
 def test_calibration_finds_the_parameters_that_give_the_papers_unguided_row(monkeypatch):
     # a stand-in for the sessions: rows affine in the two fitted parameters, plus a wobble
     # (the sessions' noise), with the paper's row at decision 1.9 s, practice rate 0.05
-    def rows(rig, guidance, seeds, jobs=None):
+    def rows(rig, guidance, seeds, jobs=None, places=None):
         d, r = rig.operator.decision_s, rig.operator.practice_rate
         wobble = 15.0 * math.sin(40 * d + 300 * r)
         return cal.Rows(3165 + 900 * (d - 1.9) - 4000 * (r - 0.05) + wobble,
@@ -145,3 +145,18 @@ def test_replay_bench_runs_the_whole_pipeline():
     assert runs[0].train_seconds == runs[1].train_seconds  # one model for both sets of places
     assert any("training" in s for s in steps)
     assert summary(runs)["success_rate_min"] == min(r.success_rate for r in runs)
+
+
+def test_guidance_variants_tell_a_force_that_says_nothing_and_one_that_lies():
+    from hgtool.bench.variants import run_variants, variants
+
+    rig = Rig()
+    chosen = [v for v in variants(rig) if v.name in ("the rig's guidance", "zero gains", "reversed")]
+    unguided = cal.measure(rig, "off", [0], trials=4, places=2)
+    rows = {r.name: r for r in run_variants(rig, (unguided.first + unguided.last) / 2, people=1,
+                                            seed=0, trials=4, places=2, command="test",
+                                            chosen=chosen)}
+    # nothing felt: exactly the unguided person, trial for trial
+    assert (rows["zero gains"].first_ms, rows["zero gains"].last_ms) == \
+        pytest.approx((unguided.first, unguided.last))
+    assert rows["the rig's guidance"].mean_ms < rows["zero gains"].mean_ms < rows["reversed"].mean_ms

@@ -36,12 +36,12 @@ class Rows:
 
 
 def measure(rig: Rig, guidance: str, seeds: Sequence[int], trials: int = 20,
-            jobs: int | None = None) -> Rows:
+            jobs: int | None = None, places: int | None = None) -> Rows:
     """Mean first-half and second-half times over simulated people (one session each)."""
     firsts: list[float] = []
     lasts: list[float] = []
-    for result in run_people(rig, guidance, seeds, trials=trials, command="hgtool bench calibrate",  # type: ignore[arg-type]
-                             jobs=jobs):
+    for result in run_people(rig, guidance, seeds, trials=trials, places=places,  # type: ignore[arg-type]
+                             command="hgtool bench calibrate", jobs=jobs):
         times = [t.time_ms for t in result.trials]
         firsts += times[: trials // 2]
         lasts += times[trials // 2 :]

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from hgtool.bench import figures
+from hgtool.bench.people import run_people
 from hgtool.bench.stats import (
     PAPER,
     PAPER_FASTER_PCT,
@@ -96,18 +97,25 @@ def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, p
     for name, guidance in CONDITIONS:
         if say is not None and operator == "human":
             say(f"condition: {name} ({trials} trials)")
-        results[name], timeouts[name], recordings[name] = [], 0, []
-        for person in range(people):
-            path = out / (f"{name}.mcap" if people == 1 else f"{name}-{person + 1}.mcap")
-            opts = RecordOptions(out=path, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
-                                 seed=seed + person, sim=operator == "sim", say=say,
-                                 command=command)
-            result = Session(rig, opts, status=status).run()
+        paths = [out / (f"{name}.mcap" if people == 1 else f"{name}-{p + 1}.mcap")
+                 for p in range(people)]
+        if operator == "sim":  # the simulated people side by side, on every core
+            def progress(k: int, name: str = name) -> None:
+                if status is not None:
+                    status(f"{name}: {k} of {people} simulated people done")
+
+            runs = run_people(rig, guidance, [seed + p for p in range(people)], trials=trials,  # type: ignore[arg-type]
+                              places=places, outs=paths, command=command, done=progress)
+        else:
+            opts = RecordOptions(out=paths[0], trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
+                                 seed=seed, sim=False, say=say, command=command)
+            runs = [Session(rig, opts, status=status).run()]
+        results[name], timeouts[name], recordings[name] = [], 0, paths
+        for result in runs:
             if result.fault:
                 raise RunFault(f"{name} condition: {result.fault}")
             results[name] += [Trial(t.index, t.place, t.guidance, t.time_ms) for t in result.trials]
             timeouts[name] += sum(1 for t in result.trials if not t.centered)
-            recordings[name].append(path)
 
     def halves(ts: list[Trial]) -> tuple[list[float], list[float]]:
         first = [t.time_ms for t in ts if t.index < trials // 2]

@@ -28,17 +28,18 @@ def default_jobs(sessions: int) -> int:
 
 
 def run_people(rig: Rig, guidance: GuidanceMode, seeds: Sequence[int], *, trials: int = 20,
-               places: int | None = None, out: Path | None = None, name: str = "person",
+               places: int | None = None, outs: Sequence[Path] | None = None,
                command: str = "hgtool bench", jobs: int | None = None,
                done: Callable[[int], None] = lambda k: None) -> list[RecordResult]:
-    """One session per seed, ``trials`` each; recordings to ``out/NAME-K.mcap`` (K from 1),
-    or to a temporary folder that is removed. ``done(k)`` after the k-th session ends."""
+    """One session per seed, ``trials`` each, recorded to ``outs`` (one path per seed), or
+    to a temporary folder that is removed. ``done(k)`` after the k-th session ends."""
     jobs = default_jobs(len(seeds)) if jobs is None else jobs
     with tempfile.TemporaryDirectory() as tmp:
-        folder = out if out is not None else Path(tmp)
-        opts = [RecordOptions(out=folder / f"{name}-{k + 1}.mcap", trials=trials, places=places,
-                              guidance=guidance, seed=seed, command=command)
-                for k, seed in enumerate(seeds)]
+        paths = list(outs) if outs is not None else [Path(tmp) / f"person-{k + 1}.mcap"
+                                                       for k in range(len(seeds))]
+        opts = [RecordOptions(out=path, trials=trials, places=places, guidance=guidance,
+                              seed=seed, command=command)
+                for path, seed in zip(paths, seeds, strict=True)]
         if jobs <= 1:
             results = []
             for k, o in enumerate(opts):
