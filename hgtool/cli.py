@@ -622,53 +622,85 @@ def bench_learning(
         help="MCAP recordings or folders (or use --sim).", show_default=False)] = None,
     sim: Annotated[int | None, typer.Option(
         "--sim", min=2, help="Record this many fresh simulated trials and use those.")] = None,
+    sim_places: Annotated[int, typer.Option(
+        "--sim-places", min=1, help="With --sim: the places those trials rotate over.")] = 20,
     folds: Annotated[int, typer.Option(min=2, help="k of the k-fold comparison.")] = 5,
     sequences: Annotated[int, typer.Option(
         min=0, help="Also run the paper's test on this many trials: each learned alone, "
         "then replayed on itself (0: skip it).")] = 5,
+    places: Annotated[int, typer.Option(
+        "--places", min=0, help="On a simulated rig: new places, 5 s each, where each "
+        "variant's first model, the visual servo and the simulated person drive (0: none).")] = 20,
+    guidance_effect: Annotated[bool, typer.Option(
+        "--guidance-effect", help="Instead: record --sim N trials over --sim-places places with "
+        "guidance and again without (the same people, the same places), learn each (taught by "
+        "the person, and the recorded commands), and compare the models at new places.")] = False,
     history: Annotated[int, typer.Option(min=0)] = 3,
     hidden: Annotated[int, typer.Option(min=1)] = 32,
     epochs: Annotated[int, typer.Option(min=1)] = 300,
     rollout_epochs: Annotated[int, typer.Option(min=0)] = 150,
     seed: Annotated[int, typer.Option()] = 0,
+    config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Compare hierarchical, hierarchical without history, and flat, by k-fold cross-validation."""
+    """Compare the learning variants by k-fold cross-validation, beside the hand-written
+    visual servo; or (--guidance-effect) what guided demonstrations teach against unguided."""
     import tempfile
 
-    from hgtool.bench.learning import compare, references
+    from hgtool.bench.learning import (
+        PAPER_FINAL_ERROR_PCT,
+        compare,
+        references,
+    )
+    from hgtool.bench.learning import guidance_effect as effect
     from hgtool.learn.dataset import load_trials
     from hgtool.learn.train import TrainConfig
+    from hgtool.rig import load_rig
 
+    base = TrainConfig(history=history, hidden=hidden, epochs=epochs,
+                       rollout_epochs=rollout_epochs, seed=seed)
+    rig = load_rig(config)
+    if guidance_effect:
+        if sim is None or recordings:
+            raise BadInput("--guidance-effect records its own demonstrations: give --sim N "
+                           "(and no recordings)")
+        with ui.err.status("guidance effect") as status:
+            rows, baseline = effect(rig, base, trials=sim, places=sim_places, seed=seed,
+                                    new_places=places or 20, on_step=status.update)
+        ui.print_guidance_effect(rows, baseline)
+        if as_json:
+            print(json.dumps({"trials": sim, "places": sim_places, "new_places": places or 20,
+                              "rows": [r.to_json() for r in rows],
+                              "baseline": baseline.to_json()}))
+        return
     if (sim is None) == (not recordings):
         raise BadInput("give recordings or --sim N (one of the two)")
     with tempfile.TemporaryDirectory() as tmp:
         if sim is not None:
             from hgtool.record import RecordOptions, Session
-            from hgtool.rig import Rig
 
             path = Path(tmp) / "sim.mcap"
-            result = Session(Rig(), RecordOptions(out=path, trials=sim, seed=seed)).run()
+            result = Session(rig, RecordOptions(out=path, trials=sim, places=sim_places,
+                                                seed=seed)).run()
             if result.fault:
                 raise RunFault(result.fault)
             recordings = [path]
         trials, sources = load_trials(recordings or [])
         if len(trials) < folds:
             raise BadInput(f"--folds {folds}: only {len(trials)} trials to split")
-        base = TrainConfig(history=history, hidden=hidden, epochs=epochs,
-                           rollout_epochs=rollout_epochs, seed=seed)
         with ui.err.status("training") as status:
-            results = compare(trials, sources, base, folds, sequences,
-                              on_fold=lambda name, f: status.update(f"{name}: run {f + 1}"))
+            comparison = compare(trials, sources, base, folds, sequences, places,
+                                 on_fold=lambda name, f: status.update(f"{name}: run {f + 1}"))
     refs = references(trials)
-    ui.print_learning_bench(results, len(trials), folds, refs)
+    ui.print_learning_bench(comparison, len(trials), folds, refs)
     if as_json:
-        from hgtool.bench.learning import PAPER_FINAL_ERROR_PCT
-
-        print(json.dumps({"trials": len(trials), "folds": folds,
-                          "paper_final_error_pct": PAPER_FINAL_ERROR_PCT,
-                          "variants": [r.to_json() for r in results],
-                          "references": [r.to_json() for r in refs]}))
+        out = {"trials": len(trials), "folds": folds, "paper_final_error_pct": PAPER_FINAL_ERROR_PCT,
+               "variants": [r.to_json() for r in comparison.results],
+               "references": [r.to_json() for r in refs], "new_places": len(comparison.new_places)}
+        if comparison.baseline is not None:
+            out["baseline"] = comparison.baseline.to_json()
+            out["operator"] = comparison.operator.to_json()
+        print(json.dumps(out))
 
 
 @bench.command("replay")

@@ -245,10 +245,10 @@ def held_out_trials(policy: Policy, trials: Sequence[Trial]) -> list[Trial]:
     return [t for t in trials if (Path(t.source).name, t.index) in held]
 
 
-def draw_new_places(rig: Rig, policy: Policy | None, count: int, seed: int) -> list[PlaceCfg]:
-    """``count`` places from where the object starts in view, none within 2 cm of a
-    training place (of ``policy``, if any)."""
-    taken = [tuple(p) for p in policy.header.get("train_places", [])] if policy else []
+def draw_new_places(rig: Rig, taken: Sequence[Sequence[float]], count: int,
+                    seed: int) -> list[PlaceCfg]:
+    """``count`` places from where the object starts in view, none within 2 cm of a place
+    in ``taken`` (x, y: the training places)."""
     intr, mount, limits = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
     one = rig.model_copy(update={"trials": rig.trials.model_copy(
         update={"places": rig.trials.places[:1]})})
@@ -387,7 +387,7 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
     elif place is not None:
         spots, lengths = [PlaceCfg(x_m=place[0], y_m=place[1])], None
     else:
-        spots = draw_new_places(rig, policy, places or 20, seed)
+        spots = draw_new_places(rig, policy.header.get("train_places", []), places or 20, seed)
         lengths = [round(PLACES_SECONDS * rig.camera.fps)] * len(spots)
     if steps is not None:
         lengths = [steps] * len(spots)

@@ -15,7 +15,7 @@ from rich.text import Text
 
 if TYPE_CHECKING:  # only for the annotations: the commands import what they run
     from hgtool.bench.centering import StudyResult
-    from hgtool.bench.learning import Reference, VariantResult
+    from hgtool.bench.learning import Comparison, EffectRow, Reference
     from hgtool.bench.replay import PipelineRun
     from hgtool.bench.variants import VariantRow
     from hgtool.learn.train import Report
@@ -152,37 +152,79 @@ def print_train_report(report: Report) -> None:
     err.print(f"trained in {report.train_seconds:.1f} s{where}")
 
 
-def print_learning_bench(results: Sequence[VariantResult], trials: int, folds: int,
+def _held(o: Any) -> tuple[str, str]:
+    """An Outcomes as (held %, median time to centre ms), for a table."""
+    if o is None:
+        return ("", "")
+    j = o.to_json()
+    return (f"{100 * j['success_rate']:.0f}", _f(j["time_to_center_ms"]["median"], 0))
+
+
+def print_learning_bench(comparison: Comparison, trials: int, folds: int,
                          refs: Sequence[Reference] = ()) -> None:
     from hgtool.bench.learning import ONE_SEQUENCE
 
+    results = comparison.results
     paper_test = [r for r in results if r.name == ONE_SEQUENCE]
-    captions = []
+    captions = ["end error: closed loop (c: the model driving from each held-out trial's "
+                "start) or open loop (o: its rollout fed the recorded object positions)"]
+    if comparison.new_places:
+        captions.append(f"held, ms: each variant's first model at {len(comparison.new_places)} "
+                        "new places, 5 s each, judged by truth (held over the last 0.5 s; "
+                        "median time to centre), beside the visual servo and the simulated "
+                        "person at the same places")
     if paper_test:
         captions.append(f"{ONE_SEQUENCE}: the hierarchy, each of {len(paper_test[0].final_pct)} "
-                        "trials learned alone and replayed on itself, as the paper measured its "
-                        "4.4 %; the rows above it are held out")
+                        "trials learned alone from its commands and replayed on itself, as the "
+                        "paper measured its 4.4 %")
     if refs:
         captions.append("below the paper: no model, the same figure over every trial for the "
                         "person's repeats from the same start, their mean end, and the person's "
                         "end rounded to the arm's servo step")
-    caption = ". ".join(captions) or None
     table = Table(title=f"{folds}-fold comparison over {trials} trials: final end-effector "
-                  "error (% of the path travelled; mm)", title_justify="left", caption=caption,
-                  caption_justify="left", box=box.SIMPLE_HEAD)
+                  "error (% of the path travelled; mm)", title_justify="left",
+                  caption=". ".join(captions), caption_justify="left", box=box.SIMPLE_HEAD)
     table.add_column("variant", no_wrap=True)
     # short headers: the table fits 80 columns
-    for col in ("median\n%", "p90\n%", "median\nmm", "p90\nmm", "train\ns", "step ms\np50"):
+    for col in ("median\n%", "p90\n%", "median\nmm", "held\n%", "ms", "train\ns"):
         table.add_column(col, justify="right")
+
     def errors(j: dict[str, Any]) -> list[str]:
-        return [_f(j[k][q]) for k in ("final_error_pct", "final_error_mm") for q in ("median", "p90")]
+        return [_f(j["final_error_pct"]["median"]), _f(j["final_error_pct"]["p90"]),
+                _f(j["final_error_mm"]["median"])]
 
     for r in results:
         j = r.to_json()
-        table.add_row(r.name, *errors(j), _f(j["train_seconds"], 1), _f(j["step_ms"]["p50"], 4))
+        mode = {"closed loop": " c", "open loop": " o"}.get(j["final_error_mode"], "")
+        table.add_row(r.name + mode, *errors(j), *_held(r.places), _f(j["train_seconds"], 1))
+    if comparison.baseline is not None:
+        table.add_row("the visual servo (no learning)", "", "", "", *_held(comparison.baseline), "",
+                      style="bold")
+        table.add_row("the simulated person", "", "", "", *_held(comparison.operator), "",
+                      style="dim")
     table.add_row("the paper", "4.40", "", "", "", "", "", style="dim")
     for ref in refs:  # what the person and the arm allow, to read the rows above against
-        table.add_row(ref.name, *errors(ref.to_json()), "", "", style="dim")
+        table.add_row(ref.name, *errors(ref.to_json()), "", "", "", style="dim")
+    err.print(table)
+
+
+def print_guidance_effect(rows: Sequence[EffectRow], baseline: Any) -> None:
+    table = Table(title="what guided and unguided demonstrations teach (the same people and "
+                  "places, the idle start cut in both)", title_justify="left",
+                  box=box.SIMPLE_HEAD, caption="held / reached: at new places, 5 s each, by "
+                  "truth; ms: median time to centre; end error: median over the held-out "
+                  "trials (closed or open loop as each model is judged)", caption_justify="left")
+    for col in ("demonstrations", "taught by", "held %", "reached %", "ms", "end error %", "train s"):
+        table.add_column(col, justify="left" if col in ("demonstrations", "taught by") else "right")
+    for r in rows:
+        j = r.to_json()
+        table.add_row(r.guidance, r.teacher, f"{100 * j['success_rate']:.0f}",
+                      f"{100 * j['reached_rate']:.0f}", _f(j["time_to_center_ms"]["median"], 0),
+                      f"{_f(r.final_pct)} ({r.final_mode})", _f(r.train_seconds, 1))
+    b = baseline.to_json()
+    table.add_row("—", "the visual servo", f"{100 * b['success_rate']:.0f}",
+                  f"{100 * b['reached_rate']:.0f}", _f(b["time_to_center_ms"]["median"], 0), "",
+                  "", style="bold")
     err.print(table)
 
 

@@ -168,10 +168,13 @@ class TestCoefficientRule:
            jy=st.floats(-1, 1), size=st.floats(8, 60), steps=st.integers(1, 20))
     @settings(max_examples=200, deadline=None)
     def test_mirrored_offsets_get_mirrored_forces(self, u, v, jx, jy, size, steps):
+        def seen(du: float) -> Target:  # offsets exactly mirrored (not through 160 ± u)
+            return Target(True, 160 + du, 120 + v, du, v, size, size, size * size)
+
         a, b = guidance(), guidance()
         for _ in range(steps):
-            fa = a.step(target(160 + u, 120 + v, size), (jx, jy), DT)
-            fb = b.step(target(160 - u, 120 + v, size), (-jx, jy), DT)  # mirrored left-right
+            fa = a.step(seen(u), (jx, jy), DT)
+            fb = b.step(seen(-u), (-jx, jy), DT)  # mirrored left-right
         assert fb.fx == pytest.approx(-fa.fx, abs=1e-9)
         assert fb.fy == pytest.approx(fa.fy, abs=1e-9)
         assert fb.k == fa.k and fb.category == fa.category

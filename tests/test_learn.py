@@ -383,16 +383,41 @@ def test_bench_learning_runs(sim_trials, capsys):
     path, _ = sim_trials
     code, stdout, err = run_cli(["bench", "learning", str(path), "--folds", "2", "--epochs", "20",
                                  "--rollout-epochs", "3", "--hidden", "8", "--sequences", "2",
-                                 "--json"], capsys)
+                                 "--places", "2", "--json"], capsys)
     assert code == 0, err
     data = json.loads(stdout)
-    assert [v["name"] for v in data["variants"]] == ["hierarchical", "hierarchical, no history",
-                                                     "flat", ONE_SEQUENCE]
-    assert [v["trials"] for v in data["variants"]] == [15, 15, 15, 2]
+    assert [v["name"] for v in data["variants"]] == [
+        "hierarchical", "hierarchical, no history", "flat", "hierarchical, the recorded commands",
+        "paper-faithful (commands, no teacher forcing)", ONE_SEQUENCE]
+    assert [v["trials"] for v in data["variants"]] == [15, 15, 15, 15, 15, 2]
+    modes = [v["final_error_mode"] for v in data["variants"]]
+    assert modes == ["closed loop"] * 3 + ["open loop"] * 3  # the person's answers drive; commands roll out
     assert "the paper's test" in err
     assert data["paper_final_error_pct"] == 4.4
+    # each variant's first model, the visual servo and the person at the same new places
+    assert data["new_places"] == 2
+    for v in data["variants"][:5]:
+        assert set(v["places"]) == {"success_rate", "reached_rate", "time_to_center_ms"}
+    assert set(data["baseline"]) == set(data["operator"]) == {"success_rate", "reached_rate",
+                                                              "time_to_center_ms"}
+    assert "the visual servo" in err
     # beside them, what the person and the arm allow, over every trial
     refs = {r["name"]: r for r in data["references"]}
     assert list(refs) == ["the person's repeats", "their mean end", "rounded to the servo step"]
     assert all(r["trials"] == 15 and r["final_error_pct"]["median"] > 0 for r in refs.values())
     assert "rounded to the servo step" in err
+
+
+def test_bench_learning_measures_what_guidance_teaches(capsys):
+    code, stdout, err = run_cli(["bench", "learning", "--guidance-effect", "--sim", "6",
+                                 "--sim-places", "3", "--places", "2", "--epochs", "20",
+                                 "--rollout-epochs", "3", "--hidden", "8", "--json"], capsys)
+    assert code == 0, err
+    data = json.loads(stdout)
+    assert [(r["demonstrations"], r["teacher"]) for r in data["rows"]] == [
+        ("guided", "person"), ("guided", "commands"), ("unguided", "person"), ("unguided", "commands")]
+    for r in data["rows"]:
+        assert {"success_rate", "reached_rate", "time_to_center_ms", "final_error_pct"} <= set(r)
+    assert set(data["baseline"]) == {"success_rate", "reached_rate", "time_to_center_ms"}
+    code, _, err = run_cli(["bench", "learning", "--guidance-effect"], capsys)
+    assert code == 2 and "--sim N" in err

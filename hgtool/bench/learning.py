@@ -1,37 +1,46 @@
-"""How well, and how fast, the learning works: k-fold comparison of the architectures, and
+"""How well, and how fast, the learning works: k-fold comparison of the variants beside the
+hand-written baseline, the paper's own test, the guidance's effect on what is learnt, and
 the time one inference step takes.
 
-The variants, all through the same pipeline: the paper's hierarchy with history, the
-hierarchy without history (H = 0), and one flat net for all joints. Each fold's trials are
-held out in turn; the rest train (with their own held-out part for early stopping).
+The variants, all through ``train``'s pipeline: the hierarchy as ``train`` makes it (taught
+by the simulated person where there is one), without history, one flat net, the hierarchy
+taught the recorded commands, and the paper-faithful one (the recorded commands, each
+level fed the trained lower levels' outputs). Each fold's trials are held out in turn; the
+rest train. Each variant's end error on the held-out trials is the paper's figure; on a
+simulated rig the fold-0 model of each also drives the arm at new places, judged by truth,
+beside the visual servo and the simulated person at the same places.
 
-Beside them, the paper's own test (section III): the hierarchy learns *one* teleoperated
-sequence and is then replayed on that same sequence. It asks less than the held-out
-figure (the model has seen the trial it is judged on), but it is what the paper's 4.4 %
-measures.
+The paper's own test (section III): the hierarchy learns *one* teleoperated sequence from
+its recorded commands and is replayed on that sequence (open loop). It asks less than
+the held-out figure, but it is what the paper's 4.4 % measures.
 """
 
 from __future__ import annotations
 
+import tempfile
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hgtool.learn.dataset import Source, Trial
+from hgtool.errors import RunFault
+from hgtool.learn.dataset import Source, Trial, load_trials
 from hgtool.learn.policy import Policy
 from hgtool.learn.train import (
     TrainConfig,
     TrialError,
     Yardsticks,
-    final_errors,
-    learn,
+    recorded_rig,
     split_trials,
+    teach,
 )
+from hgtool.rig import PlaceCfg, Rig
 
 PAPER_FINAL_ERROR_PCT = 4.4
+PLACES_SECONDS = 5.0
 
 
 @dataclass(frozen=True)
@@ -45,6 +54,9 @@ def variants(base: TrainConfig) -> list[Variant]:
         Variant("hierarchical", replace(base, arch="hierarchical")),
         Variant("hierarchical, no history", replace(base, arch="hierarchical", history=0)),
         Variant("flat", replace(base, arch="flat")),
+        Variant("hierarchical, the recorded commands", replace(base, teacher="commands")),
+        Variant("paper-faithful (commands, no teacher forcing)",
+                replace(base, teacher="commands", teacher_forcing=False)),
     ]
 
 
@@ -55,28 +67,36 @@ class VariantResult:
     final_mm: list[float]
     train_seconds: list[float]
     step_ms: dict[str, float]
+    final_mode: str = ""
+    places: Any = None  # replay.Outcomes of the fold-0 model at new places, where simulated
 
     def run(self, train: Sequence[Trial], val: Sequence[Trial], test: Sequence[Trial],
-            cfg: TrainConfig) -> None:
+            cfg: TrainConfig, rig: Rig | None) -> Policy:
         """One training run: its time, its end errors on ``test``, and (the first time) the
         time of one inference step."""
-        t0 = time.perf_counter()
-        policy, _ = learn(train, val, cfg)
-        self.train_seconds.append(time.perf_counter() - t0)
-        for e in final_errors(policy, test):
+        taught = teach(train, val, cfg, rig)
+        self.train_seconds.append(taught.seconds)
+        errors, self.final_mode = taught.held_out(test, cfg)
+        for e in errors:
             self.final_pct.append(e.final_pct)
             self.final_mm.append(e.final_mm)
         if not self.step_ms:
-            self.step_ms = step_time_ms(policy)
+            self.step_ms = step_time_ms(taught.policy)
+        return taught.policy
 
     def to_json(self) -> dict[str, Any]:
-        return {"name": self.name, "final_error_pct": _stats(self.final_pct),
-                "final_error_mm": _stats(self.final_mm),
-                "train_seconds": float(np.mean(self.train_seconds)), "step_ms": self.step_ms,
-                "trials": len(self.final_pct)}
+        out = {"name": self.name, "final_error_pct": _stats(self.final_pct),
+               "final_error_mm": _stats(self.final_mm), "final_error_mode": self.final_mode,
+               "train_seconds": float(np.mean(self.train_seconds)), "step_ms": self.step_ms,
+               "trials": len(self.final_pct)}
+        if self.places is not None:
+            out["places"] = self.places.to_json()
+        return out
 
 
-def _stats(v: Sequence[float]) -> dict[str, float]:
+def _stats(v: Sequence[float]) -> dict[str, float | None]:
+    if not v:
+        return {"median": None, "p90": None}
     return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90))}
 
 
@@ -126,23 +146,57 @@ ONE_SEQUENCE = "the paper's test"  # the hierarchy, one sequence learned and rep
 
 def one_sequence(trials: Sequence[Trial], base: TrainConfig, n: int,
                  on_fold: Callable[[str, int], None] = lambda name, fold: None) -> VariantResult:
-    """The paper's test on ``n`` trials spread over the recording: each alone is learned,
-    then replayed (open loop) on itself."""
+    """The paper's test on ``n`` trials spread over the recording: each alone is learned
+    from its recorded commands, then replayed (open loop) on itself."""
     res = VariantResult(ONE_SEQUENCE, [], [], [], {})
+    cfg = replace(base, teacher="commands")
     picks = sorted(set(np.linspace(0, len(trials) - 1, n).round().astype(int).tolist()))
     for f, i in enumerate(picks):
         on_fold(ONE_SEQUENCE, f)
-        res.run([trials[i]], [], [trials[i]], base)
+        res.run([trials[i]], [], [trials[i]], cfg, None)
     return res
 
 
+def trial_places(trials: Sequence[Trial]) -> list[tuple[float, float]]:
+    """Where the trials' objects lay (x, y), each place once."""
+    return sorted({(t.object_place[0], t.object_place[1]) for t in trials if t.object_place})
+
+
+@dataclass
+class Comparison:
+    results: list[VariantResult]
+    baseline: Any = None  # replay.Outcomes of the visual servo at the same new places
+    operator: Any = None  # and of the simulated person there
+    new_places: list[PlaceCfg] = field(default_factory=list)
+
+
+def judge_at_places(rig: Rig, policy: Policy | None, spots: list[PlaceCfg], seed: int,
+                    who: str) -> Any:
+    """The model (``who`` "model"), the visual servo or the person at ``spots``, 5 s each."""
+    from hgtool.replay import judged_at, policy_controller, visual_servo
+
+    steps = round(PLACES_SECONDS * rig.camera.fps)
+    drive = {"model": lambda: policy_controller(policy, rig) if policy else None,
+             "baseline": lambda: visual_servo(rig), "person": lambda: None}[who]()
+    return judged_at(rig, spots, steps, seed, drive, f"hgtool bench learning: {who}")
+
+
 def compare(trials: Sequence[Trial], sources: Sequence[Source], base: TrainConfig, k: int,
-            sequences: int = 0,
-            on_fold: Callable[[str, int], None] = lambda name, fold: None) -> list[VariantResult]:
-    """The k-fold comparison of the variants, then (``sequences`` > 0) the paper's test."""
+            sequences: int = 0, new_places: int = 20,
+            on_fold: Callable[[str, int], None] = lambda name, fold: None) -> Comparison:
+    """The k-fold comparison of the variants, then (``sequences`` > 0) the paper's test;
+    on a simulated rig, each variant's fold-0 model, the visual servo and the person at
+    ``new_places`` new places (0: none)."""
+    from hgtool.replay import draw_new_places
+
     del sources
-    results = []
+    rig = recorded_rig(trials)
+    simulated = rig is not None and all(t.object_place is not None for t in trials)
+    out = Comparison([])
     splits = folds(trials, k, base.seed)
+    if simulated and new_places > 0:
+        assert rig is not None
+        out.new_places = draw_new_places(rig, trial_places(trials), new_places, base.seed)
     for variant in variants(base):
         res = VariantResult(variant.name, [], [], [], {})
         for f, held in enumerate(splits):
@@ -150,8 +204,77 @@ def compare(trials: Sequence[Trial], sources: Sequence[Source], base: TrainConfi
             held_set = set(held)
             rest = [t for i, t in enumerate(trials) if i not in held_set]
             test = [trials[i] for i in held]
-            res.run(*split_trials(rest, base.val_fraction, base.seed + f), test, variant.cfg)
-        results.append(res)
+            policy = res.run(*split_trials(rest, base.val_fraction, base.seed + f), test,
+                             variant.cfg, rig)
+            if f == 0 and out.new_places:
+                assert rig is not None
+                on_fold(f"{variant.name}: new places", f)
+                res.places = judge_at_places(rig, policy, out.new_places, base.seed, "model")
+        out.results.append(res)
     if sequences > 0:
-        results.append(one_sequence(trials, base, sequences, on_fold))
-    return results
+        out.results.append(one_sequence(trials, base, sequences, on_fold))
+    if out.new_places:
+        assert rig is not None
+        on_fold("the visual servo and the person at the new places", 0)
+        out.baseline = judge_at_places(rig, None, out.new_places, base.seed, "baseline")
+        out.operator = judge_at_places(rig, None, out.new_places, base.seed, "person")
+    return out
+
+
+@dataclass(frozen=True)
+class EffectRow:
+    """Demonstrations of one condition, learnt one way, and how the model does."""
+
+    guidance: str  # "guided" or "unguided": the demonstrations
+    teacher: str  # "person" or "commands"
+    places: Any  # replay.Outcomes at the new places
+    final_pct: float | None  # median held-out end error
+    final_mode: str
+    train_seconds: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"demonstrations": self.guidance, "teacher": self.teacher,
+                **self.places.to_json(), "final_error_pct": self.final_pct,
+                "final_error_mode": self.final_mode, "train_seconds": round(self.train_seconds, 2)}
+
+
+def guidance_effect(rig: Rig, base: TrainConfig, *, trials: int, places: int, seed: int,
+                    new_places: int = 20,
+                    on_step: Callable[[str], None] = lambda what: None) -> tuple[list[EffectRow], Any]:
+    """The paper's thesis, measured: the same simulated people record the same places with
+    and without guidance; each set is learnt by ``train``'s pipeline (with the idle start
+    before the first movement cut the same way), taught by the person and taught the
+    recorded commands; each model then drives at the same new places. Returns the rows and
+    the visual servo's figures at those places."""
+    from hgtool.record import RecordOptions, Session
+    from hgtool.replay import draw_new_places
+
+    rows: list[EffectRow] = []
+    baseline = None
+    with tempfile.TemporaryDirectory() as tmp:
+        recorded: dict[str, list[Trial]] = {}
+        for guidance in ("on", "off"):
+            on_step(f"recording {trials} {'guided' if guidance == 'on' else 'unguided'} trials")
+            path = Path(tmp) / f"{guidance}.mcap"
+            result = Session(rig, RecordOptions(out=path, trials=trials, places=places, seed=seed,
+                                                guidance=guidance,
+                                                command="hgtool bench learning --guidance-effect")).run()
+            if result.fault:
+                raise RunFault(result.fault)
+            recorded[guidance] = load_trials([path])[0]
+        spots = draw_new_places(rig, trial_places(recorded["on"]), new_places, seed)
+        for guidance, demos in recorded.items():
+            train, val = split_trials(demos, base.val_fraction, base.seed)
+            for teacher in ("person", "commands"):
+                on_step(f"{'guided' if guidance == 'on' else 'unguided'} demonstrations, "
+                        f"taught by the {teacher}")
+                cfg = replace(base, teacher=teacher)  # type: ignore[arg-type]
+                taught = teach(train, val, cfg, rig)
+                errors, mode = taught.held_out(val, cfg)
+                final = float(np.median([e.final_pct for e in errors])) if errors else None
+                rows.append(EffectRow("guided" if guidance == "on" else "unguided", teacher,
+                                      judge_at_places(rig, taught.policy, spots, seed, "model"),
+                                      final, mode, taught.seconds))
+        on_step("the visual servo at the new places")
+        baseline = judge_at_places(rig, None, spots, seed, "baseline")
+    return rows, baseline

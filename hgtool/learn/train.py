@@ -62,8 +62,8 @@ class TrainConfig:
     teacher: Literal["auto", "person", "commands"] = "auto"
     hold: bool = True  # also learn when the person lets go of the stick (policy.Hold)
     hold_views: int = 2000  # with the person as teacher: views all over the image they judge
-    nearby: int = 2  # with the person as teacher: copies of each trial a little off its poses
-    nearby_deg: float = 1.5  # how far off (std per joint)
+    nearby: int = 4  # with the person as teacher: copies of each trial a little off its poses
+    nearby_deg: float = 3.0  # how far off (std of the base yaw, and as much of the reach)
 
 
 @dataclass(frozen=True)
@@ -428,30 +428,54 @@ def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
     return train_on(trials, sources, cfg, out, progress)
 
 
+@dataclass
+class Taught:
+    """A trained policy, who taught it (None: the recorded commands), and how long it took."""
+
+    policy: Policy
+    epochs: list[int]
+    teacher: PersonTeacher | None
+    seconds: float
+
+    def shown(self, trials: Sequence[Trial], cfg: TrainConfig) -> list[Trial]:
+        """Trials as the figures read them: from their first movement (``cut_idle``: the
+        end and the path are the same; a model is not asked when a person would start),
+        labelled as they were taught."""
+        out = [without_idle_start(t) for t in trials] if cfg.cut_idle else list(trials)
+        return self.teacher.label_all(out) if self.teacher is not None else out
+
+    def held_out(self, trials: Sequence[Trial], cfg: TrainConfig) -> tuple[list[TrialError], str]:
+        """The paper's end error of held-out ``trials``, and how it was measured: a policy
+        taught by the person answers the view, so it is judged driving the simulated rig
+        (closed loop); one taught the commands, by its rollout fed the recorded object
+        positions (open loop, the paper's)."""
+        if self.teacher is not None:
+            from hgtool.replay import closed_loop_errors  # replay builds on learn, not back
+
+            return closed_loop_errors(self.policy, self.teacher.rig, trials, cfg.seed), "closed loop"
+        return final_errors(self.policy, self.shown(trials, cfg)), "open loop"
+
+
+def teach(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig, rig: Rig | None,
+          progress: Progress = Progress()) -> Taught:
+    """Choose the teacher for these trials and the rig they were recorded on, and learn."""
+    teacher = choose_teacher(cfg, rig, [*train, *val])
+    t0 = time.perf_counter()
+    policy, epochs = learn(train, val, cfg, progress, teacher)
+    return Taught(policy, epochs, teacher, time.perf_counter() - t0)
+
+
 def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfig,
              out: Path | None, progress: Progress = Progress()) -> Report:
     train, val = split_trials(trials, cfg.val_fraction, cfg.seed)
     rig = recorded_rig(trials)
-    teacher = choose_teacher(cfg, rig, trials)
-    t0 = time.perf_counter()
-    policy, epochs = learn(train, val, cfg, progress, teacher)
-    seconds = time.perf_counter() - t0
-    # the figures: on the trials as recorded, from their first movement (``cut_idle``: the
-    # end and the path are the same; the model is not asked when the person would start)
-    def shown(ts: Sequence[Trial]) -> list[Trial]:
-        out = [without_idle_start(t) for t in ts] if cfg.cut_idle else list(ts)
-        return teacher.label_all(out) if teacher is not None else out  # as it was taught
-
-    if teacher is not None:  # a policy that answers the view: judged driving, closed loop
-        from hgtool.replay import closed_loop_errors  # replay builds on learn, not back
-
-        final, mode = closed_loop_errors(policy, teacher.rig, val, cfg.seed), "closed loop"
-    else:
-        final, mode = final_errors(policy, shown(val)), "open loop"
+    taught = teach(train, val, cfg, rig, progress)
+    policy, teacher = taught.policy, taught.teacher
+    final, mode = taught.held_out(val, cfg)
     report = Report(cfg.arch, cfg.history, len(train), len(val),
-                    joint_errors(policy, shown(train), shown(val)), final,
-                    seconds, str(out) if out else None, epochs, Yardsticks.of(val, trials),
-                    mode, "person" if teacher is not None else "commands")
+                    joint_errors(policy, taught.shown(train, cfg), taught.shown(val, cfg)), final,
+                    taught.seconds, str(out) if out else None, taught.epochs,
+                    Yardsticks.of(val, trials), mode, "person" if teacher is not None else "commands")
     if out is not None:
         policy.header = {
             "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
