@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 import tempfile
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -21,6 +23,15 @@ from hgtool.trials import GuidanceMode
 
 def _one(rig: Rig, opts: RecordOptions) -> RecordResult:
     return Session(rig, opts).run()
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    """fork where it is safe (Linux, no other thread running here: a copy of this process,
+    with nothing to import again, and no ``if __name__ == "__main__"`` asked of a caller's
+    script); else spawn, a fresh interpreter per worker."""
+    if sys.platform == "linux" and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("spawn")
 
 
 def default_jobs(sessions: int) -> int:
@@ -46,8 +57,7 @@ def run_people(rig: Rig, guidance: GuidanceMode, seeds: Sequence[int], *, trials
                 results.append(_one(rig, o))
                 done(k + 1)
             return results
-        # spawn: a fresh interpreter per worker, whatever threads this process runs
-        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(jobs, mp_context=_context()) as pool:
             futures = [pool.submit(_one, rig, o) for o in opts]
             results = []
             for k, f in enumerate(futures):
