@@ -184,7 +184,7 @@ def print_learning_bench(comparison: Comparison, trials: int, folds: int,
     table = Table(title=f"{folds}-fold comparison over {trials} trials: final end-effector "
                   "error (% of the path travelled; mm)", title_justify="left",
                   caption=". ".join(captions), caption_justify="left", box=box.SIMPLE_HEAD)
-    table.add_column("variant", no_wrap=True)
+    table.add_column("variant", max_width=26)
     # short headers: the table fits 80 columns
     for col in ("median\n%", "p90\n%", "median\nmm", "held\n%", "ms", "train\ns"):
         table.add_column(col, justify="right")

@@ -387,8 +387,8 @@ def test_bench_learning_runs(sim_trials, capsys):
     assert code == 0, err
     data = json.loads(stdout)
     assert [v["name"] for v in data["variants"]] == [
-        "hierarchical", "hierarchical, no history", "flat", "hierarchical, the recorded commands",
-        "paper-faithful (commands, no teacher forcing)", ONE_SEQUENCE]
+        "hierarchical", "hierarchical, no history", "flat", "hierarchical, commands",
+        "paper-faithful", ONE_SEQUENCE]
     assert [v["trials"] for v in data["variants"]] == [15, 15, 15, 15, 15, 2]
     modes = [v["final_error_mode"] for v in data["variants"]]
     assert modes == ["closed loop"] * 3 + ["open loop"] * 3  # the person's answers drive; commands roll out

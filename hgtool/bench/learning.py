@@ -54,9 +54,8 @@ def variants(base: TrainConfig) -> list[Variant]:
         Variant("hierarchical", replace(base, arch="hierarchical")),
         Variant("hierarchical, no history", replace(base, arch="hierarchical", history=0)),
         Variant("flat", replace(base, arch="flat")),
-        Variant("hierarchical, the recorded commands", replace(base, teacher="commands")),
-        Variant("paper-faithful (commands, no teacher forcing)",
-                replace(base, teacher="commands", teacher_forcing=False)),
+        Variant("hierarchical, commands", replace(base, teacher="commands")),
+        Variant("paper-faithful", replace(base, teacher="commands", teacher_forcing=False)),
     ]
 
 
