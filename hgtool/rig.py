@@ -13,7 +13,14 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from hgtool.errors import BadInput
 
@@ -25,11 +32,15 @@ else:  # pragma: no cover - exercised on 3.10 only
 Byte = Annotated[int, Field(ge=0, le=255)]
 Hue = Annotated[int, Field(ge=0, le=179)]  # OpenCV's 8-bit hue is 0..179
 Sign = Annotated[float, Field(ge=-1.0, le=1.0)]
+Metres = Annotated[float, Field(ge=-10.0, le=10.0)]
+Degrees = Annotated[float, Field(ge=-360.0, le=360.0)]
+MAX_BYTES = 1 << 20  # a rig file is a few kB; anything near this is not one
 
 
 class Section(BaseModel):
-    # strict: a TOML string is never taken for a number; extra='forbid': typos are errors.
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+    # strict: a TOML string is never taken for a number; extra='forbid': typos are errors;
+    # no NaN or infinity anywhere (TOML has both, and no rig value can be either).
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
 
 
 class CameraCfg(Section):
@@ -82,6 +93,11 @@ class JointCfg(Section):
     def _ordered(self) -> JointCfg:
         if not self.min <= self.center <= self.max:
             raise ValueError(f"expected min <= center <= max, got {self.min}, {self.center}, {self.max}")
+        if not self.us_min < self.us_max:
+            raise ValueError(f"expected us_min < us_max, got {self.us_min}, {self.us_max}")
+        if not self.us_min <= self.us_center <= self.us_max:
+            raise ValueError(f"expected us_min <= us_center <= us_max, got {self.us_min}, "
+                             f"{self.us_center}, {self.us_max}")
         return self
 
 
@@ -101,14 +117,15 @@ class ArmCfg(Section):
     protocol: Literal["sim", "p2os", "ssc32"] = "sim"
     port: str = ""
     baud: Literal[9600, 19200, 38400, 57600, 115200] = 9600
+    """Bits per second, a whole number (9600.0 is refused: a TOML float is not a baud rate)."""
     joints: list[JointCfg] = Field(default_factory=_default_joints, min_length=6, max_length=6)
-    home_deg: list[float] = Field(
+    home_deg: list[Degrees] = Field(
         # camera 0.34 m out, 0.25 m above the table, looking straight down (see arm_model)
         default_factory=lambda: [0.0, 15.8339, -69.1349, 0.0, -36.699],
         min_length=5,
         max_length=5,
     )
-    camera_offset_m: list[float] = Field(
+    camera_offset_m: list[Annotated[float, Field(ge=-0.5, le=0.5)]] = Field(
         # camera on top of the gripper: 3 cm behind its tip, 3.5 cm above the jaws' axis
         default_factory=lambda: [-0.03, 0.035, 0.0],
         min_length=3,
@@ -125,6 +142,13 @@ class ArmCfg(Section):
     """No reply (or status) for this long is an arm fault."""
     armpac_status_first: bool = True
     """ARMpac byte order: the manual's and Player's (status, then motion), or ARIA's."""
+
+    @field_validator("baud", mode="before")
+    @classmethod
+    def _whole_baud(cls, value: Any) -> Any:
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ValueError(f"expected a whole number of bits per second, got {value!r}")
+        return value
 
     @model_validator(mode="after")
     def _home_in_limits(self) -> ArmCfg:
@@ -144,9 +168,9 @@ class VisionCfg(Section):
     # A saturated red-orange; when low hue > high hue the range wraps around 180 (reds).
     hsv_low: list[Byte] = Field(default_factory=lambda: [170, 120, 70], min_length=3, max_length=3)
     hsv_high: list[Byte] = Field(default_factory=lambda: [12, 255, 255], min_length=3, max_length=3)
-    min_area_px: int = Field(20, ge=1)
+    min_area_px: int = Field(20, ge=1, le=16_777_216)
     open_kernel_px: int = Field(3, ge=1, le=15)
-    object_size_mm: list[float] = Field(
+    object_size_mm: list[Annotated[float, Field(gt=0, le=1000)]] = Field(
         default_factory=lambda: [25.0, 30.0], min_length=2, max_length=2
     )
     center_area_px: float = Field(10.0, gt=0, le=200)
@@ -175,9 +199,9 @@ class GuidanceCfg(Section):
     axis_signs: list[Sign] = Field(default_factory=lambda: [1.0, -1.0], min_length=2, max_length=2)
     """T_Cam→Joy's signs: image u → stick x (right), image v (down) → stick y (forward)."""
     rotation_deg: float = Field(0.0, ge=-180, le=180)
-    far_sizes: float = Field(3.0, gt=0)
+    far_sizes: float = Field(3.0, gt=0, le=100)
     """Offsets over this many object sizes are 'far'."""
-    too_close_sizes: float = Field(1.0, gt=0)
+    too_close_sizes: float = Field(1.0, gt=0, le=100)
     """Offsets under this many object sizes (but outside the centre area) are 'too close'."""
     coefficient_rule: Literal["approach", "literal"] = "approach"
     """k_pc at or beyond the waypoint along the approach (the same on either side of the
@@ -221,8 +245,8 @@ class MappingCfg(Section):
     deadzone: float = Field(0.06, ge=0, lt=1)
     yaw_rate_deg_s: float = Field(16.0, gt=0, le=180)
     reach_rate_m_s: float = Field(0.08, gt=0, le=1)
-    reach_min_m: float = Field(0.27, gt=0)
-    reach_max_m: float = Field(0.385, gt=0)
+    reach_min_m: float = Field(0.27, gt=0, le=10)
+    reach_max_m: float = Field(0.385, gt=0, le=10)
     joint_axes: dict[StickAxis, Annotated[int, Field(ge=1, le=5)]] = Field(
         default_factory=_default_joint_axes)
     joint_rate_deg_s: float = Field(30.0, gt=0, le=180)
@@ -239,9 +263,9 @@ class MappingCfg(Section):
 class PlaceCfg(Section):
     """Where the object lies on the table, in the arm's base frame."""
 
-    x_m: float
-    y_m: float
-    yaw_deg: float = 0.0
+    x_m: Metres
+    y_m: Metres
+    yaw_deg: Degrees = 0.0
 
 
 def _default_places() -> list[PlaceCfg]:
@@ -266,7 +290,13 @@ class TrialsCfg(Section):
     home_tolerance_deg: float = Field(1.0, gt=0, le=20)
     place_margin_px: float = Field(30.0, ge=0, le=200)
     """Drawn places keep the whole object this far inside the image at the start."""
-    places: list[PlaceCfg] = Field(default_factory=_default_places, min_length=1)
+    places: list[PlaceCfg] = Field(default_factory=_default_places, min_length=1, max_length=10_000)
+
+    @model_validator(mode="after")
+    def _hold_in_time(self) -> TrialsCfg:
+        if self.hold_s >= self.timeout_s:
+            raise ValueError(f"hold_s expected below timeout_s ({self.timeout_s}), got {self.hold_s}")
+        return self
 
 
 class OperatorCfg(Section):
@@ -318,8 +348,18 @@ class BaselineCfg(Section):
     max_deflection: float = Field(1.0, gt=0, le=1)
 
 
+class ReplayCfg(Section):
+    """The live gates of a learned model (see ``hgtool replay --help``)."""
+
+    max_joint_rate_deg_s: float = Field(90.0, gt=0, le=720)
+    """A model step that would move any joint faster than this is a fault: about twice
+    the fastest joint a person's full stick commands through the mapping (46°/s on the
+    simulated rig's elbow), so that a sane model never meets it and a broken one cannot
+    swing the arm."""
+
+
 class SimCfg(Section):
-    table_z_m: float = Field(-0.40, le=0)
+    table_z_m: float = Field(-0.40, ge=-10, le=0)
     table_bgr: list[Byte] = Field(default_factory=lambda: [150, 158, 166], min_length=3, max_length=3)
     object_bgr: list[Byte] = Field(default_factory=lambda: [40, 70, 225], min_length=3, max_length=3)
     noise_std: float = Field(3.0, ge=0, le=50)
@@ -336,6 +376,7 @@ class Rig(Section):
     trials: TrialsCfg = TrialsCfg()
     operator: OperatorCfg = OperatorCfg()
     baseline: BaselineCfg = BaselineCfg()
+    replay: ReplayCfg = ReplayCfg()
     sim: SimCfg = SimCfg()
 
     def to_toml(self) -> str:
@@ -376,7 +417,11 @@ def describe_error(error: Mapping[str, Any]) -> str:
         return f"{_key(loc)}: required key is missing"
     msg = error["msg"].replace("Input should be", "expected").replace("Value error, ", "")
     where = _key(loc)
-    return f"{where}: {msg}, got {error['input']!r}" if where else f"{msg}"
+    if kind == "value_error" or not where:  # our own checks already say what they got
+        return f"{where}: {msg}" if where else msg
+    if kind == "finite_number":
+        msg = "expected a finite number"
+    return f"{where}: {msg}, got {error['input']!r}"
 
 
 def parse_rig(data: dict[str, Any], source: str) -> Rig:
@@ -391,13 +436,21 @@ def load_rig(path: Path | str | None) -> Rig:
     if path is None:
         return Rig()
     path = Path(path)
+    if path.is_dir():
+        raise BadInput(f"{path}: cannot read the rig file: it is a directory")
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as f:  # bounded: a device or a pipe may never end
+            raw = f.read(MAX_BYTES + 1)
+        text = raw.decode("utf-8-sig")  # an editor's byte-order mark is not an error
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         raise BadInput(f"{path}: cannot read the rig file: {reason}") from None
+    if len(raw) > MAX_BYTES:
+        raise BadInput(f"{path}: not a rig file: larger than {MAX_BYTES // 1024} KiB")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise BadInput(f"{path}: TOML syntax error: {exc}") from None
+    except RecursionError:
+        raise BadInput(f"{path}: TOML nested too deeply to be a rig file") from None
     return parse_rig(data, str(path))
