@@ -49,10 +49,11 @@ class PolicyController:
 
     - ``deadman``: the model runs only while this button is held; on release the arm holds
       where it is (``measured()``) and the model waits; pressed again, it goes on.
-    - A non-finite output, or one beyond a joint's limits by more than ``margin_rad``, is a
-      fault (the session then holds the arm and stops or parks it): a model that far out is
-      not to be trusted with the rest of the step either. Within that margin the output is
-      clamped to the limits.
+    - A non-finite output, one at or beyond a joint's limits by ``margin_rad`` or more, or
+      one that moves a joint by ``max_step_rad`` or more in one step, is a fault (the
+      session then holds the arm and stops or parks it): a model that far out is not to be
+      trusted with the rest of the step either. Within that margin the output is clamped
+      to the limits.
     - ``lost_s``: an object unseen for this long is a fault (live); otherwise the last seen
       position is kept, as in training.
     - ``obj``: open loop: trial k is fed ``obj[k]``, the positions recorded in the taught
@@ -65,9 +66,12 @@ class PolicyController:
     def __init__(self, policy: Policy, limits: JointLimits, *, deadman: str | None = None,
                  measured: Callable[[], Sequence[float]] | None = None,
                  lost_s: float | None = None, fps: float = 30.0,
-                 margin_rad: float = math.radians(10),
+                 margin_rad: float = math.radians(10), max_step_rad: float = math.inf,
                  obj: Sequence[np.ndarray] | None = None, strict: bool = True) -> None:
-        self.policy, self.limits = policy, limits
+        if policy.joints != len(JOINTS):
+            raise BadInput(f"the model drives {policy.joints} joints "
+                           f"({', '.join(policy.joint_names)}); this arm has {len(JOINTS)}")
+        self.policy, self.limits, self.max_step = policy, limits, max_step_rad
         self.outbox: list[tuple[str, int, Any]] = []  # the loop logs these with the tick
         self.deadman, self.measured, self.lost_s, self.fps = deadman, measured, lost_s, fps
         self.margin, self.recorded, self.strict = margin_rad, obj, strict
@@ -117,14 +121,22 @@ class PolicyController:
                 return self.last_q
             raise RunFault(f"model: non-finite output at step {self.steps}: {np.round(nxt, 4).tolist()}")
         low, high = self.limits.low - self.margin, self.limits.high + self.margin
-        bad = np.flatnonzero((nxt < low) | (nxt > high))
-        if bad.size and not self.strict:
+        bad = np.flatnonzero((nxt <= low) | (nxt >= high))  # at the bound is beyond it
+        jump = np.flatnonzero(np.abs(nxt - self.last_q) >= self.max_step)
+        if (bad.size or jump.size) and not self.strict:
             self.bad_outputs += 1
+            nxt = self.last_q + np.clip(nxt - self.last_q, -0.999 * self.max_step,
+                                        0.999 * self.max_step)
         elif bad.size:
             j = int(bad[0])
             raise RunFault(f"model: output out of range at step {self.steps}: {JOINTS[j]} = "
                            f"{math.degrees(nxt[j]):.1f}° (limits {math.degrees(self.limits.low[j]):.1f}°"
                            f"..{math.degrees(self.limits.high[j]):.1f}°)")
+        elif jump.size:
+            j = int(jump[0])
+            raise RunFault(f"model: {JOINTS[j]} would move "
+                           f"{math.degrees(abs(nxt[j] - self.last_q[j])):.1f}° in one step at step "
+                           f"{self.steps} (at most {math.degrees(self.max_step):.1f}°)")
         self.last_q = self.limits.clamp(nxt)
         return self.last_q
 
@@ -276,7 +288,14 @@ ControllerFactory = Callable[[Session], Any]
 def policy_controller(policy: Policy, rig: Rig,
                       obj: Sequence[np.ndarray] | None = None) -> ControllerFactory:
     """The model as a dry run's controller: a bad output fails its trial, not the run."""
-    return lambda s: PolicyController(policy, s.limits, obj=obj, fps=rig.camera.fps, strict=False)
+    return lambda s: PolicyController(policy, s.limits, obj=obj, fps=rig.camera.fps,
+                                      max_step_rad=max_step_rad(rig), strict=False)
+
+
+def max_step_rad(rig: Rig) -> float:
+    """The most one model step may move a joint: the rig's ``[replay] max_joint_rate_deg_s``
+    over one frame."""
+    return math.radians(rig.replay.max_joint_rate_deg_s) / rig.camera.fps
 
 
 def visual_servo(rig: Rig) -> ControllerFactory:
@@ -446,7 +465,8 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
     hooks = Hooks(
         controller=lambda s: PolicyController(policy, s.limits, deadman=deadman,
                                               measured=lambda: s.arm.state().positions,
-                                              lost_s=0.5, fps=rig.camera.fps),
+                                              lost_s=0.5, fps=rig.camera.fps,
+                                              max_step_rad=max_step_rad(rig)),
         stage=lambda s: ReplayStage(s.world if s.sources["camera"] == "sim" else None, say,
                                     deadman, s.world.operator if s.sources["joystick"] == "sim"
                                     else None),

@@ -61,6 +61,33 @@ class TestController:
         with pytest.raises(RunFault, match=r"out of range at step 1: j1 = 105\.0°"):
             c.step(SEEN, JoystickState(), 1 / 30, 0)
 
+    def test_at_the_bound_is_beyond_it(self):
+        c = PolicyController(stepping(100.0), self.limits)  # exactly limit + margin
+        c.reset(HOME)
+        with pytest.raises(RunFault, match="out of range"):
+            c.step(SEEN, JoystickState(), 1 / 30, 0)
+
+    def test_one_step_may_not_swing_a_joint(self):
+        gate = math.radians(3.0)
+        c = PolicyController(stepping(2.9), self.limits, max_step_rad=gate)
+        c.reset(HOME)
+        c.step(SEEN, JoystickState(), 1 / 30, 0)  # under the gate: it moves
+        c = PolicyController(stepping(3.0), self.limits, max_step_rad=gate)
+        c.reset(HOME)
+        with pytest.raises(RunFault, match=r"j1 would move 3\.0° in one step"):
+            c.step(SEEN, JoystickState(), 1 / 30, 0)
+        c = PolicyController(stepping(8.0), self.limits, max_step_rad=gate, strict=False)
+        c.reset(HOME)
+        q = c.step(SEEN, JoystickState(), 1 / 30, 0)
+        assert 0 < math.degrees(q[0] - HOME[0]) < 3.0 and c.bad_outputs == 1
+
+    def test_a_model_for_another_arm_is_refused(self):
+        from hgtool.errors import BadInput
+
+        three = Policy("hierarchical", 0, ("a", "b", "c"), stepping(1.0).nets[:3])
+        with pytest.raises(BadInput, match="drives 3 joints"):
+            PolicyController(three, self.limits)
+
     def test_a_dry_run_counts_bad_outputs_instead_of_stopping(self):
         c = PolicyController(stepping(float("nan")), self.limits, strict=False)
         c.reset(HOME)
@@ -198,7 +225,11 @@ class TestLiveThroughTheSimulatedArm:
         assert rec.complete and rec.topic("/trial")[-1].data["event"] == "abort"
 
     def test_limits_clamp(self, tmp_path):
-        _, sent = self.run(tmp_path, stepping(95.0), steps=2)
+        rig = self.rig.model_copy(update={  # a slow camera and a fast gate: 144° a step
+            "joystick": self.rig.joystick.model_copy(update={"deadman_button": ""}),
+            "camera": self.rig.camera.model_copy(update={"fps": 5.0}),
+            "replay": self.rig.replay.model_copy(update={"max_joint_rate_deg_s": 720.0})})
+        _, sent = self.run(tmp_path, stepping(95.0), steps=2, rig=rig)
         j1 = [s[2] for s in sent if s[0] == p2.ARM_POS and s[3] == 1]
         assert 23 in j1  # +90° is tick 23 (sign −1); nothing beyond it was ever sent
         assert min(j1) >= 23

@@ -178,19 +178,120 @@ def load_policy(path: Path | str) -> Policy:
         raise BadInput(f"{path}: model format version {header.get('format_version')} from hgtool "
                        f"{header.get('hgtool_version')}; this hgtool {__version__} reads "
                        f"version {FORMAT_VERSION}")
+    if not isinstance(header, dict):
+        raise BadInput(f"{path}: damaged hgtool model (its header is a {type(header).__name__}, "
+                       "expected an object)")
     try:
-        nets = []
-        for i in range(1, int(header["nets"]) + 1):
-            n = header["normalisation"][f"net{i}"]
-            norm = Norm(*(np.asarray(n[k], dtype=float) for k in ("x_mean", "x_std", "d_mean", "d_std")))
-            w1, b1, w2, b2, ws = (tensors[f"net{i}.{k}"].astype(float) for k in WEIGHTS)
-            nets.append(Net(w1, b1, w2, b2, ws, norm))
-        hold = None
-        if "hold" in header:
-            w = [tensors[f"hold.{k}"].astype(float) for k in HOLD_WEIGHTS]
-            hold = Hold(*w, *(np.asarray(header["hold"][k], dtype=float)
-                              for k in ("x_mean", "x_std")))
-        return Policy(header["arch"], int(header["history"]), tuple(header["joint_names"]), nets,
-                      header, hold)
+        policy = _policy(header, tensors)
     except (KeyError, TypeError, ValueError) as exc:
         raise BadInput(f"{path}: damaged hgtool model (missing or bad {exc})") from None
+    except ModelError as exc:
+        raise BadInput(f"{path}: damaged hgtool model ({exc})") from None
+    return policy
+
+
+class ModelError(Exception):
+    """What is wrong with a model file's header or tensors (one line)."""
+
+
+MAX_JOINTS = 16
+MAX_HISTORY = 1000
+MAX_HIDDEN = 4096
+
+
+def _int(header: dict[str, Any], key: str, low: int, high: int) -> int:
+    value = header.get(key)
+    if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
+        raise ModelError(f"{key} expected a whole number in {low}..{high}, got {value!r}")
+    return value
+
+
+def _vector(values: Any, length: int, where: str, positive: bool = False) -> np.ndarray:
+    if not isinstance(values, list) or len(values) != length:
+        got = f"{len(values)} values" if isinstance(values, list) else repr(values)[:40]
+        raise ModelError(f"{where} expected {length} numbers, got {got}")
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        raise ModelError(f"{where} expected numbers")
+    arr = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(arr)) or (positive and not np.all(arr > 0)):
+        raise ModelError(f"{where} expected {'positive ' if positive else ''}finite numbers")
+    return arr
+
+
+def _tensor(tensors: dict[str, np.ndarray], name: str, shape: tuple[int, ...]) -> np.ndarray:
+    if name not in tensors:
+        raise ModelError(f"tensor {name} is missing")
+    t = tensors[name]
+    if t.dtype not in (np.float32, np.float64):
+        raise ModelError(f"tensor {name} expected float32, got {t.dtype}")
+    if t.shape != shape:
+        raise ModelError(f"tensor {name} expected shape {list(shape)}, got {list(t.shape)}")
+    if not np.all(np.isfinite(t)):
+        raise ModelError(f"tensor {name} holds non-finite values")
+    return t.astype(float)
+
+
+def _net(tensors: dict[str, np.ndarray], norms: dict[str, Any], i: int, inputs: int,
+         outputs: int) -> Net:
+    """Net i, every tensor's shape checked against the inputs and outputs it must have."""
+    w1 = tensors.get(f"net{i}.w1")
+    if w1 is None or w1.ndim != 2 or not 1 <= w1.shape[0] <= MAX_HIDDEN:
+        raise ModelError(f"tensor net{i}.w1 expected shape [hidden, {inputs}]"
+                         + (f", got {list(w1.shape)}" if w1 is not None else ", missing"))
+    hidden = int(w1.shape[0])
+    shapes = {"w1": (hidden, inputs), "b1": (hidden,), "w2": (outputs, hidden),
+              "b2": (outputs,), "ws": (outputs, inputs)}
+    w = {k: _tensor(tensors, f"net{i}.{k}", shapes[k]) for k in WEIGHTS}
+    n = norms.get(f"net{i}")
+    if not isinstance(n, dict):
+        raise ModelError(f"normalisation.net{i} is missing")
+    norm = Norm(_vector(n.get("x_mean"), inputs, f"normalisation.net{i}.x_mean"),
+                _vector(n.get("x_std"), inputs, f"normalisation.net{i}.x_std", positive=True),
+                _vector(n.get("d_mean"), outputs, f"normalisation.net{i}.d_mean"),
+                _vector(n.get("d_std"), outputs, f"normalisation.net{i}.d_std", positive=True))
+    return Net(w["w1"], w["b1"], w["w2"], w["b2"], w["ws"], norm)
+
+
+def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
+    """The policy a header and its tensors describe, checked against the architecture:
+    nothing with a missing net, a wrong shape or a non-finite number reaches an arm."""
+    arch = header.get("arch")
+    if arch not in ("hierarchical", "flat"):
+        raise ModelError(f"arch expected 'hierarchical' or 'flat', got {arch!r}")
+    history = _int(header, "history", 0, MAX_HISTORY)
+    names = header.get("joint_names")
+    if (not isinstance(names, list) or not 1 <= len(names) <= MAX_JOINTS
+            or not all(isinstance(n, str) and n for n in names) or len(set(names)) != len(names)):
+        raise ModelError(f"joint_names expected 1..{MAX_JOINTS} distinct names, got {names!r}"[:200])
+    joints = len(names)
+    expected_nets = joints if arch == "hierarchical" else 1
+    nets_declared = _int(header, "nets", 0, MAX_JOINTS)
+    if nets_declared != expected_nets:
+        raise ModelError(f"nets expected {expected_nets} for a {arch} model of {joints} joints, "
+                         f"got {nets_declared}")
+    norms = header.get("normalisation")
+    if not isinstance(norms, dict):
+        raise ModelError("normalisation expected an object")
+    if arch == "flat":
+        nets = [_net(tensors, norms, 1, 2 + joints * (history + 1), joints)]
+    else:  # level n: [P_O^C, θ_1..θ_{n−1}(t+1), θ_n(t..t−H)] → θ_n(t+1)
+        nets = [_net(tensors, norms, n, 2 + (n - 1) + history + 1, 1)
+                for n in range(1, joints + 1)]
+    expected = {f"net{i}.{k}" for i in range(1, len(nets) + 1) for k in WEIGHTS}
+    hold = None
+    if "hold" in header:
+        h = header["hold"]
+        w1 = tensors.get("hold.w1")
+        if not isinstance(h, dict) or w1 is None or w1.ndim != 2 or not 1 <= w1.shape[0] <= MAX_HIDDEN:
+            raise ModelError("the hold net expected a header entry and a tensor hold.w1 [hidden, 2]")
+        hidden = int(w1.shape[0])
+        shapes = {"w1": (hidden, 2), "b1": (hidden,), "w2": (1, hidden), "b2": (1,)}
+        hw = {k: _tensor(tensors, f"hold.{k}", shapes[k]) for k in HOLD_WEIGHTS}
+        hold = Hold(hw["w1"], hw["b1"], hw["w2"], hw["b2"],
+                    _vector(h.get("x_mean"), 2, "hold.x_mean"),
+                    _vector(h.get("x_std"), 2, "hold.x_std", positive=True))
+        expected |= {f"hold.{k}" for k in HOLD_WEIGHTS}
+    extra = sorted(set(tensors) - expected)
+    if extra:
+        raise ModelError(f"unexpected tensors {', '.join(extra[:3])}")
+    return Policy(arch, history, tuple(names), nets, header, hold)
