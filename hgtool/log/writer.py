@@ -28,7 +28,8 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 
 from hgtool import __version__
-from hgtool.log.schemas import SCHEMAS, TOPICS, stamp
+from hgtool.errors import RunFault
+from hgtool.log.schemas import SCHEMAS, TOPICS, log_message, stamp
 
 log = logging.getLogger(__name__)
 
@@ -148,6 +149,7 @@ class McapLog:
         self._flush_s = flush_s
         self.dropped = 0
         self.written = 0
+        self.bad_messages = 0  # left out because they could not be encoded
         # per batch (one tick's messages), on the writer thread: encoding, then writing (µs)
         self.encode_us: list[float] = []
         self.write_us: list[float] = []
@@ -191,12 +193,12 @@ class McapLog:
             if batch is _STOP:
                 self._queue.task_done()
                 return
-            if self._broken:
-                continue  # keep draining so that the loop never blocks on a dead writer
             try:
+                if self._broken:
+                    continue  # keep draining so that the loop never blocks on a dead writer
                 if batch is not None:
                     t0 = time.perf_counter_ns()
-                    encoded = [(topic, t_ns, encode(t_ns, payload)) for topic, t_ns, payload in batch]
+                    encoded = self._encode(batch)
                     t1 = time.perf_counter_ns()
                     for topic, t_ns, data in encoded:
                         self._write(topic, t_ns, data)
@@ -214,6 +216,23 @@ class McapLog:
             finally:
                 if batch is not None:
                     self._queue.task_done()
+
+    def _encode(self, batch: list[Item]) -> list[tuple[str, int, bytes]]:
+        """The batch's messages as bytes. One that cannot be encoded (a NaN from a bad
+        input, say) is left out, a ``/log`` error says which, and the session is told to
+        stop: the rest of the batch and of the run is still written."""
+        out = []
+        for topic, t_ns, payload in batch:
+            try:
+                out.append((topic, t_ns, encode(t_ns, payload)))
+            except (ValueError, TypeError, OverflowError) as exc:
+                self.bad_messages += 1
+                why = f"a {topic} message could not be recorded ({exc}); the session stops"
+                log.error("recording: %s", why)
+                out.append(("/log", t_ns, encode(t_ns, log_message(t_ns, "error", why))))
+                if self.error is None:
+                    self.error = RunFault(f"recording: {why}")
+        return out
 
     def _mirror(self, encoded: list[tuple[str, int, bytes]]) -> None:
         """Pass the batch on to the mirror; one that fails is dropped, the file goes on."""
