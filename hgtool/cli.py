@@ -747,11 +747,40 @@ def bench_inference(
         print(json.dumps({"model": str(model), "steps": steps, "step_ms": times}))
 
 
+def _click_error(name: str) -> type[Exception]:
+    """click's exception class ``name`` (typer vendors click in newer releases)."""
+    return next(c for c in typer.BadParameter.__mro__ if c.__name__ == name)
+
+
 def main() -> None:
-    """Entry point. typer reports usage errors itself (exit 2); hgtool's own errors become
-    one line on stderr and their exit code (2: bad input, 1: a run-time failure)."""
+    """Entry point. Every error is one line on stderr with its exit code: 2 for bad usage
+    or input (typer's usage errors too), 1 for a run-time failure, 130 for an interrupt
+    that came before there was anything to end safely."""
+    from hgtool import signals
+
+    usage_error, click_exception = _click_error("UsageError"), _click_error("ClickException")
+    signals.install()
     try:
-        app()
+        code = app(standalone_mode=False)
     except HgtoolError as exc:
         err.print(f"hgtool: error: {exc}", markup=False, highlight=False, soft_wrap=True)
         sys.exit(exc.exit_code)
+    except usage_error as exc:
+        ctx = getattr(exc, "ctx", None)
+        if type(exc).__name__ == "NoArgsIsHelpError":  # typer has printed the help
+            sys.exit(2)
+        where = ctx.command_path if ctx is not None else "hgtool"
+        hint = f" (see {where} --help)" if ctx is not None else ""
+        message = " ".join(exc.format_message().split())  # type: ignore[attr-defined]
+        err.print(f"{where}: error: {message}{hint}", markup=False, highlight=False,
+                  soft_wrap=True)
+        sys.exit(2)
+    except click_exception as exc:
+        message = " ".join(exc.format_message().split())  # type: ignore[attr-defined]
+        err.print(f"hgtool: error: {message}", markup=False, highlight=False, soft_wrap=True)
+        sys.exit(getattr(exc, "exit_code", 1))
+    except (KeyboardInterrupt, typer.Abort):
+        code = 130
+    if code == 130:  # typer turns an interrupt into exit 130
+        err.print(f"hgtool: {signals.reason()}", markup=False, highlight=False)
+    sys.exit(code if isinstance(code, int) else 0)

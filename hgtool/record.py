@@ -21,14 +21,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hgtool import __version__
+from hgtool import __version__, signals
 from hgtool.clock import Clock, VirtualClock, WallClock
 from hgtool.drivers.base import Arm, Camera, Haptics, JoystickState
 from hgtool.errors import BadInput, HgtoolError, RunFault
+from hgtool.guidance.divided_force import GuidanceForce
 from hgtool.joints import ticks_to_deg
 from hgtool.log.schemas import log_message
 from hgtool.log.writer import McapLog
-from hgtool.loop import Loop, Tick, percentile
+from hgtool.loop import Loop, Tick, force_message, percentile
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.devices import SimArm, SimCamera, SimHaptics
 from hgtool.sim.faults import Faults, SimDisk
@@ -231,6 +232,7 @@ class Session:
         self._status_due = 0.0
         self._status_mark = (0.0, 0)  # (wall time, frames) at the last status line
         self._spec: TrialSpec | None = None
+        self._started = False  # the trial in _spec has logged its start
         self._phase = "starting"
         self._trial_t0 = 0.0
         self._t0 = 0.0  # when the session began, on its clock
@@ -340,11 +342,12 @@ class Session:
             log_file = open_log(self.opts.out, self.rig, self.opts, self.clock, disk,
                                 getattr(self.arm, "step_rad", None))
         except BaseException:
-            for device in reversed(opened):
-                device.close()
-            for stream in (self.view, self.foxglove):
-                if stream is not None:
-                    stream.close()
+            with signals.deferred(self.opts.say):
+                for device in reversed(opened):
+                    device.close()
+                for stream in (self.view, self.foxglove):
+                    if stream is not None:
+                        stream.close()
             raise
         if self.foxglove is not None:
             log_file.mirror = self.foxglove.publish
@@ -365,7 +368,7 @@ class Session:
         except SessionEnded:
             self._end_by_person(loop)
         except KeyboardInterrupt:
-            fault = "interrupted (Ctrl-C)"
+            fault = signals.reason()
         except HgtoolError as exc:
             fault = str(exc)
         except Exception as exc:  # any bug must still end safely
@@ -391,6 +394,7 @@ class Session:
         earlier one fails (a device may be the reason we are here)."""
         t = self.clock.now()
         steps = [("zero the force", lambda: self.haptics.set_force(0.0, 0.0)),
+                 ("log the zeroed force", lambda: self._log_zero_force(loop, t)),
                  ("hold the arm", self.arm.hold)]
         if fault is not None:
             steps.append(("log the abort", lambda: self._abort(loop, t, fault)))
@@ -403,21 +407,29 @@ class Session:
         if self.foxglove is not None:  # after the recording: it streams the last messages too
             steps.append(("stop the Foxglove stream", self.foxglove.close))
         interrupted = False
-        for what, step in steps:
-            try:
-                step()
-            except KeyboardInterrupt:  # a second Ctrl-C: finish the safe ending first
-                interrupted = True
-            except Exception as exc:
-                log.warning("shutdown: could not %s: %s", what, exc)
+        with signals.deferred(self.opts.say):  # a second Ctrl-C: the safe ending first
+            for what, step in steps:
+                try:
+                    step()
+                except KeyboardInterrupt:  # raised by a step itself: the rest still run
+                    interrupted = True
+                except Exception as exc:
+                    log.warning("shutdown: could not %s: %s", what, exc)
         if interrupted:
             raise KeyboardInterrupt
+
+    def _log_zero_force(self, loop: Loop, t: float) -> None:
+        """The file shows the force going to zero at the end, whatever ended the run."""
+        t_ns = round(t * 1e9)
+        off = GuidanceForce(False, 0.0, 0.0, "none", (0.0, 0.0), (0.0, 0.0),
+                            self.rig.guidance.sigma)
+        loop.log_event(t_ns, "/guidance/force", force_message(off))
 
     def _abort_pending_trial(self, loop: Loop, t_ns: int) -> None:
         """The trial under way, if it has not ended yet, ends as aborted."""
         spec = self._spec
-        if spec is None or len(self.results) != spec.index:
-            return
+        if spec is None or not self._started or len(self.results) != spec.index:
+            return  # none under way (a fault while the person was getting ready, say)
         self.results.append(TrialResult(spec.index, spec.place, spec.guided, False, math.nan,
                                         "abort"))
         loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
@@ -479,7 +491,7 @@ class Session:
             pass
 
     def _run_trial(self, loop: Loop, spec: TrialSpec) -> None:
-        self._spec = spec
+        self._spec, self._started = spec, False
         self._go_home(loop)
         self._phase = "waiting for the person"
         self.stage.prepare(spec.index, len(self.plan), spec.place, self.places[spec.place],
@@ -499,6 +511,7 @@ class Session:
         loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
                                                    "guidance": spec.guided, "event": "start",
                                                    "elapsed_ms": 0.0})
+        self._started = True
         self._check(loop)
         outcome: str | None = clock.update(tick.frame.t, tick.target)
         while outcome is None:

@@ -27,9 +27,30 @@ def assert_ended_safely(session, result, path, reason):
     assert result.fault is not None and reason in result.fault
     rec = read_recording(path)
     assert rec.complete  # summary and footer: the plain reader opens it
-    assert rec.topic("/trial")[-1].data["event"] == "abort"
+    events = [m.data["event"] for m in rec.topic("/trial")]
+    # every trial that started has ended; one cut short by the fault ended as aborted
+    assert events.count("start") == len(events) - events.count("start")
+    assert events[-1] != "start"
     assert any(reason in m.data["message"] for m in rec.topic("/log"))
+    forces = rec.topic("/guidance/force")
+    assert (forces[-1].data["fx"], forces[-1].data["fy"]) == (0.0, 0.0)  # the file shows it
     return rec
+
+
+def test_a_fault_mid_trial_aborts_it(tmp_path):
+    _, result = run(tmp_path, ["camera@0.3s"])
+    rec = read_recording(tmp_path / "r.mcap")
+    assert [m.data["event"] for m in rec.topic("/trial")] == ["start", "abort"]
+    assert "camera" in result.fault
+
+
+def test_a_fault_before_the_first_trial_aborts_no_trial(tmp_path):
+    # the stick is gone while the arm is still going home: no trial had begun
+    _, result = run(tmp_path, ["joystick@0.0s"])
+    rec = read_recording(tmp_path / "r.mcap")
+    assert rec.complete and "joystick" in result.fault
+    assert rec.topic("/trial") == []
+    assert any("session aborted" in m.data["message"] for m in rec.topic("/log"))
 
 
 @pytest.mark.parametrize(("device", "reason"), [
@@ -61,10 +82,7 @@ def test_device_faults(tmp_path, monkeypatch, device, reason):
 
 def test_disk_full_still_leaves_a_complete_file(tmp_path):
     session, result = run(tmp_path, ["disk@2s"])
-    assert "No space left on device" in result.fault
-    rec = read_recording(tmp_path / "r.mcap")
-    assert rec.complete
-    assert rec.topic("/trial")[-1].data["event"] == "abort"
+    assert_ended_safely(session, result, tmp_path / "r.mcap", "No space left on device")
     assert not (tmp_path / ".r.mcap.hgtool-reserve").exists()  # the reserve went to the summary
     assert session.world.force == (0.0, 0.0) and session.arm.ending == "park"
 

@@ -62,7 +62,8 @@ def test_the_plain_mcap_reader_opens_it(recorded):
                   for k, v in summary.statistics.channel_message_counts.items()}
     assert topics == TOPICS
     assert counts["/camera/image"] == counts["/vision/target"] == result.frames
-    for topic in ("/guidance/force", "/joystick/state", "/arm/command", "/arm/state", "/tf", "/scene",
+    assert counts["/guidance/force"] == result.frames + 1  # and the zeroed force at the end
+    for topic in ("/joystick/state", "/arm/command", "/arm/state", "/tf", "/scene",
                   "/loop/timing", "/sim/truth", "/camera/annotations"):
         assert counts[topic] == result.frames
 
@@ -177,7 +178,7 @@ def test_any_failure_ends_safely_with_a_valid_file(tmp_path, monkeypatch, exc):
     for name in ("hold", "close"):
         real = getattr(SimArm, name)
         monkeypatch.setattr(SimArm, name, lambda self, _r=real, _n=name: (calls.append(_n), _r(self)))
-    _fail_at(monkeypatch, SimCamera, "read", 100, exc)
+    _fail_at(monkeypatch, SimCamera, "read", 30, exc)  # 1 s into the first trial
     session, result = record(tmp_path / "r.mcap", trials=3)
     assert result.fault is not None
     assert forces[-1] == (0.0, 0.0)  # the last force sent was zero

@@ -1,0 +1,63 @@
+"""Ctrl-C and SIGTERM: both end a run the same safe way, and neither cuts the ending short.
+
+A service manager, ``kill`` or a closing terminal send SIGTERM; a person presses Ctrl-C
+(SIGINT). Both become :class:`KeyboardInterrupt` in the main thread, so every command's
+safe ending (force to zero, arm held and parked, the recording closed) runs for either.
+While that ending runs, further signals are only noted and raised after it
+(:func:`deferred`): a second Ctrl-C must not leave a half-written file.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from types import FrameType
+
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+last_signal: str | None = None  # the name of the signal that interrupted the run, if any
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    global last_signal
+    last_signal = signal.Signals(signum).name
+    raise KeyboardInterrupt
+
+
+def install() -> None:
+    """SIGTERM (and SIGINT) raise KeyboardInterrupt, remembering which it was."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in HANDLED:
+            signal.signal(sig, _interrupt)
+
+
+def reason() -> str:
+    """How the run was interrupted, for its one-line fault."""
+    return "interrupted (SIGTERM)" if last_signal == "SIGTERM" else "interrupted (Ctrl-C)"
+
+
+@contextmanager
+def deferred(say: Callable[[str], None] | None = None) -> Iterator[None]:
+    """Run the block to its end whatever signals arrive; if any did, raise
+    KeyboardInterrupt after it (outside the main thread signals cannot arrive here)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    got: list[int] = []
+
+    def note(signum: int, frame: FrameType | None) -> None:
+        global last_signal
+        if not got and say is not None:
+            say("finishing the safe ending first (the force is off, the arm is held)")
+        got.append(signum)
+        last_signal = last_signal or signal.Signals(signum).name
+
+    before = {sig: signal.signal(sig, note) for sig in HANDLED}
+    try:
+        yield
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
+    if got:
+        raise KeyboardInterrupt
