@@ -28,7 +28,7 @@ import serial
 from hgtool.arm_model import JointLimits, Vector
 from hgtool.drivers import p2os_protocol as p2
 from hgtool.drivers.base import ArmState
-from hgtool.drivers.serial_port import SerialLink
+from hgtool.drivers.serial_port import PORT_ERRORS, SerialLink
 from hgtool.errors import RunFault
 from hgtool.joints import deg_to_ticks, limits_deg, tick_rad, ticks_to_deg
 from hgtool.rig import ArmCfg
@@ -47,6 +47,9 @@ class TickJoint:
     min: int
     max: int
     sign: int
+
+# a closed port's read may also raise TypeError (pyserial reading a None handle)
+READ_FAILURES: tuple[type[BaseException], ...] = (*PORT_ERRORS, TypeError)
 
 
 class P2OSArm(SerialLink):
@@ -73,6 +76,7 @@ class P2OSArm(SerialLink):
         self._stop = threading.Event()
         self._reader = threading.Thread(target=self._read_loop, name="p2os-reader", daemon=True)
         self._reader.start()
+        self._pulse = threading.Thread(target=self._pulse_loop, name="p2os-pulse", daemon=True)
         try:
             self._connect(cfg.init_wait_s)
             if power:
@@ -80,8 +84,6 @@ class P2OSArm(SerialLink):
         except BaseException:
             self._shutdown()
             raise
-        self._pulse = threading.Thread(target=self._pulse_loop, name="p2os-pulse", daemon=True)
-        self._pulse.start()
 
     # -- link ------------------------------------------------------------------------------
 
@@ -96,7 +98,7 @@ class P2OSArm(SerialLink):
                 data = self.serial.read(1)
                 if data:
                     data += self.serial.read(self.serial.in_waiting)
-            except (serial.SerialException, OSError, TypeError) as exc:
+            except READ_FAILURES as exc:
                 if not self._stop.is_set():
                     self.fault = f"arm: serial port {self.port_name} failed: {exc}"
                 return
@@ -134,6 +136,9 @@ class P2OSArm(SerialLink):
         else:
             raise RunFault(f"arm: no P2OS controller answers on {self.port_name}")
         self._send(p2.OPEN)
+        # the controller's watchdog runs from OPEN on: the pulse must go on through every
+        # wait that follows (ARM_INIT's reset, ARM_POWER's shaking, the plan's confirmation)
+        self._pulse.start()
         self._send(p2.ARM_INIT)
         time.sleep(init_wait_s)  # the controller ignores arm commands while it resets
         for _ in range(3):
@@ -244,6 +249,6 @@ class P2OSArm(SerialLink):
 
     def _shutdown(self) -> None:
         self._stop.set()
-        with contextlib.suppress(serial.SerialException, OSError):
+        with contextlib.suppress(*PORT_ERRORS):
             self.serial.close()
         self._reader.join(timeout=1)

@@ -11,12 +11,22 @@ import serial
 
 from hgtool.errors import RunFault
 
+try:
+    import termios
+except ImportError:  # pragma: no cover - not on Windows
+    termios = None  # type: ignore[assignment]
+
+# What a serial port raises when it fails or vanishes: termios.error (a vanished pty or
+# USB adapter, from tcflush and friends) is not an OSError.
+PORT_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError) + (
+    (termios.error,) if termios is not None else ())
+
 
 def open_port(port: str, baud: int, timeout_s: float,
               open_serial: Callable[..., serial.Serial] = serial.Serial) -> serial.Serial:
     try:
         return open_serial(port, baudrate=baud, timeout=timeout_s, write_timeout=1.0)
-    except (serial.SerialException, OSError) as exc:
+    except PORT_ERRORS as exc:
         errno = getattr(exc, "errno", None)
         reason = os.strerror(errno) if isinstance(errno, int) and errno else str(exc)
         raise RunFault(f"arm: cannot open {port}: {reason}") from None
@@ -37,7 +47,7 @@ class SerialLink:
         try:
             with self._lock:
                 self.serial.write(data)
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             self._fail(f"arm: serial write failed on {self.port_name}: {exc}")
 
     def _fail(self, message: str) -> NoReturn:

@@ -25,7 +25,7 @@ import serial
 
 from hgtool.arm_model import JointLimits, Vector
 from hgtool.drivers.base import ArmState
-from hgtool.drivers.serial_port import SerialLink
+from hgtool.drivers.serial_port import PORT_ERRORS, SerialLink
 from hgtool.errors import RunFault
 from hgtool.rig import ArmCfg, JointCfg
 
@@ -45,6 +45,8 @@ def us_to_deg(us: float, j: JointCfg) -> float:
 
 def channels(cfg: ArmCfg) -> list[int]:
     return [j.channel if j.channel is not None else i for i, j in enumerate(cfg.joints)]
+
+POLL_FAILURES: tuple[type[BaseException], ...] = (RunFault, *PORT_ERRORS)
 
 
 class SSC32Arm(SerialLink):
@@ -90,7 +92,7 @@ class SSC32Arm(SerialLink):
         while not self._stop.wait(POLL_S):
             try:
                 self._poll_once()
-            except (RunFault, serial.SerialException, OSError) as exc:
+            except POLL_FAILURES as exc:
                 if not self._stop.is_set():
                     self.fault = str(exc) if isinstance(exc, RunFault) else \
                         f"arm: serial port {self.port_name} failed: {exc}"
@@ -166,5 +168,5 @@ class SSC32Arm(SerialLink):
         finally:
             self._stop.set()
             self._poller.join(timeout=1)
-            with contextlib.suppress(serial.SerialException, OSError):
+            with contextlib.suppress(*PORT_ERRORS):
                 self.serial.close()
