@@ -4,18 +4,23 @@
 from __future__ import annotations
 
 import itertools
+import logging
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.reader import NonSeekingReader
+from mcap.records import Channel, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from hgtool.errors import BadInput
-from hgtool.log.reader import _TAIL_ERRORS, MAGIC, read_recording
+from hgtool.log import files
+from hgtool.log.reader import MAGIC, read_recording
+from hgtool.log.scan import RawMessage, Scan, scan
 from hgtool.log.schemas import TOPICS
 from hgtool.log.writer import CHUNK_SIZE
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -34,6 +39,8 @@ class Inspection:
     metadata: dict[str, dict[str, str]]
     trials: list[dict[str, Any]] = field(default_factory=list)
     dropped_frames: int = 0
+    damage: list[str] = field(default_factory=list)  # chunks and records skipped
+    malformed: int = 0  # messages that are not JSON objects
 
     @property
     def span_ns(self) -> tuple[int, int] | None:
@@ -59,24 +66,33 @@ class Inspection:
                               "rate_hz": round(t.count / d, 2) if d > 0 else None}
                        for name, t in sorted(self.topics.items())},
             "trials": self.trials, "dropped_frames": self.dropped_frames,
+            "damage": self.damage, "malformed_messages": self.malformed,
         }
 
 
-def _scan(path: Path) -> tuple[dict[str, TopicInfo], bool]:
-    """Per-topic counts and time spans; tolerant of a file cut short."""
+def _scan(path: Path) -> tuple[dict[str, TopicInfo], Scan]:
+    """Per-topic counts and time spans; tolerant of a file cut short or damaged."""
     topics: dict[str, TopicInfo] = {}
-    complete = True
-    with path.open("rb") as f:
-        try:
-            for schema, channel, message in NonSeekingReader(f).iter_messages(log_time_order=False):
-                info = topics.setdefault(channel.topic, TopicInfo(schema.name if schema else ""))
-                info.count += 1
-                t = message.log_time
-                info.first = t if info.first is None else min(info.first, t)
-                info.last = t if info.last is None else max(info.last, t)
-        except _TAIL_ERRORS:
-            complete = False
-    return topics, complete
+    schemas: dict[int, str] = {}
+    channels: dict[int, TopicInfo] = {}
+    found = Scan()
+    for record in scan(path, found):
+        if isinstance(record, RawMessage):
+            info = channels.get(record.channel_id)
+            if info is None:
+                continue
+            info.count += 1
+            t = record.log_time
+            info.first = t if info.first is None else min(info.first, t)
+            info.last = t if info.last is None else max(info.last, t)
+        elif isinstance(record, Schema):
+            schemas[record.id] = record.name
+        elif isinstance(record, Channel) and record.id not in channels:
+            channels[record.id] = topics.setdefault(
+                record.topic, TopicInfo(schemas.get(record.schema_id, "")))
+    for name in [t for t, info in topics.items() if info.count == 0]:
+        del topics[name]
+    return topics, found
 
 
 def check_mcap(path: Path) -> None:
@@ -93,7 +109,8 @@ def check_mcap(path: Path) -> None:
 
 def inspect(path: Path) -> Inspection:
     check_mcap(path)
-    topics, complete = _scan(path)
+    topics, found = _scan(path)
+    complete = found.complete and not found.damage
     if not topics:
         raise BadInput(f"{path}: an MCAP file with no messages" +
                        ("" if complete else " (cut short before its first chunk)"))
@@ -112,7 +129,8 @@ def inspect(path: Path) -> Inspection:
                        "time_to_center_ms": ms if outcome == "centered" else None})
     seqs = [m.data["frame_seq"] for m in rec.topic("/loop/timing")]
     dropped = sum(max(0, b - a - 1) for a, b in itertools.pairwise(seqs))
-    return Inspection(path, complete, topics, rec.metadata, trials, dropped)
+    return Inspection(path, complete, topics, rec.metadata, trials, dropped,
+                      [str(d) for d in found.damage], rec.malformed)
 
 
 @dataclass
@@ -121,52 +139,59 @@ class Recovery:
     out: Path
     messages: int
     span_ns: tuple[int, int] | None
+    skipped: list[str] = field(default_factory=list)  # damaged chunks left out
 
     def to_json(self) -> dict[str, Any]:
         span = self.span_ns
         return {"in": str(self.source), "out": str(self.out), "messages": self.messages,
+                "skipped": self.skipped,
                 "from_ns": span[0] if span else None, "to_ns": span[1] if span else None,
                 "duration_s": round((span[1] - span[0]) / 1e9, 3) if span else 0.0}
 
 
 def recover(source: Path, out: Path, force: bool = False) -> Recovery:
-    """Every message of ``source``'s complete chunks, rewritten as a complete, indexed MCAP
-    (schemas, channels and metadata kept)."""
+    """Every message of ``source``'s good chunks (up to a tail cut short, and around any
+    damaged chunk), rewritten in one pass as a complete, indexed MCAP, with its schemas,
+    channels and metadata. A recording that a live hgtool still writes is refused; the
+    reserve a dead writer left beside it is removed."""
     check_mcap(source)
     if out.resolve() == source.resolve():
         raise BadInput(f"{out}: recover never writes over the file it reads")
-    if out.exists() and not force:
-        raise BadInput(f"{out}: already exists (--force to replace it)")
-    tmp = out.with_name(f".{out.name}.recovering")
+    if files.being_written(source):
+        raise BadInput(f"{source}: a running hgtool is still writing it; recover it after "
+                       "that process has ended")
+    files.check_new(out, force)
     count, first, last = 0, math.inf, -math.inf
-    with source.open("rb") as f, tmp.open("wb") as o:
+    found = Scan()
+    with files.replacing(out, force) as o:
         writer = Writer(o, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         writer.start(profile="", library="hgtool recover")
         schemas: dict[int, int] = {}
         channels: dict[int, int] = {}
-        try:
-            for schema, channel, message in NonSeekingReader(f).iter_messages(log_time_order=False):
-                if schema is not None and schema.id not in schemas:
-                    schemas[schema.id] = writer.register_schema(schema.name, schema.encoding,
-                                                                schema.data)
-                if channel.id not in channels:
-                    channels[channel.id] = writer.register_channel(
-                        channel.topic, channel.message_encoding,
-                        schemas.get(channel.schema_id, 0), dict(channel.metadata))
-                writer.add_message(channels[channel.id], message.log_time, message.data,
-                                   message.publish_time, message.sequence)
+        for record in scan(source, found):
+            if isinstance(record, RawMessage):
+                channel = channels.get(record.channel_id)
+                if channel is None:
+                    continue  # its channel was in a damaged chunk
+                writer.add_message(channel, record.log_time, record.data,
+                                   record.publish_time, record.sequence)
                 count += 1
-                first, last = min(first, message.log_time), max(last, message.log_time)
-        except _TAIL_ERRORS:
-            pass  # the damaged tail: what came before is kept
-        f.seek(0)
-        try:
-            for record in NonSeekingReader(f).iter_metadata():
+                first, last = min(first, record.log_time), max(last, record.log_time)
+            elif isinstance(record, Schema) and record.id not in schemas:
+                schemas[record.id] = writer.register_schema(record.name, record.encoding,
+                                                            record.data)
+            elif isinstance(record, Channel) and record.id not in channels:
+                channels[record.id] = writer.register_channel(
+                    record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
+                    dict(record.metadata))
+            elif isinstance(record, Metadata):
                 writer.add_metadata(record.name, dict(record.metadata))
-        except _TAIL_ERRORS:
-            pass
+        if count == 0:
+            raise BadInput(f"{source}: no message survives in it; nothing was written")
         writer.finish()
-    tmp.replace(out)
-    # the crashed writer's disk reserve, if it left one, is no longer needed
-    source.with_name(f".{source.name}.hgtool-reserve").unlink(missing_ok=True)
-    return Recovery(source, out, count, (int(first), int(last)) if count else None)
+    for damage in found.damage:
+        log.warning("%s: skipped %s", source, damage)
+    for reserve in files.reserves_of(source):  # the dead writer's disk reserve
+        reserve.unlink(missing_ok=True)
+    return Recovery(source, out, count, (int(first), int(last)) if count else None,
+                    [str(d) for d in found.damage])

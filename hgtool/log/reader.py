@@ -1,23 +1,25 @@
 """Reading recordings back: decoded messages, metadata, and files cut short by a crash.
 
-A complete file is read through its index. A file without a summary (the process died)
-is read from the start with the non-seeking reader up to its last complete chunk; the
-result says so, and how much was read.
+Every file is read in one pass over its data section (:mod:`hgtool.log.scan`), whether it
+is complete, cut short by a crash, or damaged; the result says which.
 """
 
 from __future__ import annotations
 
 import json
-import struct
-from collections.abc import Iterable
+import logging
+import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, make_reader
+from mcap.records import Channel, Metadata
 
 from hgtool.errors import BadInput
+from hgtool.log.scan import Damage, RawMessage, Scan, scan
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -32,7 +34,9 @@ class Recording:
     path: Path
     messages: list[Message]
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    complete: bool = True  # False: cut short, read up to its last complete chunk
+    complete: bool = True  # False: cut short (read up to its last complete chunk) or damaged
+    damage: list[Damage] = field(default_factory=list)  # chunks and records skipped
+    malformed: int = 0  # messages skipped: not JSON objects, or lacking what readers use
 
     def topic(self, name: str) -> list[Message]:
         return [m for m in self.messages if m.topic == name]
@@ -54,62 +58,92 @@ class Recording:
         return spans
 
 
-_TAIL_ERRORS = (McapError, struct.error, EOFError, ValueError, OSError)  # a damaged tail
 MAGIC = b"\x89MCAP0\r\n"
 
 
+def _num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _opt_num(v: Any) -> bool:
+    return v is None or _num(v)
+
+
+def _joints(d: dict[str, Any]) -> bool:
+    j = d.get("joints")
+    return isinstance(j, list) and len(j) >= 5 and all(
+        isinstance(x, dict) and _num(x.get("position")) for x in j)
+
+
+def _pair(v: Any) -> bool:
+    return isinstance(v, list) and len(v) >= 2 and all(_num(x) for x in v)
+
+
+# What hgtool's own readers use of each topic: a message without it (a damaged or foreign
+# recording) is skipped and counted, so that no reader meets a missing key or a NaN.
+WELL_FORMED: dict[str, Callable[[dict[str, Any]], bool]] = {
+    "/trial": lambda d: (isinstance(d.get("event"), str) and isinstance(d.get("trial"), int)
+                         and isinstance(d.get("place"), int)
+                         and isinstance(d.get("guidance"), bool)
+                         and _opt_num(d.get("elapsed_ms"))),
+    "/vision/target": lambda d: "offset_u" in d and _opt_num(d["offset_u"])
+    and _opt_num(d.get("offset_v")) and ((d["offset_u"] is None) == (d.get("offset_v") is None)),
+    "/arm/command": _joints,
+    "/arm/state": _joints,
+    "/guidance/force": lambda d: _opt_num(d.get("fx")) and _opt_num(d.get("fy")),
+    "/sim/truth": lambda d: _pair(d.get("object")) and _opt_num(d.get("object_yaw_deg"))
+    and (d.get("object_px") is None or _pair(d.get("object_px"))),
+    "/loop/timing": lambda d: isinstance(d.get("frame_seq"), int) and _num(d.get("work_us"))
+    and isinstance(d.get("stages_us"), dict)
+    and all(_num(v) for v in d["stages_us"].values()),
+}
+
+
 def read_recording(path: Path | str, topics: Iterable[str] | None = None) -> Recording:
-    """Every message (JSON-decoded, in log-time order) and the metadata of a recording."""
+    """Every message (JSON-decoded, in log-time order) and the metadata of a recording, in
+    one pass (:mod:`hgtool.log.scan`): a file cut short is read up to its last complete
+    chunk, a damaged chunk is skipped with a warning naming its offset, and a message that
+    is not JSON is skipped and counted; ``complete`` is False for either."""
     path = Path(path)
     wanted = set(topics) if topics is not None else None
     try:
-        stream = path.open("rb")
+        with path.open("rb") as stream:
+            head = stream.read(len(MAGIC))
     except OSError as exc:
         raise BadInput(f"{path}: cannot read the recording: {exc.strerror}") from None
-    with stream:
-        if stream.read(8) != MAGIC:
-            raise BadInput(f"{path}: not an MCAP file")
-        stream.seek(0)
-        try:
-            reader = make_reader(stream)
-            reader.get_summary()
-            messages = _decode(reader.iter_messages(topics=wanted, log_time_order=True), path)
-            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-            return Recording(path, messages, metadata, complete=True)
-        except _TAIL_ERRORS:
-            stream.seek(0)
-    return _read_truncated(path, wanted)
-
-
-def _read_truncated(path: Path, wanted: set[str] | None) -> Recording:
+    if head != MAGIC:
+        raise BadInput(f"{path}: not an MCAP file")
+    found = Scan()
+    channels: dict[int, str] = {}
     messages: list[Message] = []
     metadata: dict[str, dict[str, str]] = {}
-    with path.open("rb") as stream:
-        reader = NonSeekingReader(stream)
-        try:
-            for schema, channel, message in reader.iter_messages(log_time_order=False):
-                del schema
-                if wanted is None or channel.topic in wanted:
-                    messages.append(Message(channel.topic, message.log_time,
-                                            json.loads(message.data)))
-        except _TAIL_ERRORS:
-            pass
-        try:
-            stream.seek(0)
-            for record in NonSeekingReader(stream).iter_metadata():
+    try:
+        for record in scan(path, found):
+            if isinstance(record, RawMessage):
+                topic = channels.get(record.channel_id)
+                if topic is None or (wanted is not None and topic not in wanted):
+                    continue
+                try:
+                    data = json.loads(record.data)
+                except ValueError:
+                    found.malformed += 1
+                    continue
+                check = WELL_FORMED.get(topic)
+                if not isinstance(data, dict) or (check is not None and not check(data)):
+                    found.malformed += 1
+                    continue
+                messages.append(Message(topic, record.log_time, data))
+            elif isinstance(record, Channel):
+                channels[record.id] = record.topic
+            elif isinstance(record, Metadata):
                 metadata[record.name] = dict(record.metadata)
-        except _TAIL_ERRORS:
-            pass
-    messages.sort(key=lambda m: m.log_time)
-    return Recording(path, messages, metadata, complete=False)
-
-
-def _decode(items: Iterable[Any], path: Path) -> list[Message]:
-    out = []
-    for _schema, channel, message in items:
-        try:
-            data = json.loads(message.data)
-        except ValueError:
-            raise BadInput(f"{path}: {channel.topic}: a message is not JSON") from None
-        out.append(Message(channel.topic, message.log_time, data))
-    return out
+    except OSError as exc:
+        raise BadInput(f"{path}: cannot read the recording: {exc.strerror}") from None
+    for damage in found.damage:
+        log.warning("%s: skipped %s", path, damage)
+    if found.malformed:
+        log.warning("%s: skipped %d malformed message(s)", path, found.malformed)
+    messages.sort(key=lambda m: m.log_time)  # stable: the file's order within a time
+    return Recording(path, messages, metadata,
+                     complete=found.complete and not found.damage and not found.malformed,
+                     damage=found.damage, malformed=found.malformed)
