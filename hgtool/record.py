@@ -27,6 +27,7 @@ from hgtool.drivers.base import Arm, Camera, Haptics, JoystickState
 from hgtool.errors import BadInput, HgtoolError, RunFault
 from hgtool.guidance.divided_force import GuidanceForce
 from hgtool.joints import ticks_to_deg
+from hgtool.log import files
 from hgtool.log.schemas import log_message
 from hgtool.log.writer import McapLog
 from hgtool.loop import Loop, Tick, force_message, percentile
@@ -134,10 +135,7 @@ StatusFn = Callable[[Status], None]
 
 
 def check_out(path: Path) -> None:
-    if path.exists():
-        raise BadInput(f"{path}: already exists; choose another --out (nothing was overwritten)")
-    if not path.parent.is_dir():
-        raise BadInput(f"{path}: folder {path.parent} does not exist")
+    files.check_new(path, forceable=False)
 
 
 def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock, disk: Any = None,

@@ -10,6 +10,7 @@ trials and starts each with the trigger.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import shlex
@@ -32,6 +33,7 @@ from hgtool.bench.stats import (
     table_one,
 )
 from hgtool.errors import BadInput, RunFault
+from hgtool.log import files
 from hgtool.log.reader import read_recording
 from hgtool.log.series import trial_series
 from hgtool.record import RecordOptions, Session
@@ -86,7 +88,8 @@ def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, p
     out.mkdir(parents=True, exist_ok=True)
     names = [f"{c}{'' if people == 1 else f'-{p + 1}'}.mcap" for c, _ in CONDITIONS
              for p in range(people)]
-    clash = [name for name in (*OUTPUTS, *names) if (out / name).exists()]
+    clash = [name for name in (*OUTPUTS, *names)
+             if (out / name).exists() or (out / name).is_symlink()]
     if clash:
         raise BadInput(f"{out}: already holds {', '.join(clash)}; choose another --out "
                        "(nothing was overwritten)")
@@ -135,8 +138,8 @@ def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, p
 
 def write_outputs(study: StudyResult) -> None:
     out = study.out
-    (out / "table1.md").write_text(table_markdown(study))
-    with (out / "trials.csv").open("w", newline="") as f:
+    files.write_new(out / "table1.md", table_markdown(study))
+    with io.StringIO(newline="") as f:
         w = csv.writer(f)
         w.writerow(["condition", "person", "trial", "place", "guidance", "centered", "time_ms"])
         for name, ts in study.trials.items():
@@ -145,7 +148,8 @@ def write_outputs(study: StudyResult) -> None:
                 w.writerow([name, i // per + 1, t.index + 1, t.place + 1, "on" if t.guided else "off",
                             not math.isnan(t.time_ms),
                             "" if math.isnan(t.time_ms) else f"{t.time_ms:.1f}"])
-    (out / "summary.json").write_text(json.dumps(study.to_json(), indent=2) + "\n")
+        files.write_new(out / "trials.csv", f.getvalue())
+    files.write_new(out / "summary.json", json.dumps(study.to_json(), indent=2) + "\n")
     # the figures show one person's trials, like the paper's typical graphs
     groups = [(f"{name} ({'with' if name == 'guided' else 'without'} force guidance)",
                trial_series(read_recording(study.recordings[name][0])))

@@ -15,6 +15,7 @@ matplotlib.use("Agg")  # files only: no window, no display
 
 import matplotlib.pyplot as plt
 
+from hgtool.log import files
 from hgtool.log.series import TrialSeries
 
 
@@ -64,7 +65,7 @@ def figure8(groups: Sequence[tuple[str, Sequence[TrialSeries]]], path: Path) -> 
     _save(fig, path)
 
 
-def figure_replay(trials, path: Path) -> None:
+def figure_replay(trials, path: Path, force: bool = False) -> None:
     """Figures 9 and 10 side by side: the end-effector's path as teleoperated and as the
     model replays it (top view); without teleoperated trials, the replayed paths alone."""
     pairs = [t for t in trials if t.taught_xy is not None]
@@ -82,10 +83,11 @@ def figure_replay(trials, path: Path) -> None:
             ax.plot(xy[0, 1] * 1000, xy[0, 0] * 1000, "s", color="k", ms=3)
         _top_view(ax, label)
     axes[0][0].set_ylabel("x (mm, forward)")
-    _save(fig, path)
+    _save(fig, path, force)
 
 
-def plot_recording(series: Sequence[TrialSeries], path: Path, title: str) -> None:
+def plot_recording(series: Sequence[TrialSeries], path: Path, title: str,
+                   force: bool = False) -> None:
     """One recording's trials: distance from the centre against time, and the
     end-effector's path from above (Figures 7 and 8 for a single recording)."""
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.4))
@@ -105,12 +107,15 @@ def plot_recording(series: Sequence[TrialSeries], path: Path, title: str) -> Non
         left.legend(fontsize=7)
     _top_view(right, "end-effector path")
     right.set_ylabel("x (mm, forward)")
-    _save(fig, path)
+    _save(fig, path, force)
 
 
-def _save(fig, path: Path) -> None:
+def _save(fig, path: Path, force: bool = False) -> None:
     """Write a figure as PNG; the bounding box takes in every label (tight_layout alone
     left the lowest axis label of the side-by-side panels cut off)."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    try:
+        with files.replacing(path, force) as f:  # never through a link, over a file only if forced
+            fig.savefig(f, format="png", dpi=110, bbox_inches="tight")
+    finally:
+        plt.close(fig)

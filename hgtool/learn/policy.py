@@ -17,13 +17,14 @@ from typing import Any
 
 import numpy as np
 from safetensors import SafetensorError, safe_open
-from safetensors.numpy import save_file
+from safetensors.numpy import save
 
 from hgtool import __version__
 from hgtool.arm_model import Vector
 from hgtool.errors import BadInput
 from hgtool.learn.dataset import Trial, flat_inputs, level_inputs
 from hgtool.learn.model import Norm
+from hgtool.log import files
 
 FORMAT = "hgtool.model"
 FORMAT_VERSION = 3  # 2: each net has a direct linear path (ws); 3: an optional hold net
@@ -134,7 +135,7 @@ def one_step_level(net: Net, trial: Trial, lower: np.ndarray, n: int, history: i
     return trial.theta[:-1, n - 1 : n] + net(x)
 
 
-def save_policy(path: Path, policy: Policy) -> None:
+def save_policy(path: Path, policy: Policy, force: bool = False) -> None:
     tensors: dict[str, np.ndarray] = {}
     norms: dict[str, dict[str, list[float]]] = {}
     for i, net in enumerate(policy.nets, start=1):
@@ -152,7 +153,9 @@ def save_policy(path: Path, policy: Policy) -> None:
                                                            dtype=np.float32)
         header["hold"] = {k: [float(v) for v in getattr(policy.hold, k)]
                           for k in ("x_mean", "x_std")}
-    save_file(tensors, str(path), metadata={"hgtool": json.dumps(header, sort_keys=True)})
+    data = save(tensors, metadata={"hgtool": json.dumps(header, sort_keys=True)})
+    with files.replacing(path, force) as f:
+        f.write(data)
 
 
 def load_policy(path: Path | str) -> Policy:

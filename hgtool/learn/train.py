@@ -37,6 +37,7 @@ from hgtool.learn.dataset import (
 from hgtool.learn.model import Sequences, fit_hold, fit_net, fit_rollout, net_weights
 from hgtool.learn.policy import Hold, Net, Policy, one_step_level, save_policy
 from hgtool.learn.teacher import PersonTeacher
+from hgtool.log import files
 from hgtool.rig import Rig, parse_rig
 from hgtool.sim.world import rig_intrinsics
 
@@ -422,8 +423,8 @@ def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial]) -
 def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
                 progress: Progress = Progress()) -> Report:
     """Load, split, train, evaluate, and (with ``out``) save the model."""
-    if out is not None and out.exists():
-        raise BadInput(f"{out}: already exists; choose another --out (nothing was overwritten)")
+    if out is not None:  # before the work, not after it
+        files.check_new(out)
     trials, sources = load_trials(paths, cfg.include_failed)
     return train_on(trials, sources, cfg, out, progress)
 

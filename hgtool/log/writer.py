@@ -14,6 +14,7 @@ import base64
 import errno
 import json
 import logging
+import os
 import queue
 import threading
 import time
@@ -29,6 +30,7 @@ from mcap.writer import CompressionType, Writer
 
 from hgtool import __version__
 from hgtool.errors import RunFault
+from hgtool.log import files
 from hgtool.log.schemas import SCHEMAS, TOPICS, log_message, stamp
 
 log = logging.getLogger(__name__)
@@ -60,15 +62,19 @@ class GuardedFile:
 
     def __init__(self, path: Path, disk: Any = None, reserve_bytes: int = RESERVE_BYTES) -> None:
         self.path, self.disk, self.reserve_bytes = path, disk, reserve_bytes
-        self.file = open(path, "xb", buffering=0)  # never overwrite a recording  # noqa: SIM115
-        self.reserve: Path | None = path.with_name(f".{path.name}.hgtool-reserve")
-        try:
-            with open(self.reserve, "wb") as r:
-                r.truncate(0)
-                r.write(bytes(reserve_bytes))
-        except OSError:
-            self.reserve = None  # no room even for the reserve: carry on without one
+        # never over a file, never through a link; locked while this writer lives
+        self.file = os.fdopen(files.create_new(path), "wb", buffering=0)
+        if not files.lock(self.file.fileno()):
+            self.file.close()
+            raise OSError(errno.EAGAIN, "another process holds it")
+        self.reserve: Path | None = None
         self.full: OSError | None = None
+        try:
+            fd, self.reserve = files.reserve_for(path)
+            with os.fdopen(fd, "wb") as r:
+                r.write(bytes(reserve_bytes))
+        except OSError:  # no room even for the reserve: carry on without one
+            self.release()
 
     def _take(self, size: int) -> None:
         if self.disk is not None:
@@ -132,17 +138,22 @@ class McapLog:
         # GuardedFile has the file methods the writer uses (write, tell, flush)
         self._writer = Writer(cast(IO[bytes], self._file), chunk_size=CHUNK_SIZE,
                               compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library=f"hgtool {__version__}")
         self._channels: dict[str, int] = {}
-        schema_ids = {
-            name: self._writer.register_schema(name, SchemaEncoding.JSONSchema,
-                                               json.dumps(schema).encode())
-            for name, schema in SCHEMAS.items()
-        }
-        for topic, schema in TOPICS.items():
-            self._channels[topic] = self._writer.register_channel(
-                topic, MessageEncoding.JSON, schema_ids[schema])
-        self._writer.add_metadata("hgtool", metadata)
+        try:
+            self._writer.start(profile="", library=f"hgtool {__version__}")
+            schema_ids = {
+                name: self._writer.register_schema(name, SchemaEncoding.JSONSchema,
+                                                   json.dumps(schema).encode())
+                for name, schema in SCHEMAS.items()
+            }
+            for topic, schema in TOPICS.items():
+                self._channels[topic] = self._writer.register_channel(
+                    topic, MessageEncoding.JSON, schema_ids[schema])
+            self._writer.add_metadata("hgtool", metadata)
+        except BaseException:  # not even the header fits: leave no empty file behind
+            self._file.close()
+            path.unlink(missing_ok=True)
+            raise
         self._sequence = dict.fromkeys(self._channels, 0)
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=max_queue)
         self._blocking = blocking
