@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import sys
 from pathlib import Path
@@ -12,6 +11,7 @@ import typer
 
 from hgtool import __version__, ui
 from hgtool.errors import BadInput, HgtoolError, RunFault
+from hgtool.log import files
 
 app = typer.Typer(
     name="hgtool",
@@ -28,6 +28,8 @@ ConfigOpt = Annotated[
                  dir_okay=False),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
+ForceOpt = Annotated[bool, typer.Option(
+    "--force", help="Replace the output file if it exists (never a recording).")]
 ViewOpt = Annotated[bool | None, typer.Option(
     "--view/--no-view", help="Serve the live view in the browser (default: on with any real "
     "device).")]
@@ -139,7 +141,7 @@ def record(
         result = Session(rig, opts, status=status).run()
     ui.print_record_summary(result)
     if as_json:
-        print(json.dumps(result.to_json()))
+        ui.print_json(result.to_json())
     if result.fault:
         raise RunFault(f"{result.fault}; the recording {result.out} was closed and is readable")
 
@@ -235,7 +237,7 @@ def devices(as_json: JsonOpt = False) -> None:
     found = discover()
     ui.print_devices(found)
     if as_json:
-        print(json.dumps(found))
+        ui.print_json(found)
 
 
 @app.command()
@@ -249,7 +251,7 @@ def inspect(
     found = look(recording)
     ui.print_inspection(found)
     if as_json:
-        print(json.dumps(found.to_json()))
+        ui.print_json(found.to_json())
 
 
 @app.command()
@@ -269,7 +271,7 @@ def recover(
     j = result.to_json()
     err.print(f"{out}: {j['messages']} messages recovered, {j['duration_s']:.1f} s of recording")
     if as_json:
-        print(json.dumps(j))
+        ui.print_json(j)
 
 
 @app.command()
@@ -277,6 +279,7 @@ def plot(
     recording: Annotated[Path, typer.Argument(help="An MCAP recording.", show_default=False)],
     out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.", dir_okay=False)],
     trial: Annotated[int | None, typer.Option("--trial", help="Only this trial.")] = None,
+    force: ForceOpt = False,
 ) -> None:
     """Distance from the centre against time and the end-effector path, per trial."""
     from hgtool.bench.figures import plot_recording
@@ -285,6 +288,7 @@ def plot(
     from hgtool.log.series import trial_series
 
     check_mcap(recording)
+    files.check_new(out, force)
     series = trial_series(read_recording(recording, topics=["/trial", "/vision/target",
                                                             "/arm/state"]))
     if trial is not None:
@@ -292,7 +296,8 @@ def plot(
     if not series:
         raise BadInput(f"{recording}: no {'trial ' + str(trial) if trial is not None else 'trials'}"
                        " to plot")
-    plot_recording(series, out, f"{recording.name}" + (f", trial {trial}" if trial is not None else ""))
+    plot_recording(series, out, f"{recording.name}" + (f", trial {trial}" if trial is not None else ""),
+                   force)
     err.print(f"{out}: {len(series)} trial(s)")
 
 
@@ -350,7 +355,7 @@ def train(
         report = train_model(recordings, cfg, out, progress)
     ui.print_train_report(report)
     if as_json:
-        print(json.dumps(report.to_json()))
+        ui.print_json(report.to_json())
 
 
 def _xy(value: str | None, option: str) -> tuple[float, float] | None:
@@ -396,6 +401,8 @@ def replay(
     plot: Annotated[Path | None, typer.Option(
         "--plot", help="PNG: teleoperated and learned end-effector paths side by side.",
         dir_okay=False)] = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="Replace the --plot file if it exists (the recording never is).")] = False,
     speed: Annotated[float, typer.Option(min=0.05, max=1.0, help="Live: joint speed scale.")] = 0.5,
     yes: Annotated[bool, typer.Option("--yes", help="Live: skip the confirmation.")] = False,
     sim: Annotated[bool, typer.Option(
@@ -437,6 +444,11 @@ def replay(
     rig = load_rig(config)
     if out is None:
         out = _timestamped("replay")
+    from hgtool.record import check_out
+
+    check_out(out)  # before anything moves, not after
+    if plot is not None:
+        files.check_new(plot, force, what="--plot")
     if recording is not None and trial is None and not held_out:
         raise BadInput("--recording: say which trial (--trial N) or --held-out")
     if dry_run:
@@ -460,10 +472,10 @@ def replay(
         if result.out is None:
             err.print("declined: nothing moved")
     if plot is not None and result.trials:
-        figure_replay(result.trials, plot)
+        figure_replay(result.trials, plot, force)
     ui.print_replay(result)
     if as_json:
-        print(json.dumps(result.to_json()))
+        ui.print_json(result.to_json())
     if result.fault:
         raise RunFault(f"{result.fault}; the replay {result.out} was closed and is readable")
 
@@ -515,7 +527,8 @@ def bench_centering(
             rows = run_variants(rig, study.table["unguided"]["mean_ms"], people=study.people,
                                 seed=seed, trials=trials, places=places,
                                 command=shlex.join(["hgtool", *sys.argv[1:]]), status=status)
-            (out / "variants.md").write_text(variants_markdown(rows, study.table["unguided"], PAPER))
+            files.write_new(out / "variants.md",
+                            variants_markdown(rows, study.table["unguided"], PAPER))
     ui.print_table_one(study)
     if rows:
         ui.print_variants(rows, study.table["unguided"])
@@ -523,7 +536,7 @@ def bench_centering(
         result = study.to_json()
         if rows:
             result["variants"] = [r.to_json() for r in rows]
-        print(json.dumps(result))
+        ui.print_json(result)
 
 
 @bench.command("loop")
@@ -554,7 +567,7 @@ def bench_loop_cmd(
                             tuple(foxglove_clients or ()))
     ui.print_loop_bench(result)
     if as_json:
-        print(json.dumps(result))
+        ui.print_json(result)
 
 
 @bench.command("calibrate")
@@ -585,14 +598,14 @@ def bench_calibrate(
               f"{guided.first:.0f} / {guided.last:.0f} ms (paper "
               f"{PAPER['guided']['first10_ms']:.0f} / {PAPER['guided']['last10_ms']:.0f})")
     if as_json:
-        print(json.dumps({"decision_s": fit.operator.decision_s,
-                          "practice_rate": fit.operator.practice_rate, "seeds": seeds,
-                          "unguided_ms": [fit.unguided.first, fit.unguided.last],
-                          "guided_predicted_ms": [guided.first, guided.last],
-                          "steps": [{"decision_s": d, "practice_rate": r,
-                                     "unguided_ms": [rows.first, rows.last]}
-                                    for d, r, rows in fit.steps],
-                          "paper": PAPER}))
+        ui.print_json({"decision_s": fit.operator.decision_s,
+                       "practice_rate": fit.operator.practice_rate, "seeds": seeds,
+                       "unguided_ms": [fit.unguided.first, fit.unguided.last],
+                       "guided_predicted_ms": [guided.first, guided.last],
+                       "steps": [{"decision_s": d, "practice_rate": r,
+                                  "unguided_ms": [rows.first, rows.last]}
+                                 for d, r, rows in fit.steps],
+                       "paper": PAPER})
 
 
 @bench.command("arm")
@@ -613,7 +626,7 @@ def bench_arm_cmd(
         result = bench_arm(protocol, count, load_rig(config), progress=status.update)
     ui.print_arm_bench(result)
     if as_json:
-        print(json.dumps(result))
+        ui.print_json(result)
 
 
 @bench.command("learning")
@@ -669,9 +682,9 @@ def bench_learning(
                                     new_places=places or 20, on_step=status.update)
         ui.print_guidance_effect(rows, baseline)
         if as_json:
-            print(json.dumps({"trials": sim, "places": sim_places, "new_places": places or 20,
-                              "rows": [r.to_json() for r in rows],
-                              "baseline": baseline.to_json()}))
+            ui.print_json({"trials": sim, "places": sim_places, "new_places": places or 20,
+                           "rows": [r.to_json() for r in rows],
+                           "baseline": baseline.to_json()})
         return
     if (sim is None) == (not recordings):
         raise BadInput("give recordings or --sim N (one of the two)")
@@ -700,7 +713,7 @@ def bench_learning(
         if comparison.baseline is not None:
             out["baseline"] = comparison.baseline.to_json()
             out["operator"] = comparison.operator.to_json()
-        print(json.dumps(out))
+        ui.print_json(out)
 
 
 @bench.command("replay")
@@ -726,7 +739,7 @@ def bench_replay(
     summ = summary(runs)
     ui.print_replay_bench(runs, summ, new_places)
     if as_json:
-        print(json.dumps({"runs": [r.to_json() for r in runs], "summary": summ}))
+        ui.print_json({"runs": [r.to_json() for r in runs], "summary": summ})
 
 
 @bench.command("inference")
@@ -744,7 +757,7 @@ def bench_inference(
     ui.err.print(f"{model}: {policy.arch}, H={policy.history}: one step p50 {times['p50']:.4f} ms, "
                  f"p99 {times['p99']:.4f} ms over {steps} steps")
     if as_json:
-        print(json.dumps({"model": str(model), "steps": steps, "step_ms": times}))
+        ui.print_json({"model": str(model), "steps": steps, "step_ms": times})
 
 
 def _click_error(name: str) -> type[Exception]:
@@ -759,9 +772,9 @@ def main() -> None:
     from hgtool import signals
 
     usage_error, click_exception = _click_error("UsageError"), _click_error("ClickException")
-    signals.install()
     try:
-        code = app(standalone_mode=False)
+        with signals.installed():
+            code = app(standalone_mode=False)
     except HgtoolError as exc:
         err.print(f"hgtool: error: {exc}", markup=False, highlight=False, soft_wrap=True)
         sys.exit(exc.exit_code)

@@ -25,11 +25,29 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
     raise KeyboardInterrupt
 
 
-def install() -> None:
-    """SIGTERM (and SIGINT) raise KeyboardInterrupt, remembering which it was."""
-    if threading.current_thread() is threading.main_thread():
-        for sig in HANDLED:
-            signal.signal(sig, _interrupt)
+@contextmanager
+def _handling(handler: Callable[[int, FrameType | None], None]) -> Iterator[None]:
+    """``handler`` for SIGINT and SIGTERM while the block runs (main thread only: signals
+    reach no other), the handlers before restored after it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = {sig: signal.signal(sig, handler) for sig in HANDLED}
+    try:
+        yield
+    finally:
+        for sig, old in before.items():
+            signal.signal(sig, old)
+
+
+@contextmanager
+def installed() -> Iterator[None]:
+    """While the block runs, SIGTERM (and SIGINT) raise KeyboardInterrupt, remembering
+    which it was."""
+    global last_signal
+    last_signal = None
+    with _handling(_interrupt):
+        yield
 
 
 def reason() -> str:
@@ -40,10 +58,7 @@ def reason() -> str:
 @contextmanager
 def deferred(say: Callable[[str], None] | None = None) -> Iterator[None]:
     """Run the block to its end whatever signals arrive; if any did, raise
-    KeyboardInterrupt after it (outside the main thread signals cannot arrive here)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+    KeyboardInterrupt after it."""
     got: list[int] = []
 
     def note(signum: int, frame: FrameType | None) -> None:
@@ -53,11 +68,7 @@ def deferred(say: Callable[[str], None] | None = None) -> Iterator[None]:
         got.append(signum)
         last_signal = last_signal or signal.Signals(signum).name
 
-    before = {sig: signal.signal(sig, note) for sig in HANDLED}
-    try:
+    with _handling(note):
         yield
-    finally:
-        for sig, handler in before.items():
-            signal.signal(sig, handler)
     if got:
         raise KeyboardInterrupt

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -24,6 +25,22 @@ if TYPE_CHECKING:  # only for the annotations: the commands import what they run
     from hgtool.replay import ReplayResult
 
 err = Console(stderr=True)
+
+
+def finite(value: Any) -> Any:
+    """``value`` with every NaN or infinity replaced by None, so that it is valid JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite(v) for v in value]
+    return value
+
+
+def print_json(value: Any) -> None:
+    """One JSON object on stdout (``--json``): null where a figure is not a number."""
+    print(json.dumps(finite(value), allow_nan=False), flush=True)
 
 
 def say(text: str) -> None:
@@ -431,9 +448,16 @@ def print_replay(result: ReplayResult) -> None:
 
 def print_inspection(found: Inspection) -> None:
     j = found.to_json()
-    state = "complete" if j["complete"] else "CUT SHORT (hgtool recover rescues it)"
+    if j["damage"] or j["malformed_messages"]:
+        state = "DAMAGED (hgtool recover keeps every good chunk)"
+    else:
+        state = "complete" if j["complete"] else "CUT SHORT (hgtool recover rescues it)"
     err.print(f"{j['file']}: {state}, {j['duration_s']:.1f} s; hgtool {j['version']}, seed "
               f"{j['seed']}; dropped frames {j['dropped_frames']}", markup=False)
+    for damage in j["damage"]:
+        err.print(f"  skipped: {damage}", markup=False)
+    if j["malformed_messages"]:
+        err.print(f"  skipped: {j['malformed_messages']} malformed message(s)", markup=False)
     t = Table(title="topics", title_justify="left")
     for col in ("topic", "schema", "messages", "rate (Hz)"):
         t.add_column(col, justify="right" if col in ("messages", "rate (Hz)") else "left")
@@ -445,6 +469,7 @@ def print_inspection(found: Inspection) -> None:
         for col in ("trial", "place", "guidance", "outcome", "time to centre (ms)"):
             t.add_column(col, justify="right")
         for tr in j["trials"]:
-            t.add_row(str(tr["trial"]), str(tr["place"]), "on" if tr["guidance"] else "off",
+            # counted from 1, as record's summary shows them (the file counts from 0)
+            t.add_row(str(tr["trial"] + 1), str(tr["place"] + 1), "on" if tr["guidance"] else "off",
                       tr["outcome"], _f(tr["time_to_center_ms"], 0))
         err.print(t)

@@ -88,6 +88,9 @@ def test_plot(recording, tmp_path, capsys):
     assert code == 0, err
     assert out.read_bytes()[:4] == b"\x89PNG"
     code, _, err = run_cli(["plot", str(recording), "--trial", "9", "-o", str(out)], capsys)
+    assert code == 2 and "already exists" in err  # not replaced without --force
+    code, _, err = run_cli(["plot", str(recording), "--trial", "9", "-o", str(out), "--force"],
+                           capsys)
     assert code == 2 and "no trial 9" in err
 
 
