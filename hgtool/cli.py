@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -21,6 +22,9 @@ app = typer.Typer(
     no_args_is_help=True,
 )
 err = ui.err
+# Bounds of counts a person might mistype: a run of more would take days, not finish
+MAX_TRIALS, MAX_PLACES, MAX_STEPS, MAX_SEED = 10_000, 1_000, 1_000_000, 2**32 - 1
+BAUDS = (9600, 19200, 38400, 57600, 115200)  # the rig file's [arm] baud choices
 
 ConfigOpt = Annotated[
     Path | None,
@@ -72,13 +76,14 @@ def _main(
 @app.command()
 def record(
     sim: Annotated[bool, typer.Option("--sim", help="Use the simulated rig (no hardware).")] = False,
-    trials: Annotated[int, typer.Option("--trials", "-n", min=1, help="How many trials.")] = 20,
+    trials: Annotated[int, typer.Option("--trials", "-n", min=1, max=MAX_TRIALS,
+                                        help="How many trials.")] = 20,
     places: Annotated[int | None, typer.Option(
-        "--places", min=1, help="Use the rig's first K places; beyond those, draw more "
+        "--places", min=1, max=MAX_PLACES, help="Use the rig's first K places; beyond those, draw more "
         "(seeded) from where the object starts in view. Default: all the rig's places.")] = None,
     guidance: Annotated[str, typer.Option(
         "--guidance", help="Guidance force: on, off, or alternate (on for even trials).")] = "on",
-    seed: Annotated[int, typer.Option("--seed", help="Seed of the simulation.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0, max=MAX_SEED, help="Seed of the simulation.")] = 0,
     out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="MCAP file to write (never overwritten). "
         "Default: hgtool-<date>-<time>.mcap", dir_okay=False)] = None,
@@ -96,7 +101,8 @@ def record(
         "(with --sim: a simulated controller from `hgtool sim-arm`).")] = None,
     arm_protocol: Annotated[str | None, typer.Option(
         "--arm-protocol", help="p2os (Pioneer Arm) or ssc32; default: the rig file's.")] = None,
-    baud: Annotated[int | None, typer.Option("--baud", help="Serial rate; default: the rig file's.")
+    baud: Annotated[int | None, typer.Option(
+        "--baud", help=f"Serial rate ({', '.join(map(str, BAUDS))}); default: the rig file's.")
                     ] = None,
     fault: Annotated[list[str] | None, typer.Option(
         "--fault", help="Inject a fault into a simulated device: camera@5s, arm@3s, "
@@ -126,6 +132,8 @@ def record(
 
     if guidance not in ("on", "off", "alternate"):
         raise BadInput(f"--guidance: expected on, off or alternate, got {guidance!r}")
+    if baud is not None and baud not in BAUDS:
+        raise BadInput(f"--baud: expected one of {', '.join(map(str, BAUDS))}, got {baud}")
     rig = load_rig(config)
     if out is None:
         out = _timestamped("hgtool")
@@ -150,8 +158,8 @@ def record(
 def sim_arm(
     protocol: Annotated[str, typer.Option(help="p2os (Pioneer Arm controller) or ssc32.")] = "p2os",
     config: ConfigOpt = None,
-    init_s: Annotated[float, typer.Option(help="How long ARM_INIT keeps the controller busy (s).")
-                      ] = 0.7,
+    init_s: Annotated[float, typer.Option(
+        min=0.0, max=10.0, help="How long ARM_INIT keeps the controller busy (s).")] = 0.7,
 ) -> None:
     """Run a simulated arm controller behind a pseudo-terminal and print its path.
 
@@ -278,7 +286,7 @@ def recover(
 def plot(
     recording: Annotated[Path, typer.Argument(help="An MCAP recording.", show_default=False)],
     out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.", dir_okay=False)],
-    trial: Annotated[int | None, typer.Option("--trial", help="Only this trial.")] = None,
+    trial: Annotated[int | None, typer.Option("--trial", min=0, help="Only this trial.")] = None,
     force: ForceOpt = False,
 ) -> None:
     """Distance from the centre against time and the end-effector path, per trial."""
@@ -308,15 +316,15 @@ def train(
     out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (safetensors).",
                                       dir_okay=False)],
     arch: Annotated[str, typer.Option(help="hierarchical (the paper's) or flat.")] = "hierarchical",
-    history: Annotated[int, typer.Option(min=0, help="Past angles H per joint in the input.")] = 3,
-    hidden: Annotated[int, typer.Option(min=1, help="Hidden units of each net.")] = 32,
+    history: Annotated[int, typer.Option(min=0, max=100, help="Past angles H per joint in the input.")] = 3,
+    hidden: Annotated[int, typer.Option(min=1, max=1024, help="Hidden units of each net.")] = 32,
     epochs: Annotated[int, typer.Option(
-        min=1, help="Most one-step iterations per net (full-batch L-BFGS).")] = 300,
+        min=1, max=100_000, help="Most one-step iterations per net (full-batch L-BFGS).")] = 300,
     rollout_epochs: Annotated[int, typer.Option(
-        min=0, help="Most epochs fine-tuning each net on its own rollouts (0: none).")] = 150,
+        min=0, max=100_000, help="Most epochs fine-tuning each net on its own rollouts (0: none).")] = 150,
     val_fraction: Annotated[float, typer.Option(
         min=0.0, max=0.9, help="Share of trials held out (early stopping, figures).")] = 0.2,
-    seed: Annotated[int, typer.Option(help="Seed of the split and the weights.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="Seed of the split and the weights.")] = 0,
     teacher_forcing: Annotated[bool, typer.Option(
         "--teacher-forcing/--no-teacher-forcing",
         help="Train level n on the recorded lower-joint angles, or on the lower levels' outputs.")
@@ -324,7 +332,7 @@ def train(
     include_failed: Annotated[bool, typer.Option(
         "--include-failed", help="Also learn from trials that timed out or were aborted.")] = False,
     settle_steps: Annotated[int, typer.Option(
-        min=0, help="Steps of holding still appended to each centred trial (learning only): "
+        min=0, max=10_000, help="Steps of holding still appended to each centred trial (learning only): "
         "for recordings whose trials end as soon as the object is centred (trials.settle_s = 0, "
         "or made before hgtool recorded the settling).")] = 0,
     teacher: Annotated[str, typer.Option(
@@ -365,7 +373,16 @@ def _xy(value: str | None, option: str) -> tuple[float, float] | None:
         x, y = (float(v) for v in value.split(","))
     except ValueError:
         raise BadInput(f"{option}: expected X,Y in metres (e.g. 0.35,0.02), got {value!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y) and abs(x) <= 10 and abs(y) <= 10):
+        raise BadInput(f"{option}: expected finite X,Y within 10 m, got {value!r}")
     return (x, y)
+
+
+def _exclusive(*options: tuple[str, bool]) -> None:
+    """At most one of these options (name, given) may be given."""
+    given = [name for name, on in options if on]
+    if len(given) > 1:
+        raise BadInput(f"{' and '.join(given)} cannot be used together")
 
 
 @app.command()
@@ -376,25 +393,27 @@ def replay(
     recording: Annotated[Path | None, typer.Option(
         "--recording", help="Replay this recording's trial(s) from their start state and "
         "compare (with --trial N or --held-out).")] = None,
-    trial: Annotated[int | None, typer.Option("--trial", help="The trial's number in the recording.")
+    trial: Annotated[int | None, typer.Option("--trial", min=0, help="The trial's number in the recording.")
                      ] = None,
     held_out: Annotated[bool, typer.Option(
         "--held-out", help="Every trial of --recording that the model held out in training.")] = False,
     place: Annotated[str | None, typer.Option("--place", help="The object at X,Y (m, base frame).")
                      ] = None,
     places: Annotated[int | None, typer.Option(
-        "--places", min=1, help="K new places (none near the training ones), 5 s each: how "
+        "--places", min=1, max=MAX_PLACES, help="K new places (none near the training ones), 5 s each: how "
         "many end held in the centre area (by the simulation's truth), reached it, and how "
         "soon, beside the simulated person and the hand-written visual servo at the same "
         "places (a dry run with no other mode: 20).")] = None,
-    steps: Annotated[int | None, typer.Option("--steps", min=1, help="Frames per replay.")] = None,
+    steps: Annotated[int | None, typer.Option("--steps", min=1, max=MAX_STEPS,
+                                              help="Frames per replay.")] = None,
     controller: Annotated[str, typer.Option(
         "--controller", help="Dry run: what drives the arm: the model, or visual-servo (the "
         "hand-written baseline, alone).")] = "model",
     open_loop: Annotated[bool, typer.Option(
         "--open-loop", help="Feed the trial's recorded object positions instead of the camera.")
     ] = False,
-    seed: Annotated[int, typer.Option(help="Seed of the simulation and of drawn places.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
+                                      help="Seed of the simulation and of drawn places.")] = 0,
     out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="MCAP file of the replay. Default: replay-<date>-<time>.mcap",
         dir_okay=False)] = None,
@@ -451,6 +470,17 @@ def replay(
         files.check_new(plot, force, what="--plot")
     if recording is not None and trial is None and not held_out:
         raise BadInput("--recording: say which trial (--trial N) or --held-out")
+    _exclusive(("--trial", trial is not None), ("--held-out", held_out))
+    _exclusive(("--recording", recording is not None), ("--place", place is not None),
+               ("--places", places is not None))
+    if recording is None and (trial is not None or held_out):
+        raise BadInput(f"{'--trial' if trial is not None else '--held-out'} picks trials of "
+                       "--recording: give one")
+    if dry_run:
+        _exclusive(("--dry-run", True), ("--sim", sim))  # a dry run is always simulated
+    elif places is not None or open_loop or controller != "model" or recording is not None:
+        raise BadInput("--places, --recording, --open-loop and --controller are for dry runs "
+                       "(--dry-run)")
     if dry_run:
         if foxglove or view:
             raise BadInput(f"{'--foxglove' if foxglove else '--view'} watches a live replay; a "
@@ -489,11 +519,11 @@ app.add_typer(bench, name="bench")
 def bench_centering(
     operator: Annotated[str, typer.Option(
         help="sim (the simulated person) or human (a person on the rig file's devices).")] = "sim",
-    trials: Annotated[int, typer.Option(min=2, help="Trials per condition.")] = 20,
-    places: Annotated[int, typer.Option(min=1, help="Places the trials rotate over.")] = 5,
-    seed: Annotated[int, typer.Option(help="Seed of the first simulated person.")] = 0,
+    trials: Annotated[int, typer.Option(min=2, max=MAX_TRIALS, help="Trials per condition.")] = 20,
+    places: Annotated[int, typer.Option(min=1, max=MAX_PLACES, help="Places the trials rotate over.")] = 5,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="Seed of the first simulated person.")] = 0,
     people: Annotated[int, typer.Option(
-        min=1, help="Simulated people per condition, pooled (a real study has one).")] = 10,
+        min=1, max=100, help="Simulated people per condition, pooled (a real study has one).")] = 10,
     out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the outputs.",
                                       file_okay=False)] = Path("centering"),
     variants: Annotated[bool, typer.Option(
@@ -543,7 +573,7 @@ def bench_centering(
 def bench_loop_cmd(
     resolution: Annotated[str, typer.Option(help="Camera size, WxH (320x240, 640x480, ...).")
                           ] = "320x240",
-    seconds: Annotated[float, typer.Option(min=1.0, help="How long each run lasts.")] = 10.0,
+    seconds: Annotated[float, typer.Option(min=1.0, max=3600.0, help="How long each run lasts.")] = 10.0,
     viewers: Annotated[list[int] | None, typer.Option(
         "--viewers", help="Also run paced with the live view and this many clients watching "
         "(repeatable: --viewers 0 --viewers 1 --viewers 3).")] = None,
@@ -572,7 +602,7 @@ def bench_loop_cmd(
 
 @bench.command("calibrate")
 def bench_calibrate(
-    seeds: Annotated[int, typer.Option(min=1, help="Simulated people to average over.")] = 16,
+    seeds: Annotated[int, typer.Option(min=1, max=256, help="Simulated people to average over.")] = 16,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -634,25 +664,26 @@ def bench_learning(
     recordings: Annotated[list[Path] | None, typer.Argument(
         help="MCAP recordings or folders (or use --sim).", show_default=False)] = None,
     sim: Annotated[int | None, typer.Option(
-        "--sim", min=2, help="Record this many fresh simulated trials and use those.")] = None,
+        "--sim", min=2, max=MAX_TRIALS,
+        help="Record this many fresh simulated trials and use those.")] = None,
     sim_places: Annotated[int, typer.Option(
-        "--sim-places", min=1, help="With --sim: the places those trials rotate over.")] = 20,
-    folds: Annotated[int, typer.Option(min=2, help="k of the k-fold comparison.")] = 5,
+        "--sim-places", min=1, max=MAX_PLACES, help="With --sim: the places those trials rotate over.")] = 20,
+    folds: Annotated[int, typer.Option(min=2, max=100, help="k of the k-fold comparison.")] = 5,
     sequences: Annotated[int, typer.Option(
         min=0, help="Also run the paper's test on this many trials: each learned alone, "
         "then replayed on itself (0: skip it).")] = 5,
     places: Annotated[int, typer.Option(
-        "--places", min=0, help="On a simulated rig: new places, 5 s each, where each "
+        "--places", min=0, max=MAX_PLACES, help="On a simulated rig: new places, 5 s each, where each "
         "variant's first model, the visual servo and the simulated person drive (0: none).")] = 20,
     guidance_effect: Annotated[bool, typer.Option(
         "--guidance-effect", help="Instead: record --sim N trials over --sim-places places with "
         "guidance and again without (the same people, the same places), learn each (taught by "
         "the person, and the recorded commands), and compare the models at new places.")] = False,
-    history: Annotated[int, typer.Option(min=0)] = 3,
-    hidden: Annotated[int, typer.Option(min=1)] = 32,
-    epochs: Annotated[int, typer.Option(min=1)] = 300,
-    rollout_epochs: Annotated[int, typer.Option(min=0)] = 150,
-    seed: Annotated[int, typer.Option()] = 0,
+    history: Annotated[int, typer.Option(min=0, max=100)] = 3,
+    hidden: Annotated[int, typer.Option(min=1, max=1024)] = 32,
+    epochs: Annotated[int, typer.Option(min=1, max=100_000)] = 300,
+    rollout_epochs: Annotated[int, typer.Option(min=0, max=100_000)] = 150,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED)] = 0,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -721,9 +752,10 @@ def bench_replay(
     seeds: Annotated[int, typer.Option(min=1, help="Recordings: seeds 1..N, one model each.")] = 3,
     replay_seeds: Annotated[int, typer.Option(
         min=1, help="Sets of new places per model: seeds 1..M.")] = 2,
-    trials: Annotated[int, typer.Option(min=2, help="Trials per recording.")] = 100,
-    places: Annotated[int, typer.Option(min=1, help="Places per recording.")] = 20,
-    new_places: Annotated[int, typer.Option(min=1, help="New places per replay.")] = 20,
+    trials: Annotated[int, typer.Option(min=2, max=MAX_TRIALS, help="Trials per recording.")] = 100,
+    places: Annotated[int, typer.Option(min=1, max=MAX_PLACES, help="Places per recording.")] = 20,
+    new_places: Annotated[int, typer.Option(min=1, max=MAX_PLACES, help="New places per replay.")
+                          ] = 20,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -745,7 +777,7 @@ def bench_replay(
 @bench.command("inference")
 def bench_inference(
     model: Annotated[Path, typer.Argument(help="A model file from hgtool train.", show_default=False)],
-    steps: Annotated[int, typer.Option(min=10, help="Steps to time.")] = 5000,
+    steps: Annotated[int, typer.Option(min=10, max=10_000_000, help="Steps to time.")] = 5000,
     as_json: JsonOpt = False,
 ) -> None:
     """Time one inference step of a trained model (all levels)."""

@@ -218,6 +218,10 @@ class Session:
         self.rig, self.opts, self.status, self.hooks = rig, opts, status, hooks
         self.faults = Faults.parse(opts.faults)
         self.sources = device_sources(rig, opts)
+        real = sorted(d for d in self.faults.at if d != "disk" and self.sources.get(d) != "sim")
+        if real:  # nothing can make a real device fail on cue: say so, do not ignore it
+            raise BadInput(f"--fault {real[0]}@…: the {real[0]} is a real device "
+                           f"({self.sources[real[0]]}); faults are injected into simulated ones")
         # real devices live in wall time, and so must the session with any of them
         simulated = all(v == "sim" for v in self.sources.values())
         self.clock: Clock = VirtualClock() if simulated and not opts.realtime else WallClock()

@@ -175,15 +175,15 @@ def load_policy(path: Path | str) -> Policy:
         header = json.loads(meta["hgtool"])
     except ValueError:
         raise BadInput(f"{path}: not an hgtool model (its header is not JSON)") from None
+    if not isinstance(header, dict):
+        raise BadInput(f"{path}: damaged hgtool model (its header is a {type(header).__name__}, "
+                       "expected an object)")
     if header.get("format") != FORMAT:
         raise BadInput(f"{path}: not an hgtool model (format {header.get('format')!r})")
     if header.get("format_version") not in READS:
         raise BadInput(f"{path}: model format version {header.get('format_version')} from hgtool "
                        f"{header.get('hgtool_version')}; this hgtool {__version__} reads "
                        f"version {FORMAT_VERSION}")
-    if not isinstance(header, dict):
-        raise BadInput(f"{path}: damaged hgtool model (its header is a {type(header).__name__}, "
-                       "expected an object)")
     try:
         policy = _policy(header, tensors)
     except (KeyError, TypeError, ValueError) as exc:
