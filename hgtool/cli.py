@@ -43,7 +43,7 @@ ViewPortOpt = Annotated[int, typer.Option("--view-port", min=0, max=65535, help=
 ViewHostOpt = Annotated[str, typer.Option("--view-host", help=_HOST_HELP)]
 FoxgloveOpt = Annotated[bool, typer.Option(
     "--foxglove", help="Also stream every topic live to the Foxglove app (WebSocket; needs "
-    "pip install 'hgtool[foxglove]').")]
+    "pip install 'hgtool\\[foxglove]').")]  # \\[: rich markup eats a plain [
 FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535, help=_PORT_HELP)]
 FoxgloveHostOpt = Annotated[str, typer.Option("--foxglove-host", help=_HOST_HELP)]
 
@@ -579,7 +579,11 @@ def bench_loop_cmd(
         "(repeatable: --viewers 0 --viewers 1 --viewers 3).")] = None,
     foxglove_clients: Annotated[list[int] | None, typer.Option(
         "--foxglove-clients", help="Also run paced, streaming to Foxglove with this many "
-        "clients subscribed to every topic (repeatable; needs hgtool[foxglove]).")] = None,
+        "clients subscribed to every topic (repeatable; needs hgtool\\[foxglove]).")] = None,
+    attack: Annotated[bool, typer.Option(
+        "--attack", help="Also run paced with one viewer, with and without hostile clients of "
+        "the live view (300 slow connections, 50 flooders, 50 slow stream readers), "
+        "alternated twice.")] = False,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -594,7 +598,7 @@ def bench_loop_cmd(
         raise BadInput(f"--resolution: expected WxH such as 320x240, got {resolution!r}") from None
     with err.status(f"running the loop twice for {seconds:.0f} s"):
         result = bench_loop(load_rig(config), (w, h), seconds, tuple(viewers or ()),
-                            tuple(foxglove_clients or ()))
+                            tuple(foxglove_clients or ()), attack)
     ui.print_loop_bench(result)
     if as_json:
         ui.print_json(result)

@@ -15,11 +15,13 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import socket
+import sys
 import threading
 import time
 from collections.abc import Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from typing import Any
+from typing import Any, cast
 
 import cv2
 import numpy as np
@@ -27,6 +29,90 @@ import numpy as np
 from hgtool.guidance.vision import paper_marks
 
 log = logging.getLogger(__name__)
+
+MAX_CLIENTS = 16  # connections served at once; more are turned away at once (503)
+CLIENT_TIMEOUT_S = 5.0  # a client that sends nothing, or reads nothing, this long is dropped
+HEADER_DEADLINE_S = 3.0  # a request not complete by then is dropped (a trickle is no excuse)
+ACCEPT_RATE_HZ, ACCEPT_BURST = 60.0, 30  # new connections taken per second: a viewer needs ~5
+DISCONNECTS = (BrokenPipeError, ConnectionResetError, ConnectionAbortedError, TimeoutError)
+
+
+class BoundedServer(ThreadingHTTPServer):
+    """ThreadingHTTPServer with a bounded pool: at most ``MAX_CLIENTS`` handler threads, so
+    that a crowd of slow or hostile clients cannot take the CPU from the loop; a client
+    that leaves is not an error (nothing is printed into the operator's terminal)."""
+
+    daemon_threads = True
+    request_queue_size = 64
+
+    def __init__(self, address: tuple[str, int], handler: type[BaseHTTPRequestHandler],
+                 max_clients: int = MAX_CLIENTS) -> None:
+        self._slots = threading.BoundedSemaphore(max_clients)
+        self.turned_away = 0
+        self._tokens, self._refilled = float(ACCEPT_BURST), time.monotonic()
+        # connections whose request is not yet read: socket → when it was accepted
+        self._pending: dict[Any, float] = {}
+        self._pending_lock = threading.Lock()
+        super().__init__(address, handler)
+        threading.Thread(target=self._reap, name="view-reaper", daemon=True).start()
+
+    def _throttle(self) -> None:
+        """A token bucket on the accept thread: a flood waits in the kernel's backlog,
+        costing the loop's process nothing, instead of being parsed in Python."""
+        now = time.monotonic()
+        self._tokens = min(ACCEPT_BURST, self._tokens + (now - self._refilled) * ACCEPT_RATE_HZ)
+        self._refilled = now
+        if self._tokens < 1.0:
+            time.sleep((1.0 - self._tokens) / ACCEPT_RATE_HZ)
+            self._tokens, self._refilled = 1.0, time.monotonic()
+        self._tokens -= 1.0
+
+    def _reap(self) -> None:
+        """Drop connections that have not sent a whole request by the deadline."""
+        while True:
+            time.sleep(0.25)
+            late = time.monotonic() - HEADER_DEADLINE_S
+            with self._pending_lock:
+                gone = [r for r, t in self._pending.items() if t < late]
+                for r in gone:
+                    del self._pending[r]
+            for r in gone:
+                with contextlib.suppress(OSError):
+                    r.shutdown(socket.SHUT_RDWR)
+
+    def request_read(self, request: Any) -> None:
+        """The handler has the whole request: no more deadline."""
+        with self._pending_lock:
+            self._pending.pop(request, None)
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        self._throttle()
+        if not self._slots.acquire(blocking=False):
+            self.turned_away += 1
+            with contextlib.suppress(OSError):
+                request.settimeout(0.2)
+                request.sendall(b"HTTP/1.0 503 Service Unavailable\r\nContent-Length: 0\r\n"
+                                b"Retry-After: 1\r\n\r\n")
+            self.shutdown_request(request)
+            return
+        with self._pending_lock:
+            self._pending[request] = time.monotonic()
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self.request_read(request)
+            self._slots.release()
+            raise
+
+    def process_request_thread(self, request: Any, client_address: Any) -> None:
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self.request_read(request)
+            self._slots.release()
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        log.debug("view: client %s: %s", client_address, sys.exc_info()[1])
 
 BOUNDARY = "hgtoolframe"
 YELLOW, GREEN, CYAN, WHITE = (26, 217, 255), (51, 230, 26), (255, 200, 0), (255, 255, 255)
@@ -96,14 +182,18 @@ class LiveView:
         self.viewers = 0  # changed only through _watching: handler threads come and go at once
         self._viewers_lock = threading.Lock()
         self.encoded = 0
+        self._encoded_tick: tuple[Any, ...] | None = None
         self._stop = threading.Event()
         view = self
 
         class Handler(BaseHTTPRequestHandler):
+            timeout = CLIENT_TIMEOUT_S  # the socket's: a silent or stalled client goes
+
             def log_message(self, fmt: str, *args: Any) -> None:
                 log.debug("view: " + fmt, *args)
 
             def do_GET(self) -> None:
+                cast(BoundedServer, self.server).request_read(self.request)
                 path = self.path.split("?")[0]
                 if path == "/":
                     self._send(200, "text/html; charset=utf-8", PAGE.encode())
@@ -143,11 +233,10 @@ class LiveView:
                             self.wfile.write(f"--{BOUNDARY}\r\nContent-Type: image/jpeg\r\n"
                                              f"Content-Length: {len(jpeg)}\r\n\r\n".encode())
                             self.wfile.write(jpeg + b"\r\n")
-                    except (BrokenPipeError, ConnectionResetError):
-                        pass  # the viewer left
+                    except DISCONNECTS:
+                        pass  # the viewer left, or stopped reading
 
-        self.server = ThreadingHTTPServer((host, port), Handler)
-        self.server.daemon_threads = True
+        self.server = BoundedServer((host, port), Handler)
         self.host, self.port = host, self.server.server_address[1]
         self._threads = [threading.Thread(target=self.server.serve_forever, name="view-http", daemon=True),
                          threading.Thread(target=self._encode, name="view-encode", daemon=True)]
@@ -193,9 +282,11 @@ class LiveView:
             if not self._new.wait(0.5):
                 continue
             self._new.clear()
-            if self.viewers <= 0 or self._latest is None:
-                continue
-            frame, target, force, stick = self._latest
+            latest = self._latest
+            if self.viewers <= 0 or latest is None or latest is self._encoded_tick:
+                continue  # nobody watching, or this tick is already encoded
+            self._encoded_tick = latest
+            frame, target, force, stick = latest
             st = self._state
             caption = (f"trial {st['trial']}/{st['trials']}  place {st['place']}  "
                        f"{'guided' if st['guided'] else 'unguided'}  {st['elapsed_s']:.1f} s")

@@ -105,3 +105,74 @@ def test_a_real_browser_shows_the_image_and_the_overlay(served, tmp_path):
     view = image[16:496, 16:656]  # the <img>, 640 px wide at the page's margin
     assert yellowish(view) >= 50  # the '□' (scaled ×2)
     assert float(view.std()) > 10  # a camera image, not an empty box
+
+
+@pytest.fixture
+def view(monkeypatch):
+    from types import SimpleNamespace
+
+    from hgtool import view as view_module
+    from hgtool.guidance.vision import Target
+
+    monkeypatch.setattr(view_module, "CLIENT_TIMEOUT_S", 0.5)
+    v = view_module.LiveView("127.0.0.1", 0, (160.0, 120.0), 10.0)
+    frame = SimpleNamespace(image=np.zeros((240, 320, 3), np.uint8))
+    stop = threading.Event()
+
+    def ticks():  # a loop publishing at 30 Hz
+        while not stop.wait(1 / 30):
+            v.publish(SimpleNamespace(image=frame.image.copy()), Target(False), None, None,
+                      {"trial": 1, "trials": 1, "place": 1, "guided": True, "phase": "x",
+                       "elapsed_s": 0.0})
+
+    t = threading.Thread(target=ticks, daemon=True)
+    t.start()
+    yield v
+    stop.set()
+    v.close()
+
+
+def test_a_crowd_of_idle_connections_is_bounded_and_timed_out(view):
+    import socket
+
+    from hgtool.view import MAX_CLIENTS
+
+    idle = [socket.create_connection(("127.0.0.1", view.port)) for _ in range(MAX_CLIENTS + 8)]
+    try:
+        time.sleep(0.3)
+        assert view.server.turned_away >= 8  # the pool is full: the rest are told at once
+        t0, state = time.monotonic(), None
+        while state is None and time.monotonic() - t0 < 3.0:  # as a browser retries
+            try:
+                with urllib.request.urlopen(view.url + "state.json", timeout=5) as r:
+                    state = json.loads(r.read())
+            except urllib.error.HTTPError as exc:
+                assert exc.code == 503
+                time.sleep(0.1)
+        assert state is not None and state["trial"] == 1  # the silent ones were dropped
+    finally:
+        for s in idle:
+            s.close()
+
+
+def test_a_viewer_that_leaves_is_not_an_error(view, capfd):
+    import socket
+
+    for _ in range(5):
+        s = socket.create_connection(("127.0.0.1", view.port))
+        s.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n")
+        s.recv(100)
+        s.close()  # gone mid-stream
+    time.sleep(0.5)
+    assert "Traceback" not in capfd.readouterr().err
+
+
+def test_a_flood_of_still_requests_encodes_each_tick_once(view):
+    with urllib.request.urlopen(view.url + "frame.jpg", timeout=5) as r:
+        assert r.read()[:2] == b"\xff\xd8"
+    t0, before = time.monotonic(), view.encoded
+    for _ in range(60):
+        with urllib.request.urlopen(view.url + "frame.jpg", timeout=5) as r:
+            r.read()
+    ticks = (time.monotonic() - t0) * 30
+    assert view.encoded - before <= ticks + 2

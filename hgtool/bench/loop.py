@@ -13,6 +13,8 @@ from __future__ import annotations
 import contextlib
 import json
 import resource
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -73,16 +75,32 @@ def _watch_foxglove(session: Session, stop: threading.Event) -> None:
                 ws.recv(timeout=0.2)
 
 
+def _attack(session: Session, seconds: float, stop: threading.Event) -> None:
+    """Hostile clients of the live view (:mod:`hgtool.bench.attack`), in their own process."""
+    while (view := session.view) is None and not stop.is_set():
+        time.sleep(0.01)
+    if view is None:
+        return
+    proc = subprocess.Popen([sys.executable, "-m", "hgtool.bench.attack", str(view.port),
+                             str(seconds)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    stop.wait()
+    proc.kill()
+    proc.wait()
+
+
 def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
-             viewers: int | None = None, foxglove: int | None = None) -> dict[str, Any]:
+             viewers: int | None = None, foxglove: int | None = None,
+             attack: bool = False) -> dict[str, Any]:
     """``viewers``: serve the live view and have that many clients watch it; ``foxglove``:
-    stream to the Foxglove app, with that many clients subscribed to every topic."""
+    stream to the Foxglove app, with that many clients subscribed to every topic;
+    ``attack``: and the live view's hostile clients besides."""
     name = "paced" if paced else "fast"
     if viewers is not None:
-        name = f"paced, view, {viewers} viewer(s)"
+        name = f"paced, view, {viewers} viewer(s)" + (", attacked" if attack else "")
     if foxglove is not None:
         name = f"paced, Foxglove, {foxglove} client(s)"
-    opts = RecordOptions(out=tmp / f"loop-{name}.mcap", trials=100_000, seed=0, realtime=paced,
+    path = tmp / f"loop-{name}-{time.monotonic_ns()}.mcap"  # the same mode may run twice
+    opts = RecordOptions(out=path, trials=100_000, seed=0, realtime=paced,
                          stop_after_s=seconds, command="bench loop", view=viewers is not None,
                          view_port=0, foxglove_port=0 if foxglove is not None else None,
                          say=lambda s: None)
@@ -92,6 +110,9 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
                 for _ in range(viewers or 0)]
     watchers += [threading.Thread(target=_watch_foxglove, args=(session, stop), daemon=True)
                  for _ in range(foxglove or 0)]
+    if attack:
+        watchers.append(threading.Thread(target=_attack, args=(session, seconds, stop),
+                                         daemon=True))
     for w in watchers:
         w.start()
     cpu0, wall0 = _cpu_s(), time.monotonic()
@@ -122,11 +143,14 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
         "rate_hz": result.frames / wall if wall else float("nan"),
         "cpu_pct": 100.0 * cpu / wall if wall else float("nan"),
         "dropped_frames": result.dropped_frames,
+        **({"turned_away": session.view.server.turned_away} if attack and session.view else {}),
     }
 
 
 def bench_loop(rig: Rig, resolution: tuple[int, int], seconds: float,
-               viewers: tuple[int, ...] = (), foxglove: tuple[int, ...] = ()) -> dict[str, Any]:
+               viewers: tuple[int, ...] = (), foxglove: tuple[int, ...] = (),
+               attack: bool = False) -> dict[str, Any]:
+    """``attack``: also one viewer with and without the hostile clients, alternated twice."""
     w, h = resolution
     rig = rig.model_copy(update={"camera": CameraCfg(**(rig.camera.model_dump() |
                                                          {"width": w, "height": h}))})
@@ -134,6 +158,9 @@ def bench_loop(rig: Rig, resolution: tuple[int, int], seconds: float,
         fast = run_once(rig, seconds, False, Path(tmp))
         paced = run_once(rig, seconds, True, Path(tmp))
         viewed = [run_once(rig, seconds, True, Path(tmp), n) for n in viewers]
+        if attack:  # alternated, so that a drift of the machine shows
+            viewed += [run_once(rig, seconds, True, Path(tmp), 1, attack=a)
+                       for a in (False, True, False, True)]
         streamed = [run_once(rig, seconds, True, Path(tmp), foxglove=n) for n in foxglove]
     # the fastest rate at which the whole pipeline (loop and writer) kept up
     return {"resolution": f"{w}x{h}", "budget_ms": 1000.0 / rig.camera.fps, "fast": fast,
