@@ -46,6 +46,9 @@ def installed() -> Iterator[None]:
     which it was."""
     global last_signal
     last_signal = None
+    if threading.current_thread() is threading.main_thread() and hasattr(signal, "SIGXFSZ"):
+        # past a file-size limit a write fails (EFBIG) instead of killing the process
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
     with _handling(_interrupt):
         yield
 

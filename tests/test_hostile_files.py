@@ -258,3 +258,60 @@ def test_garbage_is_not_recovered_into_an_empty_file(tmp_path, capsys):
     junk.write_bytes(b"\x89MCAP0\r\n" + os.urandom(4096))
     line = one_line_exit_2(["recover", str(junk), "-o", str(tmp_path / "f.mcap")], capsys)
     assert "no message survives" in line and not (tmp_path / "f.mcap").exists()
+
+
+def test_a_nan_in_a_recording_is_skipped_not_learned(recording, tmp_path, capsys):
+    from mcap.writer import CompressionType, Writer
+
+    from hgtool.learn.policy import load_policy
+    from hgtool.log.scan import RawMessage
+
+    poisoned = tmp_path / "nan.mcap"
+    topics, done = {}, False
+    with poisoned.open("wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD)
+        w.start()
+        ids: dict[int, int] = {}
+        schemas: dict[int, int] = {}
+        for r in scan(recording, Scan()):
+            kind = type(r).__name__
+            if kind == "Schema":
+                schemas[r.id] = w.register_schema(r.name, r.encoding, r.data)
+            elif kind == "Channel":
+                topics[r.id] = r.topic
+                ids[r.id] = w.register_channel(r.topic, r.message_encoding,
+                                               schemas.get(r.schema_id, 0))
+            elif kind == "Metadata":
+                w.add_metadata(r.name, r.metadata)
+            elif isinstance(r, RawMessage):
+                data = r.data
+                if not done and topics[r.channel_id] == "/arm/command" and r.sequence == 40:
+                    text = data.decode()
+                    i = text.index('"position":') + len('"position":')
+                    j = text.index(",", i)
+                    data, done = (text[:i] + "NaN" + text[j:]).encode(), True
+                w.add_message(ids[r.channel_id], r.log_time, data, r.publish_time, r.sequence)
+        w.finish()
+    assert done
+    assert read_recording(poisoned).malformed == 1
+    out = tmp_path / "m.safetensors"
+    code, _, err = run_cli(["train", str(poisoned), "--out", str(out), "--epochs", "20",
+                            "--rollout-epochs", "0", "--teacher", "commands"], capsys)
+    assert code == 0, err
+    load_policy(out)  # every weight finite (the loader checks), nothing learned from NaN
+
+
+def test_a_file_size_limit_ends_with_a_complete_file(tmp_path):
+    import resource
+    import subprocess
+    import sys
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (5_000_000, 5_000_000))
+
+    p = subprocess.run([sys.executable, "-m", "hgtool", "record", "--sim", "--trials", "8",
+                        "--out", "r.mcap"], cwd=tmp_path, preexec_fn=limit,
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and "file-size limit" in p.stderr.splitlines()[-1]
+    assert read_recording(tmp_path / "r.mcap").complete
+    assert files.reserves_of(tmp_path / "r.mcap") == []

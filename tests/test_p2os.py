@@ -236,3 +236,21 @@ def test_bench_arm_command(protocol, capsys):
     data = json.loads(out)
     assert data["round_trip_ms"]["p50"] > 0
     assert set(data["arm_stage_ms"]) == {"driver", "in_process"}
+
+
+def test_the_pulse_goes_on_through_the_power_wait(monkeypatch):
+    """The controller's watchdog (about 2 s) runs from OPEN: a power wait as long as the
+    watchdog must not leave it without a PULSE."""
+    from hgtool.drivers import p2os as driver
+
+    monkeypatch.setattr(driver, "PULSE_S", 0.1)
+    sim = P2OSController(fast_rig(), init_s=0.05).start()
+    try:
+        arm = P2OSArm(sim.path, fast_rig(power_wait_s=0.5).arm)
+        arm.close()
+        sent = frames_sent(sim)
+    finally:
+        sim.stop()
+    power = sent.index(bytes([p2.ARM_POWER, 0x3B, 1, 0]))
+    first_speed = next(i for i, s in enumerate(sent) if s[0] == p2.ARM_SPEED)
+    assert sum(1 for s in sent[power:first_speed] if s == bytes([p2.PULSE])) >= 3

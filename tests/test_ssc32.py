@@ -75,3 +75,33 @@ def test_a_session_through_the_real_driver(tmp_path):
             [math.radians(90 / j.us_per_90) for j in RIG.arm.joints[:5]])
     finally:
         sim.stop()
+
+
+def test_a_port_that_vanishes_is_a_fault_not_a_traceback(controller, capfd):
+    """A USB adapter pulled out: pyserial's tcflush raises termios.error (not an OSError)."""
+    import termios
+
+    import serial
+
+    from hgtool.errors import RunFault
+
+    gone = {"now": False}
+
+    class Vanishing(serial.Serial):
+        def reset_input_buffer(self):
+            if gone["now"]:
+                raise termios.error(5, "Input/output error")
+            super().reset_input_buffer()
+
+    arm = SSC32Arm(controller.path, RIG.arm, open_serial=Vanishing)
+    try:
+        gone["now"] = True
+        deadline = time.monotonic() + 3
+        while arm.fault is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert arm.fault is not None and "failed" in arm.fault
+        with pytest.raises(RunFault):
+            arm.state()
+    finally:
+        arm.close()
+    assert "Traceback" not in capfd.readouterr().err

@@ -16,6 +16,7 @@ import json
 import logging
 import os
 import queue
+import resource
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -69,6 +70,10 @@ class GuardedFile:
             raise OSError(errno.EAGAIN, "another process holds it")
         self.reserve: Path | None = None
         self.full: OSError | None = None
+        # a file-size limit (ulimit -f) is a full disk that comes at a known size: stop
+        # while the summary still fits under it
+        soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+        self.size_limit = None if soft == resource.RLIM_INFINITY else soft - reserve_bytes
         try:
             fd, self.reserve = files.reserve_for(path)
             with os.fdopen(fd, "wb") as r:
@@ -81,6 +86,9 @@ class GuardedFile:
             self.disk.take(size)
 
     def write(self, data: bytes) -> int:
+        if (self.size_limit is not None and self.full is None
+                and self.file.tell() + len(data) > self.size_limit):
+            self.full = OSError(errno.EFBIG, "the file-size limit (ulimit -f) is near")
         view = memoryview(data)
         while view:
             try:
