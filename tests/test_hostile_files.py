@@ -18,8 +18,8 @@ from hgtool.log.inspect import inspect, recover
 from hgtool.log.reader import read_recording
 from hgtool.log.scan import Scan, scan
 from hgtool.log.writer import McapLog
-from hgtool.record import RecordOptions, Session
 from hgtool.rig import Rig
+from hgtool.session import RecordOptions, Session
 
 COMMANDS = ("inspect", "recover", "plot", "train")
 
@@ -217,7 +217,8 @@ def test_one_damaged_chunk_is_skipped_and_the_rest_kept(recording, tmp_path, cap
     assert code == 0 and "Traceback" not in err
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(cuts=st.lists(st.tuples(st.floats(0, 1), st.integers(1, 64), st.integers(1, 255)),
                      min_size=1, max_size=4),
        truncate=st.one_of(st.none(), st.floats(0, 1)))

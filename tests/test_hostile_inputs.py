@@ -23,7 +23,7 @@ from hgtool.learn.model import Norm
 from hgtool.learn.policy import Net, Policy, load_policy, save_policy
 from hgtool.rig import Rig, load_rig, parse_rig
 
-HYPOTHESIS = settings(max_examples=60, deadline=None,
+HYPOTHESIS = settings(max_examples=60, deadline=None, derandomize=True,
                       suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import zstandard
 from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Metadata, Schema
 
@@ -124,8 +125,8 @@ def _chunk_records(data: bytes) -> list[Record]:
                 stream = ReadDataStream(BytesIO(data[body : body + length]))
                 out.append(Schema.read(stream) if opcode == Opcode.SCHEMA else Channel.read(stream))
             pos = body + length
-    except (struct.error, ValueError, UnicodeDecodeError) as exc:
-        raise _Bad(f"a damaged record inside a chunk ({exc})") from None
+    except (struct.error, ValueError, UnicodeDecodeError, McapError) as exc:
+        raise _Bad(f"a damaged record inside a chunk ({exc or type(exc).__name__})") from None
     return out
 
 
@@ -190,9 +191,9 @@ def _walk(mm: mmap.mmap, found: Scan) -> Iterator[Record]:
                 return
             elif opcode == 0 or Opcode.DATA_END < opcode < 0x80:  # 0x80+: private records
                 raise _Bad(f"an unknown record type 0x{opcode:02x}")
-        except (_Bad, struct.error, ValueError, UnicodeDecodeError) as exc:
+        except (_Bad, struct.error, ValueError, UnicodeDecodeError, McapError) as exc:
             found.damage.append(Damage(pos, str(exc) if isinstance(exc, _Bad)
-                                       else f"a damaged record ({exc})"))
+                                       else f"a damaged record ({exc or type(exc).__name__})"))
             if opcode != Opcode.CHUNK or not _plausible(mm, nxt):  # its length is suspect
                 again = _resync(mm, pos)
                 if again is None:
