@@ -41,6 +41,20 @@ def to_camera(points_base: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
     return (points_base - t) @ r
 
 
+def offset_in_view(point_base: np.ndarray, intrinsics: Intrinsics,
+                   camera_pose: np.ndarray) -> tuple[float, float] | None:
+    """Where a point (base frame, shape (1, 3)) appears, in px from the image centre
+    (u right, v down); None when it is behind the camera or outside the image."""
+    cam = to_camera(point_base, camera_pose)
+    if cam[0, 2] <= 1e-3:
+        return None
+    u, v = intrinsics.project(cam)[0]
+    if not (0 <= u < intrinsics.width and 0 <= v < intrinsics.height):
+        return None
+    cx, cy = intrinsics.center
+    return (float(u - cx), float(v - cy))
+
+
 def backproject_to_plane(u: float, v: float, intrinsics: Intrinsics, camera_pose: np.ndarray,
                          z: float) -> np.ndarray | None:
     """The base-frame point (x, y, z) on the horizontal plane at ``z`` seen at pixel (u, v)."""

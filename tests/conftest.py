@@ -3,7 +3,7 @@ import pytest
 
 from hgtool.guidance.vision import Detector
 from hgtool.rig import Rig
-from hgtool.sim.world import SimWorld, rig_intrinsics
+from hgtool.sim.world import SimWorld
 
 
 @pytest.fixture
@@ -18,10 +18,7 @@ def world(rig: Rig) -> SimWorld:
 
 @pytest.fixture
 def detector(rig: Rig) -> Detector:
-    v = rig.vision
-    return Detector(rig_intrinsics(rig), tuple(v.hsv_low), tuple(v.hsv_high),
-                    (v.object_size_mm[0] / 1000, v.object_size_mm[1] / 1000),
-                    v.min_area_px, v.open_kernel_px)
+    return Detector.for_rig(rig)
 
 
 @pytest.fixture

@@ -21,10 +21,10 @@ from hgtool.arm_model import (
     planar_pose,
     rotation_to_quaternion,
 )
+from hgtool.geometry import home_rad, rig_limits, rig_mount
 from hgtool.joints import deg_to_ticks, limits_deg, tick_rad, ticks_to_deg
 from hgtool.rig import JointCfg, Rig
 from hgtool.sim.servo import ServoBank
-from hgtool.sim.world import home_rad, rig_limits, rig_mount
 
 MOUNT = CameraMount()
 

@@ -16,7 +16,6 @@ from hgtool.learn import model as model_mod
 from hgtool.learn.dataset import level_samples, load_trials, settled
 from hgtool.learn.model import Norm, fit_net
 from hgtool.learn.policy import Net, Policy, load_policy, one_step_level, save_policy
-from hgtool.learn.teacher import PersonTeacher
 from hgtool.learn.train import (
     TrainConfig,
     ee_path,
@@ -28,8 +27,9 @@ from hgtool.learn.train import (
 )
 from hgtool.log.schemas import joint_states
 from hgtool.log.writer import McapLog
-from hgtool.record import RecordOptions, Session
 from hgtool.rig import Rig
+from hgtool.session import RecordOptions, Session
+from hgtool.sim.teacher import PersonTeacher
 
 T0 = 1_700_000_000 * 10**9
 STEP = 33_333_333
@@ -197,7 +197,7 @@ def test_the_learned_arm_keeps_the_camera_looking_down(sim_trials):
 
 def test_short_training_learns_the_task(sim_trials, tmp_path):
     path, _ = sim_trials
-    report = train_model([path], SMALL, tmp_path / "m.safetensors")
+    report = train_model([path], SMALL, tmp_path / "m.safetensors", ask=PersonTeacher)
     errs = report.to_json()
     # one-step errors of a fraction of a degree
     assert all(e["val"] < 0.3 for e in errs["joint_error_deg"].values())
@@ -276,7 +276,7 @@ def hold_still() -> Policy:
 def test_model_file_round_trip(sim_trials, tmp_path):
     path, (trials, _) = sim_trials
     out = tmp_path / "m.safetensors"
-    train_model([path], SMALL, out)
+    train_model([path], SMALL, out, ask=PersonTeacher)
     policy = load_policy(out)
     header = policy.header
     assert header["arch"] == "hierarchical" and header["history"] == 3
@@ -297,15 +297,15 @@ def test_model_file_round_trip(sim_trials, tmp_path):
 
 def test_same_seed_same_weights(sim_trials, tmp_path):
     path, _ = sim_trials
-    train_model([path], SMALL, tmp_path / "a.safetensors")
-    train_model([path], SMALL, tmp_path / "b.safetensors")
+    train_model([path], SMALL, tmp_path / "a.safetensors", ask=PersonTeacher)
+    train_model([path], SMALL, tmp_path / "b.safetensors", ask=PersonTeacher)
     assert (tmp_path / "a.safetensors").read_bytes() == (tmp_path / "b.safetensors").read_bytes()
 
 
 def test_flat_baseline_trains_through_the_same_pipeline(sim_trials, tmp_path):
     path, _ = sim_trials
     cfg = TrainConfig(arch="flat", epochs=60, rollout_epochs=10, hidden=16)
-    report = train_model([path], cfg, tmp_path / "flat.safetensors")
+    report = train_model([path], cfg, tmp_path / "flat.safetensors", ask=PersonTeacher)
     assert load_policy(tmp_path / "flat.safetensors").arch == "flat"
     assert report.to_json()["final_error_mm"]["median"] is not None
 

@@ -7,9 +7,9 @@ import pytest
 
 from hgtool.arm_model import camera_pose, planar_pose
 from hgtool.drivers.base import JoystickState
+from hgtool.geometry import home_rad, rig_limits, rig_mount
 from hgtool.guidance.mapping import JointMapping, PlanarMapping, deadzone
 from hgtool.rig import MappingCfg, Rig
-from hgtool.sim.world import home_rad, rig_limits, rig_mount
 
 DT = 1 / 30
 

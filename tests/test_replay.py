@@ -12,17 +12,19 @@ from test_p2os import fast_rig
 from hgtool.drivers import p2os_protocol as p2
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import RunFault
+from hgtool.geometry import home_rad, rig_limits
 from hgtool.guidance.vision import NOT_FOUND, Target
 from hgtool.learn.dataset import load_trials
 from hgtool.learn.policy import Policy
 from hgtool.learn.train import TrainConfig, train_model
 from hgtool.log.reader import read_recording
 from hgtool.log.schemas import TOPICS
-from hgtool.record import RecordOptions, Session
 from hgtool.replay import PolicyController, dry_run, live
 from hgtool.rig import Rig
+from hgtool.session import RecordOptions, Session
 from hgtool.sim.pty_arm import P2OSController
-from hgtool.sim.world import SimWorld, home_rad, rig_limits
+from hgtool.sim.teacher import PersonTeacher
+from hgtool.sim.world import SimWorld
 
 HOME = home_rad(Rig())
 SEEN = Target(True, 200, 100, 40, -20, 20, 20, 400)
@@ -127,7 +129,7 @@ def model_and_recording(tmp_path_factory):
     rec = d / "sim.mcap"
     Session(Rig(), RecordOptions(out=rec, trials=10, seed=5, command="test")).run()
     model = d / "m.safetensors"
-    train_model([rec], TrainConfig(epochs=60, rollout_epochs=10, hidden=16, seed=1), model)
+    train_model([rec], TrainConfig(epochs=60, rollout_epochs=10, hidden=16, seed=1), model, ask=PersonTeacher)
     return model, rec
 
 

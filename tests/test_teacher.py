@@ -9,12 +9,12 @@ import pytest
 
 from hgtool.arm_model import PlanarPose, planar_ik, planar_pose
 from hgtool.drivers.base import JoystickState
+from hgtool.geometry import home_rad, rig_limits, rig_mount
 from hgtool.guidance.mapping import PlanarMapping
 from hgtool.learn.dataset import Trial
 from hgtool.learn.policy import Hold, Policy
-from hgtool.learn.teacher import PersonTeacher
 from hgtool.rig import Rig
-from hgtool.sim.world import home_rad, rig_limits, rig_mount
+from hgtool.sim.teacher import PersonTeacher
 
 RIG = Rig()
 HOME = home_rad(RIG)

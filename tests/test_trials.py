@@ -6,9 +6,9 @@ import pytest
 
 from hgtool.arm_model import camera_pose
 from hgtool.errors import BadInput
+from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.vision import NOT_FOUND, Target
 from hgtool.rig import Rig
-from hgtool.sim.world import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.trials import TrialClock, judge, plan_trials, resolve_places
 
 

@@ -106,7 +106,7 @@ def test_other_resolutions(rig):
     world = SimWorld(big, seed=1, t0=0.0)
     image = world.capture(0.0)
     assert image.shape == (480, 640, 3)
-    from hgtool.sim.world import rig_intrinsics
+    from hgtool.geometry import rig_intrinsics
 
     v = big.vision
     t = Detector(rig_intrinsics(big), tuple(v.hsv_low), tuple(v.hsv_high), (0.025, 0.03)).detect(image)

@@ -45,12 +45,12 @@ def bench_arm(protocol: str, count: int, rig: Rig,
         from hgtool.drivers.p2os import P2OSArm
 
         sim: Any = P2OSController(fast, init_s=0.05).start()
-        arm: Any = P2OSArm(sim.path, fast.arm)
+        arm: Any = P2OSArm(sim.path, fast.arm, power=True).connect()
     else:
         from hgtool.drivers.ssc32 import SSC32Arm
 
         sim = SSC32Controller(fast).start()
-        arm = SSC32Arm(sim.path, fast.arm)
+        arm = SSC32Arm(sim.path, fast.arm).connect()
     try:
         progress("round trips")
         pings = [arm.ping() for _ in range(count)]

@@ -36,8 +36,8 @@ from hgtool.errors import BadInput, RunFault
 from hgtool.log import files
 from hgtool.log.reader import read_recording
 from hgtool.log.series import trial_series
-from hgtool.record import RecordOptions, Session
 from hgtool.rig import Rig
+from hgtool.session import RecordOptions, Session
 
 CONDITIONS = (("guided", "on"), ("unguided", "off"))
 OUTPUTS = ("table1.md", "trials.csv", "summary.json", "figure7.png", "figure8.png")

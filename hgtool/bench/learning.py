@@ -38,6 +38,7 @@ from hgtool.learn.train import (
     teach,
 )
 from hgtool.rig import PlaceCfg, Rig
+from hgtool.sim.teacher import PersonTeacher
 
 PAPER_FINAL_ERROR_PCT = 4.4
 PLACES_SECONDS = 5.0
@@ -73,7 +74,7 @@ class VariantResult:
             cfg: TrainConfig, rig: Rig | None) -> Policy:
         """One training run: its time, its end errors on ``test``, and (the first time) the
         time of one inference step."""
-        taught = teach(train, val, cfg, rig)
+        taught = teach(train, val, cfg, rig, ask=PersonTeacher)
         self.train_seconds.append(taught.seconds)
         errors, self.final_mode = taught.held_out(test, cfg)
         for e in errors:
@@ -245,8 +246,8 @@ def guidance_effect(rig: Rig, base: TrainConfig, *, trials: int, places: int, se
     before the first movement cut the same way), taught by the person and taught the
     recorded commands; each model then drives at the same new places. Returns the rows and
     the visual servo's figures at those places."""
-    from hgtool.record import RecordOptions, Session
     from hgtool.replay import draw_new_places
+    from hgtool.session import RecordOptions, Session
 
     rows: list[EffectRow] = []
     baseline = None
@@ -268,7 +269,7 @@ def guidance_effect(rig: Rig, base: TrainConfig, *, trials: int, places: int, se
                 on_step(f"{'guided' if guidance == 'on' else 'unguided'} demonstrations, "
                         f"taught by the {teacher}")
                 cfg = replace(base, teacher=teacher)  # type: ignore[arg-type]
-                taught = teach(train, val, cfg, rig)
+                taught = teach(train, val, cfg, rig, ask=PersonTeacher)
                 errors, mode = taught.held_out(val, cfg)
                 final = float(np.median([e.final_pct for e in errors])) if errors else None
                 rows.append(EffectRow("guided" if guidance == "on" else "unguided", teacher,

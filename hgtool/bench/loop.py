@@ -26,8 +26,8 @@ from hgtool.bench.stats import summary_ms
 from hgtool.log.reader import read_recording
 from hgtool.log.schemas import TOPICS
 from hgtool.loop import STAGES
-from hgtool.record import RecordOptions, Session
 from hgtool.rig import CameraCfg, Rig
+from hgtool.session import RecordOptions, Session
 
 NAMES = {"capture": "capture", "detect": "detect", "guidance": "guidance",
          "force_write": "force write", "joystick_read": "joystick read",

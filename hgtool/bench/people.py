@@ -16,8 +16,8 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from hgtool.record import RecordOptions, RecordResult, Session
 from hgtool.rig import Rig
+from hgtool.session import RecordOptions, RecordResult, Session
 from hgtool.trials import GuidanceMode
 
 

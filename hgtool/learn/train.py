@@ -17,13 +17,14 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import torch
 
 from hgtool.arm_model import end_effector
 from hgtool.errors import BadInput
+from hgtool.geometry import rig_intrinsics
 from hgtool.learn.dataset import (
     N_JOINTS,
     Source,
@@ -36,10 +37,8 @@ from hgtool.learn.dataset import (
 )
 from hgtool.learn.model import Sequences, fit_hold, fit_net, fit_rollout, net_weights
 from hgtool.learn.policy import Hold, Net, Policy, one_step_level, save_policy
-from hgtool.learn.teacher import PersonTeacher
 from hgtool.log import files
 from hgtool.rig import Rig, parse_rig
-from hgtool.sim.world import rig_intrinsics
 
 Arch = Literal["hierarchical", "flat"]
 JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")
@@ -248,7 +247,7 @@ def prepared(trial: Trial, cfg: TrainConfig) -> Trial:
 
 
 def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
-          progress: Progress = Progress(), teacher: PersonTeacher | None = None,
+          progress: Progress = Progress(), teacher: Teacher | None = None,
           ) -> tuple[Policy, list[int]]:
     """The training pipeline on split trials: :func:`prepared` trials, labelled by the
     ``teacher`` if there is one (then the nets learn single steps: a rollout of recorded
@@ -272,7 +271,7 @@ def hold_samples(trials: Sequence[Trial]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fit_hold_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
-                    teacher: PersonTeacher | None = None) -> Hold:
+                    teacher: Teacher | None = None) -> Hold:
     """The hold net, from the trials' steps; with a teacher, also from what the person
     says of views all over the image (whether they would push, seeing the object there),
     so that it knows places the demonstrations never passed."""
@@ -407,26 +406,57 @@ def camera_geometry(rig: Rig | None) -> dict[str, Any]:
             "fov_diag_deg": rig.camera.fov_diag_deg, "camera_offset_m": rig.arm.camera_offset_m}
 
 
-def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial]) -> PersonTeacher | None:
-    """The simulated person, where it can be asked (``teacher`` person, or auto on a
-    recording whose person was simulated); else None: the recorded commands."""
+class Teacher(Protocol):
+    """Who says what the policy should command at each state, besides the recording: the
+    simulated person (``hgtool.sim.teacher.PersonTeacher``), asked again at every state."""
+
+    def label_all(self, trials: Sequence[Trial]) -> list[Trial]:
+        """The trials with each step's command replaced by the teacher's answer."""
+        ...
+
+    def nearby(self, trial: Trial, copies: int, sigma_rad: float,
+               rng: np.random.Generator) -> list[Trial]:
+        """Copies of a trial a little off its poses, labelled."""
+        ...
+
+    def views(self, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Object offsets, and whether the teacher would move at each (for the hold net)."""
+        ...
+
+    def closed_loop_errors(self, policy: Policy, trials: Sequence[Trial],
+                           seed: int) -> list[TrialError]:
+        """The paper's end error of ``trials`` with ``policy`` driving, closed loop."""
+        ...
+
+
+TeacherFactory = Callable[[Rig], Teacher]  # the rig the recordings were made on → teacher
+
+
+def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial],
+                   ask: TeacherFactory | None = None) -> Teacher | None:
+    """The teacher ``ask`` makes (the simulated person), where it can be asked
+    (``teacher`` person, or auto on a recording whose person was simulated, when ``ask``
+    is given); else None: the recorded commands."""
     simulated = rig is not None and rig.joystick.device == "sim" and \
         all(t.object_place is not None for t in trials)
-    if cfg.teacher == "commands" or (cfg.teacher == "auto" and not simulated):
+    if cfg.teacher == "commands" or (cfg.teacher == "auto" and not (simulated and ask)):
         return None
     if rig is None or not simulated:
         raise BadInput("--teacher person: the recordings' person was not simulated "
                        "(only a simulated person can be asked; use --teacher commands)")
-    return PersonTeacher(rig)
+    if ask is None:
+        raise BadInput("--teacher person: no simulated person to ask was given")
+    return ask(rig)
 
 
 def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
-                progress: Progress = Progress()) -> Report:
-    """Load, split, train, evaluate, and (with ``out``) save the model."""
+                progress: Progress = Progress(), ask: TeacherFactory | None = None) -> Report:
+    """Load, split, train, evaluate, and (with ``out``) save the model. ``ask``: makes the
+    teacher for a simulated recording (see :func:`choose_teacher`)."""
     if out is not None:  # before the work, not after it
         files.check_new(out)
     trials, sources = load_trials(paths, cfg.include_failed)
-    return train_on(trials, sources, cfg, out, progress)
+    return train_on(trials, sources, cfg, out, progress, ask)
 
 
 @dataclass
@@ -435,7 +465,7 @@ class Taught:
 
     policy: Policy
     epochs: list[int]
-    teacher: PersonTeacher | None
+    teacher: Teacher | None
     seconds: float
 
     def shown(self, trials: Sequence[Trial], cfg: TrainConfig) -> list[Trial]:
@@ -451,26 +481,25 @@ class Taught:
         (closed loop); one taught the commands, by its rollout fed the recorded object
         positions (open loop, the paper's)."""
         if self.teacher is not None:
-            from hgtool.replay import closed_loop_errors  # replay builds on learn, not back
-
-            return closed_loop_errors(self.policy, self.teacher.rig, trials, cfg.seed), "closed loop"
+            return self.teacher.closed_loop_errors(self.policy, trials, cfg.seed), "closed loop"
         return final_errors(self.policy, self.shown(trials, cfg)), "open loop"
 
 
 def teach(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig, rig: Rig | None,
-          progress: Progress = Progress()) -> Taught:
+          progress: Progress = Progress(), ask: TeacherFactory | None = None) -> Taught:
     """Choose the teacher for these trials and the rig they were recorded on, and learn."""
-    teacher = choose_teacher(cfg, rig, [*train, *val])
+    teacher = choose_teacher(cfg, rig, [*train, *val], ask)
     t0 = time.perf_counter()
     policy, epochs = learn(train, val, cfg, progress, teacher)
     return Taught(policy, epochs, teacher, time.perf_counter() - t0)
 
 
 def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfig,
-             out: Path | None, progress: Progress = Progress()) -> Report:
+             out: Path | None, progress: Progress = Progress(),
+             ask: TeacherFactory | None = None) -> Report:
     train, val = split_trials(trials, cfg.val_fraction, cfg.seed)
     rig = recorded_rig(trials)
-    taught = teach(train, val, cfg, rig, progress)
+    taught = teach(train, val, cfg, rig, progress, ask)
     policy, teacher = taught.policy, taught.teacher
     final, mode = taught.held_out(val, cfg)
     report = Report(cfg.arch, cfg.history, len(train), len(val),

@@ -38,12 +38,15 @@ import numpy as np
 
 from hgtool.arm_model import PlanarPose, camera_pose, planar_ik, planar_pose
 from hgtool.drivers.base import JoystickState
+from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.mapping import make_mapping
 from hgtool.learn.dataset import Trial
-from hgtool.pinhole import to_camera
+from hgtool.learn.policy import Policy
+from hgtool.learn.train import TrialError
+from hgtool.pinhole import offset_in_view
 from hgtool.rig import Rig
 from hgtool.sim.operator import SimOperator
-from hgtool.sim.world import OBJECT_THICKNESS_M, home_rad, rig_intrinsics, rig_limits, rig_mount
+from hgtool.sim.world import OBJECT_THICKNESS_M
 
 
 class PersonTeacher:
@@ -106,14 +109,16 @@ class PersonTeacher:
         """Where the object at ``place`` (x, y m, yaw deg) appears from pose ``q``: offset
         from the image centre (px), None if out of view."""
         obj = np.array([[place[0], place[1], self.rig.sim.table_z_m + OBJECT_THICKNESS_M]])
-        cam = to_camera(obj, camera_pose(q, self.mount))
-        if cam[0, 2] <= 1e-3:
-            return None
-        u, v = self.intrinsics.project(cam)[0]
-        if not (0 <= u < self.intrinsics.width and 0 <= v < self.intrinsics.height):
-            return None
-        cx, cy = self.intrinsics.center
-        return np.array([u - cx, v - cy])
+        seen = offset_in_view(obj, self.intrinsics, camera_pose(q, self.mount))
+        return None if seen is None else np.array(seen)
+
+    def closed_loop_errors(self, policy: Policy, trials: Sequence[Trial],
+                           seed: int) -> list[TrialError]:
+        """The paper's end error of ``trials`` with ``policy`` driving the simulated rig from
+        each one's start, closed loop through the camera."""
+        from hgtool.replay import closed_loop_errors  # the replay builds on the simulation
+
+        return closed_loop_errors(policy, self.rig, trials, seed)
 
     def nearby(self, trial: Trial, copies: int, sigma_rad: float,
                rng: np.random.Generator) -> list[Trial]:

@@ -12,34 +12,16 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hgtool.arm_model import CameraMount, JointLimits, camera_pose, link_frames
-from hgtool.joints import limits_deg, ticks_to_deg
-from hgtool.pinhole import Intrinsics, to_camera
+from hgtool.arm_model import camera_pose, link_frames
+from hgtool.geometry import rig_intrinsics, rig_mount
+from hgtool.joints import ticks_to_deg
+from hgtool.pinhole import offset_in_view
 from hgtool.rig import PlaceCfg, Rig, triple
 from hgtool.sim.camera import Renderer, SceneObject
 from hgtool.sim.operator import SimOperator
 from hgtool.sim.servo import ServoBank
 
 OBJECT_THICKNESS_M = 0.01
-
-
-def rig_intrinsics(rig: Rig) -> Intrinsics:
-    return Intrinsics.from_fov(rig.camera.width, rig.camera.height, rig.camera.fov_diag_deg)
-
-
-def rig_mount(rig: Rig) -> CameraMount:
-    o = rig.arm.camera_offset_m
-    return CameraMount((o[0], o[1], o[2]))
-
-
-def rig_limits(rig: Rig) -> JointLimits:
-    """Limits (rad) of joints 1..5 from the rig's joint table."""
-    lows, highs = zip(*(limits_deg(j) for j in rig.arm.joints[:5]), strict=True)
-    return JointLimits(np.radians(lows), np.radians(highs))
-
-
-def home_rad(rig: Rig) -> np.ndarray:
-    return np.radians(rig.arm.home_deg)
 
 
 class SimWorld:
@@ -91,14 +73,7 @@ class SimWorld:
     def object_offset_px(self, pose: np.ndarray,
                          obj: SceneObject | None = None) -> tuple[float, float] | None:
         """Where the object's centre appears, from the image centre (None when out of view)."""
-        cam = to_camera((obj or self.object).center(), pose)
-        if cam[0, 2] <= 1e-3:
-            return None
-        u, v = self.intrinsics.project(cam)[0]
-        if not (0 <= u < self.intrinsics.width and 0 <= v < self.intrinsics.height):
-            return None
-        cx, cy = self.intrinsics.center
-        return (float(u - cx), float(v - cy))
+        return offset_in_view((obj or self.object).center(), self.intrinsics, pose)
 
     def capture(self, t: float) -> np.ndarray:
         """The camera image at time ``t``; the person sees the same view."""
