@@ -127,8 +127,8 @@ def record(
     devices: before each trial you are told where to put the object; the start button (or
     Enter) begins the trial, the abort button ends it, the end button ends the session.
     """
-    from hgtool.record import RecordOptions, Session
     from hgtool.rig import load_rig
+    from hgtool.session import RecordOptions, Session
 
     if guidance not in ("on", "off", "alternate"):
         raise BadInput(f"--guidance: expected on, off or alternate, got {guidance!r}")
@@ -349,6 +349,7 @@ def train(
 ) -> None:
     """Learn the commanded joint-angle sequence with the paper's hierarchical network."""
     from hgtool.learn.train import TrainConfig, train_model
+    from hgtool.sim.teacher import PersonTeacher
 
     if arch not in ("hierarchical", "flat"):
         raise BadInput(f"--arch: expected hierarchical or flat, got {arch!r}")
@@ -360,7 +361,7 @@ def train(
                       settle_steps=settle_steps, teacher=teacher, cut_idle=cut_idle,  # type: ignore[arg-type]
                       hold=hold)
     with ui.level_progress() as progress:
-        report = train_model(recordings, cfg, out, progress)
+        report = train_model(recordings, cfg, out, progress, ask=PersonTeacher)
     ui.print_train_report(report)
     if as_json:
         ui.print_json(report.to_json())
@@ -463,7 +464,7 @@ def replay(
     rig = load_rig(config)
     if out is None:
         out = _timestamped("replay")
-    from hgtool.record import check_out
+    from hgtool.session import check_out
 
     check_out(out)  # before anything moves, not after
     if plot is not None:
@@ -725,7 +726,7 @@ def bench_learning(
         raise BadInput("give recordings or --sim N (one of the two)")
     with tempfile.TemporaryDirectory() as tmp:
         if sim is not None:
-            from hgtool.record import RecordOptions, Session
+            from hgtool.session import RecordOptions, Session
 
             path = Path(tmp) / "sim.mcap"
             result = Session(rig, RecordOptions(out=path, trials=sim, places=sim_places,

@@ -19,3 +19,23 @@ class RunFault(HgtoolError):
     """A run-time failure (a device, the disk, an interrupted run): exit 1."""
 
     exit_code = 1
+
+
+class DeviceFault(RunFault):
+    """A device failed or vanished while in use: exit 1, after the safe ending."""
+
+
+class CameraFault(DeviceFault):
+    """The camera: cannot be opened, stopped delivering frames, or the video ended."""
+
+
+class ArmFault(DeviceFault):
+    """The arm or its controller: no answer, a serial port that failed, a refused state."""
+
+
+class JoystickFault(DeviceFault):
+    """The force-feedback joystick: not found, no force effect, unplugged."""
+
+
+class DiskFault(DeviceFault):
+    """The recording's disk: full, a file-size limit, a failed write."""

@@ -32,7 +32,7 @@ from hgtool.log.schemas import (
 )
 from hgtool.log.writer import Image, Item, McapLog
 from hgtool.pinhole import Intrinsics
-from hgtool.rig import Rig, triple
+from hgtool.rig import Rig
 
 STAGES = ("capture", "detect", "guidance", "force_write", "joystick_read", "arm_write", "log",
           "view")
@@ -129,11 +129,9 @@ class Loop:
                  gripper_rad: float, truth: Callable[[], Callable[[], dict[str, Any]]] | None = None) -> None:
         self.rig, self.camera, self.haptics, self.arm, self.clock = rig, camera, haptics, arm, clock
         self.log, self.intrinsics, self.mount, self.truth = log, intrinsics, mount, truth
-        v = rig.vision
-        self.detector = Detector(intrinsics, triple(v.hsv_low), triple(v.hsv_high),
-                                 (v.object_size_mm[0] / 1000, v.object_size_mm[1] / 1000),
-                                 v.min_area_px, v.open_kernel_px)
-        self.guidance = DividedForceGuidance(rig.guidance, intrinsics.center, v.center_area_px)
+        self.detector = Detector.for_rig(rig, intrinsics)
+        self.guidance = DividedForceGuidance(rig.guidance, intrinsics.center,
+                                             rig.vision.center_area_px)
         self.controller: Controller = Teleop(make_mapping(rig.mapping, mount, limits))
         self.gripper_rad = gripper_rad
         self.guided = True  # guidance force on in this trial

@@ -26,6 +26,7 @@ import numpy as np
 from hgtool.arm_model import JointLimits
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
+from hgtool.geometry import rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.mapping import make_mapping
 from hgtool.guidance.vision import Target
 from hgtool.learn.dataset import Trial, load_trials
@@ -34,10 +35,10 @@ from hgtool.learn.train import TrialError, Yardsticks, ee_path, ee_path_mm, fina
 from hgtool.log.reader import read_recording
 from hgtool.log.schemas import joint_states
 from hgtool.log.series import trial_truth
-from hgtool.record import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.rig import PlaceCfg, Rig
+from hgtool.session import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.sim.operator import SimOperator
-from hgtool.sim.world import SimWorld, rig_intrinsics, rig_limits, rig_mount
+from hgtool.sim.world import SimWorld
 from hgtool.trials import Judgement, judge, resolve_places
 from hgtool.visual_servo import VisualServo
 

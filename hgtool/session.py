@@ -23,8 +23,9 @@ import numpy as np
 
 from hgtool import __version__, signals
 from hgtool.clock import Clock, VirtualClock, WallClock
-from hgtool.drivers.base import Arm, Camera, Haptics, JoystickState
+from hgtool.drivers.base import Arm, Camera, Haptics, HasLimits, HasServoStep, JoystickState, Powered
 from hgtool.errors import BadInput, HgtoolError, RunFault
+from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.divided_force import GuidanceForce
 from hgtool.joints import ticks_to_deg
 from hgtool.log import files
@@ -34,7 +35,7 @@ from hgtool.loop import Loop, Tick, force_message, percentile
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.devices import SimArm, SimCamera, SimHaptics
 from hgtool.sim.faults import Faults, SimDisk
-from hgtool.sim.world import SimWorld, home_rad, rig_intrinsics, rig_limits, rig_mount
+from hgtool.sim.world import SimWorld
 from hgtool.stage import HumanStage, SessionEnded, SimStage, Stage
 from hgtool.trials import GuidanceMode, TrialClock, TrialSpec, plan_trials, resolve_places
 
@@ -251,11 +252,12 @@ class Session:
             from hgtool.drivers.p2os import P2OSArm
 
             arm: Arm = P2OSArm(port, rig.arm, baud=self.opts.baud, speed_scale=self.opts.speed,
-                               power=not gated)
+                               power=not gated).connect()
         else:
             from hgtool.drivers.ssc32 import SSC32Arm
 
-            arm = SSC32Arm(port, rig.arm, baud=self.opts.baud, speed_scale=self.opts.speed)
+            arm = SSC32Arm(port, rig.arm, baud=self.opts.baud,
+                           speed_scale=self.opts.speed).connect()
         # a simulated camera sees the arm where the real driver reports it
         self.world.arm_source = lambda: arm.state().positions
         return arm
@@ -319,15 +321,14 @@ class Session:
         t0 = self._t0 = self.clock.now()
         self.world = SimWorld(self.rig, self.opts.seed, t0)
         self.arm = self._open_arm()
-        self.limits = getattr(self.arm, "limits", None) or rig_limits(self.rig)
+        self.limits = self.arm.limits if isinstance(self.arm, HasLimits) else rig_limits(self.rig)
         opened: list[Any] = [self.arm]
         try:
             if self.hooks.confirm is not None:
                 if not self.hooks.confirm(self):
                     raise NotConfirmed
-                power_on = getattr(self.arm, "power_on", None)  # an arm that waits for it
-                if power_on is not None and not getattr(self.arm, "powered", True):
-                    power_on()
+                if isinstance(self.arm, Powered) and not self.arm.powered:  # it waits for it
+                    self.arm.power_on()
             self.places = self.hooks.places or resolve_places(
                 self.rig, self.opts.places, self.opts.seed, self.intrinsics, self.mount,
                 self.limits)
@@ -342,7 +343,7 @@ class Session:
             disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
                 self.faults.at else None
             log_file = open_log(self.opts.out, self.rig, self.opts, self.clock, disk,
-                                getattr(self.arm, "step_rad", None))
+                                self.arm.step_rad if isinstance(self.arm, HasServoStep) else None)
         except BaseException:
             with signals.deferred(self.opts.say):
                 for device in reversed(opened):
@@ -572,3 +573,27 @@ class Session:
         self.status(Status(spec.index + 1, len(self.plan), spec.place + 1, spec.guided,
                            tick.frame.t - self._t0, fps, self.camera.dropped_frames,
                            self._phase))
+
+
+def record(rig: Rig | None = None, out: Path | str = "hgtool.mcap", *, trials: int = 20,
+           seed: int = 0, **options: Any) -> RecordResult:
+    """Record guided teleoperation trials, as ``hgtool record`` does.
+
+    Args:
+        rig: the rig (``load_rig``); None: the simulated rig.
+        out: the MCAP file to write; it must not exist.
+        trials: how many trials.
+        seed: the simulation's seed.
+        **options: any other :class:`RecordOptions` field (``sim=False`` for the rig
+            file's devices, ``guidance="alternate"``, ``faults=("camera@5s",)``, ...).
+
+    Returns:
+        The session's result: each trial's outcome, the loop's timings, and the fault
+        that ended it, if one did (the recording is complete either way).
+
+    Raises:
+        BadInput: a bad option, or ``out`` exists or cannot be written.
+    """
+    opts = RecordOptions(out=Path(out), trials=trials, seed=seed,
+                         command=options.pop("command", "hgtool.record()"), **options)
+    return Session(rig or Rig(), opts).run()

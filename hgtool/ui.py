@@ -21,8 +21,8 @@ if TYPE_CHECKING:  # only for the annotations: the commands import what they run
     from hgtool.bench.variants import VariantRow
     from hgtool.learn.train import Report
     from hgtool.log.inspect import Inspection
-    from hgtool.record import RecordResult, Status
     from hgtool.replay import ReplayResult
+    from hgtool.session import RecordResult, Status
 
 err = Console(stderr=True)
 

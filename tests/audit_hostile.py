@@ -341,8 +341,8 @@ def recording_inputs(d: Path, rec: Path, model: Path) -> list[tuple[str, list[st
 
 
 def main() -> None:
-    from hgtool.record import RecordOptions, Session
     from hgtool.rig import Rig
+    from hgtool.session import RecordOptions, Session
 
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)

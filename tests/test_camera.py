@@ -117,3 +117,17 @@ def test_another_shape_is_one_clear_line(tmp_path, monkeypatch):
     monkeypatch.setattr(cv2, "VideoCapture", lambda src, api=None: real(str(clip)))
     with pytest.raises(BadInput, match="camera 0: gives 320x180"):
         LiveCamera("0", 320, 240, 30, 1.0, WallClock())
+
+
+def test_the_api_example_guides_on_a_video(video):
+    """examples/guidance_on_video.py: detection and the guidance force through hgtool's API."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).parents[1] / "examples" / "guidance_on_video.py"
+    out = subprocess.run([sys.executable, str(script), str(video)], capture_output=True,
+                         text=True, timeout=60, check=True).stdout.splitlines()
+    assert len(out) == 60
+    assert all("offset" in line for line in out)  # the object is seen in every frame
+    assert any("force (+0.00, +0.00)" not in line for line in out)  # and guided toward

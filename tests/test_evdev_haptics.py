@@ -65,6 +65,11 @@ class FakeStick:
             raise OSError(errno.ENODEV, "No such device")
         return self.events.popleft() if self.events else None
 
+    closed = False
+
+    def close(self):
+        self.closed = True
+
 
 class ScriptedStick(FakeStick):
     """A person's hand on the fake stick: at the n-th read() (one per frame), the button
@@ -276,3 +281,12 @@ def test_with_a_real_uinput_force_feedback_device():
     finally:
         stop.set()
         ui.close()
+
+
+def test_with_zeroes_the_force_and_closes_the_device():
+    import hgtool
+
+    dev = FakeStick()
+    with hgtool.EvdevHaptics(dev, JoystickCfg()) as stick:
+        stick.set_force(0.5, 0.0)
+    assert dev.closed and dev.erased  # the effect erased, the device's descriptor closed

@@ -9,8 +9,8 @@ from test_p2os import fast_rig
 
 from hgtool.drivers import p2os_protocol as p2
 from hgtool.log.reader import read_recording
-from hgtool.record import RecordOptions, Session
 from hgtool.rig import Rig
+from hgtool.session import RecordOptions, Session
 from hgtool.sim.devices import SimHaptics
 from hgtool.sim.faults import Faults
 from hgtool.sim.pty_arm import P2OSController

@@ -20,8 +20,8 @@ from hgtool.log.foxglove_live import FoxgloveLive
 from hgtool.log.reader import read_recording
 from hgtool.log.schemas import SCHEMAS, TOPICS
 from hgtool.log.writer import McapLog
-from hgtool.record import RecordOptions, Session
 from hgtool.rig import Rig
+from hgtool.session import RecordOptions, Session
 
 PROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # the SDK's, then the older name
 

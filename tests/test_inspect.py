@@ -13,8 +13,8 @@ from conftest import run_cli
 from mcap.reader import make_reader
 
 from hgtool.log.inspect import inspect, recover
-from hgtool.record import RecordOptions, Session
 from hgtool.rig import Rig
+from hgtool.session import RecordOptions, Session
 
 
 @pytest.fixture(scope="module")

@@ -113,7 +113,7 @@ def frames_sent(sim: P2OSController) -> list[bytes]:
 
 
 def test_handshake_limits_and_state(controller):
-    arm = P2OSArm(controller.path, fast_rig().arm)
+    arm = P2OSArm(controller.path, fast_rig().arm, power=True).connect()
     try:
         time.sleep(0.1)  # let the simulator read the last commands
         sent = frames_sent(controller)
@@ -142,7 +142,7 @@ def test_the_step_and_limits_come_from_the_arm_not_the_rig_file():
               for j in flash.arm.joints]
     sim = P2OSController(flash.model_copy(update={"arm": flash.arm.model_copy(
         update={"joints": joints})}), init_s=0.05).start()
-    arm = P2OSArm(sim.path, fast_rig().arm)  # the rig file still says 105
+    arm = P2OSArm(sim.path, fast_rig().arm, power=True).connect()  # the rig file still says 105
     try:
         assert arm.step_rad == pytest.approx([math.radians(0.9)] + [math.radians(90 / 105)] * 4)
         assert math.degrees(arm.limits.high[0]) == pytest.approx(0.9 * (233 - 128))
@@ -152,7 +152,7 @@ def test_the_step_and_limits_come_from_the_arm_not_the_rig_file():
 
 
 def test_positions_are_clamped_and_sent_only_when_changed(controller):
-    arm = P2OSArm(controller.path, fast_rig().arm)
+    arm = P2OSArm(controller.path, fast_rig().arm, power=True).connect()
     try:
         start = len(frames_sent(controller))
         home = [math.radians(d) for d in (0, 15.8339, -69.1349, 0, -36.699)]
@@ -168,7 +168,7 @@ def test_positions_are_clamped_and_sent_only_when_changed(controller):
 
 
 def test_park_then_close_at_exit(controller):
-    arm = P2OSArm(controller.path, fast_rig().arm)
+    arm = P2OSArm(controller.path, fast_rig().arm, power=True).connect()
     arm.close()
     time.sleep(0.1)
     tail = frames_sent(controller)[-3:]
@@ -178,7 +178,7 @@ def test_park_then_close_at_exit(controller):
 
 
 def test_connecting_without_power_moves_nothing(controller):
-    arm = P2OSArm(controller.path, fast_rig().arm, power=False)
+    arm = P2OSArm(controller.path, fast_rig().arm).connect()
     assert math.degrees(arm.limits.high[0]) == pytest.approx(90.0)  # ARM_INFO was read
     arm.close()
     time.sleep(0.1)
@@ -188,7 +188,7 @@ def test_connecting_without_power_moves_nothing(controller):
 
 
 def test_stop_instead_of_park(controller):
-    arm = P2OSArm(controller.path, fast_rig(at_exit="stop").arm)
+    arm = P2OSArm(controller.path, fast_rig(at_exit="stop").arm, power=True).connect()
     arm.close()
     time.sleep(0.1)
     assert frames_sent(controller)[-3] == bytes([p2.ARM_STOP, 0x3B, 255, 0])
@@ -198,15 +198,15 @@ def test_no_controller_is_a_clear_fault(tmp_path):
     sim = P2OSController(fast_rig())  # a pty nobody answers on
     try:
         with pytest.raises(RunFault, match="no P2OS controller answers"):
-            P2OSArm(sim.path, fast_rig().arm)
+            P2OSArm(sim.path, fast_rig().arm, power=True).connect()
     finally:
         sim.stop()
     with pytest.raises(RunFault, match=r"cannot open /nonexistent: No such file or directory$"):
-        P2OSArm("/nonexistent", ArmCfg())
+        P2OSArm("/nonexistent", ArmCfg(), power=True).connect()
 
 
 def test_an_arm_that_falls_silent_is_a_fault(controller):
-    arm = P2OSArm(controller.path, fast_rig().arm)
+    arm = P2OSArm(controller.path, fast_rig().arm, power=True).connect()
     try:
         controller.fault_silent = True
         time.sleep(0.7)
@@ -217,7 +217,7 @@ def test_an_arm_that_falls_silent_is_a_fault(controller):
 
 
 def test_latency_round_trip(controller):
-    arm = P2OSArm(controller.path, fast_rig().arm)
+    arm = P2OSArm(controller.path, fast_rig().arm, power=True).connect()
     try:
         assert 0 < arm.ping() < 0.5
     finally:
@@ -246,7 +246,7 @@ def test_the_pulse_goes_on_through_the_power_wait(monkeypatch):
     monkeypatch.setattr(driver, "PULSE_S", 0.1)
     sim = P2OSController(fast_rig(), init_s=0.05).start()
     try:
-        arm = P2OSArm(sim.path, fast_rig(power_wait_s=0.5).arm)
+        arm = P2OSArm(sim.path, fast_rig(power_wait_s=0.5).arm, power=True).connect()
         arm.close()
         sent = frames_sent(sim)
     finally:
@@ -254,3 +254,27 @@ def test_the_pulse_goes_on_through_the_power_wait(monkeypatch):
     power = sent.index(bytes([p2.ARM_POWER, 0x3B, 1, 0]))
     first_speed = next(i for i, s in enumerate(sent) if s[0] == p2.ARM_SPEED)
     assert sum(1 for s in sent[power:first_speed] if s == bytes([p2.PULSE])) >= 3
+
+
+def open_fds() -> int:
+    import os
+
+    return len(os.listdir("/proc/self/fd"))
+
+
+def test_with_connects_without_power_and_closes_everything(controller):
+    import threading
+
+    import hgtool
+
+    before_fds, before_threads = open_fds(), threading.active_count()
+    arm = hgtool.P2OSArm(controller.path, fast_rig().arm)
+    assert not arm.connected  # constructing touches nothing
+    with arm:
+        assert arm.connected and not arm.powered and arm.info is not None
+        time.sleep(0.05)
+    sent = frames_sent(controller)
+    assert bytes([p2.ARM_POWER, 0x3B, 1, 0]) not in sent  # never powered
+    assert sent[-1] == bytes([p2.CLOSE])
+    assert open_fds() == before_fds and threading.active_count() == before_threads
+    arm.close()  # twice is fine

@@ -12,8 +12,8 @@ from mcap.reader import make_reader
 
 from hgtool.log.reader import read_recording
 from hgtool.log.schemas import TOPICS
-from hgtool.record import RecordOptions, Session
 from hgtool.rig import Rig
+from hgtool.session import RecordOptions, Session
 from hgtool.sim.devices import SimArm, SimCamera, SimHaptics
 
 
@@ -258,7 +258,7 @@ def test_a_second_ctrl_c_during_shutdown_still_closes_the_recording(tmp_path, mo
 
 
 def test_command_noise_disturbs_the_arm_not_the_log(tmp_path):
-    from hgtool.record import Disturbance
+    from hgtool.session import Disturbance
 
     d1, d2 = Disturbance(1.0, 3), Disturbance(1.0, 3)
     a = np.array([d1(1 / 30) for _ in range(3000)])
@@ -275,3 +275,14 @@ def test_command_noise_disturbs_the_arm_not_the_log(tmp_path):
     # the arm is off the person's commands by about the noise (servo steps aside)
     assert np.degrees(np.median(gaps)) > 0.3
     assert [t.time_ms for t in plain.trials] != [t.time_ms for t in noisy.trials]
+
+
+def test_the_log_is_held_with_with(tmp_path):
+    import hgtool
+
+    path = tmp_path / "r.mcap"
+    with hgtool.McapLog(path, {"a": "b"}, blocking=True) as log:
+        log.put([("/log", 1, {"timestamp": {"sec": 0, "nsec": 1}, "level": 2, "message": "hi",
+                              "name": "t", "file": "", "line": 0})])
+    rec = hgtool.read_recording(path)
+    assert rec.complete and rec.topic("/log")[0].data["message"] == "hi"

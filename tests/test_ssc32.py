@@ -31,7 +31,7 @@ def test_calibration_round_trip():
 
 
 def test_group_moves_first_without_speed_then_with(controller):
-    arm = SSC32Arm(controller.path, RIG.arm)
+    arm = SSC32Arm(controller.path, RIG.arm).connect()
     try:
         assert arm.version.startswith("SSC32")
         home = [math.radians(d) for d in RIG.arm.home_deg] + [0.0]
@@ -50,7 +50,7 @@ def test_group_moves_first_without_speed_then_with(controller):
 
 
 def test_close_goes_home(controller):
-    arm = SSC32Arm(controller.path, RIG.arm)
+    arm = SSC32Arm(controller.path, RIG.arm).connect()
     arm.command([0.5, 0.3, -1.0, 0.0, -0.5, 0.0])
     arm.close()
     time.sleep(0.05)
@@ -60,7 +60,7 @@ def test_close_goes_home(controller):
 
 
 def test_a_session_through_the_real_driver(tmp_path):
-    from hgtool.record import RecordOptions, Session
+    from hgtool.session import RecordOptions, Session
 
     sim = SSC32Controller(RIG).start()
     try:
@@ -93,7 +93,7 @@ def test_a_port_that_vanishes_is_a_fault_not_a_traceback(controller, capfd):
                 raise termios.error(5, "Input/output error")
             super().reset_input_buffer()
 
-    arm = SSC32Arm(controller.path, RIG.arm, open_serial=Vanishing)
+    arm = SSC32Arm(controller.path, RIG.arm, open_serial=Vanishing).connect()
     try:
         gone["now"] = True
         deadline = time.monotonic() + 3
@@ -105,3 +105,15 @@ def test_a_port_that_vanishes_is_a_fault_not_a_traceback(controller, capfd):
     finally:
         arm.close()
     assert "Traceback" not in capfd.readouterr().err
+
+
+def test_with_connects_and_closes_everything(controller):
+    import os
+    import threading
+
+    import hgtool
+
+    fds, threads = len(os.listdir("/proc/self/fd")), threading.active_count()
+    with hgtool.SSC32Arm(controller.path, RIG.arm) as arm:
+        assert arm.connected and arm.version
+    assert len(os.listdir("/proc/self/fd")) == fds and threading.active_count() == threads

@@ -7,8 +7,8 @@ import pytest
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput
 from hgtool.log.reader import read_recording
-from hgtool.record import RecordOptions, Session, device_sources
 from hgtool.rig import JoystickCfg, PlaceCfg, Rig, load_rig
+from hgtool.session import RecordOptions, Session, device_sources
 from hgtool.stage import HumanStage, SessionEnded
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
@@ -97,7 +97,7 @@ def test_a_session_with_a_person_at_a_real_stick(tmp_path, monkeypatch):
                            40: [(ec.BTN_TRIGGER, 1)], 41: [(ec.BTN_TRIGGER, 0)],
                            60: [(ec.BTN_BASE, 1)]})
     monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: stick)
-    monkeypatch.setattr("hgtool.record.WallClock", VirtualClock)  # no need to wait in a test
+    monkeypatch.setattr("hgtool.session.WallClock", VirtualClock)  # no need to wait in a test
     said = []
     out = tmp_path / "r.mcap"
     session = Session(Rig(), RecordOptions(out=out, trials=3, sim=True, joystick="/dev/input/event7",
@@ -152,7 +152,7 @@ def test_a_real_camera_session_reports_its_status(tmp_path, monkeypatch, arm):
     # the person starts a trial at the third read of the stick, ends the session at the 30th
     stick = ScriptedStick({3: [(ec.BTN_TRIGGER, 1)], 30: [(ec.BTN_BASE, 1)]})
     monkeypatch.setattr("hgtool.drivers.evdev_haptics.find_device", lambda spec: stick)
-    monkeypatch.setattr("hgtool.record.WallClock", VirtualClock)
+    monkeypatch.setattr("hgtool.session.WallClock", VirtualClock)
     statuses = []
     rig, controller = Rig(), None
     if arm == "p2os":

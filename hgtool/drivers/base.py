@@ -1,13 +1,52 @@
-"""What the loop needs of each device. Real drivers and simulated devices both fit these."""
+"""What the loop needs of each device. Real drivers and simulated devices both fit these.
+
+The contract: a device is constructed from its configuration without touching anything;
+``connect()`` (or ``with``) opens it; an arm is powered only by ``power_on()``, after the
+plan is confirmed; ``close()`` ends it safely and may be called twice; a failure while in
+use is a :class:`hgtool.errors.DeviceFault` (``CameraFault``, ``ArmFault``,
+``JoystickFault``, ``DiskFault``). Optional abilities are protocols of their own
+(:class:`HasLimits`, :class:`HasServoStep`, :class:`Powered`), checked with ``isinstance``.
+"""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from types import TracebackType
+from typing import Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
-from hgtool.arm_model import Vector
+from hgtool.arm_model import JointLimits, Vector
+
+
+def deadzone(value: float, width: float) -> float:
+    """A stick axis with its dead centre removed: 0 within ±``width``, then rescaled so
+    that full deflection is still ±1."""
+    if abs(value) <= width:
+        return 0.0
+    return math.copysign((abs(value) - width) / (1.0 - width), value)
+
+
+_D = TypeVar("_D", bound="Device")
+
+
+class Device:
+    """``with`` for any device: ``__enter__`` connects (a no-op for devices that are open
+    from construction), ``__exit__`` closes, whatever happened in the block."""
+
+    def connect(self: _D) -> _D:
+        return self
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self: _D) -> _D:
+        return self.connect()
+
+    def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
 
 
 @dataclass(frozen=True)
@@ -86,5 +125,28 @@ class Arm(Protocol):
         """End the session as the rig file says (park, stop or home), then release."""
         ...
 
-    # Optional, read with getattr: ``limits`` (JointLimits, from the arm itself where it can
-    # tell) and ``step_rad`` (j1..j5: the finest step each joint can be commanded by).
+
+
+@runtime_checkable
+class HasLimits(Protocol):
+    """An arm that tells its own joint limits (P2OS: ARM_INFO)."""
+
+    @property
+    def limits(self) -> JointLimits: ...
+
+
+@runtime_checkable
+class HasServoStep(Protocol):
+    """An arm that tells the finest step each of j1..j5 can be commanded by (rad)."""
+
+    @property
+    def step_rad(self) -> tuple[float, ...]: ...
+
+
+@runtime_checkable
+class Powered(Protocol):
+    """An arm whose motors are powered apart from connecting (after the plan is confirmed)."""
+
+    powered: bool
+
+    def power_on(self) -> None: ...

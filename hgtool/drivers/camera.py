@@ -24,8 +24,8 @@ import cv2
 import numpy as np
 
 from hgtool.clock import Clock
-from hgtool.drivers.base import Frame
-from hgtool.errors import BadInput, RunFault
+from hgtool.drivers.base import Device, Frame
+from hgtool.errors import BadInput, CameraFault
 
 log = logging.getLogger(__name__)
 
@@ -62,14 +62,14 @@ def resized(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
 
 
-class LiveCamera:
+class LiveCamera(Device):
     def __init__(self, source: str, width: int, height: int, fps: float, timeout_s: float,
                  clock: Clock) -> None:
         self.source, self.timeout_s, self.clock = source, timeout_s, clock
         index: int | str = int(source) if source.isdigit() else source
         self.cap = cv2.VideoCapture(index, cv2.CAP_V4L2)
         if not self.cap.isOpened():
-            raise RunFault(f"camera: cannot open {source}")
+            raise CameraFault(f"camera: cannot open {source}")
         self.cap.set(cv2.CAP_PROP_FRAME_WIDTH, width)
         self.cap.set(cv2.CAP_PROP_FRAME_HEIGHT, height)
         self.cap.set(cv2.CAP_PROP_FPS, fps)
@@ -116,7 +116,7 @@ class LiveCamera:
             while self._latest is None or self._latest.seq == self._taken:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise RunFault(self.error or
+                    raise CameraFault(self.error or
                                    f"camera: no frame from {self.source} for {self.timeout_s:.1f} s")
                 self._cond.wait(left)
             frame = self._latest
@@ -133,7 +133,7 @@ class LiveCamera:
         self.cap.release()
 
 
-class VideoFileCamera:
+class VideoFileCamera(Device):
     def __init__(self, path: Path, clock: Clock, size: tuple[int, int] | None = None) -> None:
         """``size``: the rig file's frame size (default: the file's own)."""
         if not path.is_file():
@@ -154,7 +154,7 @@ class VideoFileCamera:
     def read(self) -> Frame:
         ok, image = self.cap.read()
         if not ok:
-            raise RunFault(f"camera: the video {self.path} ended after {self.seq + 1} frames")
+            raise CameraFault(f"camera: the video {self.path} ended after {self.seq + 1} frames")
         if self.scale:
             image = resized(image, (self.width, self.height))
         self.seq += 1

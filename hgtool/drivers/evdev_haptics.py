@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
 import math
@@ -27,9 +28,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from hgtool.drivers.base import JoystickState
-from hgtool.errors import RunFault
-from hgtool.guidance.mapping import deadzone
+from hgtool.drivers.base import Device, JoystickState, deadzone
+from hgtool.errors import JoystickFault, RunFault
 from hgtool.rig import JoystickCfg
 
 log = logging.getLogger(__name__)
@@ -78,14 +78,14 @@ def find_device(spec: str) -> Any:
     try:
         import evdev
     except ImportError:
-        raise RunFault("joystick: python-evdev is not available (it needs Linux)") from None
+        raise JoystickFault("joystick: python-evdev is not available (it needs Linux)") from None
     ecodes = evdev.ecodes
     if spec != "auto":
         try:
             return evdev.InputDevice(spec)
         except OSError as exc:
-            raise RunFault(f"joystick: cannot open {spec}: {exc.strerror}") from None
-    candidates = []
+            raise JoystickFault(f"joystick: cannot open {spec}: {exc.strerror}") from None
+    candidates: list[Any] = []
     for path in evdev.list_devices():
         try:
             dev = evdev.InputDevice(path)
@@ -93,18 +93,27 @@ def find_device(spec: str) -> Any:
             continue
         if (dev.info.vendor, dev.info.product) == SIDEWINDER_FF2 or \
                 "sidewinder force feedback 2" in dev.name.lower():
+            for other in candidates:
+                other.close()
             return dev
         if ecodes.FF_CONSTANT in dev.capabilities().get(ecodes.EV_FF, []):
             candidates.append(dev)
         else:
             dev.close()
     if candidates:
+        for other in candidates[1:]:  # only the one returned stays open
+            other.close()
         return candidates[0]
-    raise RunFault("joystick: no force-feedback joystick found (`hgtool devices` lists what "
+    raise JoystickFault("joystick: no force-feedback joystick found (`hgtool devices` lists what "
                    "is there)")
 
 
-class EvdevHaptics:
+class EvdevHaptics(Device):
+    """A force-feedback stick through evdev, open from construction (``dev`` from
+    :func:`find_device`); it owns ``dev`` and closes it. ``with`` closes it too.
+
+    Raises: JoystickFault when the device has no constant-force effect, or fails in use."""
+
     def __init__(self, dev: Any, cfg: JoystickCfg, clock: Callable[[], float] = time.monotonic,
                  ecodes: Any = None) -> None:
         from evdev import ff
@@ -115,7 +124,7 @@ class EvdevHaptics:
         ec = self.ec
         caps = dev.capabilities()
         if ec.FF_CONSTANT not in caps.get(ec.EV_FF, []):
-            raise RunFault(f"joystick: {dev.path} ({dev.name}) has no constant-force effect")
+            raise JoystickFault(f"joystick: {dev.path} ({dev.name}) has no constant-force effect")
         self.axes: dict[str, tuple[int, AxisMap]] = {}
         for name, code, sign in (("x", ec.ABS_X, cfg.axis_signs[0]), ("y", ec.ABS_Y, cfg.axis_signs[1]),
                                  ("twist", ec.ABS_RZ, 1.0), ("throttle", ec.ABS_THROTTLE, 1.0)):
@@ -152,7 +161,7 @@ class EvdevHaptics:
 
     def _gone(self, exc: OSError) -> None:
         self.fault = f"joystick: {self.dev.path} failed ({exc.strerror or exc}); unplugged?"
-        raise RunFault(self.fault) from None
+        raise JoystickFault(self.fault) from None
 
     def _upload(self) -> int:
         try:
@@ -179,7 +188,7 @@ class EvdevHaptics:
 
     def set_force(self, fx: float, fy: float) -> None:
         if self.fault:
-            raise RunFault(self.fault)
+            raise JoystickFault(self.fault)
         sx, sy = self.cfg.force_signs
         wanted = force_to_effect(fx * sx, fy * sy)
         with self._lock:
@@ -202,7 +211,7 @@ class EvdevHaptics:
 
     def read(self) -> JoystickState:
         if self.fault:
-            raise RunFault(self.fault)
+            raise JoystickFault(self.fault)
         ec = self.ec
         try:
             while (event := self.dev.read_one()) is not None:
@@ -239,3 +248,5 @@ class EvdevHaptics:
                 step()
             except OSError as exc:  # a device that is gone has dropped its effects already
                 log.info("joystick close: %s", exc)
+        with contextlib.suppress(OSError, AttributeError):
+            self.dev.close()  # its file descriptor

@@ -29,7 +29,7 @@ from hgtool.arm_model import JointLimits, Vector
 from hgtool.drivers import p2os_protocol as p2
 from hgtool.drivers.base import ArmState
 from hgtool.drivers.serial_port import PORT_ERRORS, SerialLink
-from hgtool.errors import RunFault
+from hgtool.errors import ArmFault, RunFault
 from hgtool.joints import deg_to_ticks, limits_deg, tick_rad, ticks_to_deg
 from hgtool.rig import ArmCfg
 
@@ -56,11 +56,17 @@ class P2OSArm(SerialLink):
     joint_names = ("j1", "j2", "j3", "j4", "j5", "gripper")
 
     def __init__(self, port: str, cfg: ArmCfg, *, baud: int | None = None,
-                 speed_scale: float = 1.0, power: bool = True,
+                 speed_scale: float = 1.0, power: bool = False,
                  open_serial: Callable[..., serial.Serial] = serial.Serial) -> None:
-        """``power=False`` connects and reads ARM_INFO without powering the arm (the plan can
-        be confirmed first; then :meth:`power_on`). ``speed_scale`` scales joint speeds."""
+        """Nothing is opened until :meth:`connect` (or ``with``), which does the handshake
+        and reads ARM_INFO; the arm is powered only by :meth:`power_on` (or at connect with
+        ``power=True``), so that a plan can be confirmed first. ``speed_scale`` scales the
+        joint speeds.
+
+        Raises (from ``connect``): ArmFault when the port cannot be opened or no P2OS
+        controller answers."""
         super().__init__(port, baud or cfg.baud, 0.05, open_serial)
+        self._power_at_connect = power
         self.cfg = cfg
         self.timeout_s = cfg.reply_timeout_s
         self.status_first = cfg.armpac_status_first
@@ -75,15 +81,22 @@ class P2OSArm(SerialLink):
         self.speed_scale = speed_scale
         self._stop = threading.Event()
         self._reader = threading.Thread(target=self._read_loop, name="p2os-reader", daemon=True)
-        self._reader.start()
         self._pulse = threading.Thread(target=self._pulse_loop, name="p2os-pulse", daemon=True)
+
+    def connect(self) -> P2OSArm:
+        """Open the port, sync, OPEN, ARM_INIT, read ARM_INFO and the first ARMpac."""
+        if self.connected:
+            return self
+        self.open_link()
+        self._reader.start()
         try:
-            self._connect(cfg.init_wait_s)
-            if power:
+            self._connect(self.cfg.init_wait_s)
+            if self._power_at_connect:
                 self.power_on()
         except BaseException:
             self._shutdown()
             raise
+        return self
 
     # -- link ------------------------------------------------------------------------------
 
@@ -134,7 +147,7 @@ class P2OSArm(SerialLink):
                 break
             log.info("P2OS sync failed (attempt %d), retrying", attempt + 1)
         else:
-            raise RunFault(f"arm: no P2OS controller answers on {self.port_name}")
+            raise ArmFault(f"arm: no P2OS controller answers on {self.port_name}")
         self._send(p2.OPEN)
         # the controller's watchdog runs from OPEN on: the pulse must go on through every
         # wait that follows (ARM_INIT's reset, ARM_POWER's shaking, the plan's confirmation)
@@ -147,10 +160,10 @@ class P2OSArm(SerialLink):
             if reply is not None:
                 break
         else:
-            raise RunFault(f"arm: no ARMINFOpac from {self.port_name}")
+            raise ArmFault(f"arm: no ARMINFOpac from {self.port_name}")
         self.info = p2.parse_arminfo(reply)
         if self.info.version.lower().startswith("no arm") or len(self.info.joints) < 6:
-            raise RunFault(f"arm: the controller on {self.port_name} reports {self.info.version!r}")
+            raise ArmFault(f"arm: the controller on {self.port_name} reports {self.info.version!r}")
         self.joints = [TickJoint(j.center, j.ticks_per_90, j.min, j.max, cfg.sign)
                        for j, cfg in zip(self.info.joints, self.cfg.joints, strict=False)]
         self._send(p2.ARM_STATUS, 2)
@@ -158,7 +171,7 @@ class P2OSArm(SerialLink):
         while self._state is None and time.monotonic() < deadline:
             time.sleep(0.01)
         if self._state is None:
-            raise RunFault(f"arm: no ARMpac from {self.port_name}")
+            raise ArmFault(f"arm: no ARMpac from {self.port_name}")
 
     def power_on(self) -> None:
         """ARM_POWER on, then each joint's speed (the rig's, scaled)."""
@@ -220,7 +233,7 @@ class P2OSArm(SerialLink):
         try:
             while self._state is before:
                 if time.perf_counter() - t0 > self.timeout_s:
-                    raise RunFault(f"arm: no reply from {self.port_name}")
+                    raise ArmFault(f"arm: no reply from {self.port_name}")
                 time.sleep(0.0002)
             return time.perf_counter() - t0
         finally:
@@ -231,6 +244,8 @@ class P2OSArm(SerialLink):
         if self._closed:
             return
         self._closed = True
+        if not self.connected:
+            return
         try:
             if self.fault is None and self.powered:
                 if self.cfg.at_exit == "park":
@@ -251,4 +266,6 @@ class P2OSArm(SerialLink):
         self._stop.set()
         with contextlib.suppress(*PORT_ERRORS):
             self.serial.close()
-        self._reader.join(timeout=1)
+        for thread in (self._reader, self._pulse):
+            if thread.is_alive():
+                thread.join(timeout=1)

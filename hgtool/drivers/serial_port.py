@@ -9,7 +9,8 @@ from typing import NoReturn
 
 import serial
 
-from hgtool.errors import RunFault
+from hgtool.drivers.base import Device
+from hgtool.errors import ArmFault
 
 try:
     import termios
@@ -29,19 +30,28 @@ def open_port(port: str, baud: int, timeout_s: float,
     except PORT_ERRORS as exc:
         errno = getattr(exc, "errno", None)
         reason = os.strerror(errno) if isinstance(errno, int) and errno else str(exc)
-        raise RunFault(f"arm: cannot open {port}: {reason}") from None
+        raise ArmFault(f"arm: cannot open {port}: {reason}") from None
 
 
-class SerialLink:
+class SerialLink(Device):
     """What both arm drivers keep about their port: the lock around writes, and the fault
-    that, once set (by any thread), every later call reports."""
+    that, once set (by any thread), every later call reports. Constructing one touches
+    nothing; :meth:`open_link` (from the driver's ``connect``) opens the port."""
 
     def __init__(self, port: str, baud: int, timeout_s: float,
                  open_serial: Callable[..., serial.Serial] = serial.Serial) -> None:
-        self.port_name = port
-        self.serial = open_port(port, baud, timeout_s, open_serial)
+        self.port_name, self._baud, self._timeout_s = port, baud, timeout_s
+        self._open_serial = open_serial
+        self.connected = False
         self._lock = threading.Lock()
         self.fault: str | None = None
+
+    serial: serial.Serial  # from open_link on
+
+    def open_link(self) -> None:
+        if not self.connected:
+            self.serial = open_port(self.port_name, self._baud, self._timeout_s, self._open_serial)
+            self.connected = True
 
     def _write(self, data: bytes) -> None:
         try:
@@ -52,8 +62,8 @@ class SerialLink:
 
     def _fail(self, message: str) -> NoReturn:
         self.fault = message
-        raise RunFault(message)
+        raise ArmFault(message)
 
     def _check(self) -> None:
         if self.fault:
-            raise RunFault(self.fault)
+            raise ArmFault(self.fault)

@@ -26,7 +26,7 @@ import serial
 from hgtool.arm_model import JointLimits, Vector
 from hgtool.drivers.base import ArmState
 from hgtool.drivers.serial_port import PORT_ERRORS, SerialLink
-from hgtool.errors import RunFault
+from hgtool.errors import ArmFault, RunFault
 from hgtool.rig import ArmCfg, JointCfg
 
 log = logging.getLogger(__name__)
@@ -55,6 +55,11 @@ class SSC32Arm(SerialLink):
     def __init__(self, port: str, cfg: ArmCfg, *, baud: int | None = None,
                  speed_scale: float = 1.0,
                  open_serial: Callable[..., serial.Serial] = serial.Serial) -> None:
+        """Nothing is opened until :meth:`connect` (or ``with``). An SSC-32 has no power
+        switch of its own: servos hold once they are commanded.
+
+        Raises (from ``connect``): ArmFault when the port cannot be opened or no SSC-32
+        answers ``VER``."""
         self.cfg, self.timeout_s = cfg, cfg.reply_timeout_s
         self.channels = channels(cfg)
         # the rig's speed (ms per 0.86° tick) as µs per second, scaled
@@ -66,14 +71,23 @@ class SSC32Arm(SerialLink):
         self._us: list[int] | None = None
         self._seen = 0.0
         self._closed = False
+        self.version = ""
+        self._stop = threading.Event()
+        self._poller = threading.Thread(target=self._poll_loop, name="ssc32-poll", daemon=True)
+
+    def connect(self) -> SSC32Arm:
+        """Open the port, ask ``VER``, read every channel's position, start polling."""
+        if self.connected:
+            return self
+        self.open_link()
         self.version = self._query(b"VER\r", until=b"\r").decode("ascii", "replace").strip()
         if not self.version:
             self.serial.close()
-            raise RunFault(f"arm: no SSC-32 answers on {port}")
+            self._closed = True
+            raise ArmFault(f"arm: no SSC-32 answers on {self.port_name}")
         self._poll_once()
-        self._stop = threading.Event()
-        self._poller = threading.Thread(target=self._poll_loop, name="ssc32-poll", daemon=True)
         self._poller.start()
+        return self
 
     def _query(self, data: bytes, size: int = 0, until: bytes = b"") -> bytes:
         with self._lock:
@@ -85,7 +99,7 @@ class SSC32Arm(SerialLink):
         query = b" ".join(b"QP %d" % ch for ch in self.channels) + b"\r"
         reply = self._query(query, size=len(self.channels))
         if len(reply) != len(self.channels):
-            raise RunFault(f"arm: the SSC-32 on {self.port_name} did not answer QP")
+            raise ArmFault(f"arm: the SSC-32 on {self.port_name} did not answer QP")
         self._us, self._seen = [b * 10 for b in reply], time.monotonic()
 
     def _poll_loop(self) -> None:
@@ -102,7 +116,7 @@ class SSC32Arm(SerialLink):
         """Round trip of one ``Q`` query (seconds), for benchmarks."""
         t0 = time.perf_counter()
         if self._query(b"Q\r", size=1) not in (b".", b"+"):
-            raise RunFault(f"arm: no reply to Q from {self.port_name}")
+            raise ArmFault(f"arm: no reply to Q from {self.port_name}")
         return time.perf_counter() - t0
 
     @property
@@ -152,9 +166,12 @@ class SSC32Arm(SerialLink):
         self._sent = list(self._us)
 
     def close(self) -> None:
+        """Home (``park``/``home``) or hold as the rig file says, stop polling, close the port."""
         if self._closed:
             return
         self._closed = True
+        if not self.connected:
+            return
         try:
             if self.fault is None:
                 if self.cfg.at_exit in ("home", "park"):
@@ -167,6 +184,7 @@ class SSC32Arm(SerialLink):
             pass
         finally:
             self._stop.set()
-            self._poller.join(timeout=1)
+            if self._poller.is_alive():
+                self._poller.join(timeout=1)
             with contextlib.suppress(*PORT_ERRORS):
                 self.serial.close()

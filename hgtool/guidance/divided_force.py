@@ -48,8 +48,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hgtool.geometry import rig_intrinsics
 from hgtool.guidance.vision import Target
-from hgtool.rig import GainPair, GuidanceCfg
+from hgtool.rig import GainPair, GuidanceCfg, Rig
 
 CATEGORIES = ("far", "near", "too_close", "centered", "none")
 
@@ -132,6 +133,11 @@ class GuidanceForce:
 
 class DividedForceGuidance:
     """The guidance force frame by frame: the equations plus the waypoint that moves."""
+
+    @classmethod
+    def for_rig(cls, rig: Rig) -> DividedForceGuidance:
+        """The guidance the rig file's ``[guidance]`` describes, about its camera's centre."""
+        return cls(rig.guidance, rig_intrinsics(rig).center, rig.vision.center_area_px)
 
     def __init__(self, cfg: GuidanceCfg, image_center: tuple[float, float],
                  center_area_px: float) -> None:

@@ -17,14 +17,8 @@ import math
 import numpy as np
 
 from hgtool.arm_model import CameraMount, JointLimits, PlanarPose, planar_ik, planar_pose
-from hgtool.drivers.base import JoystickState
+from hgtool.drivers.base import JoystickState, deadzone
 from hgtool.rig import MappingCfg
-
-
-def deadzone(value: float, width: float) -> float:
-    if abs(value) <= width:
-        return 0.0
-    return math.copysign((abs(value) - width) / (1.0 - width), value)
 
 
 class PlanarMapping:

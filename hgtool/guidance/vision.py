@@ -13,7 +13,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from hgtool.geometry import rig_intrinsics
 from hgtool.pinhole import Intrinsics
+from hgtool.rig import Rig, triple
 
 NAN = float("nan")
 
@@ -69,6 +71,17 @@ def paper_marks(center: Point, half_side: float,
 
 
 class Detector:
+    """The coloured object in a BGR frame: HSV threshold, opening, the largest blob, its
+    centre, size and (from the known object size) distance."""
+
+    @classmethod
+    def for_rig(cls, rig: Rig, intrinsics: Intrinsics | None = None) -> Detector:
+        """The detector the rig file's ``[vision]`` and ``[camera]`` describe."""
+        v = rig.vision
+        return cls(intrinsics or rig_intrinsics(rig), triple(v.hsv_low), triple(v.hsv_high),
+                   (v.object_size_mm[0] / 1000, v.object_size_mm[1] / 1000),
+                   v.min_area_px, v.open_kernel_px)
+
     def __init__(self, intrinsics: Intrinsics, hsv_low: tuple[int, int, int],
                  hsv_high: tuple[int, int, int], object_size_m: tuple[float, float],
                  min_area_px: int = 20, open_kernel_px: int = 3) -> None:

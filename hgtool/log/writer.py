@@ -139,6 +139,13 @@ def encode(t_ns: int, payload: Payload) -> bytes:
 
 
 class McapLog:
+    """A recording being written. It owns its file (created new, locked, with a disk
+    reserve beside it) and its writer thread; :meth:`close` (or leaving ``with``) writes
+    what is queued, the summary and the footer, and releases both.
+
+    Raises: OSError when the file cannot be created (it exists, a link is there, the
+    folder is missing or full)."""
+
     def __init__(self, path: Path, metadata: dict[str, str], *, blocking: bool,
                  flush_s: float = 1.0, max_queue: int = 4096, disk: Any = None) -> None:
         self.path = path
@@ -181,6 +188,12 @@ class McapLog:
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
         self._thread.start()
+
+    def __enter__(self) -> McapLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def put(self, items: Iterable[Item]) -> None:
         """Queue one tick's messages (never blocks with hardware; see the module docs)."""

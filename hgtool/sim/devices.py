@@ -9,7 +9,7 @@ import numpy as np
 from hgtool.arm_model import Vector
 from hgtool.clock import Clock
 from hgtool.drivers.base import ArmState, Frame, JoystickState
-from hgtool.errors import RunFault
+from hgtool.errors import ArmFault, CameraFault, JoystickFault
 from hgtool.joints import tick_rad
 from hgtool.sim.faults import Faults
 from hgtool.sim.world import SimWorld
@@ -36,7 +36,7 @@ class SimCamera:
         if self.faults.due("camera", now - self.t0):
             # the camera stops delivering: the wait for a frame runs into its timeout
             self.clock.sleep_until(now + self.timeout_s)
-            raise RunFault(f"camera: no frame for {self.timeout_s:.1f} s")
+            raise CameraFault(f"camera: no frame for {self.timeout_s:.1f} s")
         if now > self._t_ns(seq) / 1e9 + self.period:  # a whole period late: those are gone
             newest = math.floor((now - self.t0) / self.period)
             self._dropped += newest - seq
@@ -68,7 +68,7 @@ class SimHaptics:
     def _check(self) -> None:
         if self.faults.due("joystick", self.clock.now() - self.t0):
             self.world.force = (0.0, 0.0)  # unplugged: its motors go quiet with it
-            raise RunFault("joystick: the force-feedback device is gone (unplugged?)")
+            raise JoystickFault("joystick: the force-feedback device is gone (unplugged?)")
 
     def set_force(self, fx: float, fy: float) -> None:
         self._check()
@@ -97,7 +97,7 @@ class SimArm:
 
     def _check(self) -> None:
         if self.faults.due("arm", self.clock.now() - self.t0):
-            raise RunFault("arm: stopped answering (no status for 1.0 s)")
+            raise ArmFault("arm: stopped answering (no status for 1.0 s)")
 
     @property
     def step_rad(self) -> tuple[float, ...]:
