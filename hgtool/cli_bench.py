@@ -1,0 +1,299 @@
+"""``hgtool bench``: the centring study, the loop, the arm drivers, learning, replay."""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from hgtool import ui
+from hgtool.cli import MAX_PLACES, MAX_SEED, MAX_TRIALS, ConfigOpt, JsonOpt, app, err
+from hgtool.errors import BadInput, RunFault
+from hgtool.log import files
+
+bench = typer.Typer(help="Measure: the centring study, the loop, arm drivers, learning.",
+                    no_args_is_help=True)
+app.add_typer(bench, name="bench")
+
+
+@bench.command("centering")
+def bench_centering(
+    operator: Annotated[str, typer.Option(
+        help="sim (the simulated person) or human (a person on the rig file's devices).")] = "sim",
+    trials: Annotated[int, typer.Option(min=2, max=MAX_TRIALS, help="Trials per condition.")] = 20,
+    places: Annotated[int, typer.Option(min=1, max=MAX_PLACES, help="Places the trials rotate over.")] = 5,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="Seed of the first simulated person.")] = 0,
+    people: Annotated[int, typer.Option(
+        min=1, max=100, help="Simulated people per condition, pooled (a real study has one).")] = 10,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the outputs.",
+                                      file_okay=False)] = Path("centering"),
+    variants: Annotated[bool, typer.Option(
+        "--variants", help="Simulated people only: also run the guided condition with the "
+        "guidance changed one way at a time (zero gains, reversed, 90° off, no minimum force, "
+        "one gain pair, the literal coefficient rule) and with the person's channels cut, side "
+        "by side (variants.md).")] = False,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """The paper's centring-time study (Table I, Figures 7 and 8): with and without guidance.
+
+    Writes to the folder: table1.md, trials.csv, summary.json, figure7.png, figure8.png, and
+    every trial's recording (guided-N.mcap, unguided-N.mcap for simulated person N).
+    """
+
+    from hgtool.bench.centering import run_study
+    from hgtool.bench.stats import PAPER
+    from hgtool.bench.variants import run_variants, variants_markdown
+    from hgtool.rig import load_rig
+
+    if variants and operator != "sim":
+        raise BadInput("--variants: the variants are run with simulated people (--operator sim)")
+    rig = load_rig(config)
+    rows = []
+    with ui.status_line() as status:
+        study = run_study(rig, out, operator=operator, trials=trials, places=places,
+                          seed=seed, people=people, status=status, say=ui.say)
+        if variants:
+            rows = run_variants(rig, study.table["unguided"]["mean_ms"], people=study.people,
+                                seed=seed, trials=trials, places=places,
+                                command=shlex.join(["hgtool", *sys.argv[1:]]), status=status)
+            files.write_new(out / "variants.md",
+                            variants_markdown(rows, study.table["unguided"], PAPER))
+    ui.print_table_one(study)
+    if rows:
+        ui.print_variants(rows, study.table["unguided"])
+    if as_json:
+        result = study.to_json()
+        if rows:
+            result["variants"] = [r.to_json() for r in rows]
+        ui.print_json(result)
+
+
+@bench.command("loop")
+def bench_loop_cmd(
+    resolution: Annotated[str, typer.Option(help="Camera size, WxH (320x240, 640x480, ...).")
+                          ] = "320x240",
+    seconds: Annotated[float, typer.Option(min=1.0, max=3600.0, help="How long each run lasts.")] = 10.0,
+    viewers: Annotated[list[int] | None, typer.Option(
+        "--viewers", help="Also run paced with the live view and this many clients watching "
+        "(repeatable: --viewers 0 --viewers 1 --viewers 3).")] = None,
+    foxglove_clients: Annotated[list[int] | None, typer.Option(
+        "--foxglove-clients", help="Also run paced, streaming to Foxglove with this many "
+        "clients subscribed to every topic (repeatable; needs hgtool\\[foxglove]).")] = None,
+    attack: Annotated[bool, typer.Option(
+        "--attack", help="Also run paced with one viewer, with and without hostile clients of "
+        "the live view (300 slow connections, 50 flooders, 50 slow stream readers), "
+        "alternated twice.")] = False,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """The record loop's cost per stage (p50, p99, max), as fast as it runs and paced at the
+    camera's rate; ticks over the frame budget; the sustainable rate; CPU use."""
+    from hgtool.bench.loop import bench_loop
+    from hgtool.rig import load_rig
+
+    try:
+        w, h = (int(v) for v in resolution.lower().split("x"))
+    except ValueError:
+        raise BadInput(f"--resolution: expected WxH such as 320x240, got {resolution!r}") from None
+    with err.status(f"running the loop twice for {seconds:.0f} s"):
+        result = bench_loop(load_rig(config), (w, h), seconds, tuple(viewers or ()),
+                            tuple(foxglove_clients or ()), attack)
+    ui.print_loop_bench(result)
+    if as_json:
+        ui.print_json(result)
+
+
+@bench.command("calibrate")
+def bench_calibrate(
+    seeds: Annotated[int, typer.Option(min=1, max=256, help="Simulated people to average over.")] = 16,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Fit the simulated person to the paper's unguided row (how long they wait with no
+    idea which way to push, how much a trial teaches the next), then predict the guided
+    row with the fitted person: the force reaches them only through what it tells."""
+    from hgtool.bench.calibrate import TARGET, calibrate, measure
+    from hgtool.bench.stats import PAPER
+    from hgtool.rig import load_rig
+
+    rig = load_rig(config)
+    with err.status("fitting") as status:
+        fit = calibrate(rig, range(seeds), progress=status.update)
+        status.update("predicting the guided row")
+        guided = measure(rig.model_copy(update={"operator": fit.operator}), "on", range(seeds))
+    for decision, rate, rows in fit.steps:
+        err.print(f"decision {decision:.3f} s, practice rate {rate:.4f}: unguided "
+                  f"{rows.first:.0f} / {rows.last:.0f} ms")
+    err.print(f"fitted: decision_s = {fit.operator.decision_s}, practice_rate = "
+              f"{fit.operator.practice_rate} (over {seeds} simulated people)")
+    err.print(f"unguided {fit.unguided.first:.0f} / {fit.unguided.last:.0f} ms "
+              f"(paper {TARGET[0]:.0f} / {TARGET[1]:.0f}); guided, predicted: "
+              f"{guided.first:.0f} / {guided.last:.0f} ms (paper "
+              f"{PAPER['guided']['first10_ms']:.0f} / {PAPER['guided']['last10_ms']:.0f})")
+    if as_json:
+        ui.print_json({"decision_s": fit.operator.decision_s,
+                       "practice_rate": fit.operator.practice_rate, "seeds": seeds,
+                       "unguided_ms": [fit.unguided.first, fit.unguided.last],
+                       "guided_predicted_ms": [guided.first, guided.last],
+                       "steps": [{"decision_s": d, "practice_rate": r,
+                                  "unguided_ms": [rows.first, rows.last]}
+                                 for d, r, rows in fit.steps],
+                       "paper": PAPER})
+
+
+@bench.command("arm")
+def bench_arm_cmd(
+    protocol: Annotated[str, typer.Option(help="p2os or ssc32.")] = "p2os",
+    count: Annotated[int, typer.Option(min=10, help="Round trips and ticks to time.")] = 500,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Command round trip of an arm driver over a simulated controller's pty, and the per-tick
+    cost of the driver against the in-process simulated arm."""
+    from hgtool.bench.arm import bench_arm
+    from hgtool.rig import load_rig
+
+    if protocol not in ("p2os", "ssc32"):
+        raise BadInput(f"--protocol: expected p2os or ssc32, got {protocol!r}")
+    with err.status("measuring") as status:
+        result = bench_arm(protocol, count, load_rig(config), progress=status.update)
+    ui.print_arm_bench(result)
+    if as_json:
+        ui.print_json(result)
+
+
+@bench.command("learning")
+def bench_learning(
+    recordings: Annotated[list[Path] | None, typer.Argument(
+        help="MCAP recordings or folders (or use --sim).", show_default=False)] = None,
+    sim: Annotated[int | None, typer.Option(
+        "--sim", min=2, max=MAX_TRIALS,
+        help="Record this many fresh simulated trials and use those.")] = None,
+    sim_places: Annotated[int, typer.Option(
+        "--sim-places", min=1, max=MAX_PLACES, help="With --sim: the places those trials rotate over.")] = 20,
+    folds: Annotated[int, typer.Option(min=2, max=100, help="k of the k-fold comparison.")] = 5,
+    sequences: Annotated[int, typer.Option(
+        min=0, help="Also run the paper's test on this many trials: each learned alone, "
+        "then replayed on itself (0: skip it).")] = 5,
+    places: Annotated[int, typer.Option(
+        "--places", min=0, max=MAX_PLACES, help="On a simulated rig: new places, 5 s each, where each "
+        "variant's first model, the visual servo and the simulated person drive (0: none).")] = 20,
+    guidance_effect: Annotated[bool, typer.Option(
+        "--guidance-effect", help="Instead: record --sim N trials over --sim-places places with "
+        "guidance and again without (the same people, the same places), learn each (taught by "
+        "the person, and the recorded commands), and compare the models at new places.")] = False,
+    history: Annotated[int, typer.Option(min=0, max=100)] = 3,
+    hidden: Annotated[int, typer.Option(min=1, max=1024)] = 32,
+    epochs: Annotated[int, typer.Option(min=1, max=100_000)] = 300,
+    rollout_epochs: Annotated[int, typer.Option(min=0, max=100_000)] = 150,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED)] = 0,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Compare the learning variants by k-fold cross-validation, beside the hand-written
+    visual servo; or (--guidance-effect) what guided demonstrations teach against unguided."""
+    import tempfile
+
+    from hgtool.bench.learning import (
+        PAPER_FINAL_ERROR_PCT,
+        compare,
+        references,
+    )
+    from hgtool.bench.learning import guidance_effect as effect
+    from hgtool.learn.dataset import load_trials
+    from hgtool.learn.train import TrainConfig
+    from hgtool.rig import load_rig
+
+    base = TrainConfig(history=history, hidden=hidden, epochs=epochs,
+                       rollout_epochs=rollout_epochs, seed=seed)
+    rig = load_rig(config)
+    if guidance_effect:
+        if sim is None or recordings:
+            raise BadInput("--guidance-effect records its own demonstrations: give --sim N "
+                           "(and no recordings)")
+        with ui.err.status("guidance effect") as status:
+            rows, baseline = effect(rig, base, trials=sim, places=sim_places, seed=seed,
+                                    new_places=places or 20, on_step=status.update)
+        ui.print_guidance_effect(rows, baseline)
+        if as_json:
+            ui.print_json({"trials": sim, "places": sim_places, "new_places": places or 20,
+                           "rows": [r.to_json() for r in rows],
+                           "baseline": baseline.to_json()})
+        return
+    if (sim is None) == (not recordings):
+        raise BadInput("give recordings or --sim N (one of the two)")
+    with tempfile.TemporaryDirectory() as tmp:
+        if sim is not None:
+            from hgtool.session import RecordOptions, Session
+
+            path = Path(tmp) / "sim.mcap"
+            result = Session(rig, RecordOptions(out=path, trials=sim, places=sim_places,
+                                                seed=seed)).run()
+            if result.fault:
+                raise RunFault(result.fault)
+            recordings = [path]
+        trials, sources = load_trials(recordings or [])
+        if len(trials) < folds:
+            raise BadInput(f"--folds {folds}: only {len(trials)} trials to split")
+        with ui.err.status("training") as status:
+            comparison = compare(trials, sources, base, folds, sequences, places,
+                                 on_fold=lambda name, f: status.update(f"{name}: run {f + 1}"))
+    refs = references(trials)
+    ui.print_learning_bench(comparison, len(trials), folds, refs)
+    if as_json:
+        out = {"trials": len(trials), "folds": folds, "paper_final_error_pct": PAPER_FINAL_ERROR_PCT,
+               "variants": [r.to_json() for r in comparison.results],
+               "references": [r.to_json() for r in refs], "new_places": len(comparison.new_places)}
+        if comparison.baseline is not None:
+            out["baseline"] = comparison.baseline.to_json()
+            out["operator"] = comparison.operator.to_json()
+        ui.print_json(out)
+
+
+@bench.command("replay")
+def bench_replay(
+    seeds: Annotated[int, typer.Option(min=1, help="Recordings: seeds 1..N, one model each.")] = 3,
+    replay_seeds: Annotated[int, typer.Option(
+        min=1, help="Sets of new places per model: seeds 1..M.")] = 2,
+    trials: Annotated[int, typer.Option(min=2, max=MAX_TRIALS, help="Trials per recording.")] = 100,
+    places: Annotated[int, typer.Option(min=1, max=MAX_PLACES, help="Places per recording.")] = 20,
+    new_places: Annotated[int, typer.Option(min=1, max=MAX_PLACES, help="New places per replay.")
+                          ] = 20,
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Record, train and replay on new places, N × M times: success rate and time to centre
+    against the simulated operator's, and the held-out end error (about 50 s per seed)."""
+    from hgtool.bench.replay import run_pipeline, summary
+    from hgtool.rig import load_rig
+
+    rig = load_rig(config)
+    with ui.err.status("bench replay") as status:
+        runs = run_pipeline(rig, range(1, seeds + 1), range(1, replay_seeds + 1), trials=trials,
+                            places=places, new_places=new_places, on_step=status.update)
+    summ = summary(runs)
+    ui.print_replay_bench(runs, summ, new_places)
+    if as_json:
+        ui.print_json({"runs": [r.to_json() for r in runs], "summary": summ})
+
+
+@bench.command("inference")
+def bench_inference(
+    model: Annotated[Path, typer.Argument(help="A model file from hgtool train.", show_default=False)],
+    steps: Annotated[int, typer.Option(min=10, max=10_000_000, help="Steps to time.")] = 5000,
+    as_json: JsonOpt = False,
+) -> None:
+    """Time one inference step of a trained model (all levels)."""
+    from hgtool.bench.learning import step_time_ms
+    from hgtool.learn.policy import load_policy
+
+    policy = load_policy(model)
+    times = step_time_ms(policy, steps)
+    ui.err.print(f"{model}: {policy.arch}, H={policy.history}: one step p50 {times['p50']:.4f} ms, "
+                 f"p99 {times['p99']:.4f} ms over {steps} steps")
+    if as_json:
+        ui.print_json({"model": str(model), "steps": steps, "step_ms": times})

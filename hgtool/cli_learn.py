@@ -1,0 +1,231 @@
+"""The learning commands: ``hgtool train`` and ``hgtool replay``."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from hgtool import ui
+from hgtool.cli import (
+    MAX_PLACES,
+    MAX_SEED,
+    MAX_STEPS,
+    ConfigOpt,
+    FoxgloveHostOpt,
+    FoxgloveOpt,
+    FoxglovePortOpt,
+    JsonOpt,
+    ViewHostOpt,
+    ViewOpt,
+    ViewPortOpt,
+    _timestamped,
+    app,
+    err,
+)
+from hgtool.errors import BadInput, RunFault
+from hgtool.log import files
+
+
+@app.command()
+def train(
+    recordings: Annotated[list[Path], typer.Argument(
+        help="MCAP recordings, or folders of them.", show_default=False)],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (safetensors).",
+                                      dir_okay=False)],
+    arch: Annotated[str, typer.Option(help="hierarchical (the paper's) or flat.")] = "hierarchical",
+    history: Annotated[int, typer.Option(min=0, max=100, help="Past angles H per joint in the input.")] = 3,
+    hidden: Annotated[int, typer.Option(min=1, max=1024, help="Hidden units of each net.")] = 32,
+    epochs: Annotated[int, typer.Option(
+        min=1, max=100_000, help="Most one-step iterations per net (full-batch L-BFGS).")] = 300,
+    rollout_epochs: Annotated[int, typer.Option(
+        min=0, max=100_000, help="Most epochs fine-tuning each net on its own rollouts (0: none).")] = 150,
+    val_fraction: Annotated[float, typer.Option(
+        min=0.0, max=0.9, help="Share of trials held out (early stopping, figures).")] = 0.2,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="Seed of the split and the weights.")] = 0,
+    teacher_forcing: Annotated[bool, typer.Option(
+        "--teacher-forcing/--no-teacher-forcing",
+        help="Train level n on the recorded lower-joint angles, or on the lower levels' outputs.")
+    ] = True,
+    include_failed: Annotated[bool, typer.Option(
+        "--include-failed", help="Also learn from trials that timed out or were aborted.")] = False,
+    settle_steps: Annotated[int, typer.Option(
+        min=0, max=10_000, help="Steps of holding still appended to each centred trial (learning only): "
+        "for recordings whose trials end as soon as the object is centred (trials.settle_s = 0, "
+        "or made before hgtool recorded the settling).")] = 0,
+    teacher: Annotated[str, typer.Option(
+        "--teacher", help="What the nets learn at each state: person (the simulated person's "
+        "answer there; simulated recordings only), commands (the recorded command, the "
+        "paper's way), or auto (person where the person was simulated).")] = "auto",
+    cut_idle: Annotated[bool, typer.Option(
+        "--cut-idle/--keep-idle", help="Learn each trial from its first movement on (the "
+        "person deciding which way to push is not a thing a model can see).")] = True,
+    hold: Annotated[bool, typer.Option(
+        "--hold/--no-hold", help="Also learn when the person lets go of the stick (every "
+        "joint then keeps its angle).")] = True,
+    as_json: JsonOpt = False,
+) -> None:
+    """Learn the commanded joint-angle sequence with the paper's hierarchical network."""
+    from hgtool.learn.train import TrainConfig, train_model
+    from hgtool.sim.teacher import PersonTeacher
+
+    if arch not in ("hierarchical", "flat"):
+        raise BadInput(f"--arch: expected hierarchical or flat, got {arch!r}")
+    if teacher not in ("auto", "person", "commands"):
+        raise BadInput(f"--teacher: expected auto, person or commands, got {teacher!r}")
+    cfg = TrainConfig(arch=arch, history=history, hidden=hidden, epochs=epochs,  # type: ignore[arg-type]
+                      rollout_epochs=rollout_epochs, val_fraction=val_fraction, seed=seed,
+                      teacher_forcing=teacher_forcing, include_failed=include_failed,
+                      settle_steps=settle_steps, teacher=teacher, cut_idle=cut_idle,  # type: ignore[arg-type]
+                      hold=hold)
+    with ui.level_progress() as progress:
+        report = train_model(recordings, cfg, out, progress, ask=PersonTeacher)
+    ui.print_train_report(report)
+    if as_json:
+        ui.print_json(report.to_json())
+
+
+def _xy(value: str | None, option: str) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    try:
+        x, y = (float(v) for v in value.split(","))
+    except ValueError:
+        raise BadInput(f"{option}: expected X,Y in metres (e.g. 0.35,0.02), got {value!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y) and abs(x) <= 10 and abs(y) <= 10):
+        raise BadInput(f"{option}: expected finite X,Y within 10 m, got {value!r}")
+    return (x, y)
+
+
+def _exclusive(*options: tuple[str, bool]) -> None:
+    """At most one of these options (name, given) may be given."""
+    given = [name for name, on in options if on]
+    if len(given) > 1:
+        raise BadInput(f"{' and '.join(given)} cannot be used together")
+
+
+@app.command()
+def replay(
+    model: Annotated[Path, typer.Argument(help="A model file from hgtool train.", show_default=False)],
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="On the simulated rig: no device is touched.")
+                       ] = False,
+    recording: Annotated[Path | None, typer.Option(
+        "--recording", help="Replay this recording's trial(s) from their start state and "
+        "compare (with --trial N or --held-out).")] = None,
+    trial: Annotated[int | None, typer.Option("--trial", min=0, help="The trial's number in the recording.")
+                     ] = None,
+    held_out: Annotated[bool, typer.Option(
+        "--held-out", help="Every trial of --recording that the model held out in training.")] = False,
+    place: Annotated[str | None, typer.Option("--place", help="The object at X,Y (m, base frame).")
+                     ] = None,
+    places: Annotated[int | None, typer.Option(
+        "--places", min=1, max=MAX_PLACES, help="K new places (none near the training ones), 5 s each: how "
+        "many end held in the centre area (by the simulation's truth), reached it, and how "
+        "soon, beside the simulated person and the hand-written visual servo at the same "
+        "places (a dry run with no other mode: 20).")] = None,
+    steps: Annotated[int | None, typer.Option("--steps", min=1, max=MAX_STEPS,
+                                              help="Frames per replay.")] = None,
+    controller: Annotated[str, typer.Option(
+        "--controller", help="Dry run: what drives the arm: the model, or visual-servo (the "
+        "hand-written baseline, alone).")] = "model",
+    open_loop: Annotated[bool, typer.Option(
+        "--open-loop", help="Feed the trial's recorded object positions instead of the camera.")
+    ] = False,
+    seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
+                                      help="Seed of the simulation and of drawn places.")] = 0,
+    out: Annotated[Path | None, typer.Option(
+        "--out", "-o", help="MCAP file of the replay. Default: replay-<date>-<time>.mcap",
+        dir_okay=False)] = None,
+    plot: Annotated[Path | None, typer.Option(
+        "--plot", help="PNG: teleoperated and learned end-effector paths side by side.",
+        dir_okay=False)] = None,
+    force: Annotated[bool, typer.Option(
+        "--force", help="Replace the --plot file if it exists (the recording never is).")] = False,
+    speed: Annotated[float, typer.Option(min=0.05, max=1.0, help="Live: joint speed scale.")] = 0.5,
+    yes: Annotated[bool, typer.Option("--yes", help="Live: skip the confirmation.")] = False,
+    sim: Annotated[bool, typer.Option(
+        "--sim", help="Live, but simulate every device the command line does not name.")] = False,
+    camera: Annotated[str | None, typer.Option(
+        "--camera", help="Live: camera index, /dev/videoN or video file (overrides the rig file).")
+    ] = None,
+    joystick: Annotated[str | None, typer.Option(
+        "--joystick", help="Live: the stick with the deadman button, auto or /dev/input/eventN.")
+    ] = None,
+    arm_port: Annotated[str | None, typer.Option(
+        "--arm-port", help="Live: the arm's serial port (with --sim: a `hgtool sim-arm` pty).")
+    ] = None,
+    arm_protocol: Annotated[str | None, typer.Option(
+        "--arm-protocol", help="Live: p2os or ssc32 (default: the rig file's).")] = None,
+    view: ViewOpt = None,
+    view_port: ViewPortOpt = 8090,
+    view_host: ViewHostOpt = "127.0.0.1",
+    foxglove: FoxgloveOpt = False,
+    foxglove_port: FoxglovePortOpt = 8765,
+    foxglove_host: FoxgloveHostOpt = "127.0.0.1",
+    config: ConfigOpt = None,
+    as_json: JsonOpt = False,
+) -> None:
+    """Run a learned model: --dry-run on the simulated rig, or live on the arm, safely.
+
+    Live: the plan (model, rig, speed, the arm's own limits) is shown and must be confirmed
+    before the arm is powered; the arm moves to the start slowly; the model runs only while
+    the deadman button is held (release: the arm holds); a NaN or out-of-range output, a
+    lost object or a device fault holds the arm, then stops or parks it (exit 1).
+    """
+    from hgtool.bench.figures import figure_replay
+    from hgtool.learn.policy import load_policy
+    from hgtool.replay import dry_run as run_dry
+    from hgtool.replay import live
+    from hgtool.rig import load_rig
+
+    policy = load_policy(model)
+    rig = load_rig(config)
+    if out is None:
+        out = _timestamped("replay")
+    from hgtool.session import check_out
+
+    check_out(out)  # before anything moves, not after
+    if plot is not None:
+        files.check_new(plot, force, what="--plot")
+    if recording is not None and trial is None and not held_out:
+        raise BadInput("--recording: say which trial (--trial N) or --held-out")
+    _exclusive(("--trial", trial is not None), ("--held-out", held_out))
+    _exclusive(("--recording", recording is not None), ("--place", place is not None),
+               ("--places", places is not None))
+    if recording is None and (trial is not None or held_out):
+        raise BadInput(f"{'--trial' if trial is not None else '--held-out'} picks trials of "
+                       "--recording: give one")
+    if dry_run:
+        _exclusive(("--dry-run", True), ("--sim", sim))  # a dry run is always simulated
+    elif places is not None or open_loop or controller != "model" or recording is not None:
+        raise BadInput("--places, --recording, --open-loop and --controller are for dry runs "
+                       "(--dry-run)")
+    if dry_run:
+        if foxglove or view:
+            raise BadInput(f"{'--foxglove' if foxglove else '--view'} watches a live replay; a "
+                           "dry run is recorded to --out: open that in Foxglove")
+        result = run_dry(policy, rig, out, recording=recording, trial=trial, held_out=held_out,
+                         place=_xy(place, "--place"), places=places, steps=steps, seed=seed,
+                         open_loop=open_loop, controller=controller)
+    else:
+        def confirm(plan: str) -> bool:
+            err.print(plan, markup=False, highlight=False)
+            return yes or typer.confirm("Move the arm?", default=False)
+
+        result = live(policy, rig, out, model=str(model), speed=speed, confirm=confirm,
+                      say=ui.say,
+                      steps=steps, sim=sim, camera=camera, joystick=joystick, arm_port=arm_port,
+                      arm_protocol=arm_protocol, place=_xy(place, "--place"), seed=seed,
+                      view=view, view_port=view_port, view_host=view_host,
+                      foxglove=(foxglove_host, foxglove_port) if foxglove else None)
+        if result.out is None:
+            err.print("declined: nothing moved")
+    if plot is not None and result.trials:
+        figure_replay(result.trials, plot, force)
+    ui.print_replay(result)
+    if as_json:
+        ui.print_json(result.to_json())
+    if result.fault:
+        raise RunFault(f"{result.fault}; the replay {result.out} was closed and is readable")
