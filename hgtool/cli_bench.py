@@ -10,6 +10,7 @@ from typing import Annotated
 import typer
 
 from hgtool import ui
+from hgtool.bench import tables
 from hgtool.cli import MAX_PLACES, MAX_SEED, MAX_TRIALS, ConfigOpt, JsonOpt, app, err
 from hgtool.errors import BadInput, RunFault
 from hgtool.log import files
@@ -62,9 +63,9 @@ def bench_centering(
                                 command=shlex.join(["hgtool", *sys.argv[1:]]), status=status)
             files.write_new(out / "variants.md",
                             variants_markdown(rows, study.table["unguided"], PAPER))
-    ui.print_table_one(study)
+    tables.print_table_one(study)
     if rows:
-        ui.print_variants(rows, study.table["unguided"])
+        tables.print_variants(rows, study.table["unguided"])
     if as_json:
         result = study.to_json()
         if rows:
@@ -102,7 +103,7 @@ def bench_loop_cmd(
     with err.status(f"running the loop twice for {seconds:.0f} s"):
         result = bench_loop(load_rig(config), (w, h), seconds, tuple(viewers or ()),
                             tuple(foxglove_clients or ()), attack)
-    ui.print_loop_bench(result)
+    tables.print_loop_bench(result)
     if as_json:
         ui.print_json(result)
 
@@ -161,7 +162,7 @@ def bench_arm_cmd(
         raise BadInput(f"--protocol: expected p2os or ssc32, got {protocol!r}")
     with err.status("measuring") as status:
         result = bench_arm(protocol, count, load_rig(config), progress=status.update)
-    ui.print_arm_bench(result)
+    tables.print_arm_bench(result)
     if as_json:
         ui.print_json(result)
 
@@ -218,7 +219,7 @@ def bench_learning(
         with ui.err.status("guidance effect") as status:
             rows, baseline = effect(rig, base, trials=sim, places=sim_places, seed=seed,
                                     new_places=places or 20, on_step=status.update)
-        ui.print_guidance_effect(rows, baseline)
+        tables.print_guidance_effect(rows, baseline)
         if as_json:
             ui.print_json({"trials": sim, "places": sim_places, "new_places": places or 20,
                            "rows": [r.to_json() for r in rows],
@@ -243,7 +244,7 @@ def bench_learning(
             comparison = compare(trials, sources, base, folds, sequences, places,
                                  on_fold=lambda name, f: status.update(f"{name}: run {f + 1}"))
     refs = references(trials)
-    ui.print_learning_bench(comparison, len(trials), folds, refs)
+    tables.print_learning_bench(comparison, len(trials), folds, refs)
     if as_json:
         out = {"trials": len(trials), "folds": folds, "paper_final_error_pct": PAPER_FINAL_ERROR_PCT,
                "variants": [r.to_json() for r in comparison.results],
@@ -276,7 +277,7 @@ def bench_replay(
         runs = run_pipeline(rig, range(1, seeds + 1), range(1, replay_seeds + 1), trials=trials,
                             places=places, new_places=new_places, on_step=status.update)
     summ = summary(runs)
-    ui.print_replay_bench(runs, summ, new_places)
+    tables.print_replay_bench(runs, summ, new_places)
     if as_json:
         ui.print_json({"runs": [r.to_json() for r in runs], "summary": summ})
 

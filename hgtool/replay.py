@@ -23,156 +23,19 @@ from typing import Any, cast
 
 import numpy as np
 
-from hgtool.arm_model import JointLimits
-from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
 from hgtool.geometry import rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.mapping import make_mapping
-from hgtool.guidance.vision import Target
 from hgtool.learn.dataset import Trial, load_trials
+from hgtool.learn.evaluation import TrialError, Yardsticks, ee_path, ee_path_mm, final_error
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import TrialError, Yardsticks, ee_path, ee_path_mm, final_error
 from hgtool.log.reader import read_recording
-from hgtool.log.schemas import joint_states
 from hgtool.log.series import trial_truth
+from hgtool.policy_controller import JOINTS, PolicyController, ReplayStage
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
-from hgtool.sim.operator import SimOperator
-from hgtool.sim.world import SimWorld
 from hgtool.trials import Judgement, judge, resolve_places
 from hgtool.visual_servo import VisualServo
-
-JOINTS = ("j1", "j2", "j3", "j4", "j5")
-
-
-class PolicyController:
-    """The model in the loop, with the safety gates of a live run.
-
-    - ``deadman``: the model runs only while this button is held; on release the arm holds
-      where it is (``measured()``) and the model waits; pressed again, it goes on.
-    - A non-finite output, one at or beyond a joint's limits by ``margin_rad`` or more, or
-      one that moves a joint by ``max_step_rad`` or more in one step, is a fault (the
-      session then holds the arm and stops or parks it): a model that far out is not to be
-      trusted with the rest of the step either. Within that margin the output is clamped
-      to the limits.
-    - ``lost_s``: an object unseen for this long is a fault (live); otherwise the last seen
-      position is kept, as in training.
-    - ``obj``: open loop: trial k is fed ``obj[k]``, the positions recorded in the taught
-      trial, instead of the camera's.
-    - ``strict=False`` (dry runs, which evaluate): a bad output does not end the run; the
-      arm holds (non-finite) or is clamped (out of range), and ``bad_outputs`` counts them,
-      so that one diverging replay fails its trial, not the evaluation.
-    """
-
-    def __init__(self, policy: Policy, limits: JointLimits, *, deadman: str | None = None,
-                 measured: Callable[[], Sequence[float]] | None = None,
-                 lost_s: float | None = None, fps: float = 30.0,
-                 margin_rad: float = math.radians(10), max_step_rad: float = math.inf,
-                 obj: Sequence[np.ndarray] | None = None, strict: bool = True) -> None:
-        if policy.joints != len(JOINTS):
-            raise BadInput(f"the model drives {policy.joints} joints "
-                           f"({', '.join(policy.joint_names)}); this arm has {len(JOINTS)}")
-        self.policy, self.limits, self.max_step = policy, limits, max_step_rad
-        self.outbox: list[tuple[str, int, Any]] = []  # the loop logs these with the tick
-        self.deadman, self.measured, self.lost_s, self.fps = deadman, measured, lost_s, fps
-        self.margin, self.recorded, self.strict = margin_rad, obj, strict
-        self.bad_outputs = 0
-        self.steps = 0
-        self.trial = -1
-        self.paused_ticks = 0
-        self.recorded_obj: np.ndarray | None = None
-
-    def reset(self, q: np.ndarray) -> None:
-        self.trial += 1
-        if self.recorded is not None:
-            self.recorded_obj = self.recorded[min(self.trial, len(self.recorded) - 1)]
-        self.state = self.policy.start(np.asarray(q, dtype=float)[:5])
-        self.last_q = np.asarray(q, dtype=float)[:5].copy()
-        self.last_obj = (0.0, 0.0)
-        self.unseen = 0
-        self.held: np.ndarray | None = None
-        self.steps = 0
-
-    def step(self, target: Target, stick: JoystickState, dt: float, t_ns: int) -> np.ndarray:
-        if self.deadman is not None and self.deadman not in stick.buttons:
-            if self.held is None:  # just released: hold where the arm is now
-                self.held = np.asarray(self.measured() if self.measured else self.last_q,
-                                       dtype=float)[:5]
-            self.paused_ticks += 1
-            return self.held
-        if self.held is not None:  # pressed again: go on from where it stands
-            self.last_q, self.held = self.held, None
-        if self.recorded_obj is not None:
-            obj = tuple(self.recorded_obj[min(self.steps, len(self.recorded_obj) - 1)])
-        elif target.detected:
-            obj, self.unseen = (target.offset_u, target.offset_v), 0
-        else:
-            self.unseen += 1
-            if self.lost_s is not None and self.unseen > self.lost_s * self.fps:
-                raise RunFault(f"replay: the object has not been seen for {self.lost_s:.1f} s")
-            obj = self.last_obj
-        self.last_obj = obj
-        nxt = self.policy.step(self.state, obj)
-        self.steps += 1
-        self.outbox.append(("/replay/prediction", t_ns, joint_states(t_ns, JOINTS, nxt)))
-        if not np.all(np.isfinite(nxt)):
-            if not self.strict:
-                self.bad_outputs += 1
-                self.state = self.policy.start(self.last_q)  # its history is poisoned
-                return self.last_q
-            raise RunFault(f"model: non-finite output at step {self.steps}: {np.round(nxt, 4).tolist()}")
-        low, high = self.limits.low - self.margin, self.limits.high + self.margin
-        bad = np.flatnonzero((nxt <= low) | (nxt >= high))  # at the bound is beyond it
-        jump = np.flatnonzero(np.abs(nxt - self.last_q) >= self.max_step)
-        if (bad.size or jump.size) and not self.strict:
-            self.bad_outputs += 1
-            nxt = self.last_q + np.clip(nxt - self.last_q, -0.999 * self.max_step,
-                                        0.999 * self.max_step)
-        elif bad.size:
-            j = int(bad[0])
-            raise RunFault(f"model: output out of range at step {self.steps}: {JOINTS[j]} = "
-                           f"{math.degrees(nxt[j]):.1f}° (limits {math.degrees(self.limits.low[j]):.1f}°"
-                           f"..{math.degrees(self.limits.high[j]):.1f}°)")
-        elif jump.size:
-            j = int(jump[0])
-            raise RunFault(f"model: {JOINTS[j]} would move "
-                           f"{math.degrees(abs(nxt[j] - self.last_q[j])):.1f}° in one step at step "
-                           f"{self.steps} (at most {math.degrees(self.max_step):.1f}°)")
-        self.last_q = self.limits.clamp(nxt)
-        return self.last_q
-
-
-class ReplayStage:
-    """Puts the simulated object at the trial's place (if the camera is simulated), and
-    tells who holds the deadman: the person at a real stick, or the simulated hand, which
-    holds it down while the replay runs (``hand``: the simulated person, if the stick is
-    simulated)."""
-
-    def __init__(self, world: SimWorld | None, say: Callable[[str], None] | None = None,
-                 deadman: str | None = None, hand: SimOperator | None = None) -> None:
-        self.world, self.say, self.deadman, self.hand = world, say, deadman, hand
-
-    def prepare(self, index, total, place_index, place, wait) -> None:
-        if self.world is not None:
-            self.world.place_object(place)
-        if self.say is not None:
-            self.say(f"replay {index + 1}/{total}")
-            if self.world is None:  # a real camera: the person puts the object there
-                self.say(f"put the object at x {place.x_m:.3f} m, y {place.y_m:.3f} m (base frame)")
-            if self.deadman and self.hand is None:
-                self.say(f"hold {self.deadman} to run the model; let go and the arm holds")
-
-    def begin(self, t: float, guided: bool) -> None:
-        if self.deadman and self.hand is not None:
-            self.hand.buttons = (self.deadman,)
-
-    def during(self, stick: JoystickState) -> str | None:
-        return None
-
-    def end(self) -> None:
-        if self.hand is not None:
-            self.hand.buttons = ()
-
 
 LAST_S = 0.5  # a fixed-length replay succeeds if the object is in '□' over its last 0.5 s
 PLACES_SECONDS = 5.0  # how long each replay at a new place runs (``--steps`` overrides)

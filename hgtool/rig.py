@@ -2,14 +2,11 @@
 
 Every section has built-in defaults: those of the simulated rig, so that an empty file (or
 none) is the simulated rig. A bad file is reported as one line naming the file, the key and
-what was expected (see :func:`load_rig`).
+what was expected (see :func:`load_rig`, in :mod:`hgtool.rig_file`, re-exported here).
 """
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Mapping
-from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import tomli_w
@@ -17,24 +14,15 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    ValidationError,
     field_validator,
     model_validator,
 )
-
-from hgtool.errors import BadInput
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on 3.10 only
-    import tomli as tomllib
 
 Byte = Annotated[int, Field(ge=0, le=255)]
 Hue = Annotated[int, Field(ge=0, le=179)]  # OpenCV's 8-bit hue is 0..179
 Sign = Annotated[float, Field(ge=-1.0, le=1.0)]
 Metres = Annotated[float, Field(ge=-10.0, le=10.0)]
 Degrees = Annotated[float, Field(ge=-360.0, le=360.0)]
-MAX_BYTES = 1 << 20  # a rig file is a few kB; anything near this is not one
 
 
 class Section(BaseModel):
@@ -383,74 +371,7 @@ class Rig(Section):
         return tomli_w.dumps(self.model_dump(mode="json", exclude_none=True))  # TOML has no null
 
 
-def _key(loc: tuple[int | str, ...]) -> str:
-    out = ""
-    for part in loc:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
-    return out
-
-
-def _allowed_keys(loc: tuple[int | str, ...]) -> list[str]:
-    model: Any = Rig
-    for part in loc[:-1]:
-        if isinstance(part, int):
-            continue
-        field = model.model_fields.get(part)
-        if field is None:
-            return []
-        ann = field.annotation
-        args = getattr(ann, "__args__", ())
-        model = next((a for a in (ann, *args) if isinstance(a, type) and issubclass(a, BaseModel)), None)
-        if model is None:
-            return []
-    return sorted(model.model_fields)
-
-
-def describe_error(error: Mapping[str, Any]) -> str:
-    """One validation error as 'key: what was expected, got what'."""
-    loc = tuple(error["loc"])
-    kind = error["type"]
-    if kind == "extra_forbidden":
-        allowed = _allowed_keys(loc)
-        return f"{_key(loc)}: unknown key (expected one of: {', '.join(allowed)})"
-    if kind == "missing":
-        return f"{_key(loc)}: required key is missing"
-    msg = error["msg"].replace("Input should be", "expected").replace("Value error, ", "")
-    where = _key(loc)
-    if kind == "value_error" or not where:  # our own checks already say what they got
-        return f"{where}: {msg}" if where else msg
-    if kind == "finite_number":
-        msg = "expected a finite number"
-    return f"{where}: {msg}, got {error['input']!r}"
-
-
-def parse_rig(data: dict[str, Any], source: str) -> Rig:
-    try:
-        return Rig.model_validate(data)
-    except ValidationError as exc:
-        raise BadInput(f"{source}: {describe_error(exc.errors()[0])}") from None
-
-
-def load_rig(path: Path | str | None) -> Rig:
-    """The rig described by ``path`` (``None``: the simulated rig's defaults)."""
-    if path is None:
-        return Rig()
-    path = Path(path)
-    if path.is_dir():
-        raise BadInput(f"{path}: cannot read the rig file: it is a directory")
-    try:
-        with path.open("rb") as f:  # bounded: a device or a pipe may never end
-            raw = f.read(MAX_BYTES + 1)
-        text = raw.decode("utf-8-sig")  # an editor's byte-order mark is not an error
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
-        raise BadInput(f"{path}: cannot read the rig file: {reason}") from None
-    if len(raw) > MAX_BYTES:
-        raise BadInput(f"{path}: not a rig file: larger than {MAX_BYTES // 1024} KiB")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise BadInput(f"{path}: TOML syntax error: {exc}") from None
-    except RecursionError:
-        raise BadInput(f"{path}: TOML nested too deeply to be a rig file") from None
-    return parse_rig(data, str(path))
+# reading a rig file, and its one-line errors (a module of its own; the names stay here)
+from hgtool.rig_file import describe_error as describe_error  # noqa: E402
+from hgtool.rig_file import load_rig as load_rig  # noqa: E402
+from hgtool.rig_file import parse_rig as parse_rig  # noqa: E402

@@ -14,17 +14,10 @@ from hgtool.bench.learning import ONE_SEQUENCE, one_sequence
 from hgtool.errors import BadInput
 from hgtool.learn import model as model_mod
 from hgtool.learn.dataset import level_samples, load_trials, settled
+from hgtool.learn.evaluation import ee_path, final_errors
 from hgtool.learn.model import Norm, fit_net
 from hgtool.learn.policy import Net, Policy, load_policy, one_step_level, save_policy
-from hgtool.learn.train import (
-    TrainConfig,
-    ee_path,
-    final_errors,
-    fit_policy,
-    learn,
-    split_trials,
-    train_model,
-)
+from hgtool.learn.train import TrainConfig, fit_policy, learn, split_trials, train_model
 from hgtool.log.schemas import joint_states
 from hgtool.log.writer import McapLog
 from hgtool.rig import Rig
@@ -211,7 +204,7 @@ def test_short_training_learns_the_task(sim_trials, tmp_path):
 def test_repeats_are_the_other_trials_from_the_same_start(sim_trials):
     from dataclasses import replace
 
-    from hgtool.learn.train import repeat_errors
+    from hgtool.learn.evaluation import repeat_errors
 
     _, (trials, _) = sim_trials
     first = trials[0]
@@ -236,7 +229,7 @@ def test_the_servo_step_is_one_tick_at_the_trials_end(sim_trials):
     from dataclasses import replace
 
     from hgtool.arm_model import end_effector
-    from hgtool.learn.train import servo_steps
+    from hgtool.learn.evaluation import servo_steps
 
     _, (trials, _) = sim_trials
     first = trials[0]

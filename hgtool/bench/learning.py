@@ -27,16 +27,10 @@ from typing import Any
 import numpy as np
 
 from hgtool.errors import RunFault
-from hgtool.learn.dataset import Source, Trial, load_trials
+from hgtool.learn.dataset import Source, Trial, load_trials, recorded_rig
+from hgtool.learn.evaluation import TrialError, Yardsticks
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import (
-    TrainConfig,
-    TrialError,
-    Yardsticks,
-    recorded_rig,
-    split_trials,
-    teach,
-)
+from hgtool.learn.train import TrainConfig, split_trials, teach
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.teacher import PersonTeacher
 

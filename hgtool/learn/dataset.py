@@ -23,14 +23,18 @@ import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from hgtool.errors import BadInput
+from hgtool.geometry import rig_intrinsics
 from hgtool.log.reader import Recording, read_recording
+from hgtool.rig import Rig, parse_rig
 
 log = logging.getLogger(__name__)
 
+JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")  # the joints a model drives
 TOPICS = ("/trial", "/vision/target", "/arm/command", "/sim/truth", "/guidance/force")
 N_JOINTS = 5
 
@@ -303,3 +307,21 @@ def without_idle_start(trial: Trial) -> Trial:
     return replace(trial, t_ns=trial.t_ns[k:], obj=trial.obj[k:], theta=trial.theta[k:],
                    force=None if trial.force is None else trial.force[k:],
                    target=None if trial.target is None else trial.target[k:])
+
+
+def recorded_rig(trials: Sequence[Trial]) -> Rig | None:
+    """The rig the first recording was made on (its metadata's rig file), if it says."""
+    import tomllib
+
+    rec = read_recording(trials[0].source, topics=())
+    config = rec.metadata.get("hgtool", {}).get("config")
+    return None if config is None else parse_rig(tomllib.loads(config), trials[0].source)
+
+
+def camera_geometry(rig: Rig | None) -> dict[str, Any]:
+    """The rig's camera as its recordings describe it (from their metadata, if present)."""
+    if rig is None:
+        return {}
+    intr = rig_intrinsics(rig)
+    return {"width": intr.width, "height": intr.height, "f_px": intr.f,
+            "fov_diag_deg": rig.camera.fov_diag_deg, "camera_offset_m": rig.arm.camera_offset_m}

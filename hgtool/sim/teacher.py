@@ -41,8 +41,8 @@ from hgtool.drivers.base import JoystickState
 from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.mapping import make_mapping
 from hgtool.learn.dataset import Trial
+from hgtool.learn.evaluation import TrialError
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import TrialError
 from hgtool.pinhole import offset_in_view
 from hgtool.rig import Rig
 from hgtool.sim.operator import SimOperator
