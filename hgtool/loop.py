@@ -238,3 +238,23 @@ class Loop:
 
 def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else math.nan
+
+
+class Disturbance:
+    """A slow random disturbance of the arm's joints while a person drives it (each joint an
+    Ornstein-Uhlenbeck process, ``std_deg``, 0.3 s), added to what the arm receives and not
+    to what is logged as commanded. The person sees the arm off course and corrects it, so
+    the recording shows corrections from states a little off the path, which is what a
+    learned policy needs when it drives the arm itself (DART: Laskey et al., 2017)."""
+
+    TAU_S = 0.3
+
+    def __init__(self, std_deg: float, seed: int) -> None:
+        self.std = math.radians(std_deg)
+        self.rng = np.random.default_rng([seed, 0xDA27])
+        self.x = np.zeros(5)
+
+    def __call__(self, dt: float) -> np.ndarray:
+        a = math.exp(-dt / self.TAU_S)
+        self.x = a * self.x + self.std * math.sqrt(1 - a * a) * self.rng.standard_normal(5)
+        return self.x

@@ -16,7 +16,8 @@ if TYPE_CHECKING:  # only for the annotations: the commands import what they run
     from hgtool.learn.train import Report
     from hgtool.log.inspect import Inspection
     from hgtool.replay import ReplayResult
-    from hgtool.session import RecordResult, Status
+    from hgtool.session import RecordResult
+    from hgtool.trial_runner import Status
 
 err = Console(stderr=True)
 

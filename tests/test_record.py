@@ -258,7 +258,7 @@ def test_a_second_ctrl_c_during_shutdown_still_closes_the_recording(tmp_path, mo
 
 
 def test_command_noise_disturbs_the_arm_not_the_log(tmp_path):
-    from hgtool.session import Disturbance
+    from hgtool.loop import Disturbance
 
     d1, d2 = Disturbance(1.0, 3), Disturbance(1.0, 3)
     a = np.array([d1(1 / 30) for _ in range(3000)])

@@ -4,11 +4,12 @@ from pathlib import Path
 
 import pytest
 
+from hgtool.devices import device_sources
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput
 from hgtool.log.reader import read_recording
 from hgtool.rig import JoystickCfg, PlaceCfg, Rig, load_rig
-from hgtool.session import RecordOptions, Session, device_sources
+from hgtool.session import RecordOptions, Session
 from hgtool.stage import HumanStage, SessionEnded
 
 EXAMPLES = Path(__file__).parent.parent / "examples"

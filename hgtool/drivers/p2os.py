@@ -66,10 +66,8 @@ class P2OSArm(SerialLink):
         Raises (from ``connect``): ArmFault when the port cannot be opened or no P2OS
         controller answers."""
         super().__init__(port, baud or cfg.baud, 0.05, open_serial)
-        self._power_at_connect = power
-        self.cfg = cfg
-        self.timeout_s = cfg.reply_timeout_s
-        self.status_first = cfg.armpac_status_first
+        self._power_at_connect, self.cfg, self.speed_scale = power, cfg, speed_scale
+        self.timeout_s, self.status_first = cfg.reply_timeout_s, cfg.armpac_status_first
         self._replies: queue.Queue[bytes] = queue.Queue()
         self._state: tuple[float, p2.ArmPac] | None = None
         self.info: p2.ArmInfo | None = None
@@ -78,7 +76,6 @@ class P2OSArm(SerialLink):
         self._sent: list[int | None] = [None] * 6
         self._closed = False
         self.powered = False
-        self.speed_scale = speed_scale
         self._stop = threading.Event()
         self._reader = threading.Thread(target=self._read_loop, name="p2os-reader", daemon=True)
         self._pulse = threading.Thread(target=self._pulse_loop, name="p2os-pulse", daemon=True)
@@ -135,15 +132,18 @@ class P2OSArm(SerialLink):
                 return payload
         return None
 
+    def _ask(self, cmd: int, wanted: int, tries: int = 3) -> bytes | None:
+        """Send ``cmd`` until a ``wanted`` packet comes back (None after ``tries``)."""
+        for _ in range(tries):
+            self._send(cmd)
+            if (reply := self._await(wanted, self.timeout_s)) is not None:
+                return reply
+        return None
+
     def _connect(self, init_wait_s: float) -> None:
         for attempt in range(3):
-            ok = True
-            for step in (p2.SYNC0, p2.SYNC1, p2.SYNC2):
-                self._send(step)
-                if self._await(step, self.timeout_s) is None:
-                    ok = False
-                    break
-            if ok:
+            if all(self._ask(step, step, tries=1) is not None
+                   for step in (p2.SYNC0, p2.SYNC1, p2.SYNC2)):
                 break
             log.info("P2OS sync failed (attempt %d), retrying", attempt + 1)
         else:
@@ -154,18 +154,10 @@ class P2OSArm(SerialLink):
         self._pulse.start()
         self._send(p2.ARM_INIT)
         time.sleep(init_wait_s)  # the controller ignores arm commands while it resets
-        for _ in range(3):
-            self._send(p2.ARM_INFO)
-            reply = self._await(p2.ARMINFOPAC, self.timeout_s)
-            if reply is not None:
-                break
-        else:
+        reply = self._ask(p2.ARM_INFO, p2.ARMINFOPAC)
+        if reply is None:
             raise ArmFault(f"arm: no ARMINFOpac from {self.port_name}")
-        self.info = p2.parse_arminfo(reply)
-        if self.info.version.lower().startswith("no arm") or len(self.info.joints) < 6:
-            raise ArmFault(f"arm: the controller on {self.port_name} reports {self.info.version!r}")
-        self.joints = [TickJoint(j.center, j.ticks_per_90, j.min, j.max, cfg.sign)
-                       for j, cfg in zip(self.info.joints, self.cfg.joints, strict=False)]
+        self.info, self.joints = read_arminfo(reply, self.cfg, self.port_name)
         self._send(p2.ARM_STATUS, 2)
         deadline = time.monotonic() + self.timeout_s
         while self._state is None and time.monotonic() < deadline:
@@ -225,19 +217,8 @@ class P2OSArm(SerialLink):
         self._sent = [None] * 6
 
     def ping(self) -> float:
-        """Round trip of one ARM_STATUS(1) → ARMpac, in seconds (for benchmarks). A single
-        status request ends the continuous stream, so the stream is asked for again."""
-        before = self._state
-        t0 = time.perf_counter()
-        self._send(p2.ARM_STATUS, 1)
-        try:
-            while self._state is before:
-                if time.perf_counter() - t0 > self.timeout_s:
-                    raise ArmFault(f"arm: no reply from {self.port_name}")
-                time.sleep(0.0002)
-            return time.perf_counter() - t0
-        finally:
-            self._send(p2.ARM_STATUS, 2)
+        """Round trip of one status request, in seconds (see :func:`status_round_trip`)."""
+        return status_round_trip(self)
 
     def close(self) -> None:
         """Park, stop or go home as the rig file says, stop the status stream, CLOSE."""
@@ -269,3 +250,28 @@ class P2OSArm(SerialLink):
         for thread in (self._reader, self._pulse):
             if thread.is_alive():
                 thread.join(timeout=1)
+
+
+def read_arminfo(reply: bytes, cfg: ArmCfg, port: str) -> tuple[p2.ArmInfo, list[TickJoint]]:
+    """The arm's own joint table from its ARMINFOpac, with the rig file's signs."""
+    info = p2.parse_arminfo(reply)
+    if info.version.lower().startswith("no arm") or len(info.joints) < 6:
+        raise ArmFault(f"arm: the controller on {port} reports {info.version!r}")
+    return info, [TickJoint(j.center, j.ticks_per_90, j.min, j.max, c.sign)
+                  for j, c in zip(info.joints, cfg.joints, strict=False)]
+
+
+def status_round_trip(arm: P2OSArm) -> float:
+    """Round trip of one ARM_STATUS(1) → ARMpac, in seconds (for benchmarks). A single
+    status request ends the continuous stream, so the stream is asked for again."""
+    before = arm._state
+    t0 = time.perf_counter()
+    arm._send(p2.ARM_STATUS, 1)
+    try:
+        while arm._state is before:
+            if time.perf_counter() - t0 > arm.timeout_s:
+                raise ArmFault(f"arm: no reply from {arm.port_name}")
+            time.sleep(0.0002)
+        return time.perf_counter() - t0
+    finally:
+        arm._send(p2.ARM_STATUS, 2)

@@ -1,0 +1,122 @@
+"""Opening a session's devices as the rig file and the command line choose them: the
+simulated ones, or the real drivers; the live view and the Foxglove stream."""
+
+from __future__ import annotations
+
+import logging
+from typing import TYPE_CHECKING
+
+from hgtool.clock import Clock
+from hgtool.drivers.base import Arm, Camera, Haptics
+from hgtool.errors import BadInput
+from hgtool.rig import Rig
+from hgtool.sim.devices import SimArm, SimCamera, SimHaptics
+from hgtool.sim.faults import Faults
+from hgtool.sim.world import SimWorld
+from hgtool.stage import HumanStage, SimStage, Stage
+
+if TYPE_CHECKING:
+    from hgtool.log.foxglove_live import FoxgloveLive
+    from hgtool.session import RecordOptions
+    from hgtool.view import LiveView
+
+log = logging.getLogger(__name__)
+
+
+def device_sources(rig: Rig, opts: RecordOptions) -> dict[str, str]:
+    """Each device's source: command-line options first, then (without --sim) the rig file;
+    with --sim, whatever the command line does not name is simulated."""
+    camera = opts.camera or ("sim" if opts.sim else rig.camera.source)
+    joystick = opts.joystick or ("sim" if opts.sim else rig.joystick.device)
+    if opts.arm_port is not None:
+        arm = opts.arm_protocol or rig.arm.protocol
+        if arm == "sim":
+            raise BadInput("--arm-port: say which protocol with --arm-protocol p2os|ssc32")
+    else:
+        arm = "sim" if opts.sim else rig.arm.protocol
+        if arm != "sim" and not rig.arm.port:
+            raise BadInput(f"[arm] port: the {arm} arm needs a serial port (or --arm-port)")
+    if arm not in ("sim", "p2os", "ssc32"):
+        raise BadInput(f"--arm-protocol: expected p2os or ssc32, got {arm!r}")
+    if joystick == "sim" and camera != "sim":
+        raise BadInput("the simulated person (joystick \"sim\") watches the simulated camera: "
+                       "give a real joystick with a real camera")
+    return {"camera": camera, "joystick": joystick, "arm": arm}
+
+
+def open_arm(rig: Rig, opts: RecordOptions, kind: str, world: SimWorld, clock: Clock,
+             faults: Faults, gated: bool) -> Arm:
+    """The arm, connected; a real one is powered now unless ``gated`` (a plan to confirm
+    first: then the session calls ``power_on``)."""
+    if kind == "sim":
+        return SimArm(world, clock, faults)
+    port = opts.arm_port or rig.arm.port
+    if kind == "p2os":
+        from hgtool.drivers.p2os import P2OSArm
+
+        arm: Arm = P2OSArm(port, rig.arm, baud=opts.baud, speed_scale=opts.speed,
+                           power=not gated).connect()
+    else:
+        from hgtool.drivers.ssc32 import SSC32Arm
+
+        arm = SSC32Arm(port, rig.arm, baud=opts.baud, speed_scale=opts.speed).connect()
+    # a simulated camera sees the arm where the real driver reports it
+    world.arm_source = lambda: arm.state().positions
+    return arm
+
+
+def open_camera_and_stick(rig: Rig, opts: RecordOptions, sources: dict[str, str],
+                          world: SimWorld, clock: Clock,
+                          faults: Faults) -> tuple[Camera, Haptics, Stage]:
+    """Camera and joystick as chosen, and who presents the trials."""
+    camera: Camera
+    if sources["camera"] == "sim":
+        camera = SimCamera(world, clock, rig.camera.fps, faults, rig.camera.timeout_s)
+    else:
+        from hgtool.drivers.camera import open_camera
+
+        camera = open_camera(sources["camera"], rig.camera.width, rig.camera.height,
+                             rig.camera.fps, rig.camera.timeout_s, clock)
+    try:
+        if sources["joystick"] == "sim":
+            return camera, SimHaptics(world, clock, faults), SimStage(world)
+        from hgtool.drivers.evdev_haptics import EvdevHaptics, find_device
+
+        haptics = EvdevHaptics(find_device(sources["joystick"]), rig.joystick)
+        seen = world if sources["camera"] == "sim" else None
+        return camera, haptics, HumanStage(rig.joystick, opts.say or log.warning, seen)
+    except BaseException:
+        camera.close()
+        raise
+
+
+def open_view(rig: Rig, opts: RecordOptions, sources: dict[str, str],
+              center: tuple[float, float]) -> LiveView | None:
+    """The live view, if asked for (default: on with any real device)."""
+    on = opts.view
+    if on is None:
+        on = any(v != "sim" for v in sources.values())
+    if not on:
+        return None
+    from hgtool.view import LiveView
+
+    try:
+        view = LiveView(opts.view_host, opts.view_port, center, rig.vision.center_area_px,
+                        rig.camera.fps)
+    except OSError as exc:
+        raise BadInput(f"--view-port {opts.view_port}: cannot serve the live view: "
+                       f"{exc.strerror}") from None
+    (opts.say or log.warning)(f"live view: {view.url}")
+    return view
+
+
+def open_foxglove(opts: RecordOptions) -> FoxgloveLive | None:
+    """The live stream to the Foxglove app, if asked for."""
+    if opts.foxglove_port is None:
+        return None
+    from hgtool.log.foxglove_live import FoxgloveLive
+
+    live = FoxgloveLive(opts.foxglove_host, opts.foxglove_port)
+    (opts.say or log.warning)(
+        f"Foxglove: {live.url} (in the app: Open connection, Foxglove WebSocket)")
+    return live

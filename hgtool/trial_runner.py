@@ -1,0 +1,240 @@
+"""The trials of a session, one after another: home, wait for the person, run the trial
+until its judge (:class:`hgtool.trials.TrialClock`) ends it, settle, log its events.
+
+The runner owns nothing: the loop, the arm, the stage that presents the trials and the
+status line are given to it; :class:`hgtool.session.Session` opens and closes them."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hgtool.clock import Clock
+from hgtool.drivers.base import Arm, JoystickState
+from hgtool.errors import RunFault
+from hgtool.guidance.divided_force import GuidanceForce
+from hgtool.log.schemas import log_message
+from hgtool.loop import Loop, Tick, force_message
+from hgtool.rig import PlaceCfg, Rig
+from hgtool.stage import SessionEnded, Stage
+from hgtool.trials import TrialClock, TrialSpec
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    index: int
+    place: int
+    guidance: bool
+    centered: bool
+    time_ms: float  # time to centre; NaN when the trial timed out or was aborted
+    outcome: str
+
+
+@dataclass(frozen=True)
+class Status:
+    """What the terminal's live line shows."""
+
+    trial: int
+    trials: int
+    place: int
+    guided: bool
+    elapsed_s: float
+    fps: float
+    dropped_frames: int
+    phase: str
+
+
+StatusFn = Callable[[Status], None]
+
+
+class TrialRunner:
+    """Runs ``plan`` on ``loop``: each trial's events go to the loop's log, its outcome to
+    :attr:`results`. ``steps``: per trial, run exactly that many frames (a replay);
+    ``ramp_deg_s``: go home no faster than this; ``deadline``: a wall time (monotonic)
+    at which the session ends as if the person had ended it (benchmarks)."""
+
+    def __init__(self, rig: Rig, loop: Loop, clock: Clock, arm: Arm, stage: Stage,
+                 plan: Sequence[TrialSpec], places: Sequence[PlaceCfg], home: np.ndarray, *,
+                 out: Path, t0: float, steps: Sequence[int] | None = None,
+                 ramp_deg_s: float | None = None, deadline: float | None = None,
+                 status: StatusFn | None = None,
+                 dropped_frames: Callable[[], int] = lambda: 0) -> None:
+        self.rig, self.loop, self.clock, self.arm, self.stage = rig, loop, clock, arm, stage
+        self.plan, self.places, self.home, self.out, self.t0 = plan, places, home, out, t0
+        self.steps, self.ramp_deg_s, self.deadline = steps, ramp_deg_s, deadline
+        self.status, self.dropped_frames = status, dropped_frames
+        self.results: list[TrialResult] = []
+        self.spec: TrialSpec | None = None
+        self.started = False  # the trial in ``spec`` has logged its start
+        self.phase = "starting"
+        self.trial_t0 = 0.0
+        self._status_due = 0.0
+        self._status_mark = (0.0, 0)  # (wall time, frames) at the last status line
+
+    def run(self) -> None:
+        """Every trial of the plan; the person ending the session ends it here."""
+        try:
+            for spec in self.plan:
+                self.run_trial(spec)
+        except SessionEnded:
+            if self.loop.teleop:  # a trial that had begun is aborted
+                self.abort_pending_trial(round(self.clock.now() * 1e9))
+            self.loop.hold(self.home)
+
+    # -- one tick ---------------------------------------------------------------------------
+
+    def check(self) -> None:
+        if self.loop.log.error is not None:
+            raise RunFault(f"{self.out}: recording failed: {self.loop.log.error}")
+
+    def tick(self) -> Tick:
+        if self.deadline is not None and time.monotonic() >= self.deadline:
+            raise SessionEnded  # a benchmark's time is up: end as if the person had
+        tick = self.loop.tick()
+        self.check()
+        self.report(tick)
+        return tick
+
+    def tick_asking(self) -> tuple[Tick, str | None]:
+        """One tick of a trial, and what the person asked for with the buttons (an end of
+        the session is raised as :class:`SessionEnded`)."""
+        tick = self.tick()
+        asked = self.stage.during(tick.joystick)
+        if asked == "end":
+            raise SessionEnded
+        return tick, asked
+
+    # -- the phases of a trial --------------------------------------------------------------
+
+    def go_home(self) -> None:
+        """Command home and run the loop (logging, no guidance) until the arm is there; with
+        ``ramp_deg_s``, the command itself moves toward home no faster than that."""
+        self.phase = "homing"
+        tolerance = math.radians(self.rig.trials.home_tolerance_deg)
+        deadline = self.clock.now() + self.rig.arm.home_timeout_s
+        ramp = self.ramp_deg_s
+        start = np.asarray(self.arm.state().positions[:5]) if ramp else self.home
+        t0 = self.clock.now()
+        if ramp:
+            distance = float(np.max(np.abs(self.home - start)))
+            deadline += math.degrees(distance) / ramp
+        self.loop.hold(start)
+        while True:
+            if ramp:
+                step = math.radians(ramp) * (self.clock.now() - t0)
+                self.loop.hold(start + np.clip(self.home - start, -step, step))
+            tick = self.tick()
+            err = np.abs(np.asarray(tick.arm.positions[:5]) - self.home)
+            if (not any(tick.arm.moving[:5]) and np.all(err <= tolerance)) or (
+                    tick.frame.t >= deadline):
+                return
+
+    def idle_until(self, done: Callable[[JoystickState], bool]) -> None:
+        """Run the loop (arm held, no force, logging) until ``done(stick)``."""
+        while not done(self.tick().joystick):
+            pass
+
+    def run_trial(self, spec: TrialSpec) -> None:
+        loop, rig = self.loop, self.rig
+        self.spec, self.started = spec, False
+        self.go_home()
+        self.phase = "waiting for the person"
+        self.stage.prepare(spec.index, len(self.plan), spec.place, self.places[spec.place],
+                           self.idle_until)
+        steps = self.steps[spec.index] if self.steps else None
+        clock = TrialClock(rig.vision.center_area_px, rig.trials.hold_s,
+                           rig.trials.timeout_s if steps is None
+                           else (steps - 0.5) / rig.camera.fps,
+                           stop_when_centred=steps is None)
+        self.phase = "centring"
+        # the trial begins with its first frame: everything starts at that time
+        tick = loop.tick()
+        clock.start(tick.frame.t)
+        self.trial_t0 = tick.frame.t
+        self.stage.begin(tick.frame.t, spec.guided)
+        loop.start_teleop(self.home, spec.guided)
+        loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
+                                                   "guidance": spec.guided, "event": "start",
+                                                   "elapsed_ms": 0.0})
+        self.started = True
+        self.check()
+        outcome: str | None = clock.update(tick.frame.t, tick.target)
+        while outcome is None:
+            tick, asked = self.tick_asking()
+            outcome = "abort" if asked == "abort" else clock.update(tick.frame.t, tick.target)
+        centered = outcome == "centered"
+        time_ms = clock.time_to_center_ms if centered else math.nan
+        if centered and steps is None:
+            tick = self.settle(tick.frame.t + rig.trials.settle_s, tick)
+        self.stage.end()
+        elapsed = time_ms if centered else clock.elapsed_ms(tick.frame.t)
+        loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
+                                                   "guidance": spec.guided, "event": outcome,
+                                                   "elapsed_ms": round(elapsed, 3)})
+        self.results.append(TrialResult(spec.index, spec.place, spec.guided, centered, time_ms,
+                                        outcome))
+        loop.hold(self.home)
+
+    def settle(self, until: float, tick: Tick) -> Tick:
+        """The trial's tail after centring (``trials.settle_s``): the loop runs on as before
+        while the person comes to rest; an abort button ends the tail early."""
+        self.phase = "settling"
+        while tick.frame.t < until - 1e-9:
+            tick, asked = self.tick_asking()
+            if asked == "abort":
+                break
+        return tick
+
+    # -- endings ----------------------------------------------------------------------------
+
+    def abort_pending_trial(self, t_ns: int) -> None:
+        """The trial under way, if it has not ended yet, ends as aborted."""
+        spec = self.spec
+        if spec is None or not self.started or len(self.results) != spec.index:
+            return  # none under way (a fault while the person was getting ready, say)
+        self.results.append(TrialResult(spec.index, spec.place, spec.guided, False, math.nan,
+                                        "abort"))
+        self.loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
+                                             "guidance": spec.guided, "event": "abort",
+                                             "elapsed_ms": None})
+
+    def abort(self, t: float, fault: str) -> None:
+        t_ns = round(t * 1e9)
+        self.abort_pending_trial(t_ns)
+        self.loop.log_event(t_ns, "/log", log_message(t_ns, "error", f"session aborted: {fault}"))
+
+    def log_zero_force(self, t: float) -> None:
+        """The file shows the force going to zero at the end, whatever ended the run."""
+        t_ns = round(t * 1e9)
+        off = GuidanceForce(False, 0.0, 0.0, "none", (0.0, 0.0), (0.0, 0.0),
+                            self.rig.guidance.sigma)
+        self.loop.log_event(t_ns, "/guidance/force", force_message(off))
+
+    # -- what a person watches --------------------------------------------------------------
+
+    def view_state(self, tick: Tick) -> dict[str, object]:
+        """The live view's caption for this tick."""
+        spec = self.spec
+        return {"trial": spec.index + 1 if spec else 0, "trials": len(self.plan),
+                "place": spec.place + 1 if spec else 0, "guided": bool(spec and spec.guided),
+                "phase": self.phase, "elapsed_s": tick.frame.t - self.trial_t0}
+
+    def report(self, tick: Tick) -> None:
+        if self.status is None or self.spec is None:
+            return
+        now = time.monotonic()
+        if now < self._status_due:
+            return
+        self._status_due = now + 0.25
+        # frames per second of wall time: ~30 when paced, the simulation's speed when not
+        mark_t, mark_n = self._status_mark
+        fps = (tick.frame.seq - mark_n) / (now - mark_t) if mark_t else 0.0
+        self._status_mark = (now, tick.frame.seq)
+        spec = self.spec
+        self.status(Status(spec.index + 1, len(self.plan), spec.place + 1, spec.guided,
+                           tick.frame.t - self.t0, fps, self.dropped_frames(), self.phase))
