@@ -168,10 +168,10 @@ def sim_arm(
     import time
 
     from hgtool.rig import load_rig
-    from hgtool.sim.pty_arm import Controller, P2OSController, SSC32Controller
+    from hgtool.sim.pty_arm import P2OSController, PtyController, SSC32Controller
 
     rig = load_rig(config)
-    sim: Controller
+    sim: PtyController
     if protocol == "p2os":
         sim = P2OSController(rig, init_s=init_s)
     elif protocol == "ssc32":
@@ -253,7 +253,7 @@ def inspect(
     as_json: JsonOpt = False,
 ) -> None:
     """Topics, rates, duration, version and seed, trials, dropped frames; complete or cut short."""
-    from hgtool.log.inspect import inspect as look
+    from hgtool.log.inspection import inspect as look
 
     found = look(recording)
     ui.print_inspection(found)
@@ -272,7 +272,7 @@ def recover(
 ) -> None:
     """Rewrite a recording cut short into a complete, indexed MCAP with every message of its
     complete chunks."""
-    from hgtool.log.inspect import recover as rescue
+    from hgtool.log.inspection import recover as rescue
 
     result = rescue(recording, out, force)
     j = result.to_json()
@@ -290,7 +290,7 @@ def plot(
 ) -> None:
     """Distance from the centre against time and the end-effector path, per trial."""
     from hgtool.bench.figures import plot_recording
-    from hgtool.log.inspect import check_mcap
+    from hgtool.log.inspection import check_mcap
     from hgtool.log.reader import read_recording
     from hgtool.log.series import trial_series
 

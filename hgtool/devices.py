@@ -9,11 +9,11 @@ from typing import TYPE_CHECKING
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, Camera, Haptics
 from hgtool.errors import BadInput
+from hgtool.presenter import HumanPresenter, SimPresenter, TrialPresenter
 from hgtool.rig import Rig
 from hgtool.sim.devices import SimArm, SimCamera, SimHaptics
 from hgtool.sim.faults import Faults
 from hgtool.sim.world import SimWorld
-from hgtool.stage import HumanStage, SimStage, Stage
 
 if TYPE_CHECKING:
     from hgtool.log.foxglove_live import FoxgloveLive
@@ -67,7 +67,7 @@ def open_arm(rig: Rig, opts: RecordOptions, kind: str, world: SimWorld, clock: C
 
 def open_camera_and_stick(rig: Rig, opts: RecordOptions, sources: dict[str, str],
                           world: SimWorld, clock: Clock,
-                          faults: Faults) -> tuple[Camera, Haptics, Stage]:
+                          faults: Faults) -> tuple[Camera, Haptics, TrialPresenter]:
     """Camera and joystick as chosen, and who presents the trials."""
     camera: Camera
     if sources["camera"] == "sim":
@@ -79,12 +79,12 @@ def open_camera_and_stick(rig: Rig, opts: RecordOptions, sources: dict[str, str]
                              rig.camera.fps, rig.camera.timeout_s, clock)
     try:
         if sources["joystick"] == "sim":
-            return camera, SimHaptics(world, clock, faults), SimStage(world)
+            return camera, SimHaptics(world, clock, faults), SimPresenter(world)
         from hgtool.drivers.evdev_haptics import EvdevHaptics, find_device
 
         haptics = EvdevHaptics(find_device(sources["joystick"]), rig.joystick)
         seen = world if sources["camera"] == "sim" else None
-        return camera, haptics, HumanStage(rig.joystick, opts.say or log.warning, seen)
+        return camera, haptics, HumanPresenter(rig.joystick, opts.say or log.warning, seen)
     except BaseException:
         camera.close()
         raise

@@ -1,5 +1,5 @@
 """The learned model in the loop, behind the safety gates of a live replay
-(:class:`PolicyController`), and who sets the scene for a replay (:class:`ReplayStage`)."""
+(:class:`PolicyController`), and who sets the scene for a replay (:class:`ReplayPresenter`)."""
 
 from __future__ import annotations
 
@@ -118,7 +118,7 @@ class PolicyController:
         return self.last_q
 
 
-class ReplayStage:
+class ReplayPresenter:
     """Puts the simulated object at the trial's place (if the camera is simulated), and
     tells who holds the deadman: the person at a real stick, or the simulated hand, which
     holds it down while the replay runs (``hand``: the simulated person, if the stick is

@@ -31,7 +31,7 @@ from hgtool.learn.evaluation import TrialError, Yardsticks, ee_path, ee_path_mm,
 from hgtool.learn.policy import Policy
 from hgtool.log.reader import read_recording
 from hgtool.log.series import trial_truth
-from hgtool.policy_controller import JOINTS, PolicyController, ReplayStage
+from hgtool.policy_controller import JOINTS, PolicyController, ReplayPresenter
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.trials import Judgement, judge, resolve_places
@@ -178,7 +178,7 @@ def run_at(rig: Rig, places: list[PlaceCfg], out: Path, *, seed: int, steps: lis
     each trial as the person's protocol ends it)."""
     opts = RecordOptions(out=out, trials=len(places), guidance="off" if controller else "on",
                          seed=seed, command=command or shlex.join(["hgtool", *sys.argv[1:]]))
-    hooks = Hooks(controller=controller, stage=(lambda s: ReplayStage(s.world)) if controller
+    hooks = Hooks(controller=controller, presenter=(lambda s: ReplayPresenter(s.world)) if controller
                   else None, places=places, steps=steps)
     return Session(rig, opts, hooks=hooks).run()
 
@@ -331,7 +331,7 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
                                               measured=lambda: s.arm.state().positions,
                                               lost_s=0.5, fps=rig.camera.fps,
                                               max_step_rad=max_step_rad(rig)),
-        stage=lambda s: ReplayStage(s.world if s.sources["camera"] == "sim" else None, say,
+        presenter=lambda s: ReplayPresenter(s.world if s.sources["camera"] == "sim" else None, say,
                                     deadman, s.world.operator if s.sources["joystick"] == "sim"
                                     else None),
         places=[spot], steps=[steps] if steps else None,

@@ -124,11 +124,11 @@ def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock, disk: Any 
 
 @dataclass(frozen=True)
 class Hooks:
-    """What a session other than a recording (a replay) brings: its controller and stage,
+    """What a session other than a recording (a replay) brings: its controller and presenter,
     its own places and trial lengths, and a gate before the arm is powered."""
 
     controller: Callable[[Session], Any] | None = None  # replaces the person's teleoperation
-    stage: Callable[[Session], Any] | None = None  # replaces the stage the devices imply
+    presenter: Callable[[Session], Any] | None = None  # replaces the presenter the devices imply
     places: list[PlaceCfg] | None = None
     steps: list[int] | None = None  # per trial: run exactly this many frames
     confirm: Callable[[Any], bool] | None = None  # given the arm (limits read): go on?
@@ -182,10 +182,10 @@ class Session:
                 self.rig, self.opts.places, self.opts.seed, self.intrinsics, self.mount,
                 self.limits)
             self.plan = plan_trials(self.opts.trials, len(self.places), self.opts.guidance)
-            self.camera, self.haptics, self.stage = devices.open_camera_and_stick(
+            self.camera, self.haptics, self.presenter = devices.open_camera_and_stick(
                 self.rig, self.opts, self.sources, self.world, self.clock, self.faults)
-            if self.hooks.stage is not None:
-                self.stage = self.hooks.stage(self)
+            if self.hooks.presenter is not None:
+                self.presenter = self.hooks.presenter(self)
             opened += [self.camera, self.haptics]
             # the view before the recording: a busy port must not leave an empty file behind
             self.view = devices.open_view(self.rig, self.opts, self.sources, self.intrinsics.center)
@@ -209,7 +209,7 @@ class Session:
                     truth=self.world.truth if self.sources["camera"] == "sim" else None)
         self.loop = loop
         runner = self.runner = TrialRunner(
-            self.rig, loop, self.clock, self.arm, self.stage, self.plan, self.places, self.home,
+            self.rig, loop, self.clock, self.arm, self.presenter, self.plan, self.places, self.home,
             out=self.opts.out, t0=t0, steps=self.hooks.steps, ramp_deg_s=self.opts.ramp_deg_s,
             deadline=self._deadline, status=self.status,
             dropped_frames=lambda: self.camera.dropped_frames)

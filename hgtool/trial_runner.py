@@ -1,7 +1,7 @@
 """The trials of a session, one after another: home, wait for the person, run the trial
-until its judge (:class:`hgtool.trials.TrialClock`) ends it, settle, log its events.
+until its judge (:class:`hgtool.trials.TrialJudge`) ends it, settle, log its events.
 
-The runner owns nothing: the loop, the arm, the stage that presents the trials and the
+The runner owns nothing: the loop, the arm, the presenter of the trials and the
 status line are given to it; :class:`hgtool.session.Session` opens and closes them."""
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from hgtool.errors import RunFault
 from hgtool.guidance.divided_force import GuidanceForce
 from hgtool.log.schemas import log_message
 from hgtool.loop import Loop, Tick, force_message
+from hgtool.presenter import SessionEnded, TrialPresenter
 from hgtool.rig import PlaceCfg, Rig
-from hgtool.stage import SessionEnded, Stage
-from hgtool.trials import TrialClock, TrialSpec
+from hgtool.trials import TrialJudge, TrialSpec
 
 
 @dataclass(frozen=True)
@@ -58,13 +58,13 @@ class TrialRunner:
     ``ramp_deg_s``: go home no faster than this; ``deadline``: a wall time (monotonic)
     at which the session ends as if the person had ended it (benchmarks)."""
 
-    def __init__(self, rig: Rig, loop: Loop, clock: Clock, arm: Arm, stage: Stage,
+    def __init__(self, rig: Rig, loop: Loop, clock: Clock, arm: Arm, presenter: TrialPresenter,
                  plan: Sequence[TrialSpec], places: Sequence[PlaceCfg], home: np.ndarray, *,
                  out: Path, t0: float, steps: Sequence[int] | None = None,
                  ramp_deg_s: float | None = None, deadline: float | None = None,
                  status: StatusFn | None = None,
                  dropped_frames: Callable[[], int] = lambda: 0) -> None:
-        self.rig, self.loop, self.clock, self.arm, self.stage = rig, loop, clock, arm, stage
+        self.rig, self.loop, self.clock, self.arm, self.presenter = rig, loop, clock, arm, presenter
         self.plan, self.places, self.home, self.out, self.t0 = plan, places, home, out, t0
         self.steps, self.ramp_deg_s, self.deadline = steps, ramp_deg_s, deadline
         self.status, self.dropped_frames = status, dropped_frames
@@ -104,7 +104,7 @@ class TrialRunner:
         """One tick of a trial, and what the person asked for with the buttons (an end of
         the session is raised as :class:`SessionEnded`)."""
         tick = self.tick()
-        asked = self.stage.during(tick.joystick)
+        asked = self.presenter.during(tick.joystick)
         if asked == "end":
             raise SessionEnded
         return tick, asked
@@ -144,19 +144,19 @@ class TrialRunner:
         self.spec, self.started = spec, False
         self.go_home()
         self.phase = "waiting for the person"
-        self.stage.prepare(spec.index, len(self.plan), spec.place, self.places[spec.place],
+        self.presenter.prepare(spec.index, len(self.plan), spec.place, self.places[spec.place],
                            self.idle_until)
         steps = self.steps[spec.index] if self.steps else None
-        clock = TrialClock(rig.vision.center_area_px, rig.trials.hold_s,
+        clock = TrialJudge(rig.vision.center_area_px, rig.trials.hold_s,
                            rig.trials.timeout_s if steps is None
                            else (steps - 0.5) / rig.camera.fps,
-                           stop_when_centred=steps is None)
+                           stop_when_centered=steps is None)
         self.phase = "centring"
         # the trial begins with its first frame: everything starts at that time
         tick = loop.tick()
         clock.start(tick.frame.t)
         self.trial_t0 = tick.frame.t
-        self.stage.begin(tick.frame.t, spec.guided)
+        self.presenter.begin(tick.frame.t, spec.guided)
         loop.start_teleop(self.home, spec.guided)
         loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
                                                    "guidance": spec.guided, "event": "start",
@@ -171,7 +171,7 @@ class TrialRunner:
         time_ms = clock.time_to_center_ms if centered else math.nan
         if centered and steps is None:
             tick = self.settle(tick.frame.t + rig.trials.settle_s, tick)
-        self.stage.end()
+        self.presenter.end()
         elapsed = time_ms if centered else clock.elapsed_ms(tick.frame.t)
         loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
                                                    "guidance": spec.guided, "event": outcome,

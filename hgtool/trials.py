@@ -125,16 +125,16 @@ def _reachable(p: np.ndarray, rig: Rig, height: float, mount: CameraMount,
 Outcome = Literal["centered", "timeout"]
 
 
-class TrialClock:
+class TrialJudge:
     """Decides, frame by frame, when a trial is over."""
 
     def __init__(self, center_area_px: float, hold_s: float, timeout_s: float,
-                 stop_when_centred: bool = True) -> None:
-        """``stop_when_centred=False``: run to the timeout whatever happens (a replay that
+                 stop_when_centered: bool = True) -> None:
+        """``stop_when_centered=False``: run to the timeout whatever happens (a replay that
         takes as many steps as the teleoperated trial did); the outcome is then whether the
         object was centred at the end."""
         self.center_area_px, self.hold_s, self.timeout_s = center_area_px, hold_s, timeout_s
-        self.stop_when_centred = stop_when_centred
+        self.stop_when_centered = stop_when_centered
         self.t_start = 0.0
         self.stay_start: float | None = None
 
@@ -148,7 +148,7 @@ class TrialClock:
         else:
             self.stay_start = None
         held = self.held(t)
-        if held and self.stop_when_centred:
+        if held and self.stop_when_centered:
             return "centered"
         if t - self.t_start >= self.timeout_s:
             return "centered" if held else "timeout"
@@ -182,7 +182,7 @@ def judge(t_s: Sequence[float] | np.ndarray, offsets: Sequence[Sequence[float]] 
     that success does not depend on hgtool's own detector."""
     t = np.asarray(t_s, dtype=float)
     o = np.asarray(offsets, dtype=float).reshape(-1, 2)
-    clock = TrialClock(center_area_px, hold_s, math.inf, stop_when_centred=False)
+    clock = TrialJudge(center_area_px, hold_s, math.inf, stop_when_centered=False)
     clock.start(float(t[0]))
     first = math.nan
     for ti, (u, v) in zip(t, o, strict=True):

@@ -14,7 +14,7 @@ from rich.text import Text
 
 if TYPE_CHECKING:  # only for the annotations: the commands import what they run
     from hgtool.learn.train import Report
-    from hgtool.log.inspect import Inspection
+    from hgtool.log.inspection import Inspection
     from hgtool.replay import ReplayResult
     from hgtool.session import RecordResult
     from hgtool.trial_runner import Status

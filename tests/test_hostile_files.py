@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from hgtool.errors import BadInput
 from hgtool.log import files
-from hgtool.log.inspect import inspect, recover
+from hgtool.log.inspection import inspect, recover
 from hgtool.log.reader import read_recording
 from hgtool.log.scan import Scan, scan
 from hgtool.log.writer import McapLog

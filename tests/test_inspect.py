@@ -12,7 +12,7 @@ import pytest
 from conftest import run_cli
 from mcap.reader import make_reader
 
-from hgtool.log.inspect import inspect, recover
+from hgtool.log.inspection import inspect, recover
 from hgtool.rig import Rig
 from hgtool.session import RecordOptions, Session
 

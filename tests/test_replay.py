@@ -294,16 +294,16 @@ def test_a_live_replay_serves_the_view_where_asked(model_and_recording, capsys, 
 
 
 def test_a_live_replay_tells_the_person_where_the_object_goes_and_what_to_hold():
-    from hgtool.replay import ReplayStage
+    from hgtool.replay import ReplayPresenter
     from hgtool.rig import PlaceCfg
 
     said: list[str] = []
     spot = PlaceCfg(x_m=0.375, y_m=-0.045)
-    ReplayStage(None, said.append, "BTN_TRIGGER").prepare(0, 1, 0, spot, lambda done: None)
+    ReplayPresenter(None, said.append, "BTN_TRIGGER").prepare(0, 1, 0, spot, lambda done: None)
     assert said == ["replay 1/1", "put the object at x 0.375 m, y -0.045 m (base frame)",
                     "hold BTN_TRIGGER to run the model; let go and the arm holds"]
     said.clear()
     world = SimWorld(Rig(), 0, 0.0)  # a simulated camera and hand: nothing to tell
-    ReplayStage(world, said.append, "BTN_TRIGGER", world.operator).prepare(
+    ReplayPresenter(world, said.append, "BTN_TRIGGER", world.operator).prepare(
         0, 1, 0, spot, lambda done: None)
     assert said == ["replay 1/1"]

@@ -9,7 +9,7 @@ from hgtool.errors import BadInput
 from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.vision import NOT_FOUND, Target
 from hgtool.rig import Rig
-from hgtool.trials import TrialClock, judge, plan_trials, resolve_places
+from hgtool.trials import TrialJudge, judge, plan_trials, resolve_places
 
 
 def at(du: float, dv: float) -> Target:
@@ -25,7 +25,7 @@ def test_plan_rotates_places_and_alternates_guidance():
 
 
 def test_time_to_centre_is_the_start_of_the_final_stay():
-    clock = TrialClock(10.0, hold_s=0.1, timeout_s=10.0)
+    clock = TrialJudge(10.0, hold_s=0.1, timeout_s=10.0)
     clock.start(100.0)
     frames = [(100.0, at(50, 0)), (100.5, at(5, 0)),  # enters...
               (100.55, at(30, 0)),                     # ...leaves before the hold
@@ -37,7 +37,7 @@ def test_time_to_centre_is_the_start_of_the_final_stay():
 
 
 def test_losing_the_object_breaks_the_stay_and_timeout_ends():
-    clock = TrialClock(10.0, hold_s=0.1, timeout_s=2.0)
+    clock = TrialJudge(10.0, hold_s=0.1, timeout_s=2.0)
     clock.start(0.0)
     clock.update(0.5, at(0, 0))
     clock.update(0.55, NOT_FOUND)

@@ -64,7 +64,7 @@ class PtyPort:
                 os.close(fd)
 
 
-class Controller:
+class PtyController:
     """What both simulated controllers share: a pty, servos, a thread, a record of bytes."""
 
     def __init__(self, rig: Rig, clock: Callable[[], float] = time.monotonic) -> None:
@@ -81,7 +81,7 @@ class Controller:
     def path(self) -> str:
         return self.port.path
 
-    def start(self) -> Controller:
+    def start(self) -> PtyController:
         self._thread = threading.Thread(target=self.run, name=type(self).__name__, daemon=True)
         self._thread.start()
         return self
@@ -118,7 +118,7 @@ class Controller:
         pass
 
 
-class P2OSController(Controller):
+class P2OSController(PtyController):
     def __init__(self, rig: Rig, clock: Callable[[], float] = time.monotonic,
                  init_s: float = 0.7, status_first: bool = True) -> None:
         super().__init__(rig, clock)
@@ -235,7 +235,7 @@ _TIME = re.compile(rb"T\s*(\d+)")
 _QP = re.compile(rb"QP\s*(\d+)")
 
 
-class SSC32Controller(Controller):
+class SSC32Controller(PtyController):
     """Channels 0-5 carry joints 1-5 and the gripper (by the rig's ``channel`` keys)."""
 
     def __init__(self, rig: Rig, clock: Callable[[], float] = time.monotonic) -> None:

@@ -1,6 +1,6 @@
 """Who presents each trial: the simulated person, or a real one.
 
-Between trials the loop keeps running (camera, log, arm held at home, no force). A stage
+Between trials the loop keeps running (camera, log, arm held at home, no force). A presenter
 sets up the next trial (the object at its place), says when it begins, and, during the
 trial, may ask to abort it or to end the session (buttons on a real stick).
 """
@@ -21,7 +21,7 @@ class SessionEnded(Exception):
     """The person ended the session (a button, or end of input)."""
 
 
-class Stage(Protocol):
+class TrialPresenter(Protocol):
     def prepare(self, index: int, total: int, place_index: int, place: PlaceCfg,
                 wait: Callable[[Callable[[JoystickState], bool]], None]) -> None:
         """Set up the trial; ``wait(done)`` runs idle loop ticks until ``done(stick)``."""
@@ -36,7 +36,7 @@ class Stage(Protocol):
     def end(self) -> None: ...
 
 
-class SimStage:
+class SimPresenter:
     """The simulated rig: the object is put at its place, the simulated person acts."""
 
     def __init__(self, world: SimWorld) -> None:
@@ -67,7 +67,7 @@ def enter_pressed() -> bool:
     return False
 
 
-class HumanStage:
+class HumanPresenter:
     """A person at a real stick: told where to put the object, starts each trial with the
     start button (or Enter); the abort button ends the trial, the end button the session.
     With a simulated camera the object is placed in the simulation instead."""

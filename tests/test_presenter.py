@@ -8,9 +8,9 @@ from hgtool.devices import device_sources
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput
 from hgtool.log.reader import read_recording
+from hgtool.presenter import HumanPresenter, SessionEnded
 from hgtool.rig import JoystickCfg, PlaceCfg, Rig, load_rig
 from hgtool.session import RecordOptions, Session
-from hgtool.stage import HumanStage, SessionEnded
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 PIONEER = load_rig(EXAMPLES / "pioneer-sidewinder.toml")
@@ -59,7 +59,7 @@ class TestHumanStage:
 
     def test_a_button_held_from_before_does_not_start_the_trial(self):
         said = []
-        stage = HumanStage(self.cfg, said.append, enter=lambda: False)
+        stage = HumanPresenter(self.cfg, said.append, enter=lambda: False)
         held, free = JoystickState(buttons=("BTN_TRIGGER",)), JoystickState()
         wait, seen = scripted_wait([held, held, free, held])
         stage.prepare(0, 3, 1, self.place, wait)
@@ -68,17 +68,17 @@ class TestHumanStage:
                         "BTN_TRIGGER or Enter to start"]
 
     def test_enter_starts_and_end_button_ends(self):
-        stage = HumanStage(self.cfg, lambda s: None, enter=lambda: True)
+        stage = HumanPresenter(self.cfg, lambda s: None, enter=lambda: True)
         wait, seen = scripted_wait([JoystickState()])
         stage.prepare(0, 1, 0, self.place, wait)
         assert len(seen) == 1
-        stage = HumanStage(self.cfg, lambda s: None, enter=lambda: False)
+        stage = HumanPresenter(self.cfg, lambda s: None, enter=lambda: False)
         wait, _ = scripted_wait([JoystickState(buttons=("BTN_BASE",))])
         with pytest.raises(SessionEnded):
             stage.prepare(0, 1, 0, self.place, wait)
 
     def test_buttons_during_a_trial(self):
-        stage = HumanStage(self.cfg, lambda s: None)
+        stage = HumanPresenter(self.cfg, lambda s: None)
         assert stage.during(JoystickState()) is None
         assert stage.during(JoystickState(buttons=("BTN_THUMB",))) == "abort"
         assert stage.during(JoystickState(buttons=("BTN_BASE",))) == "end"
