@@ -44,11 +44,12 @@ def device_sources(rig: Rig, opts: RecordOptions) -> dict[str, str]:
     return {"camera": camera, "joystick": joystick, "arm": arm}
 
 
-def open_arm(rig: Rig, opts: RecordOptions, kind: str, world: SimWorld, clock: Clock,
+def open_arm(rig: Rig, opts: RecordOptions, kind: str, world: SimWorld | None, clock: Clock,
              faults: Faults, gated: bool) -> Arm:
     """The arm, connected; a real one is powered now unless ``gated`` (a plan to confirm
     first: then the session calls ``power_on``)."""
     if kind == "sim":
+        assert world is not None  # a simulated device is part of a simulated world
         return SimArm(world, clock, faults)
     port = opts.arm_port or rig.arm.port
     if kind == "p2os":
@@ -60,17 +61,18 @@ def open_arm(rig: Rig, opts: RecordOptions, kind: str, world: SimWorld, clock: C
         from hgtool.drivers.ssc32 import SSC32Arm
 
         arm = SSC32Arm(port, rig.arm, baud=opts.baud, speed_scale=opts.speed).connect()
-    # a simulated camera sees the arm where the real driver reports it
-    world.arm_source = lambda: arm.state().positions
+    if world is not None:  # a simulated camera sees the arm where the real driver reports it
+        world.arm_source = lambda: arm.state().positions
     return arm
 
 
 def open_camera_and_stick(rig: Rig, opts: RecordOptions, sources: dict[str, str],
-                          world: SimWorld, clock: Clock,
+                          world: SimWorld | None, clock: Clock,
                           faults: Faults) -> tuple[Camera, Haptics, TrialPresenter]:
     """Camera and joystick as chosen, and who presents the trials."""
     camera: Camera
     if sources["camera"] == "sim":
+        assert world is not None
         camera = SimCamera(world, clock, rig.camera.fps, faults, rig.camera.timeout_s)
     else:
         from hgtool.drivers.camera import open_camera
@@ -79,6 +81,7 @@ def open_camera_and_stick(rig: Rig, opts: RecordOptions, sources: dict[str, str]
                              rig.camera.fps, rig.camera.timeout_s, clock)
     try:
         if sources["joystick"] == "sim":
+            assert world is not None
             return camera, SimHaptics(world, clock, faults), SimPresenter(world)
         from hgtool.drivers.evdev_haptics import EvdevHaptics, find_device
 

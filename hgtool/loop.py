@@ -122,17 +122,27 @@ class Teleop:
 
 
 class Loop:
-    """The devices, the maths and the log, wired into one tick."""
+    """The devices, the maths and the log, wired into one tick.
+
+    Its collaborators are given to it: the devices and the log (owned by the session),
+    and, where the rig's defaults are not wanted, the ``detector``, the ``guidance``, the
+    ``controller`` that drives the arm during a trial (default: the person's stick through
+    the teleoperation mapping), ``publish`` (the live view's hand-over, once a tick) and
+    ``disturb`` (added to what the arm receives, not to what is logged as commanded)."""
 
     def __init__(self, rig: Rig, camera: Camera, haptics: Haptics, arm: Arm, clock: Clock,
                  log: McapLog, intrinsics: Intrinsics, mount: CameraMount, limits: JointLimits,
-                 gripper_rad: float, truth: Callable[[], Callable[[], dict[str, Any]]] | None = None) -> None:
+                 gripper_rad: float, truth: Callable[[], Callable[[], dict[str, Any]]] | None = None,
+                 *, detector: Detector | None = None, guidance: DividedForceGuidance | None = None,
+                 controller: Controller | None = None,
+                 publish: Callable[[Tick], None] | None = None,
+                 disturb: Callable[[float], np.ndarray] | None = None) -> None:
         self.rig, self.camera, self.haptics, self.arm, self.clock = rig, camera, haptics, arm, clock
         self.log, self.intrinsics, self.mount, self.truth = log, intrinsics, mount, truth
-        self.detector = Detector.for_rig(rig, intrinsics)
-        self.guidance = DividedForceGuidance(rig.guidance, intrinsics.center,
-                                             rig.vision.center_area_px)
-        self.controller: Controller = Teleop(make_mapping(rig.mapping, mount, limits))
+        self.detector = detector or Detector.for_rig(rig, intrinsics)
+        self.guidance = guidance or DividedForceGuidance(rig.guidance, intrinsics.center,
+                                                         rig.vision.center_area_px)
+        self.controller: Controller = controller or Teleop(make_mapping(rig.mapping, mount, limits))
         self.gripper_rad = gripper_rad
         self.guided = True  # guidance force on in this trial
         self.teleop = False  # the controller drives the arm (False: it is held at `hold_q`)
@@ -142,9 +152,7 @@ class Loop:
         self.last_seq: int | None = None
         self.work_us: list[float] = []
         self.ticks = 0
-        self.publish: Callable[[Tick], None] | None = None  # the live view's hand-over
-        # added to what the arm receives, not to what is logged as commanded (see record)
-        self.disturb: Callable[[float], np.ndarray] | None = None
+        self.publish, self.disturb = publish, disturb
 
     def start_teleop(self, q: np.ndarray, guided: bool) -> None:
         self.controller.reset(q)

@@ -178,8 +178,9 @@ def run_at(rig: Rig, places: list[PlaceCfg], out: Path, *, seed: int, steps: lis
     each trial as the person's protocol ends it)."""
     opts = RecordOptions(out=out, trials=len(places), guidance="off" if controller else "on",
                          seed=seed, command=command or shlex.join(["hgtool", *sys.argv[1:]]))
-    hooks = Hooks(controller=controller, presenter=(lambda s: ReplayPresenter(s.world)) if controller
-                  else None, places=places, steps=steps)
+    hooks = Hooks(controller=controller,
+                  presenter=(lambda s: ReplayPresenter(s.world)) if controller else None,
+                  places=places, steps=steps)
     return Session(rig, opts, hooks=hooks).run()
 
 
@@ -331,9 +332,9 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
                                               measured=lambda: s.arm.state().positions,
                                               lost_s=0.5, fps=rig.camera.fps,
                                               max_step_rad=max_step_rad(rig)),
-        presenter=lambda s: ReplayPresenter(s.world if s.sources["camera"] == "sim" else None, say,
-                                    deadman, s.world.operator if s.sources["joystick"] == "sim"
-                                    else None),
+        presenter=lambda s: ReplayPresenter(
+            s.world if s.sources["camera"] == "sim" else None, say, deadman,
+            s.world.operator if s.world and s.sources["joystick"] == "sim" else None),
         places=[spot], steps=[steps] if steps else None,
         confirm=lambda s: confirm(plan_text(s, policy, model, speed)))
     session = Session(rig, opts, hooks=hooks)
@@ -342,7 +343,7 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
     except NotConfirmed:
         return ReplayResult("live", None, [], fault=None)
     # the model's steps (none while the deadman was up)
-    ran = cast(PolicyController, session.loop.controller).steps
+    ran = cast(PolicyController, result.controller).steps
     trials = [ReplayTrial("live", t.centered, t.time_ms, ran, reached=t.centered)
               for t in result.trials]
     return ReplayResult("live", out, trials, fault=result.fault)

@@ -27,7 +27,7 @@ from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.joints import ticks_to_deg
 from hgtool.log import files
 from hgtool.log.writer import McapLog
-from hgtool.loop import Disturbance, Loop, percentile
+from hgtool.loop import Disturbance, Loop, Tick, percentile
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.faults import Faults, SimDisk
 from hgtool.sim.world import SimWorld
@@ -81,6 +81,10 @@ class RecordResult:
     work_ms_p50: float
     work_ms_p99: float
     fault: str | None = None
+    # for benchmarks and replays (not in the JSON): the writer thread's time per tick's
+    # batch (µs: "encode", "write", "mirror") and the controller that drove the trials
+    writer_us: dict[str, list[float]] = field(default_factory=dict, repr=False)
+    controller: Any = field(default=None, repr=False)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -167,7 +171,9 @@ class Session:
         self._deadline = None if self.opts.stop_after_s is None else wall0 + self.opts.stop_after_s
         check_out(self.opts.out)
         t0 = self._t0 = self.clock.now()
-        self.world = SimWorld(self.rig, self.opts.seed, t0)
+        # the simulated world, only where some device is simulated
+        self.world = SimWorld(self.rig, self.opts.seed, t0) \
+            if "sim" in self.sources.values() else None
         self.arm = devices.open_arm(self.rig, self.opts, self.sources['arm'], self.world,
                                     self.clock, self.faults, gated=self.hooks.confirm is not None)
         self.limits = self.arm.limits if isinstance(self.arm, HasLimits) else rig_limits(self.rig)
@@ -204,23 +210,27 @@ class Session:
             raise
         if self.foxglove is not None:
             log_file.mirror = self.foxglove.publish
+        view, runner = self.view, None
+
+        def publish(tick: Tick) -> None:  # the live view's caption comes from the runner
+            assert view is not None and runner is not None
+            view.publish(tick.frame, tick.target, tick.force, tick.joystick,
+                         runner.view_state(tick))
+
+        noise = self.opts.command_noise_deg
         loop = Loop(self.rig, self.camera, self.haptics, self.arm, self.clock, log_file,
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
-                    truth=self.world.truth if self.sources["camera"] == "sim" else None)
+                    truth=self.world.truth if self.world and self.sources["camera"] == "sim"
+                    else None,
+                    controller=self.hooks.controller(self) if self.hooks.controller else None,
+                    publish=publish if view is not None else None,
+                    disturb=Disturbance(noise, self.opts.seed) if noise > 0 else None)
         self.loop = loop
         runner = self.runner = TrialRunner(
             self.rig, loop, self.clock, self.arm, self.presenter, self.plan, self.places, self.home,
             out=self.opts.out, t0=t0, steps=self.hooks.steps, ramp_deg_s=self.opts.ramp_deg_s,
             deadline=self._deadline, status=self.status,
             dropped_frames=lambda: self.camera.dropped_frames)
-        if self.view is not None:
-            view = self.view
-            loop.publish = lambda tick: view.publish(tick.frame, tick.target, tick.force,
-                                                     tick.joystick, runner.view_state(tick))
-        if self.hooks.controller is not None:
-            loop.controller = self.hooks.controller(self)
-        if self.opts.command_noise_deg > 0:
-            loop.disturb = Disturbance(self.opts.command_noise_deg, self.opts.seed)
         fault: str | None = None
         try:
             runner.run()
@@ -234,13 +244,14 @@ class Session:
         finally:
             self._shutdown(loop, log_file, fault)
         work = loop.work_us
-        self.loop, self.log_file = loop, log_file  # for benchmarks to read their timings
         result = RecordResult(
             out=self.opts.out, trials=runner.results, frames=loop.ticks,
             dropped_frames=self.camera.dropped_frames, dropped_messages=log_file.dropped,
             duration_s=self.clock.now() - t0, wall_s=time.monotonic() - wall0,
             work_ms_p50=percentile(work, 50) / 1e3, work_ms_p99=percentile(work, 99) / 1e3,
-            fault=fault,
+            fault=fault, writer_us={"encode": log_file.encode_us, "write": log_file.write_us,
+                                    "mirror": log_file.mirror_us},
+            controller=loop.controller,
         )
         if log_file.error is not None and fault is None:
             result.fault = f"{self.opts.out}: recording failed: {log_file.error}"

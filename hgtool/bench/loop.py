@@ -127,13 +127,13 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
         for s in STAGES:
             stages[s].append(m.data["stages_us"][s])
         work.append(m.data["work_us"])
-    log = session.log_file
     budget_us = 1e6 / rig.camera.fps
     out = {NAMES[s]: summary_ms(v, 0.001) for s, v in stages.items()}
-    out["log encode (writer)"] = summary_ms(log.encode_us, 0.001)
-    out["log write (writer)"] = summary_ms(log.write_us, 0.001)
+    writer = result.writer_us
+    out["log encode (writer)"] = summary_ms(writer["encode"], 0.001)
+    out["log write (writer)"] = summary_ms(writer["write"], 0.001)
     if foxglove is not None:
-        out["Foxglove stream (writer)"] = summary_ms(log.mirror_us, 0.001)
+        out["Foxglove stream (writer)"] = summary_ms(writer["mirror"], 0.001)
     return {
         "mode": name,
         "ticks": result.frames, "wall_s": wall,
