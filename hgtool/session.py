@@ -135,7 +135,7 @@ class Hooks:
     presenter: Callable[[Session], Any] | None = None  # replaces the presenter the devices imply
     places: list[PlaceCfg] | None = None
     steps: list[int] | None = None  # per trial: run exactly this many frames
-    confirm: Callable[[Any], bool] | None = None  # given the arm (limits read): go on?
+    confirm: Callable[[Any], bool] | None = None  # given the session (arm open, limits read): go on?
 
 
 class NotConfirmed(Exception):
