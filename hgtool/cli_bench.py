@@ -298,3 +298,25 @@ def bench_inference(
                  f"p99 {times['p99']:.4f} ms over {steps} steps")
     if as_json:
         ui.print_json({"model": str(model), "steps": steps, "step_ms": times})
+
+
+@bench.command("read")
+def bench_read_cmd(
+    recording: Annotated[Path, typer.Argument(help="An MCAP recording.", show_default=False)],
+    repeats: Annotated[int, typer.Option(min=1, max=100, help="Alternated rounds.")] = 5,
+    as_json: JsonOpt = False,
+) -> None:
+    """inspect and recover (of the file cut at 60 %) against a plain streaming read of the
+    same file with mcap's NonSeekingReader, in one process, alternated: medians, ratios."""
+    from hgtool.bench.read import bench_read
+    from hgtool.log.inspection import check_mcap
+
+    check_mcap(recording)
+    with err.status(f"reading {recording} {repeats} times each way"):
+        result = bench_read(recording, repeats)
+    for name, s in result["median_s"].items():
+        err.print(f"{name:22} {s:8.3f} s")
+    err.print(f"inspect / plain read {result['inspect_over_read']:.2f}×; recover / plain read of "
+              f"the cut file {result['recover_over_read']:.2f}×")
+    if as_json:
+        ui.print_json(result)

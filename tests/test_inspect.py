@@ -121,3 +121,14 @@ def test_not_hgtools_topics(tmp_path, capsys):
         w.finish()
     code, _, err = run_cli(["inspect", str(path)], capsys)
     assert code == 2 and "not an hgtool recording" in err
+
+
+def test_bench_read_compares_inspect_and_recover_with_a_plain_read(recording, capsys):
+    code, out, err = run_cli(["bench", "read", str(recording), "--repeats", "1", "--json"], capsys)
+    assert code == 0, err
+    import json
+
+    r = json.loads(out)
+    assert set(r["median_s"]) == {"plain read", "inspect", "plain read, cut file",
+                                  "recover, cut file"}
+    assert r["inspect_over_read"] > 0 and r["recover_over_read"] > 0

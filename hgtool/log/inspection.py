@@ -70,31 +70,6 @@ class Inspection:
         }
 
 
-def _scan(path: Path) -> tuple[dict[str, TopicInfo], Scan]:
-    """Per-topic counts and time spans; tolerant of a file cut short or damaged."""
-    topics: dict[str, TopicInfo] = {}
-    schemas: dict[int, str] = {}
-    channels: dict[int, TopicInfo] = {}
-    found = Scan()
-    for record in scan(path, found):
-        if isinstance(record, RawMessage):
-            info = channels.get(record.channel_id)
-            if info is None:
-                continue
-            info.count += 1
-            t = record.log_time
-            info.first = t if info.first is None else min(info.first, t)
-            info.last = t if info.last is None else max(info.last, t)
-        elif isinstance(record, Schema):
-            schemas[record.id] = record.name
-        elif isinstance(record, Channel) and record.id not in channels:
-            channels[record.id] = topics.setdefault(
-                record.topic, TopicInfo(schemas.get(record.schema_id, "")))
-    for name in [t for t, info in topics.items() if info.count == 0]:
-        del topics[name]
-    return topics, found
-
-
 def check_mcap(path: Path) -> None:
     try:
         with path.open("rb") as f:
@@ -109,16 +84,27 @@ def check_mcap(path: Path) -> None:
 
 def inspect(path: Path) -> Inspection:
     check_mcap(path)
-    topics, found = _scan(path)
-    complete = found.complete and not found.damage
+    seen: dict[str, list[int]] = {}  # topic → [count, first, last log time]
+
+    def tally(topic: str, t: int) -> None:
+        c = seen.get(topic)
+        if c is None:
+            seen[topic] = [1, t, t]
+        else:
+            c[0] += 1
+            c[1], c[2] = min(c[1], t), max(c[2], t)
+
+    # one pass: every topic counted, only what the answer needs decoded
+    rec = read_recording(path, topics=["/trial", "/loop/timing"], tally=tally)
+    topics = {name: TopicInfo(rec.schemas.get(name, ""), n, first, last)
+              for name, (n, first, last) in seen.items()}
+    complete = rec.complete
     if not topics:
         raise BadInput(f"{path}: an MCAP file with no messages" +
                        ("" if complete else " (cut short before its first chunk)"))
     if not set(topics) & set(TOPICS):
         raise BadInput(f"{path}: not an hgtool recording (none of its topics: "
                        f"{', '.join(sorted(topics)[:4])}…)")
-    rec = read_recording(path, topics=["/trial", "/loop/timing"])
-    complete = complete and rec.complete
     trials = []
     for start, end in rec.trial_spans():
         d = start.data
@@ -130,7 +116,7 @@ def inspect(path: Path) -> Inspection:
     seqs = [m.data["frame_seq"] for m in rec.topic("/loop/timing")]
     dropped = sum(max(0, b - a - 1) for a, b in itertools.pairwise(seqs))
     return Inspection(path, complete, topics, rec.metadata, trials, dropped,
-                      [str(d) for d in found.damage], rec.malformed)
+                      [str(d) for d in rec.damage], rec.malformed)
 
 
 @dataclass

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mcap.records import Channel, Metadata
+from mcap.records import Channel, Metadata, Schema
 
 from hgtool.errors import BadInput
 from hgtool.log.scan import Damage, RawMessage, Scan, scan
@@ -37,6 +37,7 @@ class Recording:
     complete: bool = True  # False: cut short (read up to its last complete chunk) or damaged
     damage: list[Damage] = field(default_factory=list)  # chunks and records skipped
     malformed: int = 0  # messages skipped: not JSON objects, or lacking what readers use
+    schemas: dict[str, str] = field(default_factory=dict)  # topic → schema name
 
     def topic(self, name: str) -> list[Message]:
         return [m for m in self.messages if m.topic == name]
@@ -99,11 +100,21 @@ WELL_FORMED: dict[str, Callable[[dict[str, Any]], bool]] = {
 }
 
 
-def read_recording(path: Path | str, topics: Iterable[str] | None = None) -> Recording:
+def read_recording(path: Path | str, topics: Iterable[str] | None = None,
+                   tally: Callable[[str, int], None] | None = None) -> Recording:
     """Every message (JSON-decoded, in log-time order) and the metadata of a recording, in
     one pass (:mod:`hgtool.log.scan`): a file cut short is read up to its last complete
     chunk, a damaged chunk is skipped with a warning naming its offset, and a message that
-    is not JSON is skipped and counted; ``complete`` is False for either."""
+    is not JSON is skipped and counted; ``complete`` is False for either.
+
+    Args:
+        path: the MCAP file.
+        topics: decode only these (None: all).
+        tally: called with (topic, log time) for every message of every topic, decoded or
+            not, in file order (``inspect`` counts with it in the same pass).
+
+    Raises:
+        BadInput: the file cannot be read, or is not MCAP."""
     path = Path(path)
     wanted = set(topics) if topics is not None else None
     try:
@@ -115,13 +126,19 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None) -> Rec
         raise BadInput(f"{path}: not an MCAP file")
     found = Scan()
     channels: dict[int, str] = {}
+    schema_names: dict[int, str] = {}
+    schemas: dict[str, str] = {}  # topic → its schema's name
     messages: list[Message] = []
     metadata: dict[str, dict[str, str]] = {}
     try:
         for record in scan(path, found):
             if isinstance(record, RawMessage):
                 topic = channels.get(record.channel_id)
-                if topic is None or (wanted is not None and topic not in wanted):
+                if topic is None:
+                    continue
+                if tally is not None:
+                    tally(topic, record.log_time)
+                if wanted is not None and topic not in wanted:
                     continue
                 try:
                     data = json.loads(record.data)
@@ -135,6 +152,9 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None) -> Rec
                 messages.append(Message(topic, record.log_time, data))
             elif isinstance(record, Channel):
                 channels[record.id] = record.topic
+                schemas.setdefault(record.topic, schema_names.get(record.schema_id, ""))
+            elif isinstance(record, Schema):
+                schema_names[record.id] = record.name
             elif isinstance(record, Metadata):
                 metadata[record.name] = dict(record.metadata)
     except OSError as exc:
@@ -146,4 +166,4 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None) -> Rec
     messages.sort(key=lambda m: m.log_time)  # stable: the file's order within a time
     return Recording(path, messages, metadata,
                      complete=found.complete and not found.damage and not found.malformed,
-                     damage=found.damage, malformed=found.malformed)
+                     damage=found.damage, malformed=found.malformed, schemas=schemas)
