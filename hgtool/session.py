@@ -168,7 +168,6 @@ class Session:
 
     def run(self) -> RecordResult:
         wall0 = time.monotonic()
-        self._deadline = None if self.opts.stop_after_s is None else wall0 + self.opts.stop_after_s
         check_out(self.opts.out)
         t0 = self._t0 = self.clock.now()
         # the simulated world, only where some device is simulated
@@ -229,7 +228,9 @@ class Session:
         runner = self.runner = TrialRunner(
             self.rig, loop, self.clock, self.arm, self.presenter, self.plan, self.places, self.home,
             out=self.opts.out, t0=t0, steps=self.hooks.steps, ramp_deg_s=self.opts.ramp_deg_s,
-            deadline=self._deadline, status=self.status,
+            # a benchmark's window starts once everything is open, not with the set-up
+            deadline=None if self.opts.stop_after_s is None
+            else time.monotonic() + self.opts.stop_after_s, status=self.status,
             dropped_frames=lambda: self.camera.dropped_frames)
         fault: str | None = None
         try:
