@@ -1,0 +1,313 @@
+"""Recordings → a LeRobotDataset v3.0 directory, so LeRobot's policies (ACT, Diffusion,
+VLAs) can train on hgtool's guided demonstrations.
+
+One episode per trial (the centred ones unless asked), at the camera's frame rate:
+
+- ``observation.images.wrist``: the eye-in-hand camera, as AV1 video (LeRobot's default
+  codec, through PyAV's SVT-AV1), every episode in one file;
+- ``observation.state``: the arm's reported joints and gripper (rad);
+- ``action``: the commanded ones (rad);
+- ``observation.guidance_force``: the force the stick was given (fx, fy, −1..1);
+- ``observation.target``: the detector's offset of the object from the image centre and
+  its size (px: u, v, width, height; zeros when it was not seen), with
+  ``observation.target_seen`` (1.0 or 0.0).
+
+LeRobot takes ``timestamp = frame_index / fps``; a frame the camera dropped (a gap in the
+loop's ``frame_seq``) is filled with the previous frame and its values, so that each
+row's timestamp is still its capture time. The layout, file names and tables follow
+LeRobot's own writer (``meta/info.json``, ``meta/stats.json``, ``meta/tasks.parquet``,
+``meta/episodes/chunk-000/file-000.parquet``, ``data/chunk-000/file-000.parquet``,
+``videos/<key>/chunk-000/file-000.mp4``). Needs ``pip install 'hgtool[lerobot]'``.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from hgtool import __version__
+from hgtool.errors import BadInput
+from hgtool.learn.dataset import find_recordings
+from hgtool.log.reader import Message, Recording, read_recording
+
+CODEBASE_VERSION = "v3.0"
+VIDEO_KEY = "observation.images.wrist"
+JOINTS = ("j1", "j2", "j3", "j4", "j5", "gripper")
+DEFAULT_TASK = "Centre the coloured object in the wrist camera's view."
+TOPICS = ("/trial", "/camera/image", "/arm/state", "/arm/command", "/guidance/force",
+          "/vision/target", "/loop/timing")
+VECTORS = {  # feature → names of its values
+    "observation.state": list(JOINTS),
+    "action": list(JOINTS),
+    "observation.guidance_force": ["fx", "fy"],
+    "observation.target": ["offset_u", "offset_v", "width", "height"],
+    "observation.target_seen": ["seen"],
+}
+
+
+@dataclass
+class Episode:
+    source: str
+    trial: int
+    frames: list[np.ndarray] = field(default_factory=list)  # BGR
+    values: dict[str, list[list[float]]] = field(default_factory=dict)
+    filled: int = 0  # dropped frames filled with the previous one
+
+
+def _jpeg(m: Message) -> np.ndarray:
+    image = cv2.imdecode(np.frombuffer(base64.b64decode(m.data["data"]), np.uint8),
+                         cv2.IMREAD_COLOR)
+    if image is None:
+        raise BadInput("a /camera/image message is not a JPEG")
+    return image
+
+
+def _row(at: int, by_time: dict[str, dict[int, Message]]) -> dict[str, list[float]] | None:
+    """The feature values logged with the frame at log time ``at`` (None if incomplete)."""
+    try:
+        state = by_time["/arm/state"][at].data["joints"]
+        command = by_time["/arm/command"][at].data["joints"]
+        force = by_time["/guidance/force"][at].data
+        target = by_time["/vision/target"][at].data
+    except KeyError:
+        return None
+    seen = target.get("offset_u") is not None
+    return {
+        "observation.state": [float(j["position"]) for j in state[:6]],
+        "action": [float(j["position"]) for j in command[:6]],
+        "observation.guidance_force": [float(force.get("fx") or 0.0), float(force.get("fy") or 0.0)],
+        "observation.target": [float(target["offset_u"]), float(target["offset_v"]),
+                               float(target.get("width") or 0.0), float(target.get("height") or 0.0)]
+        if seen else [0.0, 0.0, 0.0, 0.0],
+        "observation.target_seen": [1.0 if seen else 0.0],
+    }
+
+
+def episodes_of(rec: Recording, include_failed: bool) -> list[Episode]:
+    """The trials of one recording as episodes (frames from the trial's start to its end)."""
+    by_time = {t: {m.log_time: m for m in rec.topic(t)}
+               for t in ("/arm/state", "/arm/command", "/guidance/force", "/vision/target")}
+    seq = {m.log_time: int(m.data["frame_seq"]) for m in rec.topic("/loop/timing")}
+    images = rec.topic("/camera/image")
+    out = []
+    for start, end in rec.trial_spans():
+        if end is None or (end.data["event"] != "centered" and not include_failed):
+            continue
+        ep = Episode(str(rec.path), int(start.data["trial"]))
+        last_seq: int | None = None
+        for m in images:
+            if not start.log_time <= m.log_time <= end.log_time:
+                continue
+            row = _row(m.log_time, by_time)
+            if row is None:
+                continue
+            s = seq.get(m.log_time)
+            if last_seq is not None and s is not None and s > last_seq + 1 and ep.frames:
+                for _ in range(s - last_seq - 1):  # dropped: hold the previous frame
+                    ep.frames.append(ep.frames[-1])
+                    for series in ep.values.values():
+                        series.append(series[-1])
+                    ep.filled += 1
+            ep.frames.append(_jpeg(m))
+            for key, value in row.items():
+                ep.values.setdefault(key, []).append(value)
+            last_seq = s if s is not None else last_seq
+        if ep.frames:
+            out.append(ep)
+    return out
+
+
+def _stats(values: np.ndarray) -> dict[str, list[float]]:
+    return {"min": values.min(0).tolist(), "max": values.max(0).tolist(),
+            "mean": values.mean(0).tolist(), "std": values.std(0).tolist(),
+            "count": [len(values)]}
+
+
+def _image_stats(frames: Sequence[np.ndarray]) -> dict[str, Any]:
+    """Per-channel statistics of the RGB frames scaled to 0..1, shaped (3, 1, 1) as LeRobot's."""
+    sample = np.stack([f[..., ::-1] for f in frames[:: max(1, len(frames) // 200)]])
+    px = sample.reshape(-1, 3).astype(np.float64) / 255.0
+    s = _stats(px)
+    return {k: ([[[x]] for x in v] if k != "count" else [len(sample)]) for k, v in s.items()}
+
+
+def _write_video(path: Path, frames: Sequence[np.ndarray], fps: int) -> dict[str, Any]:
+    os.environ.setdefault("SVT_LOG", "1")  # the encoder's banner is not for the operator
+    import av
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    h, w = frames[0].shape[:2]
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("libsvtav1", rate=fps)
+        stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
+        stream.options = {"crf": "30"}
+        stream.codec_context.gop_size = 2  # LeRobot's choice: seeking lands near any frame
+        for image in frames:
+            frame = av.VideoFrame.from_ndarray(image[..., ::-1].copy(), format="rgb24")
+            for packet in stream.encode(frame):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    return {"video.height": h, "video.width": w, "video.codec": "av1",
+            "video.pix_fmt": "yuv420p", "video.is_depth_map": False, "video.fps": fps,
+            "video.channels": 3, "has_audio": False}
+
+
+def _parquet(path: Path, columns: dict[str, Any], schema_metadata: dict[str, str] | None = None) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table = pa.table(columns)
+    if schema_metadata:
+        table = table.replace_schema_metadata(schema_metadata)
+    pq.write_table(table, path)
+
+
+def _tasks_table(root: Path, tasks: list[str]) -> None:
+    """meta/tasks.parquet as pandas writes a DataFrame indexed by ``task`` (LeRobot reads it
+    with pandas and takes that index)."""
+    import pyarrow as pa
+
+    pandas_meta = {
+        "index_columns": ["task"], "column_indexes": [], "creator": {"library": "pyarrow"},
+        "columns": [{"name": "task_index", "field_name": "task_index", "pandas_type": "int64",
+                     "numpy_type": "int64", "metadata": None},
+                    {"name": "task", "field_name": "task", "pandas_type": "unicode",
+                     "numpy_type": "object", "metadata": None}],
+        "pandas_version": "2.2.0"}
+    _parquet(root / "meta" / "tasks.parquet",
+             {"task_index": pa.array(range(len(tasks)), pa.int64()), "task": tasks},
+             {"pandas": json.dumps(pandas_meta)})
+
+
+def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/demonstrations",
+           task: str = DEFAULT_TASK, include_failed: bool = False) -> dict[str, Any]:
+    """Write the recordings' trials as a LeRobotDataset v3.0 at ``root`` (which must not
+    exist); returns what was written (episodes, frames, filled frames, the folder).
+
+    Raises:
+        BadInput: ``root`` exists, a recording is unreadable, or no trial qualifies.
+    """
+    try:
+        import av  # noqa: F401
+        import pyarrow  # noqa: F401
+    except ImportError:
+        raise BadInput("export lerobot needs pip install 'hgtool[lerobot]' (pyarrow, av)") from None
+    if root.exists() or root.is_symlink():
+        raise BadInput(f"{root}: already exists; choose another --root (nothing was overwritten)")
+    if not root.parent.is_dir():
+        raise BadInput(f"{root}: folder {root.parent} does not exist")
+    episodes: list[Episode] = []
+    fps: int | None = None
+    for path in find_recordings(paths):
+        rec = read_recording(path, topics=TOPICS)
+        rate = _camera_fps(rec)
+        if fps is not None and rate != fps:
+            raise BadInput(f"{path}: recorded at {rate} fps, the others at {fps}: one dataset "
+                           "has one frame rate")
+        fps = rate
+        episodes += episodes_of(rec, include_failed)
+    if not episodes or fps is None:
+        raise BadInput("no trials to export" + ("" if include_failed else
+                                                " (only centred ones count; see --include-failed)"))
+    # written into a private folder beside ``root`` and put in place in one rename: a
+    # failure halfway leaves nothing, and nothing that appears meanwhile is replaced
+    final, root = root, Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
+    try:
+        result = _write(root, episodes, fps, repo_id, task)
+        os.rename(root, final)
+    except BaseException:
+        shutil.rmtree(root, ignore_errors=True)
+        raise
+    return {**result, "root": str(final)}
+
+
+def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
+           task: str) -> dict[str, Any]:
+    import pyarrow as pa
+
+    frames = [f for ep in episodes for f in ep.frames]
+    video = _write_video(root / "videos" / VIDEO_KEY / "chunk-000" / "file-000.mp4", frames, fps)
+    lengths = [len(ep.frames) for ep in episodes]
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
+    n = int(sum(lengths))
+    columns: dict[str, Any] = {}
+    for key, names in VECTORS.items():
+        columns[key] = pa.array([v for ep in episodes for v in ep.values[key]],
+                                pa.list_(pa.float32(), len(names)))
+    frame_index = np.concatenate([np.arange(k) for k in lengths])
+    columns["timestamp"] = pa.array((frame_index / fps).astype(np.float32), pa.float32())
+    columns["frame_index"] = pa.array(frame_index, pa.int64())
+    columns["episode_index"] = pa.array(np.repeat(np.arange(len(episodes)), lengths), pa.int64())
+    columns["index"] = pa.array(np.arange(n), pa.int64())
+    columns["task_index"] = pa.array(np.zeros(n, dtype=np.int64), pa.int64())
+    _parquet(root / "data" / "chunk-000" / "file-000.parquet", columns)
+    _tasks_table(root, [task])
+    vk = f"videos/{VIDEO_KEY}"
+    _parquet(root / "meta" / "episodes" / "chunk-000" / "file-000.parquet", {
+        "episode_index": pa.array(range(len(episodes)), pa.int64()),
+        "tasks": pa.array([[task]] * len(episodes), pa.list_(pa.string())),
+        "length": pa.array(lengths, pa.int64()),
+        "data/chunk_index": pa.array([0] * len(episodes), pa.int64()),
+        "data/file_index": pa.array([0] * len(episodes), pa.int64()),
+        "dataset_from_index": pa.array(starts, pa.int64()),
+        "dataset_to_index": pa.array(starts + np.array(lengths), pa.int64()),
+        f"{vk}/chunk_index": pa.array([0] * len(episodes), pa.int64()),
+        f"{vk}/file_index": pa.array([0] * len(episodes), pa.int64()),
+        f"{vk}/from_timestamp": pa.array(starts / fps, pa.float64()),
+        f"{vk}/to_timestamp": pa.array((starts + np.array(lengths)) / fps, pa.float64()),
+        "meta/episodes/chunk_index": pa.array([0] * len(episodes), pa.int64()),
+        "meta/episodes/file_index": pa.array([0] * len(episodes), pa.int64()),
+        "source": [f"{ep.source}#trial{ep.trial}" for ep in episodes],
+    })
+    stats: dict[str, Any] = {key: _stats(np.array([v for ep in episodes for v in ep.values[key]]))
+                             for key in VECTORS}
+    stats[VIDEO_KEY] = _image_stats(frames)
+    for key, arr in (("timestamp", frame_index / fps), ("frame_index", frame_index),
+                     ("index", np.arange(n))):
+        stats[key] = _stats(np.asarray(arr, dtype=float)[:, None])
+    (root / "meta" / "stats.json").write_text(json.dumps(stats, indent=2))
+    h, w = frames[0].shape[:2]
+    features: dict[str, Any] = {
+        VIDEO_KEY: {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channels"],
+                    "info": video}}
+    for key, names in VECTORS.items():
+        features[key] = {"dtype": "float32", "shape": [len(names)], "names": names}
+    features["timestamp"] = {"dtype": "float32", "shape": [1], "names": None}
+    for key in ("frame_index", "episode_index", "index", "task_index"):
+        features[key] = {"dtype": "int64", "shape": [1], "names": None}
+    info = {
+        "codebase_version": CODEBASE_VERSION, "robot_type": "hgtool_5dof_arm",
+        "total_episodes": len(episodes), "total_frames": n, "total_tasks": 1,
+        "chunks_size": 1000, "data_files_size_in_mb": 100, "video_files_size_in_mb": 200,
+        "fps": fps, "splits": {"train": f"0:{len(episodes)}"},
+        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+        "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
+        "features": features, "repo_id": repo_id, "hgtool_version": __version__,
+    }
+    (root / "meta" / "info.json").write_text(json.dumps(info, indent=2))
+    return {"root": str(root), "episodes": len(episodes), "frames": n, "fps": fps,
+            "filled_frames": sum(ep.filled for ep in episodes)}
+
+
+def _camera_fps(rec: Recording) -> int:
+    """The camera's rate, from the rig file in the recording's metadata (30 if it says none)."""
+    import tomllib
+
+    config = rec.metadata.get("hgtool", {}).get("config")
+    fps = tomllib.loads(config).get("camera", {}).get("fps", 30.0) if config else 30.0
+    if not math.isclose(fps, round(fps)):
+        raise BadInput(f"{rec.path}: the camera ran at {fps} fps; LeRobot takes whole frame rates")
+    return round(fps)

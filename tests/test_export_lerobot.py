@@ -1,0 +1,106 @@
+"""hgtool export lerobot: the LeRobotDataset v3.0 layout, checked against the format as
+LeRobot documents it (parquet schemas, the video's frame count, the meta files)."""
+
+import json
+
+import pytest
+from conftest import run_cli
+
+pa = pytest.importorskip("pyarrow")
+av = pytest.importorskip("av")
+import pyarrow.parquet as pq  # noqa: E402
+
+from hgtool.rig import Rig  # noqa: E402
+from hgtool.session import RecordOptions, Session  # noqa: E402
+from hgtool.sim.devices import SimCamera  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    path = tmp_path_factory.mktemp("lerobot") / "r.mcap"
+    Session(Rig(), RecordOptions(out=path, trials=3, seed=5, command="test", view=False)).run()
+    return path
+
+
+def video_frames(path) -> int:
+    with av.open(str(path)) as c:
+        return sum(1 for _ in c.decode(video=0))
+
+
+def test_the_dataset_is_laid_out_as_lerobot_writes_it(recording, tmp_path, capsys):
+    root = tmp_path / "ds"
+    code, out, err = run_cli(["export", "lerobot", str(recording), "--root", str(root),
+                              "--json"], capsys)
+    assert code == 0, err
+    result = json.loads(out)
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["fps"] == 30
+    assert info["total_episodes"] == result["episodes"] == 3
+    data = pq.read_table(root / "data" / "chunk-000" / "file-000.parquet")
+    assert data.num_rows == info["total_frames"] == result["frames"]
+    for key, feature in info["features"].items():
+        if feature["dtype"] == "video":
+            assert feature["shape"] == [240, 320, 3] and feature["info"]["video.codec"] == "av1"
+            continue
+        column = data.column(key)
+        if feature["shape"] != [1]:  # vectors: fixed-size lists of float32
+            assert column.type == pa.list_(pa.float32(), feature["shape"][0])
+    video = root / "videos" / "observation.images.wrist" / "chunk-000" / "file-000.mp4"
+    assert video_frames(video) == info["total_frames"]
+    rows = data.to_pylist()
+    assert all(abs(r["timestamp"] - r["frame_index"] / 30) < 1e-6 for r in rows)
+    assert [r["index"] for r in rows] == list(range(len(rows)))
+    episodes = pq.read_table(root / "meta" / "episodes" / "chunk-000" / "file-000.parquet").to_pylist()
+    key = "videos/observation.images.wrist"
+    for i, ep in enumerate(episodes):
+        mine = [r for r in rows if r["episode_index"] == i]
+        assert ep["length"] == len(mine) == ep["dataset_to_index"] - ep["dataset_from_index"]
+        assert mine[0]["index"] == ep["dataset_from_index"]
+        assert ep[f"{key}/to_timestamp"] - ep[f"{key}/from_timestamp"] == pytest.approx(
+            len(mine) / 30)
+    tasks = pq.read_table(root / "meta" / "tasks.parquet")
+    assert tasks.column("task_index").to_pylist() == [0]
+    assert json.loads(tasks.schema.metadata[b"pandas"])["index_columns"] == ["task"]
+    stats = json.loads((root / "meta" / "stats.json").read_text())
+    assert len(stats["observation.state"]["mean"]) == 6
+    assert len(stats["observation.images.wrist"]["mean"]) == 3  # per channel, (3, 1, 1)
+    # the arm's state is what it reported; the action what was commanded
+    first = rows[0]
+    assert len(first["observation.state"]) == len(first["action"]) == 6
+
+
+def test_dropped_frames_are_filled_so_timestamps_stay_capture_times(tmp_path, monkeypatch):
+    from hgtool.clock import VirtualClock
+    from hgtool.export.lerobot import export
+
+    real = SimCamera.read
+    n = {"reads": 0}
+
+    def stalling(self):
+        n["reads"] += 1
+        if n["reads"] == 40:  # inside the first trial: the loop falls 5 frames behind
+            assert isinstance(self.clock, VirtualClock)
+            self.clock.sleep_until(self.clock.now() + 0.21)
+        return real(self)
+
+    monkeypatch.setattr(SimCamera, "read", stalling)
+    rec = tmp_path / "r.mcap"
+    Session(Rig(), RecordOptions(out=rec, trials=1, seed=5, command="test", view=False)).run()
+    result = export([rec], tmp_path / "ds")
+    assert result["filled_frames"] == 5
+    from hgtool.log.reader import read_recording
+
+    r = read_recording(rec, topics=["/trial", "/loop/timing"])
+    start, end = r.trial_spans()[0]
+    seqs = [m.data["frame_seq"] for m in r.topic("/loop/timing")
+            if start.log_time <= m.log_time <= end.log_time]
+    assert result["frames"] == seqs[-1] - seqs[0] + 1  # one row per frame period
+
+
+def test_an_existing_root_is_refused_and_nothing_is_written(recording, tmp_path, capsys):
+    root = tmp_path / "ds"
+    root.mkdir()
+    (root / "keep").write_text("x")
+    code, _, err = run_cli(["export", "lerobot", str(recording), "--root", str(root)], capsys)
+    assert code == 2 and "already exists" in err and len(err.strip().splitlines()) == 1
+    assert [p.name for p in root.iterdir()] == ["keep"]
