@@ -95,6 +95,10 @@ def record(
     joystick: Annotated[str | None, typer.Option(
         "--joystick", help="Force-feedback stick: auto or /dev/input/eventN (overrides the "
         "rig file).")] = None,
+    operator: Annotated[str, typer.Option(
+        "--operator", help="Who drives: sim (the simulated person, with --sim), the rig "
+        "file's stick, or browser: you, at the live view's page (keyboard or gamepad; the "
+        "guidance is its arrow). browser runs in real time.")] = "sim",
     arm_port: Annotated[str | None, typer.Option(
         "--arm-port", help="Drive the arm through its real driver on this serial port "
         "(with --sim: a simulated controller from `hgtool sim-arm`).")] = None,
@@ -133,6 +137,12 @@ def record(
         raise BadInput(f"--guidance: expected on, off or alternate, got {guidance!r}")
     if baud is not None and baud not in BAUDS:
         raise BadInput(f"--baud: expected one of {', '.join(map(str, BAUDS))}, got {baud}")
+    if operator not in ("sim", "browser"):
+        raise BadInput(f"--operator: expected sim or browser, got {operator!r}")
+    if operator == "browser":
+        if joystick is not None:
+            raise BadInput("--operator browser and --joystick cannot be used together")
+        joystick = "browser"
     rig = load_rig(config)
     if out is None:
         out = _timestamped("hgtool")

@@ -83,10 +83,16 @@ def open_camera_and_stick(rig: Rig, opts: RecordOptions, sources: dict[str, str]
         if sources["joystick"] == "sim":
             assert world is not None
             return camera, SimHaptics(world, clock, faults), SimPresenter(world)
+        seen = world if sources["camera"] == "sim" else None
+        if sources["joystick"] == "browser":  # a person at the live view's page
+            from hgtool.browser_stick import BrowserStick
+
+            return camera, BrowserStick(rig.joystick), HumanPresenter(
+                rig.joystick, opts.say or log.warning, seen,
+                start_label="space on the view's page (or the gamepad's A)")
         from hgtool.drivers.evdev_haptics import EvdevHaptics, find_device
 
         haptics = EvdevHaptics(find_device(sources["joystick"]), rig.joystick)
-        seen = world if sources["camera"] == "sim" else None
         return camera, haptics, HumanPresenter(rig.joystick, opts.say or log.warning, seen)
     except BaseException:
         camera.close()
@@ -94,22 +100,27 @@ def open_camera_and_stick(rig: Rig, opts: RecordOptions, sources: dict[str, str]
 
 
 def open_view(rig: Rig, opts: RecordOptions, sources: dict[str, str],
-              center: tuple[float, float]) -> LiveView | None:
-    """The live view, if asked for (default: on with any real device)."""
+              center: tuple[float, float], haptics: Haptics | None = None) -> LiveView | None:
+    """The live view, if asked for (default: on with any real device; always for a
+    browser operator, whose stick it carries)."""
+    from hgtool.browser_stick import BrowserStick
+
+    stick = haptics if isinstance(haptics, BrowserStick) else None
     on = opts.view
-    if on is None:
-        on = any(v != "sim" for v in sources.values())
+    if on is None or stick is not None:
+        on = stick is not None or any(v != "sim" for v in sources.values())
     if not on:
         return None
     from hgtool.view import LiveView
 
     try:
         view = LiveView(opts.view_host, opts.view_port, center, rig.vision.center_area_px,
-                        rig.camera.fps)
+                        rig.camera.fps, stick=stick)
     except OSError as exc:
         raise BadInput(f"--view-port {opts.view_port}: cannot serve the live view: "
                        f"{exc.strerror}") from None
-    (opts.say or log.warning)(f"live view: {view.url}")
+    (opts.say or log.warning)(f"live view: {view.url}" + (
+        "  (open it: the page is the stick)" if stick is not None else ""))
     return view
 
 

@@ -73,8 +73,9 @@ class HumanPresenter:
     With a simulated camera the object is placed in the simulation instead."""
 
     def __init__(self, cfg: JoystickCfg, say: Callable[[str], None], world: SimWorld | None = None,
-                 enter: Callable[[], bool] = enter_pressed) -> None:
+                 enter: Callable[[], bool] = enter_pressed, start_label: str | None = None) -> None:
         self.cfg, self.say, self.world, self.enter = cfg, say, world, enter
+        self.start_label = start_label or cfg.start_button  # what the person is told to press
         self._armed = False
 
     def _pressed(self, stick: JoystickState, button: str) -> bool:
@@ -87,7 +88,7 @@ class HumanPresenter:
         else:
             where = (f"put the object at place {place_index + 1} (x {place.x_m:.3f} m, "
                      f"y {place.y_m:.3f} m)")
-        self.say(f"trial {index + 1}/{total}: {where}; press {self.cfg.start_button} or "
+        self.say(f"trial {index + 1}/{total}: {where}; press {self.start_label} or "
                  "Enter to start")
         # a press must begin after the prompt: a button still held from before does not count
         released = {"ok": False}

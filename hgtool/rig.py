@@ -43,7 +43,8 @@ class CameraCfg(Section):
 
 class JoystickCfg(Section):
     device: str = "sim"
-    """"sim", "auto" (find the force-feedback stick) or "/dev/input/eventN"."""
+    """"sim", "auto" (find the force-feedback stick), "/dev/input/eventN", or "browser"
+    (a person at the live view's page)."""
     axis_signs: list[Sign] = Field(default_factory=lambda: [1.0, 1.0], min_length=2, max_length=2)
     force_signs: list[Sign] = Field(default_factory=lambda: [1.0, 1.0], min_length=2, max_length=2)
     gain: float = Field(1.0, ge=0, le=1)

@@ -193,7 +193,8 @@ class Session:
                 self.presenter = self.hooks.presenter(self)
             opened += [self.camera, self.haptics]
             # the view before the recording: a busy port must not leave an empty file behind
-            self.view = devices.open_view(self.rig, self.opts, self.sources, self.intrinsics.center)
+            self.view = devices.open_view(self.rig, self.opts, self.sources, self.intrinsics.center,
+                                          self.haptics)
             self.foxglove = devices.open_foxglove(self.opts)
             disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
                 self.faults.at else None

@@ -21,19 +21,25 @@ import threading
 import time
 from collections.abc import Iterator
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import cv2
 import numpy as np
 
+from hgtool.errors import BadInput
 from hgtool.guidance.vision import paper_marks
+
+if TYPE_CHECKING:
+    from hgtool.browser_stick import BrowserStick
 
 log = logging.getLogger(__name__)
 
 MAX_CLIENTS = 16  # connections served at once; more are turned away at once (503)
 CLIENT_TIMEOUT_S = 5.0  # a client that sends nothing, or reads nothing, this long is dropped
 HEADER_DEADLINE_S = 3.0  # a request not complete by then is dropped (a trickle is no excuse)
-ACCEPT_RATE_HZ, ACCEPT_BURST = 60.0, 30  # new connections taken per second: a viewer needs ~5
+ACCEPT_RATE_HZ, ACCEPT_BURST = 60.0, 30  # new connections taken per second: a viewer needs ~5,
+# a browser operator ~25 (the stick 20 times a second)
+MAX_POST_BYTES = 1024  # a stick message is ~60 bytes
 DISCONNECTS = (BrokenPipeError, ConnectionResetError, ConnectionAbortedError, TimeoutError)
 
 
@@ -127,10 +133,48 @@ PAGE = """<!doctype html>
 <body>
 <img id="view" src="/stream.mjpg" alt="camera">
 <div id="state">connecting…</div>
+<div id="stick"></div>
 <script>
+// A browser operator (hgtool record --operator browser): the keyboard or a gamepad is the
+// stick, sent 20 times a second; nothing is sent unless the session asked for it.
+const keys = new Set();
+addEventListener('keydown', e => {
+  keys.add(e.key.toLowerCase());
+  if (e.key.startsWith('Arrow') || e.key === ' ') e.preventDefault();
+});
+addEventListener('keyup', e => keys.delete(e.key.toLowerCase()));
+addEventListener('blur', () => keys.clear());
+function stick() {
+  let x = 0, y = 0; const buttons = [];
+  if (keys.has('arrowleft') || keys.has('a')) x -= 0.6;
+  if (keys.has('arrowright') || keys.has('d')) x += 0.6;
+  if (keys.has('arrowup') || keys.has('w')) y += 0.6;
+  if (keys.has('arrowdown') || keys.has('s')) y -= 0.6;
+  if (keys.has(' ')) buttons.push('start');
+  if (keys.has('x')) buttons.push('abort');
+  if (keys.has('q')) buttons.push('end');
+  for (const pad of (navigator.getGamepads ? navigator.getGamepads() : [])) {
+    if (!pad) continue;
+    if (Math.abs(pad.axes[0]) > 0.05) x = pad.axes[0];
+    if (Math.abs(pad.axes[1]) > 0.05) y = -pad.axes[1];
+    if (pad.buttons[0] && pad.buttons[0].pressed) buttons.push('start');
+    if (pad.buttons[1] && pad.buttons[1].pressed) buttons.push('abort');
+  }
+  return {x, y, buttons};
+}
+let operating = false;
+async function send() {
+  const s = stick();
+  document.getElementById('stick').textContent =
+    `stick x ${s.x.toFixed(2)}  y ${s.y.toFixed(2)}  ${s.buttons.join(' ')}  ` +
+    '(arrows or WASD; space: start, X: abort, Q: end; or a gamepad)';
+  try { await fetch('/stick', {method: 'POST', body: JSON.stringify(s)}); } catch (e) {}
+  setTimeout(send, 50);
+}
 async function poll() {
   try {
     const s = await (await fetch('/state.json', {cache: 'no-store'})).json();
+    if (s.operator && !operating) { operating = true; send(); }
     document.getElementById('state').textContent =
       `trial ${s.trial}/${s.trials}  place ${s.place}  ` +
       `${s.guided ? 'guided' : 'unguided'}  ${s.phase}  ${s.elapsed_s.toFixed(1)} s`;
@@ -171,7 +215,9 @@ def draw_overlay(image: np.ndarray, target: Any, force: Any, stick: Any, center:
 
 class LiveView:
     def __init__(self, host: str, port: int, center: tuple[float, float], half_side: float,
-                 fps: float = 30.0, quality: int = 80) -> None:
+                 fps: float = 30.0, quality: int = 80, stick: BrowserStick | None = None) -> None:
+        """``stick``: a browser operator's stick, fed by the page's POST /stick."""
+        self.stick = stick
         self.center, self.half_side, self.period, self.quality = center, half_side, 1.0 / fps, quality
         self._latest: tuple[Any, ...] | None = None
         self._state: dict[str, Any] = {"trial": 0, "trials": 0, "place": 0, "guided": False,
@@ -198,7 +244,8 @@ class LiveView:
                 if path == "/":
                     self._send(200, "text/html; charset=utf-8", PAGE.encode())
                 elif path == "/state.json":
-                    self._send(200, "application/json", json.dumps(view._state).encode())
+                    state = {**view._state, "operator": view.stick is not None}
+                    self._send(200, "application/json", json.dumps(state).encode())
                 elif path == "/frame.jpg":
                     with view._watching():
                         view._new.set()  # draw the newest frame now, not at the next tick
@@ -208,6 +255,26 @@ class LiveView:
                     self.stream()
                 else:
                     self._send(404, "text/plain", b"not found")
+
+            def do_POST(self) -> None:
+                server = cast(BoundedServer, self.server)
+                server.request_read(self.request)
+                if self.path.split("?")[0] != "/stick" or view.stick is None:
+                    self._send(404, "text/plain", b"not found")
+                    return
+                try:
+                    size = int(self.headers.get("Content-Length", "0"))
+                except ValueError:
+                    size = -1
+                if not 0 < size <= MAX_POST_BYTES:
+                    self._send(413 if size > MAX_POST_BYTES else 400, "text/plain", b"")
+                    return
+                try:
+                    view.stick.update(json.loads(self.rfile.read(size)))
+                except (ValueError, BadInput) as exc:
+                    self._send(400, "text/plain", str(exc).encode()[:200])
+                    return
+                self._send(204, "text/plain", b"")
 
             def _send(self, code: int, kind: str, body: bytes) -> None:
                 self.send_response(code)

@@ -248,6 +248,10 @@ def test_the_pulse_goes_on_through_the_power_wait(monkeypatch):
     try:
         arm = P2OSArm(sim.path, fast_rig(power_wait_s=0.5).arm, power=True).connect()
         arm.close()
+        deadline = time.monotonic() + 3  # the simulator reads what was sent on its own thread
+        while not any(s[0] == p2.ARM_SPEED for s in frames_sent(sim)) and \
+                time.monotonic() < deadline:
+            time.sleep(0.02)
         sent = frames_sent(sim)
     finally:
         sim.stop()
