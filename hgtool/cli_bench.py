@@ -23,7 +23,8 @@ app.add_typer(bench, name="bench")
 @bench.command("centering")
 def bench_centering(
     operator: Annotated[str, typer.Option(
-        help="sim (the simulated person) or human (a person on the rig file's devices).")] = "sim",
+        help="sim (the simulated person), human (a person on the rig file's devices) or browser "
+        "(a person at the live view's page, on the simulated rig).")] = "sim",
     trials: Annotated[int, typer.Option(min=2, max=MAX_TRIALS, help="Trials per condition.")] = 20,
     places: Annotated[int, typer.Option(min=1, max=MAX_PLACES, help="Places the trials rotate over.")] = 5,
     seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="Seed of the first simulated person.")] = 0,

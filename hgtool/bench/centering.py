@@ -82,8 +82,8 @@ def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, p
     """``people``: simulated people per condition (seeds seed, seed+1, …), whose trials are
     pooled: one simulated person's 10-trial means vary by ~5%, the model's expected times do
     not. A study with a real person has one."""
-    if operator not in ("sim", "human"):
-        raise BadInput(f"--operator: expected sim or human, got {operator!r}")
+    if operator not in ("sim", "human", "browser"):
+        raise BadInput(f"--operator: expected sim, human or browser, got {operator!r}")
     people = people if operator == "sim" else 1
     out.mkdir(parents=True, exist_ok=True)
     names = [f"{c}{'' if people == 1 else f'-{p + 1}'}.mcap" for c, _ in CONDITIONS
@@ -98,7 +98,7 @@ def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, p
     timeouts: dict[str, int] = {}
     recordings: dict[str, list[Path]] = {}
     for name, guidance in CONDITIONS:
-        if say is not None and operator == "human":
+        if say is not None and operator != "sim":
             say(f"condition: {name} ({trials} trials)")
         paths = [out / (f"{name}.mcap" if people == 1 else f"{name}-{p + 1}.mcap")
                  for p in range(people)]
@@ -110,8 +110,12 @@ def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, p
             runs = run_people(rig, guidance, [seed + p for p in range(people)], trials=trials,  # type: ignore[arg-type]
                               places=places, outs=paths, command=command, done=progress)
         else:
+            # a person: at the rig file's devices, or at the live view's page on the
+            # simulated rig (browser)
+            browser = operator == "browser"
             opts = RecordOptions(out=paths[0], trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
-                                 seed=seed, sim=False, say=say, command=command)
+                                 seed=seed, sim=browser, joystick="browser" if browser else None,
+                                 say=say, command=command)
             runs = [Session(rig, opts, status=status).run()]
         results[name], timeouts[name], recordings[name] = [], 0, paths
         for result in runs:
