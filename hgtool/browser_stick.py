@@ -25,6 +25,8 @@ MAX_BUTTONS = 8
 class BrowserStick(Device):
     """The Haptics of a browser operator (see the module's docs); thread-safe."""
 
+    rendering = "none"  # a keyboard feels nothing: the page's arrow shows the force
+
     def __init__(self, cfg: JoystickCfg, clock: Callable[[], float] = time.monotonic) -> None:
         self.cfg, self.clock = cfg, clock
         self.buttons = {"start": cfg.start_button, "abort": cfg.abort_button,

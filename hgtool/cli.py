@@ -223,6 +223,10 @@ def fftest(
 
     cfg = load_rig(config).joystick.model_copy(update={"force_signs": [1.0, 1.0]})
     haptics = EvdevHaptics(find_device(joystick), cfg)
+    if haptics.rendering != "constant":
+        haptics.close()
+        raise BadInput(f"{joystick}: this device has no directed force (it renders "
+                       f"{haptics.rendering}); fftest finds the signs of an FF_CONSTANT stick")
 
     def play(fx: float, fy: float, duration: float) -> None:
         end = time.monotonic() + duration

@@ -85,12 +85,13 @@ def target_message(target: Target, category: str) -> dict[str, Any]:
     }
 
 
-def force_message(force: GuidanceForce) -> dict[str, Any]:
+def force_message(force: GuidanceForce, rendered: str) -> dict[str, Any]:
+    """``/guidance/force``; ``rendered``: how the device gave it to the hand."""
     return {
         "enabled": force.enabled, "fx": force.fx, "fy": force.fy,
         "k_x": force.k[0], "k_y": force.k[1],
         "waypoint_x": force.waypoint[0], "waypoint_y": force.waypoint[1],
-        "sigma": force.sigma, "category": force.category,
+        "sigma": force.sigma, "category": force.category, "rendered": rendered,
     }
 
 
@@ -226,7 +227,7 @@ class Loop:
             ("/camera/image", t_ns, Image(frame.image)),
             ("/camera/annotations", t_ns, lambda: view_annotations(t_ns, center, half, target)),
             ("/vision/target", t_ns, lambda: target_message(target, force.category)),
-            ("/guidance/force", t_ns, lambda: force_message(force)),
+            ("/guidance/force", t_ns, lambda: force_message(force, self.haptics.rendering)),
             ("/joystick/state", t_ns, {"x": joy.x, "y": joy.y, "twist": joy.twist,
                                        "throttle": joy.throttle, "buttons": list(joy.buttons)}),
             ("/arm/command", t_ns, lambda: joint_states(t_ns, names, command)),

@@ -213,7 +213,8 @@ class TrialRunner:
         t_ns = round(t * 1e9)
         off = GuidanceForce(False, 0.0, 0.0, "none", (0.0, 0.0), (0.0, 0.0),
                             self.rig.guidance.sigma)
-        self.loop.log_event(t_ns, "/guidance/force", force_message(off))
+        self.loop.log_event(t_ns, "/guidance/force",
+                            force_message(off, self.loop.haptics.rendering))
 
     # -- what a person watches --------------------------------------------------------------
 

@@ -185,6 +185,9 @@ def print_devices(found: dict[str, list[dict[str, Any]]]) -> None:
                 continue
             axes = ", ".join(f"{a['code']} {a['min']}..{a['max']}" for a in d["axes"])
             ff = ", ".join(d["force_feedback"]) or "none"
+            # what the guidance would be on it: a directed force, a rumble, or the view only
+            ff += " → guidance: " + ("force" if d["constant_force"] else
+                                      "rumble" if d.get("rumble") else "view only")
             mark = " (SideWinder FF2)" if d["sidewinder_ff2"] else ""
             t.add_row(d["path"], d["name"] + mark, f"{d['vendor']}:{d['product']}", axes, ff)
         err.print(t)

@@ -233,10 +233,10 @@ def test_unplugged_is_a_fault():
     h.close()  # must not raise: the kernel dropped the effect with the device
 
 
-def test_a_stick_without_constant_force_is_refused():
+def test_a_device_without_a_stick_is_refused():
     dev = FakeStick()
-    dev.capabilities = lambda: {ec.EV_ABS: [ec.ABS_X, ec.ABS_Y]}
-    with pytest.raises(RunFault, match="no constant-force effect"):
+    dev.capabilities = lambda: {ec.EV_KEY: [ec.KEY_A]}  # a keyboard
+    with pytest.raises(RunFault, match="has no stick"):
         EvdevHaptics(dev, JoystickCfg())
 
 
@@ -290,3 +290,50 @@ def test_with_zeroes_the_force_and_closes_the_device():
     with hgtool.EvdevHaptics(dev, JoystickCfg()) as stick:
         stick.set_force(0.5, 0.0)
     assert dev.closed and dev.erased  # the effect erased, the device's descriptor closed
+
+
+class FakePad(FakeStick):
+    """An ordinary gamepad: two sticks and buttons, rumble motors, no directed force."""
+
+    name = "Generic X-Box pad"
+    info = SimpleNamespace(vendor=0x045E, product=0x028E)
+
+    def capabilities(self):
+        return {ec.EV_ABS: [ec.ABS_X, ec.ABS_Y], ec.EV_KEY: [ec.BTN_SOUTH, ec.BTN_EAST],
+                ec.EV_FF: [ec.FF_RUMBLE, ec.FF_GAIN]}
+
+
+class PlainPad(FakePad):
+    def capabilities(self):
+        return {ec.EV_ABS: [ec.ABS_X, ec.ABS_Y], ec.EV_KEY: [ec.BTN_SOUTH]}
+
+
+def test_a_gamepad_rumbles_at_the_forces_magnitude():
+    pad = FakePad()
+    h = EvdevHaptics(pad, JoystickCfg(), clock=lambda: 0.0)
+    assert h.rendering == "rumble"
+    h.set_force(0.6, -0.8)  # magnitude 1.0: both motors full
+    assert pad.uploads[-1]["type"] == ec.FF_RUMBLE
+    h.close()
+    assert pad.closed
+
+
+def test_a_pad_without_motors_renders_nothing_but_still_drives():
+    pad = PlainPad()
+    h = EvdevHaptics(pad, JoystickCfg(), clock=lambda: 0.0)
+    assert h.rendering == "none"
+    h.set_force(0.5, 0.0)
+    assert pad.uploads == [] and pad.writes == []  # nothing sent to a pad that cannot take it
+    pad.events.append(SimpleNamespace(type=ec.EV_ABS, code=ec.ABS_X, value=1023))
+    assert h.read().x == pytest.approx(1.0)
+    h.close()
+
+
+def test_auto_prefers_a_directed_force_then_rumble_then_any_stick(monkeypatch):
+    from hgtool.drivers import evdev_haptics
+
+    devices = {"/dev/input/event1": PlainPad(), "/dev/input/event2": FakePad()}
+    monkeypatch.setattr(evdev, "list_devices", lambda: list(devices))
+    monkeypatch.setattr(evdev, "InputDevice", lambda path: devices[path])
+    assert evdev_haptics.find_device("auto") is devices["/dev/input/event2"]
+    assert devices["/dev/input/event1"].closed  # the one not taken is closed

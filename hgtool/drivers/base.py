@@ -94,7 +94,11 @@ class Camera(Protocol):
 
 
 class Haptics(Protocol):
-    """The force-feedback joystick: the stick's state in, the guidance force out."""
+    """The force-feedback joystick: the stick's state in, the guidance force out.
+    ``rendering``: how the force reaches the hand (``constant``: a directed force;
+    ``rumble``: its magnitude only; ``none``: not at all, the live view's arrow shows it)."""
+
+    rendering: str
 
     def set_force(self, fx: float, fy: float) -> None:
         """The force to render, as fractions (−1..1) of the device's maximum."""

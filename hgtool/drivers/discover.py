@@ -44,7 +44,8 @@ def describe_input(dev: Any, ecodes: Any) -> dict[str, Any]:
     return {"path": dev.path, "name": dev.name, "vendor": f"{ident[0]:04x}",
             "product": f"{ident[1]:04x}", "axes": axes,
             "buttons": len(caps.get(ecodes.EV_KEY, [])), "force_feedback": ff,
-            "sidewinder_ff2": ident == SIDEWINDER_FF2, "constant_force": "FF_CONSTANT" in ff}
+            "sidewinder_ff2": ident == SIDEWINDER_FF2, "constant_force": "FF_CONSTANT" in ff,
+            "rumble": "FF_RUMBLE" in ff}
 
 
 def input_devices() -> list[dict[str, Any]]:

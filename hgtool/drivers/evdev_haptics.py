@@ -74,7 +74,8 @@ def _ecodes() -> Any:
 
 
 def find_device(spec: str) -> Any:
-    """The force-feedback stick: ``auto`` or a device path."""
+    """The stick: a device path, or ``auto``: a SideWinder FF2 first, then any device with
+    a directed force (FF_CONSTANT), then a gamepad that can rumble, then any stick."""
     try:
         import evdev
     except ImportError:
@@ -85,34 +86,45 @@ def find_device(spec: str) -> Any:
             return evdev.InputDevice(spec)
         except OSError as exc:
             raise JoystickFault(f"joystick: cannot open {spec}: {exc.strerror}") from None
-    candidates: list[Any] = []
+    ranked: list[tuple[int, Any]] = []  # 0: a directed force, 1: rumble, 2: a stick only
     for path in evdev.list_devices():
         try:
             dev = evdev.InputDevice(path)
         except OSError:
             continue
+        caps = dev.capabilities()
+        effects = caps.get(ecodes.EV_FF, [])
         if (dev.info.vendor, dev.info.product) == SIDEWINDER_FF2 or \
                 "sidewinder force feedback 2" in dev.name.lower():
-            for other in candidates:
-                other.close()
-            return dev
-        if ecodes.FF_CONSTANT in dev.capabilities().get(ecodes.EV_FF, []):
-            candidates.append(dev)
+            rank = -1
+        elif ecodes.FF_CONSTANT in effects:
+            rank = 0
+        elif ecodes.FF_RUMBLE in effects and ecodes.ABS_X in caps.get(ecodes.EV_ABS, []):
+            rank = 1
+        elif ecodes.ABS_X in caps.get(ecodes.EV_ABS, []) and ecodes.EV_KEY in caps:
+            rank = 2
         else:
             dev.close()
-    if candidates:
-        for other in candidates[1:]:  # only the one returned stays open
+            continue
+        ranked.append((rank, dev))
+    if ranked:
+        ranked.sort(key=lambda r: r[0])
+        for _, other in ranked[1:]:  # only the one returned stays open
             other.close()
-        return candidates[0]
-    raise JoystickFault("joystick: no force-feedback joystick found (`hgtool devices` lists what "
-                   "is there)")
+        return ranked[0][1]
+    raise JoystickFault("joystick: no joystick or gamepad found (`hgtool devices` lists what "
+                        "is there)")
 
 
 class EvdevHaptics(Device):
-    """A force-feedback stick through evdev, open from construction (``dev`` from
+    """A stick or gamepad through evdev, open from construction (``dev`` from
     :func:`find_device`); it owns ``dev`` and closes it. ``with`` closes it too.
 
-    Raises: JoystickFault when the device has no constant-force effect, or fails in use."""
+    ``rendering`` says how the guidance reaches the hand: ``constant`` (a directed force,
+    FF_CONSTANT: a SideWinder-class stick), ``rumble`` (FF_RUMBLE at the force's magnitude:
+    an ordinary gamepad; the direction is the live view's arrow) or ``none``.
+
+    Raises: JoystickFault when the device has no stick axis, or fails in use."""
 
     def __init__(self, dev: Any, cfg: JoystickCfg, clock: Callable[[], float] = time.monotonic,
                  ecodes: Any = None) -> None:
@@ -123,8 +135,13 @@ class EvdevHaptics(Device):
         self.dev, self.cfg, self.clock = dev, cfg, clock
         ec = self.ec
         caps = dev.capabilities()
-        if ec.FF_CONSTANT not in caps.get(ec.EV_FF, []):
-            raise JoystickFault(f"joystick: {dev.path} ({dev.name}) has no constant-force effect")
+        effects = caps.get(ec.EV_FF, [])
+        # how the guidance reaches the hand: a directed force, a rumble whose strength is the
+        # force's magnitude (an ordinary gamepad), or not at all (the live view's arrow only)
+        self.rendering = "constant" if ec.FF_CONSTANT in effects else \
+            "rumble" if ec.FF_RUMBLE in effects else "none"
+        if ec.EV_ABS not in caps or ec.ABS_X not in caps.get(ec.EV_ABS, []):
+            raise JoystickFault(f"joystick: {dev.path} ({dev.name}) has no stick (no ABS_X axis)")
         self.axes: dict[str, tuple[int, AxisMap]] = {}
         for name, code, sign in (("x", ec.ABS_X, cfg.axis_signs[0]), ("y", ec.ABS_Y, cfg.axis_signs[1]),
                                  ("twist", ec.ABS_RZ, 1.0), ("throttle", ec.ABS_THROTTLE, 1.0)):
@@ -141,15 +158,19 @@ class EvdevHaptics(Device):
         self.uploads = 0
         self.fault: str | None = None
         self._closed = False
-        self._write(ec.EV_FF, ec.FF_GAIN, round(cfg.gain * 0xFFFF))
-        if cfg.autocenter_off:
-            self._write(ec.EV_FF, ec.FF_AUTOCENTER, 0)
-        self.effect = ff.Effect(
-            ec.FF_CONSTANT, -1, 0, ff.Trigger(0, 0), ff.Replay(REPLAY_INFINITE, 0),
-            ff.EffectType(ff_constant_effect=ff.Constant(0, ff.Envelope(0, 0, 0, 0))))
-        self.effect_id = self._upload()  # the first upload allocates the id: keep it
-        self._write(ec.EV_FF, self.effect_id, 1)  # play (at level 0 until told otherwise)
         self._stop = threading.Event()
+        self.effect_id = -1
+        if self.rendering != "none":
+            self._write(ec.EV_FF, ec.FF_GAIN, round(cfg.gain * 0xFFFF))
+            if cfg.autocenter_off and self.rendering == "constant":
+                self._write(ec.EV_FF, ec.FF_AUTOCENTER, 0)
+            kind = ff.EffectType(ff_constant_effect=ff.Constant(0, ff.Envelope(0, 0, 0, 0))) \
+                if self.rendering == "constant" else ff.EffectType(ff_rumble_effect=ff.Rumble(0, 0))
+            self.effect = ff.Effect(
+                ec.FF_CONSTANT if self.rendering == "constant" else ec.FF_RUMBLE, -1, 0,
+                ff.Trigger(0, 0), ff.Replay(REPLAY_INFINITE, 0), kind)
+            self.effect_id = self._upload()  # the first upload allocates the id: keep it
+            self._write(ec.EV_FF, self.effect_id, 1)  # play (at level 0 until told otherwise)
         self._watchdog = threading.Thread(target=self._watch, name="ff-watchdog", daemon=True)
         self._watchdog.start()
 
@@ -174,9 +195,18 @@ class EvdevHaptics(Device):
         return new_id
 
     def _apply(self, direction: int, level: int) -> None:
-        """Update the one effect in place (same id, same type)."""
-        self.effect.direction = direction
-        self.effect.u.ff_constant_effect.level = level
+        """Update the one effect in place (same id, same type). A rumble has no direction:
+        both motors run at the force's magnitude."""
+        if self.rendering == "constant":
+            self.effect.direction = direction
+            self.effect.u.ff_constant_effect.level = level
+        elif self.rendering == "rumble":
+            strength = min(0xFFFF, level * 2)
+            self.effect.u.ff_rumble_effect.strong_magnitude = strength
+            self.effect.u.ff_rumble_effect.weak_magnitude = strength
+        else:
+            self._sent = (direction, level)
+            return
         self._upload()
         self._sent = (direction, level)
 
@@ -240,10 +270,12 @@ class EvdevHaptics(Device):
         self._stop.set()
         self._watchdog.join(timeout=1)
         ec = self.ec
-        for step in (lambda: self.dev.write(ec.EV_FF, self.effect_id, 0),
-                     lambda: self.dev.erase_effect(self.effect_id),
-                     lambda: self.cfg.autocenter_off and
-                     self.dev.write(ec.EV_FF, ec.FF_AUTOCENTER, AUTOCENTER_FULL)):
+        steps = [] if self.rendering == "none" else [
+            lambda: self.dev.write(ec.EV_FF, self.effect_id, 0),
+            lambda: self.dev.erase_effect(self.effect_id)]
+        if self.rendering == "constant" and self.cfg.autocenter_off:
+            steps.append(lambda: self.dev.write(ec.EV_FF, ec.FF_AUTOCENTER, AUTOCENTER_FULL))
+        for step in steps:
             try:
                 step()
             except OSError as exc:  # a device that is gone has dropped its effects already

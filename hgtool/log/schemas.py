@@ -100,6 +100,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "enabled": {"type": "boolean"}, "fx": _NUM, "fy": _NUM,
         "k_x": _NUM, "k_y": _NUM, "waypoint_x": _NUM, "waypoint_y": _NUM, "sigma": _NUM,
         "category": {"type": "string"},
+        "rendered": {"enum": ["constant", "rumble", "none"]},
     }),
     "hgtool.JoystickState": _obj("hgtool.JoystickState", {
         "x": _NUM, "y": _NUM, "twist": _NUM, "throttle": _NUM,

@@ -61,6 +61,8 @@ class SimCamera:
 class SimHaptics:
     """The stick in the simulated person's hand, with the force rendered on it."""
 
+    rendering = "constant"
+
     def __init__(self, world: SimWorld, clock: Clock, faults: Faults = NO_FAULTS) -> None:
         self.world, self.clock, self.faults = world, clock, faults
         self.t0 = clock.now()
