@@ -23,7 +23,7 @@ app = typer.Typer(
 err = ui.err
 # Bounds of counts a person might mistype: a run of more would take days, not finish
 MAX_TRIALS, MAX_PLACES, MAX_STEPS, MAX_SEED = 10_000, 1_000, 1_000_000, 2**32 - 1
-BAUDS = (9600, 19200, 38400, 57600, 115200)  # the rig file's [arm] baud choices
+BAUDS = (9600, 19200, 38400, 57600, 115200, 1000000)  # the rig file's [arm] baud choices
 
 ConfigOpt = Annotated[
     Path | None,
@@ -103,7 +103,9 @@ def record(
         "--arm-port", help="Drive the arm through its real driver on this serial port "
         "(with --sim: a simulated controller from `hgtool sim-arm`).")] = None,
     arm_protocol: Annotated[str | None, typer.Option(
-        "--arm-protocol", help="p2os (Pioneer Arm) or ssc32; default: the rig file's.")] = None,
+        "--arm-protocol", help="p2os (Pioneer Arm), ssc32 or feetech (STS3215 servos: an "
+        "SO-101; without torque it falls under gravity, see [arm] torque_at_exit); default: "
+        "the rig file's.")] = None,
     baud: Annotated[int | None, typer.Option(
         "--baud", help=f"Serial rate ({', '.join(map(str, BAUDS))}); default: the rig file's.")
                     ] = None,
@@ -165,7 +167,9 @@ def record(
 
 @app.command("sim-arm")
 def sim_arm(
-    protocol: Annotated[str, typer.Option(help="p2os (Pioneer Arm controller) or ssc32.")] = "p2os",
+    protocol: Annotated[str, typer.Option(
+        help="p2os (Pioneer Arm controller), ssc32, or feetech (a chain of STS3215 servos, "
+        "as in an SO-101).")] = "p2os",
     config: ConfigOpt = None,
     init_s: Annotated[float, typer.Option(
         min=0.0, max=10.0, help="How long ARM_INIT keeps the controller busy (s).")] = 0.7,
@@ -178,7 +182,12 @@ def sim_arm(
     import time
 
     from hgtool.rig import load_rig
-    from hgtool.sim.pty_arm import P2OSController, PtyController, SSC32Controller
+    from hgtool.sim.pty_arm import (
+        FeetechController,
+        P2OSController,
+        PtyController,
+        SSC32Controller,
+    )
 
     rig = load_rig(config)
     sim: PtyController
@@ -186,8 +195,10 @@ def sim_arm(
         sim = P2OSController(rig, init_s=init_s)
     elif protocol == "ssc32":
         sim = SSC32Controller(rig)
+    elif protocol == "feetech":
+        sim = FeetechController(rig)
     else:
-        raise BadInput(f"--protocol: expected p2os or ssc32, got {protocol!r}")
+        raise BadInput(f"--protocol: expected p2os, ssc32 or feetech, got {protocol!r}")
     import signal
 
     def stop(signum: int, frame: object) -> None:

@@ -36,8 +36,8 @@ def device_sources(rig: Rig, opts: RecordOptions) -> dict[str, str]:
         arm = "sim" if opts.sim else rig.arm.protocol
         if arm != "sim" and not rig.arm.port:
             raise BadInput(f"[arm] port: the {arm} arm needs a serial port (or --arm-port)")
-    if arm not in ("sim", "p2os", "ssc32"):
-        raise BadInput(f"--arm-protocol: expected p2os or ssc32, got {arm!r}")
+    if arm not in ("sim", "p2os", "ssc32", "feetech"):
+        raise BadInput(f"--arm-protocol: expected p2os, ssc32 or feetech, got {arm!r}")
     if joystick == "sim" and camera != "sim":
         raise BadInput("the simulated person (joystick \"sim\") watches the simulated camera: "
                        "give a real joystick with a real camera")
@@ -57,6 +57,11 @@ def open_arm(rig: Rig, opts: RecordOptions, kind: str, world: SimWorld | None, c
 
         arm: Arm = P2OSArm(port, rig.arm, baud=opts.baud, speed_scale=opts.speed,
                            power=not gated).connect()
+    elif kind == "feetech":
+        from hgtool.drivers.feetech import FeetechArm
+
+        arm = FeetechArm(port, rig.arm, baud=opts.baud, speed_scale=opts.speed,
+                         power=not gated).connect()
     else:
         from hgtool.drivers.ssc32 import SSC32Arm
 

@@ -77,6 +77,10 @@ class JointCfg(Section):
     us_per_90: float = Field(1000.0, gt=0, le=2000)
     us_min: int = Field(500, ge=500, le=2500)
     us_max: int = Field(2500, ge=500, le=2500)
+    # Feetech only: the servo's bus id (default: its place in the list, from 1) and the
+    # step at which the joint is at 0° (the servo's own limits are read from it)
+    servo_id: int | None = Field(None, ge=0, le=253)
+    steps_center: int = Field(2048, ge=0, le=4095)
 
     @model_validator(mode="after")
     def _ordered(self) -> JointCfg:
@@ -103,9 +107,9 @@ def _default_joints() -> list[JointCfg]:
 
 
 class ArmCfg(Section):
-    protocol: Literal["sim", "p2os", "ssc32"] = "sim"
+    protocol: Literal["sim", "p2os", "ssc32", "feetech"] = "sim"
     port: str = ""
-    baud: Literal[9600, 19200, 38400, 57600, 115200] = 9600
+    baud: Literal[9600, 19200, 38400, 57600, 115200, 1000000] = 9600
     """Bits per second, a whole number (9600.0 is refused: a TOML float is not a baud rate)."""
     joints: list[JointCfg] = Field(default_factory=_default_joints, min_length=6, max_length=6)
     home_deg: list[Degrees] = Field(
@@ -121,6 +125,9 @@ class ArmCfg(Section):
         max_length=3,
     )
     at_exit: Literal["park", "stop", "home"] = "park"
+    torque_at_exit: Literal["hold", "release"] = "hold"
+    """Feetech: after the ending pose, keep the servos' torque on (hold) or release it (an
+    SO-101 without torque falls under gravity)."""
     home_timeout_s: float = Field(5.0, gt=0, le=60)
     # P2OS connection timings (the controller's; unverified, hence configurable)
     init_wait_s: float = Field(0.7, ge=0, le=10)

@@ -74,7 +74,6 @@ class P2OSArm(SerialLink):
         self.joints: list[TickJoint] = []
         self.skipped = 0  # packets of types this driver does not use
         self._sent: list[int | None] = [None] * 6
-        self._closed = False
         self.powered = False
         self._stop = threading.Event()
         self._reader = threading.Thread(target=self._read_loop, name="p2os-reader", daemon=True)
@@ -222,10 +221,7 @@ class P2OSArm(SerialLink):
 
     def close(self) -> None:
         """Park, stop or go home as the rig file says, stop the status stream, CLOSE."""
-        if self._closed:
-            return
-        self._closed = True
-        if not self.connected:
+        if not self._begin_close():
             return
         try:
             if self.fault is None and self.powered:

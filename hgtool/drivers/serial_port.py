@@ -43,6 +43,7 @@ class SerialLink(Device):
         self.port_name, self._baud, self._timeout_s = port, baud, timeout_s
         self._open_serial = open_serial
         self.connected = False
+        self._closed = False
         self._lock = threading.Lock()
         self.fault: str | None = None
 
@@ -52,6 +53,14 @@ class SerialLink(Device):
         if not self.connected:
             self.serial = open_port(self.port_name, self._baud, self._timeout_s, self._open_serial)
             self.connected = True
+
+    def _begin_close(self) -> bool:
+        """True the first time a connected link is closed: ``close()`` is safe to call twice,
+        and before ``connect()``."""
+        if self._closed:
+            return False
+        self._closed = True
+        return self.connected
 
     def _write(self, data: bytes) -> None:
         try:

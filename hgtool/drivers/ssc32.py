@@ -70,7 +70,6 @@ class SSC32Arm(SerialLink):
         self._sent: list[int | None] = [None] * 6
         self._us: list[int] | None = None
         self._seen = 0.0
-        self._closed = False
         self.version = ""
         self._stop = threading.Event()
         self._poller = threading.Thread(target=self._poll_loop, name="ssc32-poll", daemon=True)
@@ -167,10 +166,7 @@ class SSC32Arm(SerialLink):
 
     def close(self) -> None:
         """Home (``park``/``home``) or hold as the rig file says, stop polling, close the port."""
-        if self._closed:
-            return
-        self._closed = True
-        if not self.connected:
+        if not self._begin_close():
             return
         try:
             if self.fault is None:

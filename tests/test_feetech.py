@@ -1,0 +1,153 @@
+"""The Feetech STS3215 chain (SO-100/SO-101): packets, the driver over a simulated chain on a
+pseudo-terminal, and the same safety and fault cases as the P2OS arm."""
+
+import math
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hgtool.drivers import feetech_protocol as ft
+from hgtool.drivers.feetech import FeetechArm, rad_to_steps, steps_to_rad
+from hgtool.errors import ArmFault
+from hgtool.log.reader import read_recording
+from hgtool.rig import Rig
+from hgtool.session import RecordOptions, Session
+from hgtool.sim.pty_arm import FeetechController
+
+RIG = Rig()
+FAST = RIG.model_copy(update={"arm": RIG.arm.model_copy(update={
+    "reply_timeout_s": 0.3, "home_timeout_s": 2.0})})
+
+
+@pytest.fixture
+def chain():
+    sim = FeetechController(FAST).start()
+    yield sim
+    sim.stop()
+
+
+def sent(sim) -> list[tuple[int, int, bytes]]:
+    time.sleep(0.1)  # the simulator reads what was sent on its own thread
+    return list(ft.PacketReader().feed(bytes(sim.received)))
+
+
+def test_reference_packets():
+    # Feetech's manual: PING to servo 1, and a READ of 2 bytes at 56 from servo 1
+    assert ft.packet(1, ft.PING) == bytes([0xFF, 0xFF, 0x01, 0x02, 0x01, 0xFB])
+    assert ft.packet(1, ft.READ, bytes([56, 2])) == bytes([0xFF, 0xFF, 0x01, 0x04, 0x02,
+                                                           0x38, 0x02, 0xBE])
+    # SYNC_WRITE LEN = (L + 1)·N + 4
+    p = ft.sync_write(ft.GOAL_POSITION, {1: ft.u16(2048), 2: ft.u16(1000)})
+    assert p[3] == (2 + 1) * 2 + 4
+
+
+@given(st.integers(-32767, 32767))
+def test_sign_magnitude_round_trip(value):
+    raw = ft.to_sign_magnitude(value)
+    assert 0 <= raw < 1 << 16 and ft.from_sign_magnitude(raw) == value
+    assert (raw >> 15) == (value < 0)
+
+
+@settings(max_examples=60, derandomize=True)
+@given(st.lists(st.tuples(st.integers(0, 253), st.binary(max_size=6)), min_size=1, max_size=5),
+       st.binary(max_size=8), st.data())
+def test_the_reader_resyncs_after_garbage_and_bad_checksums(packets, junk, data):
+    stream = b""
+    for servo, params in packets:
+        bad = bytearray(ft.packet(servo, 0, params))
+        bad[-1] ^= 0xFF  # a corrupted copy first: dropped
+        stream += bytes(bad) + junk.replace(b"\xff", b"") + ft.packet(servo, 0, params)
+    reader = ft.PacketReader()
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(stream)), max_size=5)))
+    got = []
+    for a, b in zip([0, *cuts], [*cuts, len(stream)], strict=True):
+        got += list(reader.feed(stream[a:b]))
+    assert got == [(s, 0, p) for s, p in packets]
+
+
+def test_steps_and_radians():
+    j = RIG.arm.joints[1]  # sign −1
+    assert steps_to_rad(rad_to_steps(0.3, j), j) == pytest.approx(0.3, abs=2 * math.pi / 4096)
+    assert rad_to_steps(0.0, j) == 2048
+
+
+def test_connect_reads_the_servos_own_limits_and_powers_nothing(chain):
+    chain.regs[1][ft.MIN_POSITION_LIMIT:ft.MIN_POSITION_LIMIT + 4] = \
+        ft.u16(1500) + ft.u16(2600)  # this servo is narrower than the rig file says
+    arm = FeetechArm(chain.path, FAST.arm)
+    assert not arm.connected
+    with arm:
+        assert arm.models == [ft.STS3215] * 6 and not arm.powered
+        lo, hi = sorted((steps_to_rad(1500, FAST.arm.joints[0]),
+                         steps_to_rad(2600, FAST.arm.joints[0])))
+        assert arm.limits.low[0] == pytest.approx(lo) and arm.limits.high[0] == pytest.approx(hi)
+        arm.command([1.0] * 6)  # not powered: nothing is sent
+        assert not any(i == ft.SYNC_WRITE and p[0] == ft.GOAL_POSITION
+                       for _, i, p in sent(chain))
+    assert chain.torque_writes == []  # never powered, never released
+
+
+def test_power_sets_goals_first_and_commands_stay_within_the_servos_limits(chain):
+    with FeetechArm(chain.path, FAST.arm) as arm:
+        arm.power_on()
+        writes = [(p[0]) for _, i, p in sent(chain) if i == ft.SYNC_WRITE]
+        assert writes.index(ft.GOAL_POSITION) < writes.index(ft.TORQUE_ENABLE)
+        arm.command([math.radians(170), *arm.state().positions[1:]])
+        time.sleep(0.1)
+        goal = ft.from_sign_magnitude(ft.read_u16(chain.regs[1], ft.GOAL_POSITION))
+        lo, hi = (ft.read_u16(chain.regs[1], a) for a in (ft.MIN_POSITION_LIMIT,
+                                                          ft.MAX_POSITION_LIMIT))
+        assert lo <= goal <= hi and goal in (lo, hi)  # clamped by the driver, at the limit
+        deadline = time.monotonic() + 3  # 1024 steps at 3000 steps/s, and the pty's pace
+        while any(arm.state().moving) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert abs(arm.state().positions[0]) == pytest.approx(math.radians(90), abs=0.01)
+
+
+@pytest.mark.parametrize(("torque", "released"), [("hold", False), ("release", True)])
+def test_the_end_goes_home_then_holds_or_releases(torque, released):
+    rig = FAST.model_copy(update={"arm": FAST.arm.model_copy(update={"torque_at_exit": torque})})
+    sim = FeetechController(rig).start()
+    try:
+        with FeetechArm(sim.path, rig.arm, power=True) as arm:
+            arm.command([math.radians(30), *arm.state().positions[1:]])
+            time.sleep(0.2)
+        home = rad_to_steps(math.radians(rig.arm.home_deg[0]), rig.arm.joints[0])
+        assert abs(sim.position[1] - home) <= 2  # back home before anything else
+        assert (sim.torque_writes[-1][1] == 0) == released
+    finally:
+        sim.stop()
+
+
+def test_a_silent_chain_is_a_fault_and_with_closes_everything(chain):
+    fds = len(os.listdir("/proc/self/fd"))
+    chain.fault_silent = True
+    with pytest.raises(ArmFault, match="did not answer"):
+        FeetechArm(chain.path, FAST.arm).connect()
+    assert len(os.listdir("/proc/self/fd")) == fds
+
+
+def test_a_session_through_the_driver_and_a_chain_that_falls_silent(tmp_path):
+    sim = FeetechController(FAST).start()
+    try:
+        result = Session(FAST, RecordOptions(out=tmp_path / "r.mcap", trials=2, seed=2,
+                                             command="test", view=False, arm_port=sim.path,
+                                             arm_protocol="feetech")).run()
+        assert result.fault is None and all(t.centered for t in result.trials)
+        threading.Timer(1.0, lambda: setattr(sim, "fault_silent", True)).start()
+        result = Session(FAST, RecordOptions(out=tmp_path / "f.mcap", trials=2, seed=2,
+                                             command="test", view=False, arm_port=sim.path,
+                                             arm_protocol="feetech")).run()
+        assert result.fault is not None and "did not answer" in result.fault
+        rec = read_recording(tmp_path / "f.mcap")
+        assert rec.complete
+        force = rec.topic("/guidance/force")[-1].data
+        assert (force["fx"], force["fy"]) == (0.0, 0.0)
+        assert np.isfinite([m.data["joints"][0]["position"] for m in rec.topic("/arm/state")]).all()
+    finally:
+        sim.stop()
