@@ -141,6 +141,8 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
         "work_ms": summary_ms(work, 0.001),
         "ticks_over_budget": int(sum(1 for w in work if w > budget_us)),
         "rate_hz": result.frames / wall if wall else float("nan"),
+        # rig time over wall time: how much faster than real time the simulation runs
+        "sim_speed": result.duration_s / result.wall_s if result.wall_s else float("nan"),
         "cpu_pct": 100.0 * cpu / wall if wall else float("nan"),
         "dropped_frames": result.dropped_frames,
         **({"turned_away": session.view.server.turned_away} if attack and session.view else {}),

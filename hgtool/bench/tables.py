@@ -206,4 +206,5 @@ def print_loop_bench(r: dict[str, Any]) -> None:
         err.print(f"{run['mode']}: {run['ticks']} ticks in {run['wall_s']:.1f} s "
                   f"({run['rate_hz']:.0f} per s), {run['ticks_over_budget']} over the budget, "
                   f"CPU {run['cpu_pct']:.0f}% of one core, dropped frames {run['dropped_frames']}")
-    err.print(f"sustainable rate (loop and writer together): {r['sustainable_hz']:.0f} frames/s")
+    err.print(f"sustainable rate (loop and writer together): {r['sustainable_hz']:.0f} frames/s; "
+              f"the simulation runs {r['fast']['sim_speed']:.1f}× real time")
