@@ -333,41 +333,8 @@ def plot(
     err.print(f"{out}: {len(series)} trial(s)")
 
 
-export = typer.Typer(help="Write recordings in other tools' formats.", no_args_is_help=True)
-app.add_typer(export, name="export")
-
-
-@export.command("lerobot")
-def export_lerobot(
-    recordings: Annotated[list[Path], typer.Argument(
-        help="MCAP recordings, or folders of them.", show_default=False)],
-    root: Annotated[Path, typer.Option("--root", help="The dataset folder to create (must not "
-                                       "exist).", file_okay=False, show_default=False)],
-    repo_id: Annotated[str, typer.Option("--repo-id", help="The dataset's name, as LeRobot "
-                                         "and the Hugging Face Hub take it.")] = "hgtool/demonstrations",
-    task: Annotated[str | None, typer.Option("--task", help="The task text of every episode.")
-                    ] = None,
-    include_failed: Annotated[bool, typer.Option(
-        "--include-failed", help="Also the trials that timed out or were aborted.")] = False,
-    as_json: JsonOpt = False,
-) -> None:
-    """A LeRobotDataset v3.0 of the recordings' trials, one episode per trial: the wrist
-    camera as AV1 video, the arm's state and commands, the guidance force and the target.
-    Needs pip install 'hgtool\\[lerobot]'."""
-    from hgtool.export.lerobot import DEFAULT_TASK
-    from hgtool.export.lerobot import export as to_lerobot
-
-    with err.status("exporting"):
-        result = to_lerobot(recordings, root, repo_id=repo_id, task=task or DEFAULT_TASK,
-                            include_failed=include_failed)
-    err.print(f"{result['root']}: {result['episodes']} episodes, {result['frames']} frames at "
-              f"{result['fps']} fps ({result['filled_frames']} dropped frames filled)")
-    if as_json:
-        ui.print_json(result)
-
-
 # the other commands register themselves on ``app`` when imported
-from hgtool import cli_bench, cli_learn  # noqa: E402, F401
+from hgtool import cli_bench, cli_learn, cli_tools  # noqa: E402, F401
 
 
 def _click_error(name: str) -> type[Exception]:

@@ -81,6 +81,10 @@ class JointCfg(Section):
     # step at which the joint is at 0° (the servo's own limits are read from it)
     servo_id: int | None = Field(None, ge=0, le=253)
     steps_center: int = Field(2048, ge=0, le=4095)
+    steps_min: int | None = Field(None, ge=0, le=4095)
+    """Feetech: the range ``hgtool calibrate-arm`` saw the joint move through (commands stay
+    inside it and inside the servo's own limits)."""
+    steps_max: int | None = Field(None, ge=0, le=4095)
 
     @model_validator(mode="after")
     def _ordered(self) -> JointCfg:
@@ -88,6 +92,10 @@ class JointCfg(Section):
             raise ValueError(f"expected min <= center <= max, got {self.min}, {self.center}, {self.max}")
         if not self.us_min < self.us_max:
             raise ValueError(f"expected us_min < us_max, got {self.us_min}, {self.us_max}")
+        if self.steps_min is not None and self.steps_max is not None and \
+                not self.steps_min < self.steps_max:
+            raise ValueError(f"expected steps_min < steps_max, got {self.steps_min}, "
+                             f"{self.steps_max}")
         if not self.us_min <= self.us_center <= self.us_max:
             raise ValueError(f"expected us_min <= us_center <= us_max, got {self.us_min}, "
                              f"{self.us_center}, {self.us_max}")

@@ -117,6 +117,7 @@ def test_the_end_goes_home_then_holds_or_releases(torque, released):
         with FeetechArm(sim.path, rig.arm, power=True) as arm:
             arm.command([math.radians(30), *arm.state().positions[1:]])
             time.sleep(0.2)
+        time.sleep(0.1)  # the simulator reads the last writes on its own thread
         home = rad_to_steps(math.radians(rig.arm.home_deg[0]), rig.arm.joints[0])
         assert abs(sim.position[1] - home) <= 2  # back home before anything else
         assert (sim.torque_writes[-1][1] == 0) == released
@@ -151,3 +152,56 @@ def test_a_session_through_the_driver_and_a_chain_that_falls_silent(tmp_path):
         assert np.isfinite([m.data["joints"][0]["position"] for m in rec.topic("/arm/state")]).all()
     finally:
         sim.stop()
+
+
+def test_calibration_by_hand_writes_each_joints_range_and_zero(chain, tmp_path):
+    """A scripted person: each joint swept by hand (the simulator's servo moved), then
+    the arm at home; the calibrated rig is loaded back and drives within the range."""
+    from hgtool.calibrate_arm import calibrate
+    from hgtool.rig import load_rig
+
+    sweeps = {servo: (1500 + 50 * servo, 2500 - 40 * servo) for servo in range(1, 7)}
+    home_steps = {servo: 2000 + servo for servo in range(1, 7)}
+
+    def script():
+        """Between polls of 'Enter pressed?': each joint to one end, the other, Enter;
+        then the arm at home, Enter."""
+        for servo in range(1, 7):
+            for p in sweeps[servo]:
+                chain.position[servo] = p
+                yield False
+            yield True
+        chain.position.update(home_steps)
+        yield True
+
+    moves = script()
+    start = {servo: round(p) for servo, p in chain.position.items()}  # counts too: it was there
+
+    def person() -> bool:
+        return next(moves)
+
+    with FeetechArm(chain.path, FAST.arm) as arm:
+        calibrated = calibrate(FAST, arm, lambda s: None, person, poll_s=0.0)
+    assert all(v == 0 for _, v in chain.torque_writes)  # torque off while it was measured
+    path = tmp_path / "so101.toml"
+    path.write_text(calibrated.to_toml())
+    rig = load_rig(path)  # the written file is a valid rig file
+    for i, joint in enumerate(rig.arm.joints):
+        seen = (*sweeps[i + 1], start[i + 1])
+        assert (joint.steps_min, joint.steps_max) == (min(seen), max(seen))
+        if i < 5:  # at home, the joint reads the rig's home angle
+            assert steps_to_rad(home_steps[i + 1], joint) == pytest.approx(
+                math.radians(rig.arm.home_deg[i]), abs=2 * math.pi / 4096)
+    with FeetechArm(chain.path, rig.arm, power=True) as arm:  # commands stay in the range
+        arm.command([3.0] * 6)
+        time.sleep(0.1)
+        goal = ft.from_sign_magnitude(ft.read_u16(chain.regs[1], ft.GOAL_POSITION))
+        assert goal in (rig.arm.joints[0].steps_min, rig.arm.joints[0].steps_max)
+
+
+def test_a_joint_not_moved_is_refused(chain):
+    from hgtool.calibrate_arm import calibrate
+    from hgtool.errors import BadInput
+
+    with FeetechArm(chain.path, FAST.arm) as arm, pytest.raises(BadInput, match="moved 0 steps"):
+        calibrate(FAST, arm, lambda s: None, lambda: True, poll_s=0.0)

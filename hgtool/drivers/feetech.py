@@ -117,6 +117,10 @@ class FeetechArm(SerialLink):
                 lo, hi = ft.read_u16(lim, 0), ft.read_u16(lim, 2)
                 if not lo < hi:
                     self._fail(f"arm: servo {servo} reports limits {lo}..{hi}")
+                joint = self.cfg.joints[len(self.step_limits)]
+                if joint.steps_min is not None and joint.steps_max is not None:
+                    # the calibrated range, inside the servo's own limits
+                    lo, hi = max(lo, joint.steps_min), min(hi, joint.steps_max)
                 self.step_limits.append((lo, hi))
             self._present = self._read_positions()
             if self._power_at_connect:
@@ -146,6 +150,16 @@ class FeetechArm(SerialLink):
         self._write(ft.sync_write(ft.GOAL_SPEED, {i: ft.u16(speed) for i in self.ids}))
         self._write(ft.sync_write(ft.TORQUE_ENABLE, {i: b"\x01" for i in self.ids}))
         self.powered = True
+
+    def release(self) -> None:
+        """Torque off on every servo (calibration: the person moves the joints by hand)."""
+        self._write(ft.sync_write(ft.TORQUE_ENABLE, {i: b"\x00" for i in self.ids}))
+        self.powered = False
+
+    def raw_positions(self) -> list[int]:
+        """Each servo's present position, in steps."""
+        self._check()
+        return self._read_positions()
 
     # -- the Arm protocol ------------------------------------------------------------------
 
