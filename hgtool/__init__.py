@@ -30,6 +30,7 @@ _API = {
     "GuidanceForce": "hgtool.guidance.divided_force",
     "P2OSArm": "hgtool.drivers.p2os",
     "SSC32Arm": "hgtool.drivers.ssc32",
+    "FeetechArm": "hgtool.drivers.feetech",
     "EvdevHaptics": "hgtool.drivers.evdev_haptics",
     "find_device": "hgtool.drivers.evdev_haptics",
     "open_camera": "hgtool.drivers.camera",
@@ -58,6 +59,7 @@ __all__ = [
     "DiskFault",
     "DividedForceGuidance",
     "EvdevHaptics",
+    "FeetechArm",
     "GuidanceForce",
     "HgtoolError",
     "JoystickFault",
@@ -81,6 +83,7 @@ __all__ = [
 if TYPE_CHECKING:
     from hgtool.drivers.camera import open_camera
     from hgtool.drivers.evdev_haptics import EvdevHaptics, find_device
+    from hgtool.drivers.feetech import FeetechArm
     from hgtool.drivers.p2os import P2OSArm
     from hgtool.drivers.ssc32 import SSC32Arm
     from hgtool.errors import (
