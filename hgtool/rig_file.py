@@ -69,6 +69,18 @@ def parse_rig(data: dict[str, Any], source: str) -> Rig:
         raise BadInput(f"{source}: {describe_error(exc.errors()[0])}") from None
 
 
+def rig_in_metadata(metadata: Mapping[str, Mapping[str, str]], source: str) -> Rig | None:
+    """The rig a recording was made on, from its ``hgtool`` metadata (None if it says none)."""
+    config = metadata.get("hgtool", {}).get("config")
+    if config is None:
+        return None
+    try:
+        data = tomllib.loads(config)
+    except (tomllib.TOMLDecodeError, RecursionError):
+        raise BadInput(f"{source}: metadata hgtool.config: not a TOML rig file") from None
+    return parse_rig(data, f"{source} (its rig)")
+
+
 def load_rig(path: Path | str | None) -> Rig:
     """The rig described by ``path`` (``None``: the simulated rig's defaults)."""
     if path is None:

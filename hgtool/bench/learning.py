@@ -183,8 +183,7 @@ def compare(trials: Sequence[Trial], sources: Sequence[Source], base: TrainConfi
     ``new_places`` new places (0: none)."""
     from hgtool.replay import draw_new_places
 
-    del sources
-    rig = recorded_rig(trials)
+    rig = recorded_rig(trials, sources)
     simulated = rig is not None and all(t.object_place is not None for t in trials)
     out = Comparison([])
     splits = folds(trials, k, base.seed)

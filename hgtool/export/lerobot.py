@@ -40,6 +40,8 @@ from hgtool import __version__
 from hgtool.errors import BadInput
 from hgtool.learn.dataset import find_recordings
 from hgtool.log.reader import Message, Recording, read_recording
+from hgtool.rig import Rig
+from hgtool.rig_file import rig_in_metadata
 
 CODEBASE_VERSION = "v3.0"
 VIDEO_KEY = "observation.images.wrist"
@@ -303,11 +305,9 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
 
 
 def _camera_fps(rec: Recording) -> int:
-    """The camera's rate, from the rig file in the recording's metadata (30 if it says none)."""
-    import tomllib
-
-    config = rec.metadata.get("hgtool", {}).get("config")
-    fps = tomllib.loads(config).get("camera", {}).get("fps", 30.0) if config else 30.0
+    """The camera's rate, from the rig file in the recording's metadata (the default rig's
+    if it says none)."""
+    fps = (rig_in_metadata(rec.metadata, str(rec.path)) or Rig()).camera.fps
     if not math.isclose(fps, round(fps)):
         raise BadInput(f"{rec.path}: the camera ran at {fps} fps; LeRobot takes whole frame rates")
     return round(fps)

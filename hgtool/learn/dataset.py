@@ -21,16 +21,17 @@ import hashlib
 import json
 import logging
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hgtool import rig_file
 from hgtool.errors import BadInput
 from hgtool.geometry import rig_intrinsics
 from hgtool.log.reader import Recording, read_recording
-from hgtool.rig import Rig, parse_rig
+from hgtool.rig import Rig
 
 log = logging.getLogger(__name__)
 
@@ -88,6 +89,7 @@ class Source:
     sha256: str
     trials: int
     complete: bool
+    rig: Rig | None = field(default=None, compare=False, repr=False)  # it was made on
 
 
 def find_recordings(paths: Iterable[Path | str]) -> list[Path]:
@@ -211,7 +213,8 @@ def load_trials(paths: Sequence[Path | str],
                         len(rec.messages), span)
         got = trials_of(rec, include_failed)
         trials.extend(got)
-        sources.append(Source(str(path), sha256(path), len(got), rec.complete))
+        sources.append(Source(str(path), sha256(path), len(got), rec.complete,
+                              rig_file.rig_in_metadata(rec.metadata, str(path))))
     if not trials:
         raise BadInput("no usable trials in " + ", ".join(map(str, paths)) +
                        ("" if include_failed else " (only centred ones count; see --include-failed)"))
@@ -309,13 +312,10 @@ def without_idle_start(trial: Trial) -> Trial:
                    target=None if trial.target is None else trial.target[k:])
 
 
-def recorded_rig(trials: Sequence[Trial]) -> Rig | None:
-    """The rig the first recording was made on (its metadata's rig file), if it says."""
-    import tomllib
-
-    rec = read_recording(trials[0].source, topics=())
-    config = rec.metadata.get("hgtool", {}).get("config")
-    return None if config is None else parse_rig(tomllib.loads(config), trials[0].source)
+def recorded_rig(trials: Sequence[Trial], sources: Sequence[Source]) -> Rig | None:
+    """The rig the first trial's recording was made on (its metadata's rig file), if it
+    says: read with the recording by :func:`load_trials`, not read again."""
+    return next((s.rig for s in sources if s.path == trials[0].source), None)
 
 
 def camera_geometry(rig: Rig | None) -> dict[str, Any]:

@@ -360,7 +360,7 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
              out: Path | None, progress: Progress = Progress(),
              ask: TeacherFactory | None = None) -> Report:
     train, val = split_trials(trials, cfg.val_fraction, cfg.seed)
-    rig = recorded_rig(trials)
+    rig = recorded_rig(trials, sources)
     taught = teach(train, val, cfg, rig, progress, ask)
     policy, teacher = taught.policy, taught.teacher
     final, mode = taught.held_out(val, cfg)
