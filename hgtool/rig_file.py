@@ -6,12 +6,17 @@ from __future__ import annotations
 import sys
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel, ValidationError
 
 from hgtool.errors import BadInput
-from hgtool.rig import Rig
+
+if TYPE_CHECKING:
+    from hgtool.rig import Rig
+
+# hgtool.rig re-exports load_rig and parse_rig from here: this module takes Rig from it
+# only when called, so that either may be imported first
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -29,6 +34,8 @@ def _key(loc: tuple[int | str, ...]) -> str:
 
 
 def _allowed_keys(loc: tuple[int | str, ...]) -> list[str]:
+    from hgtool.rig import Rig
+
     model: Any = Rig
     for part in loc[:-1]:
         if isinstance(part, int):
@@ -63,6 +70,8 @@ def describe_error(error: Mapping[str, Any]) -> str:
 
 
 def parse_rig(data: dict[str, Any], source: str) -> Rig:
+    from hgtool.rig import Rig
+
     try:
         return Rig.model_validate(data)
     except ValidationError as exc:
@@ -83,6 +92,8 @@ def rig_in_metadata(metadata: Mapping[str, Mapping[str, str]], source: str) -> R
 
 def load_rig(path: Path | str | None) -> Rig:
     """The rig described by ``path`` (``None``: the simulated rig's defaults)."""
+    from hgtool.rig import Rig
+
     if path is None:
         return Rig()
     path = Path(path)
