@@ -315,8 +315,7 @@ def plot(
 ) -> None:
     """Distance from the centre against time and the end-effector path, per trial."""
     from hgtool.bench.figures import plot_recording
-    from hgtool.log.inspection import check_mcap
-    from hgtool.log.reader import read_recording
+    from hgtool.log.reader import check_mcap, read_recording
     from hgtool.log.series import trial_series
 
     check_mcap(recording)

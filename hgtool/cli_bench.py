@@ -310,7 +310,7 @@ def bench_read_cmd(
     """inspect and recover (of the file cut at 60 %) against a plain streaming read of the
     same file with mcap's NonSeekingReader, in one process, alternated: medians, ratios."""
     from hgtool.bench.read import bench_read
-    from hgtool.log.inspection import check_mcap
+    from hgtool.log.reader import check_mcap
 
     check_mcap(recording)
     with err.status(f"reading {recording} {repeats} times each way"):

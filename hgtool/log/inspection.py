@@ -15,7 +15,7 @@ from mcap.writer import CompressionType, Writer
 
 from hgtool.errors import BadInput
 from hgtool.log import files
-from hgtool.log.reader import MAGIC, read_recording
+from hgtool.log.reader import check_mcap, read_recording
 from hgtool.log.scan import RawMessage, Scan, scan
 from hgtool.log.schemas import TOPICS
 from hgtool.log.writer import CHUNK_SIZE
@@ -70,20 +70,7 @@ class Inspection:
         }
 
 
-def check_mcap(path: Path) -> None:
-    try:
-        with path.open("rb") as f:
-            head = f.read(len(MAGIC))
-    except OSError as exc:
-        raise BadInput(f"{path}: cannot read: {exc.strerror}") from None
-    if not head:
-        raise BadInput(f"{path}: empty file")
-    if head != MAGIC:
-        raise BadInput(f"{path}: not an MCAP file")
-
-
 def inspect(path: Path) -> Inspection:
-    check_mcap(path)
     seen: dict[str, list[int]] = {}  # topic → [count, first, last log time]
 
     def tally(topic: str, t: int) -> None:

@@ -100,6 +100,19 @@ WELL_FORMED: dict[str, Callable[[dict[str, Any]], bool]] = {
 }
 
 
+def check_mcap(path: Path) -> None:
+    """BadInput, one line, unless ``path`` is readable and begins as an MCAP file does."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(MAGIC))
+    except OSError as exc:
+        raise BadInput(f"{path}: cannot read the recording: {exc.strerror}") from None
+    if not head:
+        raise BadInput(f"{path}: empty file")
+    if head != MAGIC:
+        raise BadInput(f"{path}: not an MCAP file")
+
+
 def read_recording(path: Path | str, topics: Iterable[str] | None = None,
                    tally: Callable[[str, int], None] | None = None) -> Recording:
     """Every message (JSON-decoded, in log-time order) and the metadata of a recording, in
@@ -117,13 +130,7 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None,
         BadInput: the file cannot be read, or is not MCAP."""
     path = Path(path)
     wanted = set(topics) if topics is not None else None
-    try:
-        with path.open("rb") as stream:
-            head = stream.read(len(MAGIC))
-    except OSError as exc:
-        raise BadInput(f"{path}: cannot read the recording: {exc.strerror}") from None
-    if head != MAGIC:
-        raise BadInput(f"{path}: not an MCAP file")
+    check_mcap(path)
     found = Scan()
     channels: dict[int, str] = {}
     schema_names: dict[int, str] = {}
