@@ -23,6 +23,7 @@ LeRobot's own writer (``meta/info.json``, ``meta/stats.json``, ``meta/tasks.parq
 from __future__ import annotations
 
 import base64
+import bisect
 import json
 import math
 import os
@@ -101,16 +102,16 @@ def episodes_of(rec: Recording, include_failed: bool) -> list[Episode]:
     by_time = {t: {m.log_time: m for m in rec.topic(t)}
                for t in ("/arm/state", "/arm/command", "/guidance/force", "/vision/target")}
     seq = {m.log_time: int(m.data["frame_seq"]) for m in rec.topic("/loop/timing")}
-    images = rec.topic("/camera/image")
+    images = rec.topic("/camera/image")  # in log-time order, as the reader returns them
+    times = [m.log_time for m in images]
     out = []
     for start, end in rec.trial_spans():
         if end is None or (end.data["event"] != "centered" and not include_failed):
             continue
         ep = Episode(str(rec.path), int(start.data["trial"]))
         last_seq: int | None = None
-        for m in images:
-            if not start.log_time <= m.log_time <= end.log_time:
-                continue
+        first = bisect.bisect_left(times, start.log_time)
+        for m in images[first:bisect.bisect_right(times, end.log_time)]:  # this trial's frames
             row = _row(m.log_time, by_time)
             if row is None:
                 continue
