@@ -52,9 +52,9 @@ class RecordOptions:
     command: str = field(default_factory=lambda: shlex.join(["hgtool", *sys.argv[1:]]))
     sim: bool = True  # simulate every device not named below (False: the rig file's devices)
     camera: str | None = None  # overrides the rig file: device index, /dev/videoN or a file
-    joystick: str | None = None  # overrides the rig file: auto or /dev/input/eventN
+    joystick: str | None = None  # overrides the rig file: auto, /dev/input/eventN or browser
     arm_port: str | None = None  # a real arm driver on this port (with sim: a pty simulator)
-    arm_protocol: str | None = None  # p2os or ssc32 (default: the rig file's)
+    arm_protocol: str | None = None  # p2os, ssc32 or feetech (default: the rig file's)
     baud: int | None = None
     faults: tuple[str, ...] = ()
     say: Callable[[str], None] | None = None  # how the session talks to a person
