@@ -43,13 +43,14 @@ def run(args: list[str], cwd: Path) -> tuple[int | str, str]:
     old_argv, old_cwd = sys.argv, os.getcwd()
     sys.argv = ["hgtool", *args]
     os.chdir(cwd)
-    signal.signal(signal.SIGALRM, alarm)
+    previous_alarm = signal.signal(signal.SIGALRM, alarm)
     signal.alarm(60)
     code: int | str
+    from hgtool import ui
+
+    console_file = ui.err._file  # None: it writes to whatever sys.stderr is at the time
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            from hgtool import ui
-
             ui.err.file = err
             main()
         code = 0
@@ -62,11 +63,10 @@ def run(args: list[str], cwd: Path) -> tuple[int | str, str]:
         err.write(f"{type(exc).__name__}: {exc}")
     finally:
         signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous_alarm)
         sys.argv = old_argv
         os.chdir(old_cwd)
-        from hgtool import ui
-
-        ui.err.file = sys.stderr
+        ui.err._file = console_file  # as it was: the tests after this capture it again
     return code, err.getvalue()
 
 
@@ -340,7 +340,9 @@ def recording_inputs(d: Path, rec: Path, model: Path) -> list[tuple[str, list[st
     return out
 
 
-def main() -> None:
+def audit() -> tuple[dict[str, Counter[str]], list[str]]:
+    """Every input run and classified: the table (group → outcome counts) and a line for
+    each input not answered in one line."""
     from hgtool.rig import Rig
     from hgtool.session import RecordOptions, Session
 
@@ -372,6 +374,11 @@ def main() -> None:
                                f"{err.strip().splitlines()[-1] if err.strip() else ''}")
             table[group] = counts
         (d / "readonly").chmod(0o700)
+    return table, bad
+
+
+def main() -> None:
+    table, bad = audit()
     kinds = ("one line", "box", "traceback", "hang", "wrong")
     if "--json" in sys.argv:
         print(json.dumps({"table": {g: dict(c) for g, c in table.items()}, "not_clean": bad}))
