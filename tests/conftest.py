@@ -1,3 +1,6 @@
+import time
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 
@@ -43,3 +46,14 @@ def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, s
         sys.argv = old
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float = 2.0) -> bool:
+    """Poll PREDICATE until true or TIMEOUT s pass: for what another thread (a simulated
+    device on a pty) does in its own time, instead of a fixed sleep that races it."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return bool(predicate())

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import pytest
 
 evdev = pytest.importorskip("evdev")
+from conftest import wait_for  # noqa: E402
 from evdev import ecodes as ec  # noqa: E402
 
 from hgtool.drivers.evdev_haptics import EvdevHaptics, force_to_effect  # noqa: E402
@@ -103,15 +104,6 @@ class Clock:
 def make(**cfg):
     dev, clock = FakeStick(), Clock()
     return EvdevHaptics(dev, JoystickCfg(**cfg), clock=clock), dev, clock
-
-
-def wait_for(predicate, timeout=1.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return False
 
 
 def test_direction_and_level_follow_the_kernels_convention():

@@ -4,6 +4,7 @@ import math
 import time
 
 import pytest
+from conftest import wait_for
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -112,6 +113,12 @@ def frames_sent(sim: P2OSController) -> list[bytes]:
     return list(p2.PacketReader().feed(bytes(sim.received)))
 
 
+def frames_until_close(sim: P2OSController) -> list[bytes]:
+    """Every frame, once the simulator (on its own thread) has read the driver's CLOSE."""
+    assert wait_for(lambda: frames_sent(sim)[-1:] == [bytes([p2.CLOSE])])
+    return frames_sent(sim)
+
+
 def test_handshake_limits_and_state(controller):
     arm = P2OSArm(controller.path, fast_rig().arm, power=True).connect()
     try:
@@ -170,19 +177,17 @@ def test_positions_are_clamped_and_sent_only_when_changed(controller):
 def test_park_then_close_at_exit(controller):
     arm = P2OSArm(controller.path, fast_rig().arm, power=True).connect()
     arm.close()
-    time.sleep(0.1)
-    tail = frames_sent(controller)[-3:]
+    tail = frames_until_close(controller)[-3:]
     assert tail == [bytes([p2.ARM_PARK]), bytes([p2.ARM_STATUS, 0x3B, 0, 0]), bytes([p2.CLOSE])]
-    time.sleep(0.3)  # the controller homes the joints, then powers off
-    assert not controller.powered and not controller.open
+    # the controller homes the joints, then powers off
+    assert wait_for(lambda: not controller.powered and not controller.open)
 
 
 def test_connecting_without_power_moves_nothing(controller):
     arm = P2OSArm(controller.path, fast_rig().arm).connect()
     assert math.degrees(arm.limits.high[0]) == pytest.approx(90.0)  # ARM_INFO was read
     arm.close()
-    time.sleep(0.1)
-    sent = frames_sent(controller)
+    sent = frames_until_close(controller)
     assert not any(s[0] in (p2.ARM_POWER, p2.ARM_POS, p2.ARM_PARK, p2.ARM_HOME) for s in sent)
     assert sent[-1] == bytes([p2.CLOSE])
 
@@ -190,8 +195,7 @@ def test_connecting_without_power_moves_nothing(controller):
 def test_stop_instead_of_park(controller):
     arm = P2OSArm(controller.path, fast_rig(at_exit="stop").arm, power=True).connect()
     arm.close()
-    time.sleep(0.1)
-    assert frames_sent(controller)[-3] == bytes([p2.ARM_STOP, 0x3B, 255, 0])
+    assert frames_until_close(controller)[-3] == bytes([p2.ARM_STOP, 0x3B, 255, 0])
 
 
 def test_no_controller_is_a_clear_fault(tmp_path):
@@ -276,9 +280,6 @@ def test_with_connects_without_power_and_closes_everything(controller):
     assert not arm.connected  # constructing touches nothing
     with arm:
         assert arm.connected and not arm.powered and arm.info is not None
-        time.sleep(0.05)
-    sent = frames_sent(controller)
-    assert bytes([p2.ARM_POWER, 0x3B, 1, 0]) not in sent  # never powered
-    assert sent[-1] == bytes([p2.CLOSE])
+    assert bytes([p2.ARM_POWER, 0x3B, 1, 0]) not in frames_until_close(controller)  # unpowered
     assert open_fds() == before_fds and threading.active_count() == before_threads
     arm.close()  # twice is fine
