@@ -32,7 +32,11 @@ def chain():
 
 
 def sent(sim) -> list[tuple[int, int, bytes]]:
-    time.sleep(0.1)  # the simulator reads what was sent on its own thread
+    """Every packet, once the simulator (reading on its own thread) has gone quiet."""
+    seen = -1
+    while seen != len(sim.received):  # nothing new in 50 ms: it has read all there was
+        seen = len(sim.received)
+        time.sleep(0.05)
     return list(ft.PacketReader().feed(bytes(sim.received)))
 
 
