@@ -19,7 +19,6 @@ same safety gates as the other arms. The packets are :mod:`feetech_protocol`'s.
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import time
@@ -126,8 +125,7 @@ class FeetechArm(SerialLink):
             if self._power_at_connect:
                 self.power_on()
         except BaseException:
-            with contextlib.suppress(*PORT_ERRORS):
-                self.serial.close()
+            self.close_link()
             self._closed = True
             raise
         return self
@@ -217,5 +215,4 @@ class FeetechArm(SerialLink):
         except ArmFault:
             pass
         finally:
-            with contextlib.suppress(*PORT_ERRORS):
-                self.serial.close()
+            self.close_link()

@@ -13,7 +13,6 @@ for joints whose tick changed: at 9600 baud a full set every frame would not fit
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import queue
@@ -241,11 +240,10 @@ class P2OSArm(SerialLink):
 
     def _shutdown(self) -> None:
         self._stop.set()
-        with contextlib.suppress(*PORT_ERRORS):
-            self.serial.close()
-        for thread in (self._reader, self._pulse):
+        for thread in (self._reader, self._pulse):  # they stop within a read timeout
             if thread.is_alive():
                 thread.join(timeout=1)
+        self.close_link()
 
 
 def read_arminfo(reply: bytes, cfg: ArmCfg, port: str) -> tuple[p2.ArmInfo, list[TickJoint]]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 from collections.abc import Callable
@@ -61,6 +62,12 @@ class SerialLink(Device):
             return False
         self._closed = True
         return self.connected
+
+    def close_link(self) -> None:
+        """Close the port, never under a write in progress on another thread (pyserial's
+        write on a port closed under it fails with a TypeError, not a SerialException)."""
+        with self._lock, contextlib.suppress(*PORT_ERRORS):
+            self.serial.close()
 
     def _write(self, data: bytes) -> None:
         try:

@@ -13,7 +13,6 @@ The SSC-32 cannot power the servos down safely (a pulse of 0 lets the arm fall),
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import threading
@@ -81,7 +80,7 @@ class SSC32Arm(SerialLink):
         self.open_link()
         self.version = self._query(b"VER\r", until=b"\r").decode("ascii", "replace").strip()
         if not self.version:
-            self.serial.close()
+            self.close_link()
             self._closed = True
             raise ArmFault(f"arm: no SSC-32 answers on {self.port_name}")
         self._poll_once()
@@ -182,5 +181,4 @@ class SSC32Arm(SerialLink):
             self._stop.set()
             if self._poller.is_alive():
                 self._poller.join(timeout=1)
-            with contextlib.suppress(*PORT_ERRORS):
-                self.serial.close()
+            self.close_link()
