@@ -1,8 +1,15 @@
-"""Pioneer Arm kinematics: forward kinematics of the end-effector and the eye-in-hand camera,
-inverse kinematics for the planar centring motion, and joint limits.
+"""Arm kinematics from a DH table: forward kinematics of the links and the eye-in-hand
+camera, the closed-form inverse kinematics of the planar centring motion, joint limits.
 
-Joints (radians, standard DH, Player's ``kinecalc`` link lengths): θ1 base yaw, θ2 shoulder
-pitch, θ3 elbow pitch, θ4 wrist roll, θ5 wrist pitch. Positive θ2, θ3, θ5 raise the arm.
+Any 5-joint arm of the shape hgtool drives: joint 1 turns the base about the vertical,
+three parallel horizontal "pitch" joints (shoulder, elbow, wrist) fold the arm in the
+vertical plane, one "roll" joint turns the gripper about its axis. The rig file's
+``[arm.kinematics]`` gives its standard DH table, which joints pitch and roll, and how the
+camera's axes sit in the last frame; the default is the Pioneer Arm's.
+
+The Pioneer Arm (radians, standard DH, Player's ``kinecalc`` link lengths): θ1 base yaw,
+θ2 shoulder pitch, θ3 elbow pitch, θ4 wrist roll, θ5 wrist pitch. Positive θ2, θ3, θ5
+raise the arm.
 
     i | θ          | d       | a       | α
     1 | θ1         | 0       | 0.06875 | +90°
@@ -22,7 +29,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -57,37 +65,125 @@ def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     )
 
 
-def link_frames(q: Vector) -> list[np.ndarray]:
-    """Poses (4×4, base frame) of frames 1..5 for joint angles ``q`` (rad, 5 values)."""
-    frames = []
-    pose = np.eye(4)
-    for qi, (offset, d, a, alpha) in zip(q, DH, strict=True):
-        pose = pose @ dh_transform(qi + offset, d, a, alpha)
-        frames.append(pose)
-    return frames
+def axes_matrix(axes: Sequence[str]) -> np.ndarray:
+    """The camera's axes (x right, y down, z optical) named in the gripper frame's: e.g.
+    ("z", "-y", "x") is x_cam = z, y_cam = −y, z_cam = x, as a rotation (columns)."""
+    r = np.zeros((3, 3))
+    for col, name in enumerate(axes):
+        sign = -1.0 if name.startswith("-") else 1.0
+        r["xyz".index(name.lstrip("+-"))][col] = sign
+    if not math.isclose(float(np.linalg.det(r)), 1.0):
+        raise ValueError(f"camera axes {list(axes)} are not a right-handed frame")
+    return r
 
 
-def end_effector(q: Vector) -> np.ndarray:
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass(frozen=True)
+class ArmKinematics:
+    """One arm's geometry: its DH table (θ offset, d, a, α per joint, rad and m), the
+    names of its link frames, which joints pitch (shoulder, elbow, wrist) and roll (all
+    0-based), and the camera's axes in the last frame."""
+
+    dh: tuple[tuple[float, float, float, float], ...] = DH
+    links: tuple[str, ...] = LINKS
+    pitch_joints: tuple[int, int, int] = (1, 2, 4)
+    roll_joint: int = 3
+    camera_axes: tuple[str, str, str] = ("z", "-y", "x")
+
+    def link_frames(self, q: Vector) -> list[np.ndarray]:
+        """Poses (4×4, base frame) of frames 1..n for joint angles ``q`` (rad)."""
+        frames = []
+        pose = np.eye(4)
+        for qi, (offset, d, a, alpha) in zip(q, self.dh, strict=True):
+            pose = pose @ dh_transform(qi + offset, d, a, alpha)
+            frames.append(pose)
+        return frames
+
+    @cached_property
+    def r_gripper_camera(self) -> np.ndarray:
+        return axes_matrix(self.camera_axes)
+
+
+PIONEER = ArmKinematics()
+
+
+def link_frames(q: Vector, arm: ArmKinematics = PIONEER) -> list[np.ndarray]:
+    """Poses (4×4, base frame) of the arm's frames 1..5 for joint angles ``q`` (rad)."""
+    return arm.link_frames(q)
+
+
+def end_effector(q: Vector, arm: ArmKinematics = PIONEER) -> np.ndarray:
     """Pose (4×4) of the gripper frame in the base frame."""
-    return link_frames(q)[-1]
+    return arm.link_frames(q)[-1]
+
+
+@dataclass(frozen=True)
+class PlanarChain:
+    """The arm folded in its vertical plane with the camera looking straight down, in the
+    plane's (reach, height) coordinates: the shoulder's pivot, the upper arm and forearm
+    (length, direction at the zero pose), the wrist pivot → camera vector at the zero pose,
+    the pitch that turns the camera from its zero-pose direction to straight down, and
+    each pitch joint's sense (+1: a positive angle raises the arm)."""
+
+    shoulder: tuple[float, float]
+    upper: tuple[float, float]  # length, direction (rad)
+    fore: tuple[float, float]
+    camera: tuple[float, float]  # wrist pivot → camera at the zero pose
+    down: float  # total pitch (rad) that points the camera straight down
+    senses: tuple[float, float, float]
+
+    @classmethod
+    def of(cls, arm: ArmKinematics, in_gripper: np.ndarray) -> PlanarChain:
+        """Read off the zero pose's forward kinematics (so any DH table of the shape works)."""
+        frames = [np.eye(4), *arm.link_frames(np.zeros(len(arm.dh)))]
+        pivots = [frames[j][[0, 2], 3] for j in arm.pitch_joints]  # joint j turns about z_{j-1}
+        senses = []
+        for j in arm.pitch_joints:
+            along_y = float(frames[j][1, 2])
+            if not math.isclose(abs(along_y), 1.0, abs_tol=1e-6):
+                raise ValueError(f"joint {j + 1} is not a pitch joint: its axis is not horizontal "
+                                 "across the arm at the zero pose")
+            senses.append(-math.copysign(1.0, along_y))  # about +y, a positive angle lowers
+        cam = frames[-1] @ in_gripper
+        optical = cam[:3, 2]
+        if abs(optical[1]) > 1e-6:
+            raise ValueError("the camera does not look within the arm's plane at the zero pose")
+        shoulder, elbow, wrist = pivots
+        upper, fore = elbow - shoulder, wrist - elbow
+        return cls(
+            shoulder=(float(shoulder[0]), float(shoulder[1])),
+            upper=(float(np.hypot(*upper)), math.atan2(upper[1], upper[0])),
+            fore=(float(np.hypot(*fore)), math.atan2(fore[1], fore[0])),
+            camera=(float(cam[0, 3] - wrist[0]), float(cam[2, 3] - wrist[1])),
+            down=_wrap(-math.pi / 2 - math.atan2(optical[2], optical[0])),
+            senses=(senses[0], senses[1], senses[2]),
+        )
 
 
 @dataclass(frozen=True)
 class CameraMount:
-    """Where the camera sits in the gripper frame (m)."""
+    """The eye in hand: the arm it rides on and where it sits in the gripper frame (m)."""
 
     offset: tuple[float, float, float] = (-0.03, 0.035, 0.0)
+    arm: ArmKinematics = field(default=PIONEER)
 
     def in_gripper(self) -> np.ndarray:
         pose = np.eye(4)
-        pose[:3, :3] = R_GRIPPER_CAMERA
+        pose[:3, :3] = self.arm.r_gripper_camera
         pose[:3, 3] = self.offset
         return pose
+
+    @cached_property
+    def planar(self) -> PlanarChain:
+        return PlanarChain.of(self.arm, self.in_gripper())
 
 
 def camera_pose(q: Vector, mount: CameraMount) -> np.ndarray:
     """Pose (4×4) of the camera frame (x right, y down in the image, z optical axis)."""
-    return end_effector(q) @ mount.in_gripper()
+    return mount.arm.link_frames(q)[-1] @ mount.in_gripper()
 
 
 @dataclass(frozen=True)
@@ -107,24 +203,35 @@ def planar_pose(q: Vector, mount: CameraMount) -> PlanarPose:
 
 
 def planar_ik(pose: PlanarPose, mount: CameraMount) -> np.ndarray | None:
-    """Joint angles (rad) that put the camera at ``pose`` looking straight down, elbow up.
+    """Joint angles (rad) that put the camera at ``pose`` looking straight down, elbow up,
+    the roll joint at 0.
 
-    With the gripper pointing down (θ4 = 0, θ2 + θ3 + θ5 = −90°) the gripper frame's x is
-    world-down and its y points away from the base, so the camera offset (m_x, m_y, m_z)
-    is m_y outward and m_x down; the wrist sits L5 above the gripper frame's origin. The
-    shoulder-elbow-wrist triangle is then solved in the arm's vertical plane. ``None``
-    when the pose is out of reach.
+    Looking straight down fixes the last link's direction, so the wrist pivot lies a fixed
+    vector from the camera: W = (reach, height) − R(δ)·c₀, δ the pitch that points the
+    camera down and c₀ the wrist → camera vector at the zero pose. The shoulder → elbow →
+    wrist triangle (upper arm l_u, forearm l_f) is then solved in the plane: the elbow's
+    bend γ = −arccos((|D|² − l_u² − l_f²) / (2 l_u l_f)) with D = W − shoulder (elbow up),
+    the upper arm's direction ψ_u = atan2(D) − atan2(l_f sin γ, l_u + l_f cos γ), and the
+    wrist takes what is left of δ. ``None`` when the pose is out of reach.
     """
-    mx, my, _ = mount.offset
-    wrist_r = pose.reach - my - L1
-    wrist_z = pose.height + mx + L5
-    d = (wrist_r**2 + wrist_z**2 - L2**2 - L4**2) / (2 * L2 * L4)
-    if not -1.0 <= d <= 1.0:
+    chain = mount.planar
+    (sx, sz), (lu, u0), (lf, f0) = chain.shoulder, chain.upper, chain.fore
+    cx, cz = chain.camera
+    cd, sd = math.cos(chain.down), math.sin(chain.down)
+    dx = pose.reach - (cd * cx - sd * cz) - sx
+    dz = pose.height - (sd * cx + cd * cz) - sz
+    c = (dx * dx + dz * dz - lu * lu - lf * lf) / (2 * lu * lf)
+    if not -1.0 <= c <= 1.0:
         return None
-    t3 = -math.acos(d)  # elbow up: the forearm bends down from the upper arm
-    t2 = math.atan2(wrist_z, wrist_r) - math.atan2(L4 * math.sin(t3), L2 + L4 * math.cos(t3))
-    t5 = -math.pi / 2 - t2 - t3
-    return np.array([pose.yaw, t2, t3, 0.0, t5])
+    bend = -math.acos(c)  # elbow up: the forearm bends down from the upper arm
+    psi_u = math.atan2(dz, dx) - math.atan2(lf * math.sin(bend), lu + lf * math.cos(bend))
+    turn_u, turn_e = _wrap(psi_u - u0), _wrap(bend - (f0 - u0))
+    k_s, k_e, k_w = chain.senses
+    q = np.zeros(len(mount.arm.dh))
+    s, e, w = mount.arm.pitch_joints
+    q[0] = pose.yaw
+    q[s], q[e], q[w] = turn_u / k_s, turn_e / k_e, _wrap(chain.down - turn_u - turn_e) / k_w
+    return q
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ def device_sources(rig: Rig, opts: RecordOptions) -> dict[str, str]:
     if opts.arm_port is not None:
         arm = opts.arm_protocol or rig.arm.protocol
         if arm == "sim":
-            raise BadInput("--arm-port: say which protocol with --arm-protocol p2os|ssc32")
+            raise BadInput("--arm-port: say which protocol with --arm-protocol p2os|ssc32|feetech")
     else:
         arm = "sim" if opts.sim else rig.arm.protocol
         if arm != "sim" and not rig.arm.port:

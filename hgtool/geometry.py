@@ -4,12 +4,17 @@ knows about simulated devices."""
 
 from __future__ import annotations
 
+import math
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from hgtool.arm_model import CameraMount, JointLimits
-from hgtool.joints import limits_deg
+from hgtool.arm_model import ArmKinematics, CameraMount, JointLimits
+from hgtool.joints import limits_deg, servo_params
 from hgtool.pinhole import Intrinsics
-from hgtool.rig import Rig
+
+if TYPE_CHECKING:
+    from hgtool.rig import ArmCfg, KinematicsCfg, Rig
 
 
 def rig_intrinsics(rig: Rig) -> Intrinsics:
@@ -17,16 +22,36 @@ def rig_intrinsics(rig: Rig) -> Intrinsics:
     return Intrinsics.from_fov(rig.camera.width, rig.camera.height, rig.camera.fov_diag_deg)
 
 
+def arm_kinematics(arm: ArmCfg) -> ArmKinematics:
+    """The arm's DH model from ``[arm.kinematics]``."""
+    return kinematics(arm.kinematics)
+
+
+def kinematics(k: KinematicsCfg) -> ArmKinematics:
+    """A ``[arm.kinematics]`` table as the model (degrees → radians, joints 0-based)."""
+    p1, p2, p3 = (j - 1 for j in k.pitch_joints)
+    a1, a2, a3 = k.camera_axes
+    return ArmKinematics(
+        dh=tuple((math.radians(t), d, a, math.radians(al)) for t, d, a, al in k.dh),
+        links=tuple(k.links), pitch_joints=(p1, p2, p3), roll_joint=k.roll_joint - 1,
+        camera_axes=(a1, a2, a3))
+
+
+def arm_mount(arm: ArmCfg) -> CameraMount:
+    """The eye in hand: this arm, the camera where ``[arm] camera_offset_m`` puts it."""
+    o = arm.camera_offset_m
+    return CameraMount((o[0], o[1], o[2]), arm_kinematics(arm))
+
+
 def rig_mount(rig: Rig) -> CameraMount:
-    """Where the camera sits on the gripper (``[arm] camera_offset_m``)."""
-    o = rig.arm.camera_offset_m
-    return CameraMount((o[0], o[1], o[2]))
+    """The rig's camera on its arm's gripper."""
+    return arm_mount(rig.arm)
 
 
 def rig_limits(rig: Rig) -> JointLimits:
     """Limits (rad) of joints 1..5 from the rig's joint table (a real arm's own limits,
     where it tells them, take precedence: see the drivers' ``limits``)."""
-    lows, highs = zip(*(limits_deg(j) for j in rig.arm.joints[:5]), strict=True)
+    lows, highs = zip(*(limits_deg(j) for j in servo_params(rig.arm)[:5]), strict=True)
     return JointLimits(np.radians(lows), np.radians(highs))
 
 

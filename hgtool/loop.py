@@ -16,7 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hgtool.arm_model import LINKS, CameraMount, JointLimits, link_frames, rotation_to_quaternion
+from hgtool.arm_model import CameraMount, JointLimits, rotation_to_quaternion
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickState
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
@@ -59,8 +59,8 @@ def tf_message(t_ns: int, q: np.ndarray, mount: CameraMount) -> dict[str, Any]:
     ts = stamp(t_ns)
     transforms = []
     parent, parent_pose = "base", np.eye(4)
-    frames = link_frames(q[:5])
-    for name, pose in zip(LINKS, frames, strict=True):
+    frames = mount.arm.link_frames(q[:5])
+    for name, pose in zip(mount.arm.links, frames, strict=True):
         rel = np.linalg.solve(parent_pose, pose)
         transforms.append(_transform(ts, parent, name, rel))
         parent, parent_pose = name, pose

@@ -208,7 +208,7 @@ def replay_at(rig: Rig, spots: list[PlaceCfg], lengths: list[int] | None, out: P
     trials = []
     for i, r in enumerate(result.trials):
         lt = learned.get(i)
-        learned_path = ee_path(lt.theta) if lt else None
+        learned_path = ee_path(lt) if lt else None
         v = verdicts.get(i) or Judgement(r.centered, r.centered, r.time_ms)
         rt = ReplayTrial(f"place {spots[i].x_m:.3f}, {spots[i].y_m:.3f}", v.held,
                          v.time_to_center_ms, lt.steps if lt else 0,
@@ -216,7 +216,7 @@ def replay_at(rig: Rig, spots: list[PlaceCfg], lengths: list[int] | None, out: P
                          reached=v.reached)
         if taught and learned_path is not None:
             tt = taught[i]
-            taught_path = ee_path(tt.theta)
+            taught_path = ee_path(tt)
             rt.label = f"trial {tt.index}"
             rt.final_mm, rt.final_pct, _ = final_error(learned_path[-1], taught_path)
             rt.taught_xy = taught_path[:, :2]

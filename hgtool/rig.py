@@ -114,6 +114,55 @@ def _default_joints() -> list[JointCfg]:
     return [*joints, JointCfg(name="gripper", min=40, max=200, center=120)]
 
 
+CameraAxis = Literal["x", "-x", "y", "-y", "z", "-z"]
+
+
+def _pioneer_dh() -> list[list[float]]:
+    # the Pioneer Arm's standard DH table (Player's kinecalc lengths; see arm_model)
+    return [[0.0, 0.0, 0.06875, 90.0], [0.0, 0.0, 0.16, 0.0], [90.0, 0.0, 0.0, 90.0],
+            [0.0, 0.13775, 0.0, -90.0], [-90.0, 0.0, 0.11321, 0.0]]
+
+
+def _pioneer_camera_axes() -> list[CameraAxis]:
+    return ["z", "-y", "x"]  # image right = z5, image down = −y5, optical axis = x5
+
+
+class KinematicsCfg(Section):
+    """The arm's geometry (default: the Pioneer Arm's): everything that draws the arm, turns
+    the stick into joint angles or places the simulated camera reads it from here."""
+
+    dh: list[Annotated[list[Annotated[float, Field(ge=-360, le=360)]],
+                       Field(min_length=4, max_length=4)]] = Field(
+        default_factory=_pioneer_dh, min_length=5, max_length=5)
+    """Standard DH, one row a joint: [θ offset (°), d (m), a (m), α (°)]."""
+    links: list[str] = Field(default_factory=lambda: ["link1", "link2", "link3", "link4", "gripper"],
+                             min_length=5, max_length=5)
+    """The frames' names on /tf (the last is the gripper's)."""
+    pitch_joints: list[Annotated[int, Field(ge=2, le=5)]] = Field(
+        default_factory=lambda: [2, 3, 5], min_length=3, max_length=3)
+    """The shoulder, elbow and wrist joints that fold the arm in its vertical plane."""
+    roll_joint: int = Field(4, ge=2, le=5)
+    """The joint that turns the gripper about its axis (held at 0 by the planar mapping)."""
+    camera_axes: list[CameraAxis] = Field(default_factory=_pioneer_camera_axes,
+                                          min_length=3, max_length=3)
+    """The camera's x (image right), y (image down) and optical axis, in the last frame's axes."""
+
+    @model_validator(mode="after")
+    def _shape(self) -> KinematicsCfg:
+        if sorted([*self.pitch_joints, self.roll_joint]) != [2, 3, 4, 5]:
+            raise ValueError(f"pitch_joints and roll_joint expected to name joints 2-5 once each, "
+                             f"got {self.pitch_joints} and {self.roll_joint}")
+        if len({a.lstrip("-") for a in self.camera_axes}) != 3:
+            raise ValueError(f"camera_axes expected three different axes, got {self.camera_axes}")
+        from hgtool.arm_model import CameraMount
+        from hgtool.geometry import kinematics
+
+        # the planar mapping must be solvable for this arm (the camera's place on the
+        # gripper does not change which way it looks)
+        _ = CameraMount((0.0, 0.0, 0.0), kinematics(self)).planar
+        return self
+
+
 class ArmCfg(Section):
     protocol: Literal["sim", "p2os", "ssc32", "feetech"] = "sim"
     port: str = ""
@@ -132,6 +181,7 @@ class ArmCfg(Section):
         min_length=3,
         max_length=3,
     )
+    kinematics: KinematicsCfg = KinematicsCfg()
     at_exit: Literal["park", "stop", "home"] = "park"
     torque_at_exit: Literal["hold", "release"] = "hold"
     """Feetech: after the ending pose, keep the servos' torque on (hold) or release it (an
@@ -156,10 +206,11 @@ class ArmCfg(Section):
 
     @model_validator(mode="after")
     def _home_in_limits(self) -> ArmCfg:
-        from hgtool.joints import limits_deg
+        from hgtool.joints import limits_deg, servo_params
 
-        for i, (deg, joint) in enumerate(zip(self.home_deg, self.joints, strict=False)):
-            lo, hi = limits_deg(joint)
+        for i, (deg, joint, params) in enumerate(zip(self.home_deg, self.joints,
+                                                     servo_params(self), strict=False)):
+            lo, hi = limits_deg(params)
             if not lo <= deg <= hi:
                 raise ValueError(
                     f"home_deg[{i}] expected within {joint.name}'s limits "

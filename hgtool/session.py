@@ -24,7 +24,7 @@ from hgtool.clock import Clock, VirtualClock, WallClock
 from hgtool.drivers.base import HasLimits, HasServoStep, Powered
 from hgtool.errors import BadInput, HgtoolError
 from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
-from hgtool.joints import ticks_to_deg
+from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.log import files
 from hgtool.log.writer import McapLog
 from hgtool.loop import Disturbance, Loop, Tick, percentile
@@ -160,7 +160,7 @@ class Session:
         self.intrinsics = rig_intrinsics(rig)
         self.mount = rig_mount(rig)
         self.home = home_rad(rig)
-        gripper = rig.arm.joints[5]
+        gripper = servo_params(rig.arm)[5]
         self.gripper_rad = math.radians(ticks_to_deg(gripper.max, gripper))  # open
         self._t0 = 0.0  # when the session began, on its clock
         self.view: LiveView | None = None

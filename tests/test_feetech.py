@@ -209,3 +209,42 @@ def test_a_joint_not_moved_is_refused(chain):
 
     with FeetechArm(chain.path, FAST.arm) as arm, pytest.raises(BadInput, match="moved 0 steps"):
         calibrate(FAST, arm, lambda s: None, lambda: True, poll_s=0.0)
+
+
+def test_a_simulated_so101_records_through_the_driver_inside_every_servos_own_limits(tmp_path):
+    """examples/so101.toml over a pty chain at 1,000,000 baud whose servos each have their
+    own (uneven) limits: every id pinged, every servo's limits read, every goal inside
+    them, and a clean end (home, torque held)."""
+    from pathlib import Path
+
+    from hgtool.rig import load_rig
+
+    rig = load_rig(Path(__file__).parent.parent / "examples" / "so101.toml")
+    assert rig.arm.baud == 1_000_000
+    sim = FeetechController(rig).start()
+    narrowed = {1: (1400, 2700), 2: (950, 3000), 3: (1000, 3100), 4: (1100, 3000),
+                5: (500, 3600), 6: (2000, 3100)}
+    for servo, (lo, hi) in narrowed.items():
+        sim.regs[servo][ft.MIN_POSITION_LIMIT:ft.MIN_POSITION_LIMIT + 4] = ft.u16(lo) + ft.u16(hi)
+    try:
+        result = Session(rig, RecordOptions(out=tmp_path / "so.mcap", trials=2, seed=3,
+                                            command="test", view=False, arm_port=sim.path,
+                                            arm_protocol="feetech")).run()
+        packets = sent(sim)
+    finally:
+        sim.stop()
+    assert result.fault is None and all(t.centered for t in result.trials)
+    assert {i for i, ins, _ in packets if ins == ft.PING} == set(narrowed)
+    limit_reads = {i for i, ins, p in packets if ins == ft.READ and p[0] == ft.MIN_POSITION_LIMIT}
+    assert limit_reads == set(narrowed)
+    goals = [(p[k], ft.from_sign_magnitude(ft.read_u16(p, k + 1)))
+             for _, ins, p in packets if ins == ft.SYNC_WRITE and p[0] == ft.GOAL_POSITION
+             for k in range(2, len(p), 3)]
+    assert len(goals) > 100
+    assert all(narrowed[servo][0] <= g <= narrowed[servo][1] for servo, g in goals)
+    home = rad_to_steps(math.radians(rig.arm.home_deg[1]), rig.arm.joints[1])
+    assert abs(sim.position[2] - home) <= 2 and sim.torque_writes[-1][1] == 1  # home, held
+    rec = read_recording(tmp_path / "so.mcap")
+    assert rec.complete
+    names = [t["child_frame_id"] for t in rec.topic("/tf")[0].data["transforms"]]
+    assert names == [*rig.arm.kinematics.links, "camera"]  # the SO-101's frames on /tf

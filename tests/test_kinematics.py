@@ -2,6 +2,7 @@
 
 import itertools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,10 +24,11 @@ from hgtool.arm_model import (
 )
 from hgtool.geometry import home_rad, rig_limits, rig_mount
 from hgtool.joints import deg_to_ticks, limits_deg, tick_rad, ticks_to_deg
-from hgtool.rig import JointCfg, Rig
+from hgtool.rig import JointCfg, Rig, load_rig
 from hgtool.sim.servo import ServoBank
 
 MOUNT = CameraMount()
+EXAMPLES = Path(__file__).parent.parent / "examples"
 
 
 def test_zero_pose_reaches_straight_forward():
@@ -159,3 +161,80 @@ class TestServos:
 
 def test_mount_from_rig_file():
     assert rig_mount(Rig()).offset == (-0.03, 0.035, 0.0)
+
+
+def pioneer_closed_form(pose: PlanarPose, mount: CameraMount) -> np.ndarray | None:
+    """The Pioneer Arm's planar IK written out for its own link lengths: the oracle the
+    DH-general solution must equal."""
+    mx, my, _ = mount.offset
+    wrist_r, wrist_z = pose.reach - my - L1, pose.height + mx + L5
+    d = (wrist_r**2 + wrist_z**2 - L2**2 - L4**2) / (2 * L2 * L4)
+    if not -1.0 <= d <= 1.0:
+        return None
+    t3 = -math.acos(d)
+    t2 = math.atan2(wrist_z, wrist_r) - math.atan2(L4 * math.sin(t3), L2 + L4 * math.cos(t3))
+    return np.array([pose.yaw, t2, t3, 0.0, -math.pi / 2 - t2 - t3])
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(yaw=st.floats(-1.2, 1.2), reach=st.floats(0.2, 0.45), height=st.floats(-0.3, 0.0))
+def test_the_general_planar_ik_is_the_pioneers_closed_form(yaw, reach, height):
+    pose = PlanarPose(yaw, reach, height)
+    general, written = planar_ik(pose, MOUNT), pioneer_closed_form(pose, MOUNT)
+    assert (general is None) == (written is None)
+    if general is not None:
+        assert general == pytest.approx(written, abs=1e-9)
+
+
+SO101 = load_rig(EXAMPLES / "so101.toml")
+SO101_MOUNT = rig_mount(SO101)
+
+
+def test_so101_home_looks_down_from_its_published_geometry():
+    pose = camera_pose(home_rad(SO101), SO101_MOUNT)
+    assert pose[:3, 2] == pytest.approx([0, 0, -1], abs=1e-5)  # optical axis down
+    assert pose[:3, 1] == pytest.approx([-1, 0, 0], abs=1e-5)  # image down → toward base
+    assert pose[:3, 0] == pytest.approx([0, -1, 0], abs=1e-5)  # image right → robot's right
+    assert pose[:3, 3] == pytest.approx([0.20, 0, 0.0], abs=1e-4)
+    # stretched out level, the jaw tips are the sum of the links ahead of the pan axis
+    tip = end_effector([0, 0, 0, 0, 0], rig_mount(SO101).arm)[:3, 3]
+    assert tip == pytest.approx([0.0304 + 0.116 + 0.135 + 0.1592, 0, 0], abs=1e-9)
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(yaw=st.floats(-1.5, 1.5), reach=st.floats(0.15, 0.26), height=st.floats(-0.03, 0.05))
+def test_so101_planar_ik_round_trip(yaw, reach, height):
+    q = planar_ik(PlanarPose(yaw, reach, height), SO101_MOUNT)
+    assert q is not None and q[4] == 0.0  # the roll joint stays at 0
+    pose = camera_pose(q, SO101_MOUNT)
+    assert pose[:3, 2] == pytest.approx([0, 0, -1], abs=1e-9)
+    back = planar_pose(q, SO101_MOUNT)
+    assert (back.yaw, back.reach, back.height) == pytest.approx((yaw, reach, height), abs=1e-9)
+
+
+def test_so101_limits_follow_the_servo_steps():
+    limits = rig_limits(SO101)
+    assert np.degrees(limits.low[1]) == pytest.approx((910 - 1024) * 360 / 4096)
+    assert np.degrees(limits.high[2]) == pytest.approx((3152 - 3072) * 360 / 4096)
+    assert limits.contains(home_rad(SO101))
+
+
+@pytest.mark.parametrize(("change", "says"), [
+    ({"pitch_joints": [2, 3, 3]}, "pitch_joints and roll_joint"),
+    ({"camera_axes": ["x", "x", "z"]}, "three different axes"),
+    ({"camera_axes": ["x", "z", "y"]}, "right-handed"),
+    ({"dh": [[0, 0, 0.07, 0], [0, 0, 0.16, 0], [90, 0, 0, 90], [0, 0.14, 0, -90],
+             [-90, 0, 0.11, 0]]}, "not a pitch joint"),
+])
+def test_a_kinematics_table_the_planar_mapping_cannot_use_is_one_clear_line(tmp_path, change,
+                                                                             says):
+    import tomli_w
+
+    from hgtool.errors import BadInput
+
+    path = tmp_path / "rig.toml"
+    path.write_text(tomli_w.dumps({"arm": {"kinematics": change}}))
+    with pytest.raises(BadInput) as err:
+        load_rig(path)
+    assert says in str(err.value) and "\n" not in str(err.value)
+    assert "arm.kinematics" in str(err.value)

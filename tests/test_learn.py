@@ -218,9 +218,9 @@ def test_repeats_are_the_other_trials_from_the_same_start(sim_trials):
     assert repeat_errors([first], [first]) == []  # nothing to compare with
     # against the mean end of the others, exactly that distance
     (mean,) = repeat_errors([first], trials, mean_end=True)
-    ends = np.array([ee_path(t.theta)[-1] for t in same])
+    ends = np.array([ee_path(t)[-1] for t in same])
     assert mean.final_mm == pytest.approx(
-        1000 * np.linalg.norm(ends.mean(axis=0) - ee_path(first.theta)[-1]))
+        1000 * np.linalg.norm(ends.mean(axis=0) - ee_path(first)[-1]))
     (mean_exact,) = repeat_errors([first], [first, twin], mean_end=True)
     assert mean_exact.final_mm == 0.0
 
@@ -237,7 +237,7 @@ def test_the_servo_step_is_one_tick_at_the_trials_end(sim_trials):
     # as the simulated arm told the recording: one tick a joint
     assert first.joint_step == pytest.approx([tick] * 5)
     (step,) = servo_steps([first])
-    q, end = first.theta[-1], ee_path(first.theta)[-1]
+    q, end = first.theta[-1], ee_path(first)[-1]
     moves = [1000 * np.linalg.norm(end_effector(q + np.eye(5)[j] * s)[:3, 3] - end)
              for j, s in enumerate(first.joint_step)]
     assert step.final_mm == pytest.approx(max(moves)) and step.final_mm > 3  # mm, base or shoulder

@@ -28,8 +28,9 @@ from typing import Any
 import numpy as np
 
 from hgtool import rig_file
+from hgtool.arm_model import PIONEER, ArmKinematics
 from hgtool.errors import BadInput
-from hgtool.geometry import rig_intrinsics
+from hgtool.geometry import arm_kinematics, rig_intrinsics
 from hgtool.log.reader import Recording, read_recording
 from hgtool.rig import Rig
 
@@ -59,6 +60,7 @@ class Trial:
     # (T,) whether the teacher's hand pushes at each step (None: wherever its next
     # command differs from the current one)
     pushing: np.ndarray | None = None
+    arm: ArmKinematics = PIONEER  # the arm it was recorded on (its rig file's kinematics)
 
     @property
     def steps(self) -> int:
@@ -212,9 +214,12 @@ def load_trials(paths: Sequence[Path | str],
             log.warning("%s was cut short: using its %d complete messages (%.1f s)", path,
                         len(rec.messages), span)
         got = trials_of(rec, include_failed)
+        rig = rig_file.rig_in_metadata(rec.metadata, str(path))
+        if rig is not None:
+            arm = arm_kinematics(rig.arm)
+            got = [replace(t, arm=arm) for t in got]
         trials.extend(got)
-        sources.append(Source(str(path), sha256(path), len(got), rec.complete,
-                              rig_file.rig_in_metadata(rec.metadata, str(path))))
+        sources.append(Source(str(path), sha256(path), len(got), rec.complete, rig))
     if not trials:
         raise BadInput("no usable trials in " + ", ".join(map(str, paths)) +
                        ("" if include_failed else " (only centred ones count; see --include-failed)"))

@@ -42,14 +42,14 @@ class Yardsticks:
                    servo_steps(held_out), servo_steps(held_out, rounded=True))
 
 
-def ee_path(theta: np.ndarray) -> np.ndarray:
-    """End-effector positions (m) along a joint-angle sequence."""
-    return np.array([end_effector(q)[:3, 3] for q in theta])
+def ee_path(trial: Trial) -> np.ndarray:
+    """End-effector positions (m) along a trial's commanded joint angles, on its arm."""
+    return np.array([end_effector(q, trial.arm)[:3, 3] for q in trial.theta])
 
 
 def ee_path_mm(trial: Trial) -> float:
     """How far the end-effector travelled along a trial's commanded path (mm)."""
-    path = ee_path(trial.theta)
+    path = ee_path(trial)
     return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))) * 1000
 
 
@@ -66,7 +66,7 @@ def final_errors(policy: Policy, trials: Sequence[Trial]) -> list[TrialError]:
     out = []
     for tr in trials:
         learned = policy.rollout(tr.obj, tr.theta[0], tr.steps)
-        mm, pct, path_mm = final_error(end_effector(learned[-1])[:3, 3], ee_path(tr.theta))
+        mm, pct, path_mm = final_error(end_effector(learned[-1], tr.arm)[:3, 3], ee_path(tr))
         out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
     return out
 
@@ -88,8 +88,8 @@ def repeat_errors(held_out: Sequence[Trial], trials: Sequence[Trial],
                   and o.index != tr.index]
         if not others:
             continue
-        path = ee_path(tr.theta)
-        ends = np.array([end_effector(o.theta[-1])[:3, 3] for o in others])
+        path = ee_path(tr)
+        ends = np.array([end_effector(o.theta[-1], o.arm)[:3, 3] for o in others])
         errs = [final_error(e, path) for e in (ends.mean(axis=0)[None] if mean_end else ends)]
         mm, pct, path_mm = (float(np.median([e[i] for e in errs])) for i in range(3))
         out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
@@ -112,12 +112,12 @@ def servo_steps(held_out: Sequence[Trial], rounded: bool = False) -> list[TrialE
         step = tr.joint_step
         if step is None or not np.any(step > 0):
             continue
-        path, q = ee_path(tr.theta), tr.theta[-1]
+        path, q = ee_path(tr), tr.theta[-1]
         if rounded:
             moved = [end_effector(np.where(step > 0, np.round(q / np.where(step > 0, step, 1.0))
-                                           * step, q))[:3, 3]]
+                                           * step, q), tr.arm)[:3, 3]]
         else:
-            moved = [end_effector(q + np.eye(len(q))[j] * s)[:3, 3]
+            moved = [end_effector(q + np.eye(len(q))[j] * s, tr.arm)[:3, 3]
                      for j, s in enumerate(step) if s > 0]
         mm, pct, path_mm = max((final_error(m, path) for m in moved), key=lambda e: e[0])
         out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))

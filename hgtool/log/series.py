@@ -8,8 +8,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hgtool.arm_model import end_effector
+from hgtool.arm_model import PIONEER, end_effector
+from hgtool.geometry import arm_kinematics
 from hgtool.log.reader import Recording
+from hgtool.rig_file import rig_in_metadata
 
 
 @dataclass(frozen=True)
@@ -31,6 +33,8 @@ def trial_series(rec: Recording) -> list[TrialSeries]:
     dist = np.array([math.nan if m.data["offset_u"] is None else
                      math.hypot(m.data["offset_u"], m.data["offset_v"]) for m in targets])
     st_t = np.array([m.log_time for m in states], dtype=np.int64)
+    rig = rig_in_metadata(rec.metadata, str(rec.path))
+    arm = PIONEER if rig is None else arm_kinematics(rig.arm)
     out = []
     for start, ev in rec.trial_spans():
         if ev is None:
@@ -38,7 +42,7 @@ def trial_series(rec: Recording) -> list[TrialSeries]:
         d = ev.data
         lo, hi = np.searchsorted(tgt_t, start.log_time), np.searchsorted(tgt_t, ev.log_time, "right")
         slo, shi = np.searchsorted(st_t, start.log_time), np.searchsorted(st_t, ev.log_time, "right")
-        ee = np.array([end_effector([j["position"] for j in m.data["joints"][:5]])[:3, 3][:2]
+        ee = np.array([end_effector([j["position"] for j in m.data["joints"][:5]], arm)[:3, 3][:2]
                        for m in states[slo:shi]]).reshape(-1, 2)
         centred = d["event"] == "centered"
         out.append(TrialSeries(int(d["trial"]), int(d["place"]), bool(d["guidance"]), d["event"],

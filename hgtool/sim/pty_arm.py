@@ -27,7 +27,7 @@ import tty
 from collections.abc import Callable
 
 from hgtool.drivers import p2os_protocol as p2
-from hgtool.joints import deg_to_ticks, limits_deg
+from hgtool.joints import STS3215_STEPS_S, deg_to_ticks, limits_deg, servo_params
 from hgtool.rig import Rig
 from hgtool.sim.servo import ServoBank
 
@@ -311,7 +311,7 @@ class FeetechController(PtyController):
     control table's registers, each servo's own position limits (from the rig's joint
     ranges), goals reached at the servo's speed while torque is on."""
 
-    SPEED_STEPS_S = 3000.0  # about 0.22 s / 60°, no load
+    SPEED_STEPS_S = STS3215_STEPS_S
 
     def __init__(self, rig: Rig, clock: Callable[[], float] = time.monotonic) -> None:
         from hgtool.drivers import feetech_protocol as ft
@@ -324,9 +324,9 @@ class FeetechController(PtyController):
         self.regs: dict[int, bytearray] = {}
         self.position: dict[int, float] = {}
         joints = rig.arm.joints
-        for servo, joint, home in zip(servo_ids(rig.arm), joints,
-                                      [*rig.arm.home_deg, 0.0], strict=False):
-            lo_deg, hi_deg = limits_deg(joint)
+        for servo, joint, params, home in zip(servo_ids(rig.arm), joints, servo_params(rig.arm),
+                                              [*rig.arm.home_deg, 0.0], strict=False):
+            lo_deg, hi_deg = limits_deg(params)
             ends = sorted((rad_to_steps(math.radians(lo_deg), joint),
                            rad_to_steps(math.radians(hi_deg), joint)))
             regs = bytearray(256)

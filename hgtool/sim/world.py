@@ -12,9 +12,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hgtool.arm_model import camera_pose, link_frames
+from hgtool.arm_model import camera_pose
 from hgtool.geometry import rig_intrinsics, rig_mount
-from hgtool.joints import ticks_to_deg
+from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.pinhole import offset_in_view
 from hgtool.rig import PlaceCfg, Rig, triple
 from hgtool.sim.camera import Renderer, SceneObject
@@ -33,7 +33,7 @@ class SimWorld:
         sim = rig.sim
         self.renderer = Renderer(self.intrinsics, triple(sim.table_bgr), triple(sim.object_bgr),
                                  sim.noise_std, seed=int(rng.integers(2**31)))
-        joints = rig.arm.joints
+        joints = servo_params(rig.arm)
         gripper = joints[5]
         self.gripper_home_deg = ticks_to_deg(gripper.max, gripper)  # open
         self.servos = ServoBank(joints, [j.speed_ms for j in joints],
@@ -92,7 +92,7 @@ class SimWorld:
         mount = self.mount
 
         def message() -> dict[str, float | list[float] | None]:
-            frames = link_frames(q)
+            frames = mount.arm.link_frames(q)
             pose = frames[-1] @ mount.in_gripper()
             seen = self.object_offset_px(pose, placed)
             return {"object": obj, "object_yaw_deg": yaw,
