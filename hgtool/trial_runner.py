@@ -219,11 +219,15 @@ class TrialRunner:
     # -- what a person watches --------------------------------------------------------------
 
     def view_state(self, tick: Tick) -> dict[str, object]:
-        """The live view's caption for this tick."""
-        spec = self.spec
+        """The live view's caption for this tick, and what its page shows beside the image:
+        the object's offset from the centre (px; None when not seen) and the force."""
+        spec, target = self.spec, tick.target
         return {"trial": spec.index + 1 if spec else 0, "trials": len(self.plan),
                 "place": spec.place + 1 if spec else 0, "guided": bool(spec and spec.guided),
-                "phase": self.phase, "elapsed_s": tick.frame.t - self.trial_t0}
+                "phase": self.phase, "elapsed_s": tick.frame.t - self.trial_t0,
+                "offset_px": [round(target.offset_u, 1), round(target.offset_v, 1)]
+                if target.detected else None,
+                "force": [round(tick.force.fx, 3), round(tick.force.fy, 3)]}
 
     def report(self, tick: Tick) -> None:
         if self.status is None or self.spec is None:

@@ -129,11 +129,15 @@ PAGE = """<!doctype html>
  body { background:#111; color:#ddd; font:14px system-ui, sans-serif; margin:16px; }
  #view { width:640px; image-rendering:pixelated; border:1px solid #333; display:block; }
  #state { margin-top:8px; font-size:16px; }
+ #pad { position:relative; width:64px; height:64px; border:1px solid #888; margin-top:8px; }
+ #dot { position:absolute; width:10px; height:10px; border-radius:5px; background:#fff;
+        left:27px; top:27px; }
 </style></head>
 <body>
 <img id="view" src="/stream.mjpg" alt="camera">
 <div id="state">connecting…</div>
 <div id="stick"></div>
+<div id="pad" hidden><div id="dot"></div></div>
 <script>
 // A browser operator (hgtool record --operator browser): the keyboard or a gamepad is the
 // stick, sent 20 times a second; nothing is sent unless the session asked for it.
@@ -168,16 +172,21 @@ async function send() {
   document.getElementById('stick').textContent =
     `stick x ${s.x.toFixed(2)}  y ${s.y.toFixed(2)}  ${s.buttons.join(' ')}  ` +
     '(arrows or WASD; space: start, X: abort, Q: end; or a gamepad)';
+  const dot = document.getElementById('dot');  // the deflection, seen from above
+  dot.style.left = `${27 + 27 * s.x}px`; dot.style.top = `${27 - 27 * s.y}px`;
   try { await fetch('/stick', {method: 'POST', body: JSON.stringify(s)}); } catch (e) {}
   setTimeout(send, 50);
 }
 async function poll() {
   try {
     const s = await (await fetch('/state.json', {cache: 'no-store'})).json();
-    if (s.operator && !operating) { operating = true; send(); }
+    if (s.operator && !operating) {
+      operating = true; document.getElementById('pad').hidden = false; send();
+    }
+    const f = s.force ? `  force ${s.force[0].toFixed(2)}, ${s.force[1].toFixed(2)}` : '';
     document.getElementById('state').textContent =
       `trial ${s.trial}/${s.trials}  place ${s.place}  ` +
-      `${s.guided ? 'guided' : 'unguided'}  ${s.phase}  ${s.elapsed_s.toFixed(1)} s`;
+      `${s.guided ? 'guided' : 'unguided'}  ${s.phase}  ${s.elapsed_s.toFixed(1)} s${f}`;
   } catch (e) {}
   setTimeout(poll, 250);
 }

@@ -2,6 +2,7 @@
 when they stop, and a whole trial driven over HTTP."""
 
 import json
+import shutil
 import threading
 import time
 import urllib.error
@@ -76,3 +77,79 @@ def test_a_person_drives_the_simulated_rig_from_the_page(tmp_path):
     assert next(m.data["event"] for m in rec.topic("/trial")) == "start"
     assert any(m.data["x"] == 0.5 for m in rec.topic("/joystick/state"))  # the page's stick
     assert result["r"].fault is None
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Chromium (.ci/run installs it)")
+def test_a_person_at_headless_chromium_centres_the_object_with_the_arrow_keys(tmp_path):
+    """The whole way a laptop user goes: the live view's page in a real browser, key
+    presses on it (as a person's fingers), the page's own script turning them into the
+    stick, the simulated rig moving, the object centred. The "person" here looks at the
+    offset the page shows and taps the arrow key toward it."""
+    sync_api = pytest.importorskip("playwright.sync_api")
+    from hgtool.log.reader import read_recording
+    from hgtool.session import RecordOptions, Session
+
+    rig = Rig()
+    rig = rig.model_copy(update={"trials": rig.trials.model_copy(update={"timeout_s": 30.0})})
+    opts = RecordOptions(out=tmp_path / "r.mcap", trials=1, seed=2, command="test",
+                         joystick="browser", view_port=0, say=lambda s: None)
+    session = Session(rig, opts)
+    result: dict = {}
+    runner = threading.Thread(target=lambda: result.update(r=session.run()), daemon=True)
+    runner.start()
+    deadline = time.monotonic() + 10
+    while session.view is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    url = session.view.url
+
+    def state() -> dict:
+        try:
+            with urllib.request.urlopen(url + "state.json", timeout=5) as r:
+                return json.loads(r.read())
+        except OSError:  # turned away for a moment (the page's own requests come first)
+            return {"phase": "", "offset_px": None}
+
+    deflections = []
+    with sync_api.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=shutil.which("chromium"),
+                                     args=["--no-sandbox", "--disable-gpu"])
+        try:
+            page = browser.new_page()
+            page.goto(url)
+            page.wait_for_selector("#pad", state="visible", timeout=10_000)  # an operator
+            page.keyboard.down(" ")  # space: start the trial
+            time.sleep(0.3)
+            page.keyboard.up(" ")
+            end = time.monotonic() + 40
+            while runner.is_alive() and time.monotonic() < end:
+                s = state()
+                if s["phase"] != "centring" or s["offset_px"] is None:
+                    time.sleep(0.1)
+                    continue
+                u, v = s["offset_px"]
+                if max(abs(u), abs(v)) <= 5:
+                    time.sleep(0.2)  # inside the '□': hands off, let it count
+                    continue
+                # the object right of centre: push right (the camera follows it)
+                key = (("ArrowRight" if u > 0 else "ArrowLeft") if abs(u) >= abs(v) else
+                       ("ArrowDown" if v > 0 else "ArrowUp"))
+                page.keyboard.down(key)
+                time.sleep(min(0.4, 0.06 + 0.004 * max(abs(u), abs(v))))
+                deflections.append(page.eval_on_selector("#dot", "e => e.style.left + e.style.top"))
+                page.keyboard.up(key)
+                time.sleep(0.25)  # see what it did
+            if runner.is_alive():
+                page.keyboard.down("q")  # Q: end the session
+                time.sleep(0.5)
+                page.keyboard.up("q")
+        finally:
+            browser.close()
+    runner.join(timeout=20)
+    assert not runner.is_alive()
+    assert result["r"].fault is None
+    assert result["r"].trials[0].centered  # centred by a person at a browser
+    assert any(d != "27px27px" for d in deflections)  # the page showed the deflection
+    rec = read_recording(tmp_path / "r.mcap")
+    xs = {round(m.data["x"], 2) for m in rec.topic("/joystick/state")}
+    ys = {round(m.data["y"], 2) for m in rec.topic("/joystick/state")}
+    assert {0.6, -0.6} & (xs | ys)  # the page's keyboard stick drove the rig

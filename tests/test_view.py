@@ -68,7 +68,8 @@ def test_the_stream_arrives_at_the_camera_rate_with_the_overlay(served):
     square = image[105:136, 145:176]  # the '□' (±10 px) around the centre (160, 120)
     assert yellowish(square) >= 20
     state = json.loads(urllib.request.urlopen(served + "state.json", timeout=5).read())
-    assert set(state) == {"trial", "trials", "place", "guided", "phase", "elapsed_s", "operator"}
+    assert set(state) == {"trial", "trials", "place", "guided", "phase", "elapsed_s", "operator",
+                          "offset_px", "force"}
     assert state["operator"] is False  # nobody drives from the page
     assert state["trials"] == 20
 
