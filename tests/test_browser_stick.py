@@ -44,21 +44,29 @@ def post(url: str, body: bytes) -> int:
         return -1  # the session has ended and closed the view
 
 
-def test_a_person_drives_the_simulated_rig_from_the_page(tmp_path):
-    from hgtool.log.reader import read_recording
+def browser_session(tmp_path, timeout_s: float, seed: int):
+    """One trial on the simulated rig with the page as the stick, running on a thread, its
+    live view up: (session, thread, {"r": its result once done})."""
     from hgtool.session import RecordOptions, Session
 
     rig = Rig()
-    rig = rig.model_copy(update={"trials": rig.trials.model_copy(update={"timeout_s": 1.0})})
-    opts = RecordOptions(out=tmp_path / "r.mcap", trials=1, seed=1, command="test",
+    rig = rig.model_copy(update={"trials": rig.trials.model_copy(update={"timeout_s": timeout_s})})
+    opts = RecordOptions(out=tmp_path / "r.mcap", trials=1, seed=seed, command="test",
                          joystick="browser", view_port=0, say=lambda s: None)
     session = Session(rig, opts)
-    result = {}
+    result: dict = {}
     runner = threading.Thread(target=lambda: result.update(r=session.run()), daemon=True)
     runner.start()
     deadline = time.monotonic() + 10
     while session.view is None and time.monotonic() < deadline:
         time.sleep(0.02)
+    return session, runner, result
+
+
+def test_a_person_drives_the_simulated_rig_from_the_page(tmp_path):
+    from hgtool.log.reader import read_recording
+
+    session, runner, result = browser_session(tmp_path, timeout_s=1.0, seed=1)
     url = session.view.url
     with urllib.request.urlopen(url + "state.json", timeout=5) as r:
         assert json.loads(r.read())["operator"] is True
@@ -87,19 +95,8 @@ def test_a_person_at_headless_chromium_centres_the_object_with_the_arrow_keys(tm
     offset the page shows and taps the arrow key toward it."""
     sync_api = pytest.importorskip("playwright.sync_api")
     from hgtool.log.reader import read_recording
-    from hgtool.session import RecordOptions, Session
 
-    rig = Rig()
-    rig = rig.model_copy(update={"trials": rig.trials.model_copy(update={"timeout_s": 30.0})})
-    opts = RecordOptions(out=tmp_path / "r.mcap", trials=1, seed=2, command="test",
-                         joystick="browser", view_port=0, say=lambda s: None)
-    session = Session(rig, opts)
-    result: dict = {}
-    runner = threading.Thread(target=lambda: result.update(r=session.run()), daemon=True)
-    runner.start()
-    deadline = time.monotonic() + 10
-    while session.view is None and time.monotonic() < deadline:
-        time.sleep(0.02)
+    session, runner, result = browser_session(tmp_path, timeout_s=30.0, seed=2)
     url = session.view.url
 
     def state() -> dict:
