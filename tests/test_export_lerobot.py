@@ -45,6 +45,8 @@ def test_the_dataset_is_laid_out_as_lerobot_writes_it(recording, tmp_path, capsy
         column = data.column(key)
         if feature["shape"] != [1]:  # vectors: fixed-size lists of float32
             assert column.type == pa.list_(pa.float32(), feature["shape"][0])
+        else:  # shape [1]: a plain column, as LeRobot's features → datasets' Value read it
+            assert not pa.types.is_list(column.type)
     video = root / "videos" / "observation.images.wrist" / "chunk-000" / "file-000.mp4"
     assert video_frames(video) == info["total_frames"]
     rows = data.to_pylist()

@@ -248,8 +248,10 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
     n = int(sum(lengths))
     columns: dict[str, Any] = {}
     for key, names in VECTORS.items():
-        columns[key] = pa.array([v for ep in episodes for v in ep.values[key]],
-                                pa.list_(pa.float32(), len(names)))
+        values = [v for ep in episodes for v in ep.values[key]]
+        # LeRobot reads a feature of shape [1] as a plain column, not a list of one
+        columns[key] = pa.array([v[0] for v in values], pa.float32()) if len(names) == 1 else \
+            pa.array(values, pa.list_(pa.float32(), len(names)))
     frame_index = np.concatenate([np.arange(k) for k in lengths])
     columns["timestamp"] = pa.array((frame_index / fps).astype(np.float32), pa.float32())
     columns["frame_index"] = pa.array(frame_index, pa.int64())
