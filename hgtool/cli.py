@@ -41,8 +41,8 @@ _PORT_HELP, _HOST_HELP = "Its port (0: any free one).", "Its address: loopback u
 ViewPortOpt = Annotated[int, typer.Option("--view-port", min=0, max=65535, help=_PORT_HELP)]
 ViewHostOpt = Annotated[str, typer.Option("--view-host", help=_HOST_HELP)]
 FoxgloveOpt = Annotated[bool, typer.Option(
-    "--foxglove", help="Also stream every topic live to the Foxglove app (WebSocket; needs "
-    "pip install 'hgtool\\[foxglove]').")]  # \\[: rich markup eats a plain [
+    "--foxglove", help="Also stream every topic live to the Foxglove app (WebSocket, "
+    "through foxglove-sdk's server).")]
 FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535, help=_PORT_HELP)]
 FoxgloveHostOpt = Annotated[str, typer.Option("--foxglove-host", help=_HOST_HELP)]
 

@@ -321,3 +321,40 @@ def bench_read_cmd(
               f"the cut file {result['recover_over_read']:.2f}×")
     if as_json:
         ui.print_json(result)
+
+
+@bench.command("writer")
+def bench_writer_cmd(
+    recording: Annotated[Path | None, typer.Argument(
+        help="An MCAP recording whose first ticks are written again (default: one made now "
+             "on the simulated rig).", show_default=False)] = None,
+    ticks: Annotated[int, typer.Option(min=1, max=1_000_000, help="Frames' worth of messages.")] = 3000,
+    repeats: Annotated[int, typer.Option(min=1, max=100, help="Alternated rounds.")] = 5,
+    as_json: JsonOpt = False,
+) -> None:
+    """The CPU the recording's writer costs: the same ticks' messages, already encoded,
+    through McapLog and through foxglove-sdk's MCAP writer, alternated: medians, ratio."""
+    import tempfile
+
+    from hgtool.bench.writer import bench_writer
+    from hgtool.log.reader import check_mcap
+
+    with tempfile.TemporaryDirectory() as tmp:
+        if recording is None:
+            from hgtool.rig import Rig
+            from hgtool.session import RecordOptions, Session
+
+            recording = Path(tmp) / "sim.mcap"
+            with err.status(f"recording {ticks} ticks on the simulated rig"):
+                Session(Rig(), RecordOptions(out=recording, trials=max(2, ticks // 60), seed=0,
+                                             command="bench writer", view=False,
+                                             say=lambda s: None)).run()
+        check_mcap(recording)
+        with err.status(f"writing {ticks} ticks {repeats} times each way"):
+            result = bench_writer(recording, ticks, repeats)
+    for name, s in result["cpu_s"].items():
+        err.print(f"{name:14} {s:7.3f} CPU-s  ({result['file_bytes'][name] / 1e6:.1f} MB)")
+    err.print(f"{result['ticks']} ticks, {result['messages']} messages: McapLog / foxglove-sdk "
+              f"{result['mcaplog_over_foxglove']:.2f}× the CPU")
+    if as_json:
+        ui.print_json(result)

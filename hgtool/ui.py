@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import statistics
 from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
@@ -250,6 +251,9 @@ def print_replay(result: ReplayResult) -> None:
                   "teach it more of them (hgtool record --places 20)")
 
 
+MAX_TRIAL_ROWS = 40  # more trials than this are summed up per condition
+
+
 def print_inspection(found: Inspection) -> None:
     j = found.to_json()
     if j["damage"] or j["malformed_messages"]:
@@ -268,7 +272,18 @@ def print_inspection(found: Inspection) -> None:
     for name, v in j["topics"].items():
         t.add_row(name, v["schema"], str(v["messages"]), _f(v["rate_hz"], 1))
     err.print(t)
-    if j["trials"]:
+    if len(j["trials"]) > MAX_TRIAL_ROWS:  # a long session: one row per condition
+        t = Table(title=f"trials (each of the {len(j['trials'])}: --json)", title_justify="left")
+        for col in ("guidance", "trials", "centred", "median time to centre (ms)"):
+            t.add_column(col, justify="right")
+        for guided in (True, False):
+            mine = [tr for tr in j["trials"] if tr["guidance"] == guided]
+            times = [tr["time_to_center_ms"] for tr in mine if tr["time_to_center_ms"] is not None]
+            if mine:
+                t.add_row("on" if guided else "off", str(len(mine)), str(len(times)),
+                          _f(statistics.median(times) if times else None, 0))
+        err.print(t)
+    elif j["trials"]:
         t = Table(title="trials", title_justify="left")
         for col in ("trial", "place", "guidance", "outcome", "time to centre (ms)"):
             t.add_column(col, justify="right")

@@ -6,7 +6,6 @@ import contextlib
 import json
 import socket
 import struct
-import sys
 import threading
 import time
 
@@ -151,7 +150,3 @@ def test_a_busy_port_is_one_line_and_no_file(tmp_path):
         assert not out.exists()
 
 
-def test_without_the_sdk_a_clear_line(monkeypatch):
-    monkeypatch.setitem(sys.modules, "foxglove", None)  # as if not installed
-    with pytest.raises(BadInput, match=r"pip install 'hgtool\[foxglove\]'"):
-        FoxgloveLive(port=0)

@@ -60,7 +60,8 @@ def test_the_plain_mcap_reader_opens_it(recorded):
         topics = {c.topic: reader_schema(summary, c) for c in summary.channels.values()}
         counts = {summary.channels[k].topic: v
                   for k, v in summary.statistics.channel_message_counts.items()}
-    assert topics == TOPICS
+    # every channel with a message, under its schema (one with none is not in the file)
+    assert topics == {t: s for t, s in TOPICS.items() if t not in ("/log", "/replay/prediction")}
     assert counts["/camera/image"] == counts["/vision/target"] == result.frames
     assert counts["/guidance/force"] == result.frames + 1  # and the zeroed force at the end
     for topic in ("/joystick/state", "/arm/command", "/arm/state", "/tf", "/scene",

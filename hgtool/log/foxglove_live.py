@@ -1,7 +1,7 @@
 """The recording's topics, streamed live to the Foxglove app (``record --foxglove``).
 
-foxglove-sdk's WebSocket server (the optional extra ``hgtool[foxglove]``) advertises every
-topic of the recording with the same JSON schemas, and the MCAP writer thread hands it
+foxglove-sdk's WebSocket server advertises every topic of the recording with the same
+JSON schemas, and the MCAP writer thread hands it
 each message as it writes it: the bytes are the ones that go to the file, so the loop
 does no extra work and the app shows exactly what is recorded. A client that falls
 behind loses the oldest messages (the server's backlog), never the loop's time.
@@ -22,10 +22,8 @@ class FoxgloveLive:
     """A WebSocket server in the Foxglove protocol; ``publish`` is called by the writer."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8765, name: str = "hgtool") -> None:
-        try:
-            import foxglove
-        except ImportError:
-            raise BadInput("--foxglove needs foxglove-sdk: pip install 'hgtool[foxglove]'") from None
+        import foxglove
+
         self._context = foxglove.Context()  # our own: nothing else in the process logs to it
         # the channels first: a server that could not be given them is never started
         self._channels: dict[str, Any] = {

@@ -11,14 +11,13 @@ from pathlib import Path
 from typing import Any
 
 from mcap.records import Channel, Metadata, Schema
-from mcap.writer import CompressionType, Writer
 
 from hgtool.errors import BadInput
 from hgtool.log import files
 from hgtool.log.reader import check_mcap, read_recording
 from hgtool.log.scan import RawMessage, Scan, scan
 from hgtool.log.schemas import TOPICS
-from hgtool.log.writer import CHUNK_SIZE
+from hgtool.log.sink import McapSink
 
 log = logging.getLogger(__name__)
 
@@ -136,32 +135,29 @@ def recover(source: Path, out: Path, force: bool = False) -> Recovery:
     files.check_new(out, force)
     count, first, last = 0, math.inf, -math.inf
     found = Scan()
-    with files.replacing(out, force) as o:
-        writer = Writer(o, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-        writer.start(profile="", library="hgtool recover")
-        schemas: dict[int, int] = {}
-        channels: dict[int, int] = {}
+    with files.replacing(out, force) as o, McapSink(o) as writer:
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Any] = {}
         for record in scan(source, found):
             if isinstance(record, RawMessage):
                 channel = channels.get(record.channel_id)
                 if channel is None:
                     continue  # its channel was in a damaged chunk
-                writer.add_message(channel, record.log_time, record.data,
-                                   record.publish_time, record.sequence)
+                writer.write(channel, record.log_time, record.data)
                 count += 1
                 first, last = min(first, record.log_time), max(last, record.log_time)
             elif isinstance(record, Schema) and record.id not in schemas:
-                schemas[record.id] = writer.register_schema(record.name, record.encoding,
-                                                            record.data)
+                schemas[record.id] = record
             elif isinstance(record, Channel) and record.id not in channels:
-                channels[record.id] = writer.register_channel(
-                    record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
+                schema = schemas.get(record.schema_id)
+                channels[record.id] = writer.channel(
+                    record.topic, record.message_encoding, schema.name if schema else "",
+                    schema.encoding if schema else "", schema.data if schema else b"",
                     dict(record.metadata))
             elif isinstance(record, Metadata):
-                writer.add_metadata(record.name, dict(record.metadata))
+                writer.metadata(record.name, dict(record.metadata))
         if count == 0:
             raise BadInput(f"{source}: no message survives in it; nothing was written")
-        writer.finish()
     for damage in found.damage:
         log.warning("%s: skipped %s", source, damage)
     for reserve in files.reserves_of(source):  # the dead writer's disk reserve

@@ -10,8 +10,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from hgtool.guidance.vision import paper_marks
-
 _TIME = {
     "type": "object",
     "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
@@ -179,6 +177,8 @@ def view_annotations(t_ns: int, center: tuple[float, float], half_side: float,
                      target: Any) -> dict[str, Any]:
     """The paper's view: '□' the centre area, '+' at the object sized by the object."""
     ts = stamp(t_ns)
+    from hgtool.guidance.vision import paper_marks  # OpenCV: only for those who draw
+
     box, strokes = paper_marks(center, half_side, target)
     points = [{"timestamp": ts, "type": 2, "points": [{"x": x, "y": y} for x, y in box],
                "outline_color": YELLOW, "outline_colors": [], "fill_color": _color(0, 0, 0, 0),

@@ -22,21 +22,19 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any, cast
+from typing import Any
 
 import cv2
 import numpy as np
 from mcap.well_known import MessageEncoding, SchemaEncoding
-from mcap.writer import CompressionType, Writer
 
-from hgtool import __version__
 from hgtool.errors import RunFault
 from hgtool.log import files
 from hgtool.log.schemas import SCHEMAS, TOPICS, log_message, stamp
+from hgtool.log.sink import McapSink
 
 log = logging.getLogger(__name__)
 
-CHUNK_SIZE = 1024 * 1024
 JPEG_QUALITY = 85
 
 
@@ -113,6 +111,9 @@ class GuardedFile:
     def tell(self) -> int:
         return self.file.tell()
 
+    def seek(self, offset: int, whence: int = os.SEEK_SET) -> int:
+        return self.file.seek(offset, whence)
+
     def flush(self) -> None:
         pass  # unbuffered: every write is already with the OS
 
@@ -121,12 +122,15 @@ class GuardedFile:
         self.release()
 
 
-Payload = dict[str, Any] | Image | Callable[[], dict[str, Any]]
+# a message's dict, a frame, a dict made on the writer thread, or bytes already encoded
+Payload = dict[str, Any] | Image | Callable[[], dict[str, Any]] | bytes
 Item = tuple[str, int, Payload]
 _STOP = object()
 
 
 def encode(t_ns: int, payload: Payload) -> bytes:
+    if isinstance(payload, bytes):
+        return payload
     if isinstance(payload, Image):
         ok, jpeg = cv2.imencode(".jpg", payload.bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
         if not ok:
@@ -150,26 +154,18 @@ class McapLog:
                  flush_s: float = 1.0, max_queue: int = 4096, disk: Any = None) -> None:
         self.path = path
         self._file = GuardedFile(path, disk)
-        # GuardedFile has the file methods the writer uses (write, tell, flush)
-        self._writer = Writer(cast(IO[bytes], self._file), chunk_size=CHUNK_SIZE,
-                              compression=CompressionType.ZSTD)
-        self._channels: dict[str, int] = {}
         try:
-            self._writer.start(profile="", library=f"hgtool {__version__}")
-            schema_ids = {
-                name: self._writer.register_schema(name, SchemaEncoding.JSONSchema,
-                                                   json.dumps(schema).encode())
-                for name, schema in SCHEMAS.items()
-            }
-            for topic, schema in TOPICS.items():
-                self._channels[topic] = self._writer.register_channel(
-                    topic, MessageEncoding.JSON, schema_ids[schema])
-            self._writer.add_metadata("hgtool", metadata)
+            self._writer = McapSink(self._file)
+            self._channels = {
+                topic: self._writer.channel(topic, MessageEncoding.JSON, schema,
+                                            SchemaEncoding.JSONSchema,
+                                            json.dumps(SCHEMAS[schema]).encode())
+                for topic, schema in TOPICS.items()}
+            self._writer.metadata("hgtool", metadata)
         except BaseException:  # not even the header fits: leave no empty file behind
             self._file.close()
             path.unlink(missing_ok=True)
             raise
-        self._sequence = dict.fromkeys(self._channels, 0)
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=max_queue)
         self._blocking = blocking
         self._flush_s = flush_s
@@ -232,8 +228,10 @@ class McapLog:
                     t0 = time.perf_counter_ns()
                     encoded = self._encode(batch)
                     t1 = time.perf_counter_ns()
+                    channels = self._channels
                     for topic, t_ns, data in encoded:
-                        self._write(topic, t_ns, data)
+                        channels[topic].log(data, log_time=t_ns)  # McapSink.write, unwrapped
+                    self.written += len(encoded)
                     self.encode_us.append((t1 - t0) / 1e3)
                     self.write_us.append((time.perf_counter_ns() - t1) / 1e3)
                     self._mirror(encoded)
@@ -255,6 +253,9 @@ class McapLog:
         stop: the rest of the batch and of the run is still written."""
         out = []
         for topic, t_ns, payload in batch:
+            if isinstance(payload, bytes):
+                out.append((topic, t_ns, payload))
+                continue
             try:
                 out.append((topic, t_ns, encode(t_ns, payload)))
             except (ValueError, TypeError, OverflowError) as exc:
@@ -279,13 +280,6 @@ class McapLog:
             log.warning("the live stream stopped (the recording goes on): %s", exc)
             self.mirror = None
 
-    def _write(self, topic: str, t_ns: int, data: bytes) -> None:
-        channel = self._channels[topic]
-        seq = self._sequence[topic]
-        self._sequence[topic] = seq + 1
-        self._writer.add_message(channel, log_time=t_ns, data=data, publish_time=t_ns, sequence=seq)
-        self.written += 1
-
     def close(self) -> None:
         """Write what is queued, then the summary and footer: a complete, indexed file."""
         if self._closed:
@@ -294,7 +288,7 @@ class McapLog:
         self._queue.put(_STOP)
         self._thread.join()
         try:
-            self._writer.finish()
+            self._writer.close()
         except BaseException as exc:
             self.error = self.error or exc
         finally:
