@@ -43,6 +43,11 @@ ViewHostOpt = Annotated[str, typer.Option("--view-host", help=_HOST_HELP)]
 FoxgloveOpt = Annotated[bool, typer.Option(
     "--foxglove", help="Also stream every topic live to the Foxglove app (WebSocket, "
     "through foxglove-sdk's server).")]
+TaskOpt = Annotated[str, typer.Option(
+    "--task", help="center: the paper's task, the object centred in the view; grasp: then "
+    "descend (throttle), square the jaws to it (twist), close them (the grip button) and "
+    "lift it 5 cm for 1 s (simulated rig; an arm whose last joint rolls the jaws, e.g. "
+    "examples/so101.toml).")]
 FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535, help=_PORT_HELP)]
 FoxgloveHostOpt = Annotated[str, typer.Option("--foxglove-host", help=_HOST_HELP)]
 
@@ -116,6 +121,7 @@ def record(
         "--command-noise", min=0.0, max=10.0, help="Disturb the arm's commands by this many "
         "degrees (slow noise) while the person drives, so that the recording teaches a "
         "learned policy how to correct (default 0: none).")] = 0.0,
+    task: TaskOpt = "center",
     view: ViewOpt = None,
     view_port: ViewPortOpt = 8090,
     view_host: ViewHostOpt = "127.0.0.1",
@@ -139,6 +145,8 @@ def record(
         raise BadInput(f"--guidance: expected on, off or alternate, got {guidance!r}")
     if baud is not None and baud not in BAUDS:
         raise BadInput(f"--baud: expected one of {', '.join(map(str, BAUDS))}, got {baud}")
+    if task not in ("center", "grasp"):
+        raise BadInput(f"--task: expected center or grasp, got {task!r}")
     if operator not in ("sim", "browser"):
         raise BadInput(f"--operator: expected sim or browser, got {operator!r}")
     if operator == "browser":
@@ -152,7 +160,7 @@ def record(
                          seed=seed, realtime=realtime, sim=sim, camera=camera,
                          joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
                          baud=baud, faults=tuple(fault or ()), view=view, view_port=view_port,
-                         command_noise_deg=command_noise,
+                         command_noise_deg=command_noise, task=task,
                          view_host=view_host, foxglove_host=foxglove_host,
                          foxglove_port=foxglove_port if foxglove else None,
                          say=ui.say)

@@ -20,6 +20,7 @@ from hgtool.arm_model import CameraMount, JointLimits, rotation_to_quaternion
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickState
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
+from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.guidance.mapping import JointMapping, PlanarMapping, make_mapping
 from hgtool.guidance.vision import Detector, Target
 from hgtool.log.schemas import (
@@ -104,14 +105,14 @@ class Controller(Protocol):
     def reset(self, q: np.ndarray) -> None: ...
 
     def step(self, target: Target, stick: JoystickState, dt: float, t_ns: int) -> np.ndarray:
-        """Joint targets j1..j5 (rad) for this tick."""
+        """Joint targets j1..j5 (rad) for this tick, and the gripper's if it drives it."""
         ...
 
 
 class Teleop:
     """The person drives: stick deflection → joint motion through the mapping."""
 
-    def __init__(self, mapping: PlanarMapping | JointMapping) -> None:
+    def __init__(self, mapping: PlanarMapping | JointMapping | GraspMapping) -> None:
         self.mapping = mapping
         self.outbox: list[Item] = []  # the person's teleoperation has nothing of its own to log
 
@@ -154,6 +155,9 @@ class Loop:
         self.work_us: list[float] = []
         self.ticks = 0
         self.publish, self.disturb = publish, disturb
+        # where the guidance leads the object, if not to the image centre: the grasp point
+        # once a grasp trial is centred (the target re-expressed from there)
+        self.aim: Callable[[Target], Target] | None = None
 
     def start_teleop(self, q: np.ndarray, guided: bool) -> None:
         self.controller.reset(q)
@@ -161,7 +165,8 @@ class Loop:
         self.guided, self.teleop = guided, True
 
     def hold(self, q: np.ndarray) -> None:
-        """Stop teleoperation and command the arm to ``q`` (e.g. home)."""
+        """Stop teleoperation and command the arm to ``q`` (e.g. home; six angles hold the
+        jaws too)."""
         self.teleop, self.hold_q = False, np.asarray(q, dtype=float)
 
     def log_event(self, t_ns: int, topic: str, message: dict[str, Any]) -> None:
@@ -179,7 +184,8 @@ class Loop:
         dt = 1.0 / self.rig.camera.fps if self.last_t is None else frame.t - self.last_t
         self.last_t = frame.t
         joy_xy = (self.joystick.x, self.joystick.y)
-        force = self.guidance.step(target, joy_xy, dt, enabled=self.guided and self.teleop)
+        guide_to = target if self.aim is None else self.aim(target)
+        force = self.guidance.step(guide_to, joy_xy, dt, enabled=self.guided and self.teleop)
         t2 = pc()
         self.haptics.set_force(force.fx, force.fy)
         t3 = pc()
@@ -187,7 +193,8 @@ class Loop:
         t4 = pc()
         q = self.controller.step(target, self.joystick, dt, frame.t_ns) if self.teleop \
             else self.hold_q
-        command = np.append(q, self.gripper_rad)
+        # a controller that drives the jaws too gives six angles; else they stay as they are
+        command = q if len(q) > 5 else np.append(q, self.gripper_rad)
         if self.disturb is not None and self.teleop:
             self.arm.command(command + np.append(self.disturb(dt), 0.0))
         else:

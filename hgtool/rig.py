@@ -413,6 +413,41 @@ class ReplayCfg(Section):
     swing the arm."""
 
 
+class GraspCfg(Section):
+    """``--task grasp``: the jaws' geometry and the grasp's rules (hgtool/sim/grasp.py and
+    docs/grasp.md say what each does), and the rates the stick drives the extra axes at."""
+
+    open_width_m: float = Field(0.054, gt=0, le=0.5)
+    """The gap between the fingers when open (the Pioneer gripper's inner opening)."""
+    finger_width_m: float = Field(0.025, gt=0, le=0.2)
+    finger_thickness_m: float = Field(0.008, gt=0, le=0.05)
+    min_depth_m: float = Field(0.004, gt=0, le=0.1)
+    """The tips must be this far below the object's top to grip it."""
+    max_yaw_error_deg: float = Field(15.0, gt=0, le=45)
+    """Jaws further off square to the object's faces than this: it rolls out (a miss)."""
+    weak_yaw_deg: float = Field(8.0, ge=0, le=45)
+    weak_depth_m: float = Field(0.006, ge=0, le=0.1)
+    slip_per_s: float = Field(0.5, ge=0, le=100)
+    """A weak grip (off square over weak_yaw_deg, or shallower than weak_depth_m) lets the
+    object fall with this probability per second it is off the table."""
+    lift_m: float = Field(0.05, gt=0, le=1)
+    lift_hold_s: float = Field(1.0, ge=0, le=30)
+    push_turn_deg: float = Field(10.0, ge=0, le=90)
+    """A finger that comes down on the object slides it clear and turns it up to this."""
+    height_rate_m_s: float = Field(0.04, gt=0, le=1)
+    """Full throttle raises or lowers the camera this fast."""
+    roll_rate_deg_s: float = Field(45.0, gt=0, le=360)
+    """Full twist turns the jaws this fast."""
+    grip_rate_s: float = Field(0.5, gt=0, le=10)
+    """The jaws open or close fully in this long."""
+    clearance_m: float = Field(0.001, ge=0, le=0.1)
+    """The lowest the fingertips go: this far over the table."""
+    grip_button: str = "BTN_TOP"
+    """Each press closes the jaws, or opens them."""
+    timeout_s: float = Field(40.0, gt=0, le=600)
+    """A grasp trial not lifted by then times out."""
+
+
 class SimCfg(Section):
     table_z_m: float = Field(-0.40, ge=-10, le=0)
     table_bgr: list[Byte] = Field(default_factory=lambda: [150, 158, 166], min_length=3, max_length=3)
@@ -433,6 +468,7 @@ class Rig(Section):
     baseline: BaselineCfg = BaselineCfg()
     replay: ReplayCfg = ReplayCfg()
     sim: SimCfg = SimCfg()
+    grasp: GraspCfg = GraspCfg()
 
     def to_toml(self) -> str:
         return tomli_w.dumps(self.model_dump(mode="json", exclude_none=True))  # TOML has no null

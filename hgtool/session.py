@@ -24,10 +24,11 @@ from hgtool.clock import Clock, VirtualClock, WallClock
 from hgtool.drivers.base import HasLimits, HasServoStep, Powered
 from hgtool.errors import BadInput, HgtoolError
 from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
+from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.log import files
 from hgtool.log.writer import McapLog
-from hgtool.loop import Disturbance, Loop, Tick, percentile
+from hgtool.loop import Disturbance, Loop, Teleop, Tick, percentile
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.faults import Faults, SimDisk
 from hgtool.sim.world import SimWorld
@@ -36,6 +37,7 @@ from hgtool.trials import GuidanceMode, plan_trials, resolve_places
 
 if TYPE_CHECKING:  # imported when used: the view and the Foxglove stream are optional
     from hgtool.log.foxglove_live import FoxgloveLive
+    from hgtool.sim.grasp_task import Grasping
     from hgtool.view import LiveView
 
 log = logging.getLogger(__name__)
@@ -67,6 +69,7 @@ class RecordOptions:
     view_port: int = 8090  # 0: any free port
     foxglove_port: int | None = None  # stream the topics live to the Foxglove app (0: any port)
     foxglove_host: str = "127.0.0.1"
+    task: str = "center"  # or "grasp": centre, then descend, align, close and lift
 
 
 @dataclass
@@ -94,7 +97,9 @@ class RecordResult:
             "duration_s": round(self.duration_s, 3),
             "trials": [
                 {"index": t.index, "place": t.place, "guidance": t.guidance,
-                 "centered": t.centered, "time_ms": _round(t.time_ms, 1)}
+                 "centered": t.centered, "time_ms": _round(t.time_ms, 1),
+                 **({} if t.lifted is None else
+                    {"lifted": t.lifted, "time_to_lift_ms": _round(t.time_to_lift_ms, 1)})}
                 for t in self.trials
             ],
             "work_ms": {"p50": _round(self.work_ms_p50, 4), "p99": _round(self.work_ms_p99, 4)},
@@ -166,6 +171,23 @@ class Session:
         self.view: LiveView | None = None
         self.foxglove: FoxgloveLive | None = None  # the live stream to the Foxglove app
 
+    def _grasping(self) -> Grasping | None:
+        """--task grasp: the jaws in the simulated world (lifting is judged by its truth)."""
+        if self.opts.task != "grasp":
+            return None
+        if self.world is None or self.sources["camera"] != "sim":
+            raise BadInput("--task grasp: runs on the simulated rig for now (whether the object "
+                           "was lifted is judged by the simulation's truth): add --sim")
+        return self.world.enable_grasp()
+
+    def _grasp_teleop(self) -> Teleop:
+        """The person's stick with the grasp's extra axes (throttle, twist, grip button)."""
+        assert self.world is not None and self.world.grasp is not None
+        g = self.world.grasp
+        return Teleop(GraspMapping(self.rig.mapping, self.rig.grasp, self.mount, self.limits,
+                                   (g.closed_rad, g.open_rad), self.rig.sim.table_z_m,
+                                   self.rig.grasp.grip_button))
+
     def run(self) -> RecordResult:
         wall0 = time.monotonic()
         check_out(self.opts.out)
@@ -173,6 +195,7 @@ class Session:
         # the simulated world, only where some device is simulated
         self.world = SimWorld(self.rig, self.opts.seed, t0) \
             if "sim" in self.sources.values() else None
+        grasping = self._grasping()
         self.arm = devices.open_arm(self.rig, self.opts, self.sources['arm'], self.world,
                                     self.clock, self.faults, gated=self.hooks.confirm is not None)
         self.limits = self.arm.limits if isinstance(self.arm, HasLimits) else rig_limits(self.rig)
@@ -222,7 +245,8 @@ class Session:
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
                     truth=self.world.truth if self.world and self.sources["camera"] == "sim"
                     else None,
-                    controller=self.hooks.controller(self) if self.hooks.controller else None,
+                    controller=self.hooks.controller(self) if self.hooks.controller else
+                    self._grasp_teleop() if grasping is not None else None,
                     publish=publish if view is not None else None,
                     disturb=Disturbance(noise, self.opts.seed) if noise > 0 else None)
         self.loop = loop
@@ -232,7 +256,7 @@ class Session:
             # a benchmark's window starts once everything is open, not with the set-up
             deadline=None if self.opts.stop_after_s is None
             else time.monotonic() + self.opts.stop_after_s, status=self.status,
-            dropped_frames=lambda: self.camera.dropped_frames)
+            dropped_frames=lambda: self.camera.dropped_frames, grasp=grasping)
         fault: str | None = None
         try:
             runner.run()

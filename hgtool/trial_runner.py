@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, JoystickState
 from hgtool.errors import RunFault
 from hgtool.guidance.divided_force import GuidanceForce
+from hgtool.guidance.vision import Target
 from hgtool.log.schemas import log_message
 from hgtool.loop import Loop, Tick, force_message
 from hgtool.presenter import SessionEnded, TrialPresenter
@@ -33,6 +35,23 @@ class TrialResult:
     centered: bool
     time_ms: float  # time to centre; NaN when the trial timed out or was aborted
     outcome: str
+    lifted: bool | None = None  # --task grasp: picked up and held (None: a centring task)
+    time_to_lift_ms: float = math.nan
+
+
+class GraspTrial(Protocol):
+    """What a grasp trial needs beyond centring (``--task grasp``): the pick begins once the
+    object is centred; the events of the jaws (``grasped``, ``missed``, ``dropped``,
+    ``pushed``, ``lifted``: judged by the simulation's truth) with their times; where the
+    guidance leads the object from then on (the grasp point)."""
+
+    timeout_s: float
+
+    def begin(self, t: float) -> None: ...
+
+    def events(self) -> list[tuple[str, float]]: ...
+
+    def aim(self, target: Target) -> Target: ...
 
 
 @dataclass(frozen=True)
@@ -63,11 +82,12 @@ class TrialRunner:
                  out: Path, t0: float, steps: Sequence[int] | None = None,
                  ramp_deg_s: float | None = None, deadline: float | None = None,
                  status: StatusFn | None = None,
-                 dropped_frames: Callable[[], int] = lambda: 0) -> None:
+                 dropped_frames: Callable[[], int] = lambda: 0,
+                 grasp: GraspTrial | None = None) -> None:
         self.rig, self.loop, self.clock, self.arm, self.presenter = rig, loop, clock, arm, presenter
         self.plan, self.places, self.home, self.out, self.t0 = plan, places, home, out, t0
         self.steps, self.ramp_deg_s, self.deadline = steps, ramp_deg_s, deadline
-        self.status, self.dropped_frames = status, dropped_frames
+        self.status, self.dropped_frames, self.grasp = status, dropped_frames, grasp
         self.results: list[TrialResult] = []
         self.spec: TrialSpec | None = None
         self.started = False  # the trial in ``spec`` has logged its start
@@ -160,7 +180,8 @@ class TrialRunner:
         loop.start_teleop(self.home, spec.guided)
         loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
                                                    "guidance": spec.guided, "event": "start",
-                                                   "elapsed_ms": 0.0})
+                                                   "elapsed_ms": 0.0,
+                                                   **({"task": "grasp"} if self.grasp else {})})
         self.started = True
         self.check()
         outcome: str | None = clock.update(tick.frame.t, tick.target)
@@ -169,16 +190,50 @@ class TrialRunner:
             outcome = "abort" if asked == "abort" else clock.update(tick.frame.t, tick.target)
         centered = outcome == "centered"
         time_ms = clock.time_to_center_ms if centered else math.nan
-        if centered and steps is None:
+        lift_ms = math.nan
+        if centered and self.grasp is not None:
+            self._event(tick.frame.t_ns, spec, "centered", time_ms)
+            tick, outcome, lift_ms = self.pick(spec, tick)
+        elif centered and steps is None:
             tick = self.settle(tick.frame.t + rig.trials.settle_s, tick)
         self.presenter.end()
-        elapsed = time_ms if centered else clock.elapsed_ms(tick.frame.t)
-        loop.log_event(tick.frame.t_ns, "/trial", {"trial": spec.index, "place": spec.place,
-                                                   "guidance": spec.guided, "event": outcome,
-                                                   "elapsed_ms": round(elapsed, 3)})
+        elapsed = lift_ms if outcome == "lifted" else time_ms if outcome == "centered" \
+            else clock.elapsed_ms(tick.frame.t)
+        self._event(tick.frame.t_ns, spec, outcome, elapsed)
         self.results.append(TrialResult(spec.index, spec.place, spec.guided, centered, time_ms,
-                                        outcome))
+                                        outcome, None if self.grasp is None else
+                                        outcome == "lifted", lift_ms))
         loop.hold(self.home)
+
+    def _event(self, t_ns: int, spec: TrialSpec, event: str, elapsed_ms: float) -> None:
+        self.loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
+                                             "guidance": spec.guided, "event": event,
+                                             "elapsed_ms": round(elapsed_ms, 3)})
+
+    def pick(self, spec: TrialSpec, tick: Tick) -> tuple[Tick, str, float]:
+        """After centring (``--task grasp``): the person descends, aligns, closes and lifts;
+        each event of the jaws goes to ``/trial``. (the last tick, the outcome — lifted,
+        timeout or abort —, the time to lift in ms)."""
+        assert self.grasp is not None
+        grasp, loop = self.grasp, self.loop
+        self.phase = "picking"
+        grasp.begin(tick.frame.t)
+        loop.aim = grasp.aim  # the guidance now leads the object to the grasp point
+        deadline = self.trial_t0 + grasp.timeout_s
+        try:
+            while True:
+                tick, asked = self.tick_asking()
+                for event, t in grasp.events():
+                    elapsed = (t - self.trial_t0) * 1000
+                    if event == "lifted":
+                        return tick, "lifted", elapsed
+                    self._event(round(t * 1e9), spec, event, elapsed)
+                if asked == "abort":
+                    return tick, "abort", math.nan
+                if tick.frame.t >= deadline:
+                    return tick, "timeout", math.nan
+        finally:
+            loop.aim = None
 
     def settle(self, until: float, tick: Tick) -> Tick:
         """The trial's tail after centring (``trials.settle_s``): the loop runs on as before

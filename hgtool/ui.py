@@ -73,19 +73,25 @@ class status_line:
 
 def print_record_summary(result: RecordResult) -> None:
     table = Table(title=f"{result.out}", title_justify="left")
-    for col in ("trial", "place", "guidance", "centred", "time to centre (ms)"):
+    grasp = any(t.lifted is not None for t in result.trials)
+    for col in ("trial", "place", "guidance", "centred", "time to centre (ms)",
+                *(("lifted", "time to lift (ms)") if grasp else ())):
         table.add_column(col, justify="right")
+    ms = lambda v: "—" if math.isnan(v) else f"{v:.0f}"  # noqa: E731
     for t in result.trials:
+        lift = (("yes" if t.lifted else t.outcome), ms(t.time_to_lift_ms)) if grasp else ()
         table.add_row(str(t.index + 1), str(t.place + 1), "on" if t.guidance else "off",
-                      "yes" if t.centered else t.outcome,
-                      "—" if math.isnan(t.time_ms) else f"{t.time_ms:.0f}")
+                      "yes" if t.centered else t.outcome, ms(t.time_ms), *lift)
     for guided in (True, False):
         times = [t.time_ms for t in result.trials if t.guidance == guided and t.centered]
         runs = [t for t in result.trials if t.guidance == guided]
+        lifts = [t.time_to_lift_ms for t in runs if t.lifted]
         if runs:
             mean = f"{sum(times) / len(times):.0f}" if times else "—"
+            extra = (f"{len(lifts)}/{len(runs)}", f"{sum(lifts) / len(lifts):.0f}" if lifts
+                     else "—") if grasp else ()
             table.add_row("mean", "", "on" if guided else "off",
-                          f"{len(times)}/{len(runs)}", mean, style="bold")
+                          f"{len(times)}/{len(runs)}", mean, *extra, style="bold")
     err.print(table)
     err.print(
         f"{result.frames} frames, {result.duration_s:.1f} s of rig time in {result.wall_s:.1f} s; "

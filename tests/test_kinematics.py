@@ -202,7 +202,7 @@ def test_so101_home_looks_down_from_its_published_geometry():
 
 
 @settings(max_examples=100, deadline=None, derandomize=True)
-@given(yaw=st.floats(-1.5, 1.5), reach=st.floats(0.15, 0.26), height=st.floats(-0.03, 0.05))
+@given(yaw=st.floats(-1.5, 1.5), reach=st.floats(0.15, 0.26), height=st.floats(-0.085, 0.02))
 def test_so101_planar_ik_round_trip(yaw, reach, height):
     q = planar_ik(PlanarPose(yaw, reach, height), SO101_MOUNT)
     assert q is not None and q[4] == 0.0  # the roll joint stays at 0

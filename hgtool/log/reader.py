@@ -45,13 +45,15 @@ class Recording:
 
     def trial_spans(self) -> list[tuple[Message, Message | None]]:
         """Each trial's ``/trial`` start event with its end event (centered, timeout or
-        abort); a last trial cut short by a crash has None for its end."""
+        abort; a grasp trial's: lifted, timeout or abort, its other events in between); a
+        last trial cut short by a crash has None for its end."""
         spans: list[tuple[Message, Message | None]] = []
         start: Message | None = None
         for ev in self.topic("/trial"):
             if ev.data["event"] == "start":
                 start = ev
-            elif start is not None and ev.data["trial"] == start.data["trial"]:
+            elif start is not None and ev.data["trial"] == start.data["trial"] and (
+                    start.data.get("task") != "grasp" or ev.data["event"] in GRASP_ENDS):
                 spans.append((start, ev))
                 start = None
         if start is not None:
@@ -60,6 +62,7 @@ class Recording:
 
 
 MAGIC = b"\x89MCAP0\r\n"
+GRASP_ENDS = ("lifted", "timeout", "abort")  # how a grasp trial ends
 
 
 def _num(v: Any) -> bool:

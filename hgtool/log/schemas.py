@@ -107,7 +107,10 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "hgtool.TrialEvent": _obj("hgtool.TrialEvent", {
         "trial": {"type": "integer"}, "place": {"type": "integer"},
         "guidance": {"type": "boolean"},
-        "event": {"enum": ["start", "centered", "timeout", "abort"]},
+        "event": {"enum": ["start", "centered", "timeout", "abort", "grasped", "missed",
+                           "pushed", "dropped", "lifted"]},
+        "task": {"enum": ["center", "grasp"], "description": "on start events of a grasp "
+                 "trial (absent: centring)"},
         "elapsed_ms": _NUM,
     }),
     "hgtool.LoopTiming": _obj("hgtool.LoopTiming", {

@@ -15,6 +15,7 @@ import numpy as np
 
 from hgtool.pinhole import Intrinsics, to_camera
 
+OBJECT_THICKNESS_M = 0.01  # the simulated object's height: a 1 cm thick block
 _SHIFT = 4  # sub-pixel bits for cv2.fillConvexPoly
 _NOISE_BANK = 8
 

@@ -81,6 +81,11 @@ class SimHaptics:
         self._check()
         self.world.advance_to(self.clock.now())
         x, y = self.world.operator.stick
+        grasp = self.world.grasp
+        if grasp is not None and grasp.hand.active:  # picking it: the other axes too
+            hand = grasp.hand
+            return JoystickState(x=x, y=y, twist=hand.twist, throttle=hand.throttle,
+                                 buttons=self.world.operator.buttons + hand.buttons)
         return JoystickState(x=x, y=y, buttons=self.world.operator.buttons)
 
     def close(self) -> None:

@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from typing import TypeVar
 
 import numpy as np
@@ -95,6 +96,9 @@ class SimOperator:
         self.sticks: deque[tuple[float, Offset]] = deque()  # (t, stick), for what the eyes see
         self.active = False
         self.buttons: tuple[str, ...] = ()  # the buttons the hand holds down
+        # where the hand means to hold the stick, when another routine than centring
+        # decides it (the grasp's, once the object is centred)
+        self.override: Callable[[], tuple[float, float]] | None = None
         # what the person carries from trial to trial
         self.prior = np.full(2, cfg.prior_belief)
         self.trust = np.full(2, cfg.force_trust)
@@ -246,7 +250,7 @@ class SimOperator:
         if self.active:
             self.felt.append((t0, (fx, fy)))
             self.sticks.append((t0, (self.px, self.py)))
-        ix, iy = self.intent(t0, t1 - t0)
+        ix, iy = self.override() if self.override is not None else self.intent(t0, t1 - t0)
         if self.active and cfg.motor_noise > 0:
             a = math.exp(-(t1 - t0) / _TREMOR_TAU_S)
             n = self.rng.standard_normal(2) * cfg.motor_noise * math.sqrt(1 - a * a)

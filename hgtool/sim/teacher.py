@@ -45,8 +45,8 @@ from hgtool.learn.evaluation import TrialError
 from hgtool.learn.policy import Policy
 from hgtool.pinhole import offset_in_view
 from hgtool.rig import Rig
+from hgtool.sim.camera import OBJECT_THICKNESS_M
 from hgtool.sim.operator import SimOperator
-from hgtool.sim.world import OBJECT_THICKNESS_M
 
 
 class PersonTeacher:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,16 +18,18 @@ from hgtool.geometry import rig_intrinsics, rig_mount
 from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.pinhole import offset_in_view
 from hgtool.rig import PlaceCfg, Rig, triple
-from hgtool.sim.camera import Renderer, SceneObject
+from hgtool.sim.camera import OBJECT_THICKNESS_M, Renderer, SceneObject
 from hgtool.sim.operator import SimOperator
 from hgtool.sim.servo import ServoBank
 
-OBJECT_THICKNESS_M = 0.01
+if TYPE_CHECKING:
+    from hgtool.sim.grasp_task import Grasping
+
 
 
 class SimWorld:
     def __init__(self, rig: Rig, seed: int, t0: float) -> None:
-        self.rig = rig
+        self.rig, self.seed = rig, seed
         rng = np.random.default_rng(seed)
         self.intrinsics = rig_intrinsics(rig)
         self.mount = rig_mount(rig)
@@ -45,6 +48,14 @@ class SimWorld:
         self.t = t0
         # where the arm's joint angles come from: the simulated servos, or a real driver
         self.arm_source: Callable[[], Sequence[float]] | None = None
+        self.grasp: Grasping | None = None  # --task grasp: the jaws and the person's routine
+
+    def enable_grasp(self) -> Grasping:
+        """The grasp task: the jaws act on the object, and the person picks it once centred."""
+        from hgtool.sim.grasp_task import Grasping
+
+        self.grasp = Grasping(self)
+        return self.grasp
 
     def _scene_object(self, place: PlaceCfg) -> SceneObject:
         w, h = self.rig.vision.object_size_mm
@@ -53,14 +64,20 @@ class SimWorld:
 
     def place_object(self, place: PlaceCfg) -> None:
         self.object = self._scene_object(place)
+        if self.grasp is not None:
+            self.grasp.reset()
 
     def advance_to(self, t: float) -> None:
         if t <= self.t:
             return
+        if self.grasp is not None:
+            self.grasp.hand.update(self.t)
         self.operator.advance(self.t, t, self.force)
         if self.arm_source is None:
             self.servos.advance(t)
         self.t = t
+        if self.grasp is not None:
+            self.object = self.grasp.step(t, self.object)
 
     def joints_rad(self) -> np.ndarray:
         if self.arm_source is not None:
@@ -79,7 +96,10 @@ class SimWorld:
         """The camera image at time ``t``; the person sees the same view."""
         self.advance_to(t)
         pose = self.camera_pose()
-        self.operator.see(t, self.object_offset_px(pose))
+        seen = self.object_offset_px(pose)
+        self.operator.see(t, seen)
+        if self.grasp is not None:
+            self.grasp.look(t, pose, seen)
         return self.renderer.render(self.object, pose)
 
     def truth(self) -> Callable[[], dict[str, float | list[float] | None]]:
@@ -102,3 +122,4 @@ class SimWorld:
                     "object_px": None if seen is None else [seen[0], seen[1]]}
 
         return message
+

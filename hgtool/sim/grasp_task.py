@@ -1,0 +1,99 @@
+"""The grasp task in the simulated world (``--task grasp``): the jaws where the arm puts
+them, what they do to the object, and the simulated person's routine after centring."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hgtool.guidance.grasp_mapping import GraspAim, check_grasp_arm, grasp_point_px
+from hgtool.joints import servo_params, ticks_to_deg
+from hgtool.pinhole import to_camera
+from hgtool.sim.camera import OBJECT_THICKNESS_M, SceneObject
+from hgtool.sim.grasp import GraspWorld, Tool
+from hgtool.sim.grasp_hand import Feel, GraspHand, View
+
+if TYPE_CHECKING:
+    from hgtool.sim.world import SimWorld
+
+
+class Grasping:
+    """The grasp task in the simulated world: the jaws where the arm has them (the tool
+    point and closing axis from the forward kinematics, the gap from the gripper joint),
+    their effect on the object (:class:`hgtool.sim.grasp.GraspWorld`), and the person's
+    routine once the object is centred (:class:`hgtool.sim.grasp_hand.GraspHand`)."""
+
+    def __init__(self, world: SimWorld) -> None:
+        rig = self.rig = world.rig
+        check_grasp_arm(world.mount)
+        self.world = world
+        gripper = servo_params(rig.arm)[5]
+        ends = sorted(math.radians(ticks_to_deg(v, gripper)) for v in (gripper.min, gripper.max))
+        self.closed_rad, self.open_rad = ends
+        self.jaws = GraspWorld(rig.grasp, rig.sim.table_z_m, OBJECT_THICKNESS_M,
+                               np.random.default_rng([world.seed, 0x6A5]))
+        self.hand = GraspHand(rig.operator, rig.grasp, np.random.default_rng([world.seed, 0x4A4D]),
+                              rig.grasp.grip_button, self._twist_sign(),
+                              world.operator.practised_intent)
+        self.timeout_s = rig.grasp.timeout_s
+        self.aim = GraspAim(world.mount, world.intrinsics)
+
+    def reset(self) -> None:
+        self.jaws.reset()
+        self.hand.stop()
+        self.world.operator.override = None
+
+    def begin(self, t: float) -> None:
+        """The object is centred: the person's routine takes the stick."""
+        self.hand.start(t)
+        self.world.operator.override = lambda: self.hand.xy
+        self.aim.depth = None
+
+    def events(self) -> list[tuple[str, float]]:
+        """What the jaws did since last asked (the simulation's truth), oldest first."""
+        out, self.jaws.events[:] = list(self.jaws.events), []
+        return out
+
+    def tool(self, q: np.ndarray) -> tuple[Tool, float]:
+        """The jaws at joint angles ``q`` (j1..j5 and the gripper), and the closing axis' yaw."""
+        grip = self.world.mount.arm.link_frames(q[:5])[-1]
+        right = grip[:3, :3] @ self.world.mount.arm.r_gripper_camera[:, 0]  # the image's right
+        yaw = math.atan2(right[1], right[0])
+        share = (q[5] - self.closed_rad) / (self.open_rad - self.closed_rad)
+        gap = self.rig.grasp.open_width_m * min(max(float(share), 0.0), 1.0)
+        p = grip[:3, 3]
+        return Tool((float(p[0]), float(p[1]), float(p[2])), (math.cos(yaw), math.sin(yaw)),
+                    gap), yaw
+
+    def _twist_sign(self) -> float:
+        q = np.append(np.radians(self.rig.arm.home_deg), 0.0)
+        roll = self.world.mount.arm.roll_joint
+        turned = q.copy()
+        turned[roll] += 0.01
+        a, b = self._axis_yaw(q), self._axis_yaw(turned)
+        return 1.0 if math.remainder(b - a, 2 * math.pi) > 0 else -1.0
+
+    def _axis_yaw(self, q: np.ndarray) -> float:
+        grip = self.world.mount.arm.link_frames(q[:5])[-1]
+        right = grip[:3, :3] @ self.world.mount.arm.r_gripper_camera[:, 0]
+        return math.atan2(right[1], right[0])
+
+    def step(self, t: float, obj: SceneObject) -> SceneObject:
+        tool, yaw = self.tool(self.world.joints_rad())
+        obj = self.jaws.step(t, obj, tool, yaw)
+        self.hand.feel(t, Feel(tool.point[2] - self.rig.sim.table_z_m, self.jaws.gap(tool.gap)))
+        return obj
+
+    def look(self, t: float, pose: np.ndarray, seen: tuple[float, float] | None) -> None:
+        """What the person sees of the grasp: the object against the grasp point."""
+        if seen is None:
+            self.hand.see(t, View(None, None))
+            return
+        obj = self.world.object
+        depth = float(to_camera(obj.center(), pose)[0, 2])
+        gu, gv = grasp_point_px(self.world.mount, self.world.intrinsics, depth)
+        _, yaw = self.tool(self.world.joints_rad())
+        off = math.remainder(yaw - obj.yaw, math.pi / 2)  # the jaws off square, signed
+        self.hand.see(t, View((seen[0] - gu, seen[1] - gv), math.degrees(off)))
