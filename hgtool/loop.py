@@ -16,7 +16,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hgtool.arm_model import CameraMount, JointLimits, rotation_to_quaternion
+from hgtool.arm_model import CameraMount, JointLimits, camera_pose, rotation_to_quaternion
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickState
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
@@ -83,6 +83,7 @@ def target_message(target: Target, category: str) -> dict[str, Any]:
         "offset_u": num(target.offset_u), "offset_v": num(target.offset_v),
         "width": target.width, "height": target.height, "area": target.area,
         "depth_m": num(target.depth_m), "clipped": target.clipped, "category": category,
+        "confidence": target.confidence,
     }
 
 
@@ -141,7 +142,8 @@ class Loop:
                  disturb: Callable[[float], np.ndarray] | None = None) -> None:
         self.rig, self.camera, self.haptics, self.arm, self.clock = rig, camera, haptics, arm, clock
         self.log, self.intrinsics, self.mount, self.truth = log, intrinsics, mount, truth
-        self.detector = detector or Detector.for_rig(rig, intrinsics)
+        self.detector = detector or Detector.for_rig(rig, intrinsics, depth_hint=self._depth)
+        self._q: np.ndarray | None = None  # the arm's last reported joints
         self.guidance = guidance or DividedForceGuidance(rig.guidance, intrinsics.center,
                                                          rig.vision.center_area_px)
         self.controller: Controller = controller or Teleop(make_mapping(rig.mapping, mount, limits))
@@ -158,6 +160,14 @@ class Loop:
         # where the guidance leads the object, if not to the image centre: the grasp point
         # once a grasp trial is centred (the target re-expressed from there)
         self.aim: Callable[[Target], Target] | None = None
+
+    def _depth(self) -> float | None:
+        """How far below the camera the table lies now (the arm's last reported pose, the
+        rig's table height): the size the detector expects the object to have."""
+        if self._q is None:
+            return None
+        z = float(camera_pose(self._q[:5], self.mount)[2, 3]) - self.rig.sim.table_z_m
+        return z if z > 0.01 else None
 
     def start_teleop(self, q: np.ndarray, guided: bool) -> None:
         self.controller.reset(q)
@@ -200,6 +210,7 @@ class Loop:
         else:
             self.arm.command(command)
         arm_state = self.arm.state()
+        self._q = np.asarray(arm_state.positions, dtype=float)
         t5 = pc()
         t_ns = frame.t_ns
         items = self._messages(t_ns, frame, target, force, command, arm_state)

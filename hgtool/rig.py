@@ -448,11 +448,32 @@ class GraspCfg(Section):
     """A grasp trial not lifted by then times out."""
 
 
+class DistractorCfg(Section):
+    """Another object on the simulated table: somewhere, some size, some colour."""
+
+    x_m: Metres
+    y_m: Metres
+    yaw_deg: Degrees = 0.0
+    size_mm: list[Annotated[float, Field(gt=0, le=1000)]] = Field(min_length=2, max_length=2)
+    bgr: list[Byte] = Field(min_length=3, max_length=3)
+
+
 class SimCfg(Section):
     table_z_m: float = Field(-0.40, ge=-10, le=0)
+    """The table's height in the arm's base frame (the detector also takes from it how far
+    below the camera the object lies)."""
     table_bgr: list[Byte] = Field(default_factory=lambda: [150, 158, 166], min_length=3, max_length=3)
     object_bgr: list[Byte] = Field(default_factory=lambda: [40, 70, 225], min_length=3, max_length=3)
     noise_std: float = Field(3.0, ge=0, le=50)
+    # a scene that is not easy (all seeded; none of it by default)
+    distractors: list[DistractorCfg] = Field(default_factory=list, max_length=50)
+    table_texture: float = Field(0.0, ge=0, le=100)
+    """Grey levels of a fixed, blotchy texture on the table (0: uniform)."""
+    light_drift: float = Field(0.0, ge=0, le=0.5)
+    """The light's level swings by this fraction over ``drift_period_s``."""
+    white_balance_drift: float = Field(0.0, ge=0, le=0.5)
+    """Each colour channel's gain swings by this fraction, out of step with the others."""
+    drift_period_s: float = Field(60.0, gt=0, le=3600)
 
 
 class Rig(Section):

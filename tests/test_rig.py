@@ -15,7 +15,8 @@ def test_the_simulated_example_is_the_builtin_default():
     assert load_rig(EXAMPLES / "sim.toml") == Rig()
 
 
-@pytest.mark.parametrize("name", ["sim.toml", "pioneer-sidewinder.toml", "ssc32.toml", "so101.toml"])
+@pytest.mark.parametrize("name", ["sim.toml", "pioneer-sidewinder.toml", "ssc32.toml", "so101.toml",
+                                  "hard-scene.toml"])
 def test_examples_load(name):
     rig = load_rig(EXAMPLES / name)
     assert rig.name

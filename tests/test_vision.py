@@ -1,6 +1,7 @@
 """The detector on rendered frames, degraded frames, and photo-like frames."""
 
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -116,3 +117,48 @@ def test_other_resolutions(rig):
 
 def test_focal_length_of_the_papers_camera():
     assert Intrinsics.from_fov(320, 240, 54.0).f == pytest.approx(200 / math.tan(math.radians(27)))
+
+
+HARD = Path(__file__).parent.parent / "examples" / "hard-scene.toml"
+
+
+def test_a_similar_red_twice_the_size_in_view_is_not_taken_for_the_object():
+    from hgtool.rig import load_rig
+
+    rig = load_rig(HARD)
+    world = SimWorld(rig, seed=0, t0=0.0)
+    detector = Detector.for_rig(
+        rig, depth_hint=lambda: float(world.camera_pose()[2, 3]) - rig.sim.table_z_m)
+    for k, place in enumerate(rig.trials.places):
+        world.place_object(place)
+        image = world.capture(0.5 + k)
+        blobs, _ = cv2.findContours(detector.mask(image), cv2.RETR_EXTERNAL,
+                                    cv2.CHAIN_APPROX_SIMPLE)
+        assert len(blobs) == 2  # the object and the big red block, both in view
+        target = detector.detect(image)
+        truth = world.object_offset_px(world.camera_pose())
+        assert (target.offset_u, target.offset_v) == pytest.approx(truth, abs=3.0)
+        assert 0.5 < target.confidence < 1.0  # it won, and it says there was a contest
+
+
+def test_a_session_in_the_hard_scene_follows_the_object_and_lets_go_when_it_is_lost(tmp_path):
+    from hgtool.log.reader import read_recording
+    from hgtool.rig import load_rig
+    from hgtool.session import RecordOptions, Session
+
+    rig = load_rig(HARD)
+    out = tmp_path / "hard.mcap"
+    result = Session(rig, RecordOptions(out=out, trials=5, seed=2, command="test",
+                                        view=False, say=lambda s: None)).run()
+    assert all(t.centered for t in result.trials)
+    rec = read_recording(out, topics=["/vision/target", "/sim/truth", "/guidance/force"])
+    seen = [(a.data, b.data) for a, b in zip(rec.topic("/vision/target"), rec.topic("/sim/truth"),
+                                            strict=True)
+            if a.data["detected"] and b.data["object_px"] is not None]
+    off = [np.hypot(a["offset_u"] - b["object_px"][0], a["offset_v"] - b["object_px"][1])
+           for a, b in seen]
+    assert len(off) > 100 and max(off) < 15  # never the red block
+    for target, force in zip(rec.topic("/vision/target"), rec.topic("/guidance/force"),
+                             strict=False):
+        if not target.data["detected"]:
+            assert (force.data["fx"], force.data["fy"]) == (0.0, 0.0)

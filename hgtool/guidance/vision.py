@@ -1,13 +1,20 @@
 """Find the brightly coloured object by colour thresholding.
 
 HSV threshold (the range wraps around hue 180 when low > high, for reds), a morphological
-opening against sensor noise, and the largest connected blob. Works the same on rendered
-and real webcam frames.
+opening against sensor noise, then the blob that is the object. With one blob, that one.
+With more (a distractor of a similar hue), each is scored by how well it matches the
+object the rig file describes and where it was: its shape (the rectangle's aspect ratio),
+its size (f·√A/Z pixels at the depth Z the camera's height above the table gives, when
+the detector is told it; else the size last seen), and its distance from where the object
+was in the last frames. ``confidence`` (0..1) says how clearly it won: the best score's
+share of the two best, times how well it matches. Works the same on rendered and real
+webcam frames.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -34,6 +41,7 @@ class Target:
     area: float = 0.0  # px
     depth_m: float = NAN  # from the known object size; NaN when the object is cut by the border
     clipped: bool = False  # touches the image border: only part of it is in view
+    confidence: float = 1.0  # how sure the detector is that this is the object (0..1)
 
     @property
     def size_px(self) -> float:
@@ -51,7 +59,8 @@ class Target:
         )
 
 
-NOT_FOUND = Target(detected=False)
+NOT_FOUND = Target(detected=False, confidence=0.0)
+TRACK_FRAMES = 15  # a position older than this many frames says nothing of where it is
 
 Point = tuple[float, float]
 
@@ -75,20 +84,28 @@ class Detector:
     centre, size and (from the known object size) distance."""
 
     @classmethod
-    def for_rig(cls, rig: Rig, intrinsics: Intrinsics | None = None) -> Detector:
+    def for_rig(cls, rig: Rig, intrinsics: Intrinsics | None = None,
+                depth_hint: Callable[[], float | None] | None = None) -> Detector:
         """The detector the rig file's ``[vision]`` and ``[camera]`` describe."""
         v = rig.vision
         return cls(intrinsics or rig_intrinsics(rig), triple(v.hsv_low), triple(v.hsv_high),
                    (v.object_size_mm[0] / 1000, v.object_size_mm[1] / 1000),
-                   v.min_area_px, v.open_kernel_px)
+                   v.min_area_px, v.open_kernel_px, depth_hint)
 
     def __init__(self, intrinsics: Intrinsics, hsv_low: tuple[int, int, int],
                  hsv_high: tuple[int, int, int], object_size_m: tuple[float, float],
-                 min_area_px: int = 20, open_kernel_px: int = 3) -> None:
+                 min_area_px: int = 20, open_kernel_px: int = 3,
+                 depth_hint: Callable[[], float | None] | None = None) -> None:
+        """``depth_hint``: how far below the camera the object's top lies now (m), if known
+        (the arm's pose and the table's height): the size the object must have."""
         self.intrinsics = intrinsics
         self.low = tuple(int(c) for c in hsv_low)
         self.high = tuple(int(c) for c in hsv_high)
         self.object_area_m2 = object_size_m[0] * object_size_m[1]
+        self.aspect = max(object_size_m) / min(object_size_m)
+        self.depth_hint = depth_hint
+        self._last: tuple[float, float, float] | None = None  # u, v, area of the object
+        self._unseen = 0  # frames since
         self.min_area_px = min_area_px
         self.kernel = (
             cv2.getStructuringElement(cv2.MORPH_RECT, (open_kernel_px, open_kernel_px))
@@ -113,8 +130,8 @@ class Detector:
         # contours are cheap on a sparse mask (connected components label every pixel)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         if not contours:
-            return NOT_FOUND
-        best = max(contours, key=cv2.contourArea)
+            return self._lost()
+        best, confidence = self._choose(contours) if len(contours) > 1 else (contours[0], 1.0)
         x, y, w, h = cv2.boundingRect(best)
         # the blob's own pixels: the mask inside its outline (other blobs may share the box)
         roi = np.zeros((h, w), np.uint8)
@@ -123,7 +140,7 @@ class Detector:
         m = cv2.moments(roi, binaryImage=True)
         area = m["m00"]
         if area < self.min_area_px:
-            return NOT_FOUND
+            return self._lost()
         img_h, img_w = mask.shape
         clipped = x == 0 or y == 0 or x + w == img_w or y + h == img_h
         # pixel centres are at +0.5 in the image's continuous coordinates
@@ -131,4 +148,39 @@ class Detector:
         cx, cy = self.intrinsics.center
         # a flat object seen from above covers f²·A/Z² pixels
         depth = NAN if clipped else self.intrinsics.f * math.sqrt(self.object_area_m2 / area)
-        return Target(True, u, v, u - cx, v - cy, float(w), float(h), float(area), depth, clipped)
+        self._last, self._unseen = (u, v, float(area)), 0
+        return Target(True, u, v, u - cx, v - cy, float(w), float(h), float(area), depth, clipped,
+                      round(confidence, 3))
+
+    def _lost(self) -> Target:
+        self._unseen += 1
+        return NOT_FOUND
+
+    def _choose(self, contours: Sequence[np.ndarray]) -> tuple[np.ndarray, float]:
+        """The blob most like the object (see the module's docs), and the confidence."""
+        hint = self.depth_hint() if self.depth_hint is not None else None
+        tracking = self._last is not None and self._unseen <= TRACK_FRAMES
+        want_area = (self.intrinsics.f ** 2 * self.object_area_m2 / hint ** 2) if hint else \
+            self._last[2] if tracking and self._last is not None else None
+        scored = []
+        for c in contours:
+            area = cv2.contourArea(c)
+            if area < self.min_area_px / 2:
+                continue
+            (cu, cv_), (rw, rh), _ = cv2.minAreaRect(c)
+            ratio = max(rw, rh) / max(min(rw, rh), 1.0)
+            match = math.exp(-abs(math.log(ratio / self.aspect)) / 0.3)  # shape
+            if want_area:
+                match *= math.exp(-abs(math.log(max(area, 1.0) / want_area)) / 0.5)  # size
+            score = match
+            if tracking and self._last is not None:
+                gate = 3.0 * math.sqrt(max(self._last[2], 1.0))
+                score *= math.exp(-math.hypot(cu - self._last[0], cv_ - self._last[1]) / gate)
+            scored.append((score, match, c))
+        if not scored:
+            return max(contours, key=cv2.contourArea), 0.0
+        scored.sort(key=lambda s: s[0], reverse=True)
+        best_score, match, best = scored[0]
+        second = scored[1][0] if len(scored) > 1 else 0.0
+        share = best_score / (best_score + second) if best_score > 0 else 0.0
+        return best, min(1.0, match) * share

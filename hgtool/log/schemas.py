@@ -93,6 +93,8 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "offset_u": _NUM, "offset_v": _NUM, "width": _NUM, "height": _NUM, "area": _NUM,
         "depth_m": _NUM, "clipped": {"type": "boolean"},
         "category": {"enum": ["far", "near", "too_close", "centered", "none"]},
+        "confidence": {"type": "number", "description": "how sure the detector is that this "
+                       "is the object, 0..1 (1: the only candidate)"},
     }),
     "hgtool.GuidanceForce": _obj("hgtool.GuidanceForce", {
         "enabled": {"type": "boolean"}, "fx": _NUM, "fy": _NUM,

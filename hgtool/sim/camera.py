@@ -42,9 +42,26 @@ class SceneObject:
         return np.array([[self.x, self.y, self.z]])
 
 
+@dataclass(frozen=True)
+class Scene:
+    """What makes a scene hard (the rig file's ``[sim]``; none of it by default): other
+    objects and their colours, a table texture (grey levels), and light that drifts."""
+
+    distractors: tuple[tuple[SceneObject, tuple[int, int, int]], ...] = ()
+    texture: float = 0.0
+    table_z: float = 0.0
+    light_drift: float = 0.0
+    white_balance_drift: float = 0.0
+    period_s: float = 60.0
+
+
+TEXEL_M, TEXTURE_M = 0.002, 1.2  # the table's texture: 2 mm texels over 1.2 m around the base
+
+
 class Renderer:
     def __init__(self, intrinsics: Intrinsics, table_bgr: tuple[int, int, int],
-                 object_bgr: tuple[int, int, int], noise_std: float, seed: int) -> None:
+                 object_bgr: tuple[int, int, int], noise_std: float, seed: int,
+                 scene: Scene = Scene()) -> None:
         self.intrinsics = intrinsics
         self.object_bgr = tuple(int(c) for c in object_bgr)
         w, h = intrinsics.width, intrinsics.height
@@ -59,6 +76,50 @@ class Renderer:
         self.noise_pos = np.clip(noise, 0, 255).astype(np.uint8)
         self.noise_neg = np.clip(-noise, 0, 255).astype(np.uint8)
         self.with_noise = noise_std > 0
+        self.scene, self.table_bgr = scene, np.array(table_bgr, np.float32)
+        self.texture: np.ndarray | None = None
+        if scene.texture > 0:  # blotches a few cm across, fixed to the table
+            n = round(TEXTURE_M / TEXEL_M)
+            raw = cv2.GaussianBlur(rng.normal(0.0, 1.0, (n, n)).astype(np.float32), (0, 0), 6)
+            blotch = raw * (scene.texture / max(float(raw.std()), 1e-6))
+            tex = np.clip(self.table_bgr[None, None, :] + blotch[..., None], 0, 255)
+            self.texture = tex.astype(np.uint8)
+            self.vignette = shade.astype(np.float32)
+
+    def _table(self, camera_pose: np.ndarray) -> np.ndarray:
+        """The table as the camera sees it: its texture through the plane's homography."""
+        if self.texture is None:
+            return self.table.copy()
+        k = np.array([[self.intrinsics.f, 0, self.intrinsics.center[0]],
+                      [0, self.intrinsics.f, self.intrinsics.center[1]], [0, 0, 1.0]])
+        r, t = camera_pose[:3, :3], camera_pose[:3, 3]
+        half = TEXTURE_M / 2
+        # texel (i, j) lies at (−half + i·s, −half + j·s, table_z) in the base frame
+        origin = np.array([-half, -half, self.scene.table_z]) - t
+        h = k @ r.T @ np.column_stack([[TEXEL_M, 0, 0], [0, TEXEL_M, 0], origin])
+        w, hh = self.intrinsics.width, self.intrinsics.height
+        image = cv2.warpPerspective(self.texture, h, (w, hh), flags=cv2.INTER_LINEAR,
+                                    borderMode=cv2.BORDER_REPLICATE)
+        return (image.astype(np.float32) * self.vignette).astype(np.uint8)
+
+    def _light(self, image: np.ndarray, t: float) -> np.ndarray:
+        """The light's level and colour as they drift (a slow sine, channels out of step)."""
+        s = self.scene
+        if s.light_drift == 0 and s.white_balance_drift == 0:
+            return image
+        phase = 2 * math.pi * t / s.period_s
+        gains = [1.0 + s.light_drift * math.sin(phase)
+                 + s.white_balance_drift * math.sin(phase * 1.7 + 2.1 * c) for c in range(3)]
+        return cv2.multiply(image, (gains[0], gains[1], gains[2], 1.0), dtype=cv2.CV_8U)
+
+    def _draw(self, image: np.ndarray, obj: SceneObject, bgr: tuple[int, ...],
+              camera_pose: np.ndarray) -> None:
+        corners = self.object_pixels(obj, camera_pose)
+        if corners is not None:
+            # fillConvexPoly samples pixel centres at integer coordinates: shift by half a pixel
+            pts = np.round((corners - 0.5) * (1 << _SHIFT)).astype(np.int32)
+            if np.all(np.abs(pts) < (1 << 30) >> _SHIFT):
+                cv2.fillConvexPoly(image, pts, bgr, cv2.LINE_AA, _SHIFT)
 
     def object_pixels(self, obj: SceneObject, camera_pose: np.ndarray) -> np.ndarray | None:
         """The object's corners in pixels (4×2), or None when it is behind the camera."""
@@ -67,14 +128,12 @@ class Renderer:
             return None
         return self.intrinsics.project(cam)
 
-    def render(self, obj: SceneObject, camera_pose: np.ndarray) -> np.ndarray:
-        image = self.table.copy()
-        corners = self.object_pixels(obj, camera_pose)
-        if corners is not None:
-            # fillConvexPoly samples pixel centres at integer coordinates: shift by half a pixel
-            pts = np.round((corners - 0.5) * (1 << _SHIFT)).astype(np.int32)
-            if np.all(np.abs(pts) < (1 << 30) >> _SHIFT):
-                cv2.fillConvexPoly(image, pts, self.object_bgr, cv2.LINE_AA, _SHIFT)
+    def render(self, obj: SceneObject, camera_pose: np.ndarray, t: float = 0.0) -> np.ndarray:
+        image = self._table(camera_pose)
+        for other, bgr in self.scene.distractors:  # the object lies on top of them
+            self._draw(image, other, bgr, camera_pose)
+        self._draw(image, obj, self.object_bgr, camera_pose)
+        image = self._light(image, t)
         if self.with_noise:
             k = int(self.rng.integers(_NOISE_BANK))
             cv2.add(image, self.noise_pos[k], dst=image)

@@ -18,7 +18,7 @@ from hgtool.geometry import rig_intrinsics, rig_mount
 from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.pinhole import offset_in_view
 from hgtool.rig import PlaceCfg, Rig, triple
-from hgtool.sim.camera import OBJECT_THICKNESS_M, Renderer, SceneObject
+from hgtool.sim.camera import OBJECT_THICKNESS_M, Renderer, Scene, SceneObject
 from hgtool.sim.operator import SimOperator
 from hgtool.sim.servo import ServoBank
 
@@ -35,7 +35,13 @@ class SimWorld:
         self.mount = rig_mount(rig)
         sim = rig.sim
         self.renderer = Renderer(self.intrinsics, triple(sim.table_bgr), triple(sim.object_bgr),
-                                 sim.noise_std, seed=int(rng.integers(2**31)))
+                                 sim.noise_std, seed=int(rng.integers(2**31)), scene=Scene(
+            tuple((SceneObject(d.x_m, d.y_m, math.radians(d.yaw_deg),
+                               (d.size_mm[0] / 1000, d.size_mm[1] / 1000),
+                               sim.table_z_m + OBJECT_THICKNESS_M), triple(d.bgr))
+                  for d in sim.distractors),
+            sim.table_texture, sim.table_z_m, sim.light_drift, sim.white_balance_drift,
+            sim.drift_period_s))
         joints = servo_params(rig.arm)
         gripper = joints[5]
         self.gripper_home_deg = ticks_to_deg(gripper.max, gripper)  # open
@@ -100,7 +106,7 @@ class SimWorld:
         self.operator.see(t, seen)
         if self.grasp is not None:
             self.grasp.look(t, pose, seen)
-        return self.renderer.render(self.object, pose)
+        return self.renderer.render(self.object, pose, t)
 
     def truth(self) -> Callable[[], dict[str, float | list[float] | None]]:
         """The true object, end-effector and camera positions now (base frame, m), computed
