@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-import itertools
+import json
 import logging
 import math
 from dataclasses import dataclass, field
@@ -71,8 +71,12 @@ class Inspection:
 
 def inspect(path: Path) -> Inspection:
     seen: dict[str, list[int]] = {}  # topic → [count, first, last log time]
+    timing: list[bytes] = []  # the first and the latest /loop/timing, undecoded
 
-    def tally(topic: str, t: int) -> None:
+    def tally(topic: str, t: int, data: bytes) -> None:
+        if topic == "/loop/timing":
+            del timing[1:]
+            timing.append(data)
         c = seen.get(topic)
         if c is None:
             seen[topic] = [1, t, t]
@@ -81,7 +85,7 @@ def inspect(path: Path) -> Inspection:
             c[1], c[2] = min(c[1], t), max(c[2], t)
 
     # one pass: every topic counted, only what the answer needs decoded
-    rec = read_recording(path, topics=["/trial", "/loop/timing"], tally=tally)
+    rec = read_recording(path, topics=["/trial"], tally=tally)
     topics = {name: TopicInfo(rec.schemas.get(name, ""), n, first, last)
               for name, (n, first, last) in seen.items()}
     complete = rec.complete
@@ -99,10 +103,24 @@ def inspect(path: Path) -> Inspection:
         trials.append({"trial": d["trial"], "place": d["place"], "guidance": d["guidance"],
                        "outcome": outcome,
                        "time_to_center_ms": ms if outcome == "centered" else None})
-    seqs = [m.data["frame_seq"] for m in rec.topic("/loop/timing")]
-    dropped = sum(max(0, b - a - 1) for a, b in itertools.pairwise(seqs))
+    dropped = dropped_frames(timing, seen.get("/loop/timing", [0])[0])
     return Inspection(path, complete, topics, rec.metadata, trials, dropped,
                       [str(d) for d in rec.damage], rec.malformed)
+
+
+def dropped_frames(ends: list[bytes], ticks: int) -> int:
+    """Frames the camera dropped: one ``/loop/timing`` a tick, its ``frame_seq`` counting
+    every frame the camera made, so the gaps add up to (last − first + 1) − ticks; only the
+    first and the last message need decoding."""
+    if not ends:
+        return 0
+    try:
+        first, last = (json.loads(d)["frame_seq"] for d in (ends[0], ends[-1]))
+    except (ValueError, KeyError, TypeError):
+        return 0
+    if not (isinstance(first, int) and isinstance(last, int)):
+        return 0
+    return max(0, last - first + 1 - ticks)
 
 
 @dataclass

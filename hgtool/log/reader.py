@@ -117,7 +117,7 @@ def check_mcap(path: Path) -> None:
 
 
 def read_recording(path: Path | str, topics: Iterable[str] | None = None,
-                   tally: Callable[[str, int], None] | None = None) -> Recording:
+                   tally: Callable[[str, int, bytes], None] | None = None) -> Recording:
     """Every message (JSON-decoded, in log-time order) and the metadata of a recording, in
     one pass (:mod:`hgtool.log.scan`): a file cut short is read up to its last complete
     chunk, a damaged chunk is skipped with a warning naming its offset, and a message that
@@ -126,8 +126,8 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None,
     Args:
         path: the MCAP file.
         topics: decode only these (None: all).
-        tally: called with (topic, log time) for every message of every topic, decoded or
-            not, in file order (``inspect`` counts with it in the same pass).
+        tally: called with (topic, log time, raw bytes) for every message of every topic,
+            decoded or not, in file order (``inspect`` counts with it in the same pass).
 
     Raises:
         BadInput: the file cannot be read, or is not MCAP."""
@@ -147,7 +147,7 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None,
                 if topic is None:
                     continue
                 if tally is not None:
-                    tally(topic, record.log_time)
+                    tally(topic, record.log_time, record.data)
                 if wanted is not None and topic not in wanted:
                     continue
                 try:
