@@ -8,6 +8,7 @@ plus Gaussian sensor noise. BGR, like a webcam through OpenCV.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -55,6 +56,7 @@ class Scene:
     period_s: float = 60.0
 
 
+JAW_BGR = (45, 45, 50)  # the gripper's fingers: dark grey, nothing like the object
 TEXEL_M, TEXTURE_M = 0.002, 1.2  # the table's texture: 2 mm texels over 1.2 m around the base
 
 
@@ -128,11 +130,21 @@ class Renderer:
             return None
         return self.intrinsics.project(cam)
 
-    def render(self, obj: SceneObject, camera_pose: np.ndarray, t: float = 0.0) -> np.ndarray:
+    def render(self, obj: SceneObject, camera_pose: np.ndarray, t: float = 0.0,
+               solids: Sequence[np.ndarray] = ()) -> np.ndarray:
+        """The view from ``camera_pose`` at time ``t``; ``solids``: boxes in front of the
+        table (8 corners each, base frame: the gripper's fingers), drawn dark over it all."""
         image = self._table(camera_pose)
         for other, bgr in self.scene.distractors:  # the object lies on top of them
             self._draw(image, other, bgr, camera_pose)
         self._draw(image, obj, self.object_bgr, camera_pose)
+        for box in solids:
+            cam = to_camera(box, camera_pose)
+            if np.all(cam[:, 2] > 5e-3):
+                hull = cv2.convexHull(self.intrinsics.project(cam).astype(np.float32))
+                pts = np.round((hull.reshape(-1, 2) - 0.5) * (1 << _SHIFT)).astype(np.int32)
+                if np.all(np.abs(pts) < (1 << 30) >> _SHIFT):
+                    cv2.fillConvexPoly(image, pts, JAW_BGR, cv2.LINE_AA, _SHIFT)
         image = self._light(image, t)
         if self.with_noise:
             k = int(self.rng.integers(_NOISE_BANK))

@@ -15,6 +15,7 @@ from hgtool.sim.camera import OBJECT_THICKNESS_M, SceneObject
 from hgtool.sim.grasp import GraspWorld, Tool
 from hgtool.sim.grasp_hand import Feel, GraspHand, View
 
+FINGER_M = 0.04  # how far the fingers reach up from their tips
 if TYPE_CHECKING:
     from hgtool.sim.world import SimWorld
 
@@ -38,6 +39,8 @@ class Grasping:
                               rig.grasp.grip_button, self._twist_sign(),
                               world.operator.practised_intent)
         self.timeout_s = rig.grasp.timeout_s
+        # the jaws' approach in the gripper frame: the camera's optical axis (it looks along it)
+        self._approach = world.mount.arm.r_gripper_camera[:, 2]
         self.aim = GraspAim(world.mount, world.intrinsics)
 
     def reset(self) -> None:
@@ -66,6 +69,26 @@ class Grasping:
         p = grip[:3, 3]
         return Tool((float(p[0]), float(p[1]), float(p[2])), (math.cos(yaw), math.sin(yaw)),
                     gap), yaw
+
+    def fingers(self, q: np.ndarray) -> list[np.ndarray]:
+        """The two fingers as boxes (8 corners, base frame), for the camera to see: each
+        ``finger_thickness_m`` × ``finger_width_m``, reaching FINGER_M up from the tips."""
+        g = self.rig.grasp
+        tool, _ = self.tool(q)
+        grip = self.world.mount.arm.link_frames(q[:5])[-1]
+        up = -grip[:3, :3] @ self._approach  # from the tips toward the gripper
+        axis = np.array([*tool.axis, 0.0])
+        across = np.cross(up, axis)
+        p = np.array(tool.point)
+        half_gap = self.jaws.gap(tool.gap) / 2
+        boxes = []
+        for side in (1.0, -1.0):
+            inner, outer = side * half_gap, side * (half_gap + g.finger_thickness_m)
+            corners = [p + a * axis + w * across + h * up
+                       for a in (inner, outer) for w in (-g.finger_width_m / 2, g.finger_width_m / 2)
+                       for h in (0.0, FINGER_M)]
+            boxes.append(np.array(corners))
+        return boxes
 
     def _twist_sign(self) -> float:
         q = np.append(np.radians(self.rig.arm.home_deg), 0.0)

@@ -106,7 +106,8 @@ class SimWorld:
         self.operator.see(t, seen)
         if self.grasp is not None:
             self.grasp.look(t, pose, seen)
-        return self.renderer.render(self.object, pose, t)
+        jaws = self.grasp.fingers(self.joints_rad()) if self.grasp is not None else ()
+        return self.renderer.render(self.object, pose, t, jaws)
 
     def truth(self) -> Callable[[], dict[str, float | list[float] | None]]:
         """The true object, end-effector and camera positions now (base frame, m), computed
