@@ -92,7 +92,7 @@ def open_camera_and_stick(rig: Rig, opts: RecordOptions, sources: dict[str, str]
         if sources["joystick"] == "browser":  # a person at the live view's page
             from hgtool.browser_stick import BrowserStick
 
-            return camera, BrowserStick(rig.joystick), HumanPresenter(
+            return camera, BrowserStick(rig.joystick, grip_button=rig.grasp.grip_button), HumanPresenter(
                 rig.joystick, opts.say or log.warning, seen,
                 start_label="space on the view's page (or the gamepad's A)")
         from hgtool.drivers.evdev_haptics import EvdevHaptics, find_device

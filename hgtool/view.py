@@ -149,11 +149,16 @@ addEventListener('keydown', e => {
 addEventListener('keyup', e => keys.delete(e.key.toLowerCase()));
 addEventListener('blur', () => keys.clear());
 function stick() {
-  let x = 0, y = 0; const buttons = [];
+  let x = 0, y = 0, twist = 0, throttle = 0; const buttons = [];
   if (keys.has('arrowleft') || keys.has('a')) x -= 0.6;
   if (keys.has('arrowright') || keys.has('d')) x += 0.6;
   if (keys.has('arrowup') || keys.has('w')) y += 0.6;
   if (keys.has('arrowdown') || keys.has('s')) y -= 0.6;
+  if (keys.has('r')) throttle += 0.6;  // --task grasp: up and down, turn the jaws, grip
+  if (keys.has('f')) throttle -= 0.6;
+  if (keys.has('z')) twist -= 0.6;
+  if (keys.has('c')) twist += 0.6;
+  if (keys.has('g')) buttons.push('grip');
   if (keys.has(' ')) buttons.push('start');
   if (keys.has('x')) buttons.push('abort');
   if (keys.has('q')) buttons.push('end');
@@ -163,15 +168,21 @@ function stick() {
     if (Math.abs(pad.axes[1]) > 0.05) y = -pad.axes[1];
     if (pad.buttons[0] && pad.buttons[0].pressed) buttons.push('start');
     if (pad.buttons[1] && pad.buttons[1].pressed) buttons.push('abort');
+    if (pad.buttons[2] && pad.buttons[2].pressed) buttons.push('grip');
+    if (pad.axes.length > 3) {
+      if (Math.abs(pad.axes[2]) > 0.05) twist = pad.axes[2];
+      if (Math.abs(pad.axes[3]) > 0.05) throttle = -pad.axes[3];
+    }
   }
-  return {x, y, buttons};
+  return {x, y, twist, throttle, buttons};
 }
 let operating = false;
 async function send() {
   const s = stick();
   document.getElementById('stick').textContent =
     `stick x ${s.x.toFixed(2)}  y ${s.y.toFixed(2)}  ${s.buttons.join(' ')}  ` +
-    '(arrows or WASD; space: start, X: abort, Q: end; or a gamepad)';
+    '(arrows or WASD; space: start, X: abort, Q: end; grasp: R/F up/down, Z/C turn, G grip; ' +
+    'or a gamepad)';
   const dot = document.getElementById('dot');  // the deflection, seen from above
   dot.style.left = `${27 + 27 * s.x}px`; dot.style.top = `${27 - 27 * s.y}px`;
   try { await fetch('/stick', {method: 'POST', body: JSON.stringify(s)}); } catch (e) {}

@@ -21,6 +21,9 @@ def test_messages_are_clipped_and_buttons_named():
     stick.update({"x": 3.0, "y": -0.5, "buttons": ["start"]})
     s = stick.read()
     assert (s.x, s.y, s.buttons) == (1.0, -0.5, ("BTN_TRIGGER",))
+    stick.update({"twist": -0.6, "throttle": 2.0, "buttons": ["grip"]})  # --task grasp's keys
+    s = stick.read()
+    assert (s.twist, s.throttle, s.buttons) == (-0.6, 1.0, ("BTN_TOP",))
     t[0] += STALE_S + 0.01  # the tab was closed: the stick is let go
     assert stick.read().x == 0.0 and stick.read().buttons == ()
 
