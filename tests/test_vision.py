@@ -162,3 +162,22 @@ def test_a_session_in_the_hard_scene_follows_the_object_and_lets_go_when_it_is_l
                              strict=False):
         if not target.data["detected"]:
             assert (force.data["fx"], force.data["fy"]) == (0.0, 0.0)
+
+
+def test_the_table_texture_is_fixed_to_the_table_and_the_light_drifts():
+    from hgtool.sim.camera import Renderer, Scene, SceneObject
+
+    rig_intr = Intrinsics.from_fov(320, 240, 54.0)
+    scene = Scene(texture=12.0, table_z=-0.4, light_drift=0.2, period_s=4.0)
+    r = Renderer(rig_intr, (150, 158, 166), (40, 70, 225), 0.0, seed=3, scene=scene)
+    far = SceneObject(5.0, 5.0, 0.0, (0.01, 0.01), -0.39)  # out of view
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down from z = 0
+    moved = pose.copy()
+    moved[0, 3] = 0.01  # the camera 1 cm along x: the table 392·0.01/0.4 ≈ 9.8 px the other way
+    a, b = r.render(far, pose, 0.0), r.render(far, moved, 0.0)
+    assert float(a.std()) > 5  # a texture, not a uniform table
+    shift, _ = cv2.phaseCorrelate(a[..., 1].astype(np.float64), b[..., 1].astype(np.float64))
+    assert shift[0] == pytest.approx(-392 * 0.01 / 0.4, abs=1.0) and abs(shift[1]) < 1.0
+    bright, dim = r.render(far, pose, 1.0), r.render(far, pose, 3.0)  # a quarter and 3/4 period
+    assert float(bright.mean()) / float(dim.mean()) == pytest.approx(1.2 / 0.8, rel=0.05)
