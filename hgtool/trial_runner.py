@@ -49,6 +49,10 @@ class GraspTrial(Protocol):
 
     def begin(self, t: float) -> None: ...
 
+    def end(self) -> None:
+        """The trial is over: the person lets go of the pick."""
+        ...
+
     def events(self) -> list[tuple[str, float]]: ...
 
     def aim(self, target: Target) -> Target: ...
@@ -234,6 +238,7 @@ class TrialRunner:
                     return tick, "timeout", math.nan
         finally:
             loop.aim = None
+            grasp.end()
 
     def settle(self, until: float, tick: Tick) -> Tick:
         """The trial's tail after centring (``trials.settle_s``): the loop runs on as before

@@ -75,6 +75,10 @@ class GraspWorld:
     def __init__(self, cfg: GraspCfg, table_z: float, height: float,
                  rng: np.random.Generator) -> None:
         self.cfg, self.table_z, self.height, self.rng = cfg, table_z, height, rng
+        self.reset()
+
+    def reset(self) -> None:
+        """A new trial: nothing held, nothing happened yet."""
         self.held: tuple[float, float, float, float] | None = None  # offset in the tool frame
         self.closed_on: float | None = None  # the gap the jaws stopped at, gripping
         self.weak = False
@@ -85,9 +89,6 @@ class GraspWorld:
         self._last_gap: float | None = None
         self._last_tip: float | None = None
         self._t: float | None = None
-
-    def reset(self) -> None:
-        self.__init__(self.cfg, self.table_z, self.height, self.rng)  # type: ignore[misc]
 
     def gap(self, commanded: float) -> float:
         """The jaws' real gap: a gripped block stops them at its width."""

@@ -44,7 +44,11 @@ class Grasping:
         self.aim = GraspAim(world.mount, world.intrinsics)
 
     def reset(self) -> None:
+        """A new trial: the object placed anew, nothing in the jaws."""
         self.jaws.reset()
+        self.end()
+
+    def end(self) -> None:
         self.hand.stop()
         self.world.operator.override = None
 
