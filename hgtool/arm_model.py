@@ -102,6 +102,22 @@ class ArmKinematics:
             frames.append(pose)
         return frames
 
+    def link_frames_batch(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`link_frames` for many poses at once: ``q`` (T, n) → (T, n, 4, 4)."""
+        q = np.asarray(q, dtype=float)
+        pose = np.broadcast_to(np.eye(4), (len(q), 4, 4))
+        out = np.empty((len(q), len(self.dh), 4, 4))
+        for i, (offset, d, a, alpha) in enumerate(self.dh):
+            ct, st = np.cos(q[:, i] + offset), np.sin(q[:, i] + offset)
+            ca, sa = math.cos(alpha), math.sin(alpha)
+            step = np.zeros((len(q), 4, 4))
+            step[:, 0, 0], step[:, 0, 1], step[:, 0, 2], step[:, 0, 3] = ct, -st * ca, st * sa, a * ct
+            step[:, 1, 0], step[:, 1, 1], step[:, 1, 2], step[:, 1, 3] = st, ct * ca, -ct * sa, a * st
+            step[:, 2, 1], step[:, 2, 2], step[:, 2, 3], step[:, 3, 3] = sa, ca, d, 1.0
+            pose = pose @ step
+            out[:, i] = pose
+        return out
+
     @cached_property
     def r_gripper_camera(self) -> np.ndarray:
         return axes_matrix(self.camera_axes)
@@ -200,6 +216,42 @@ def planar_pose(q: Vector, mount: CameraMount) -> PlanarPose:
     p = camera_pose(q, mount)[:3, 3]
     yaw = q[0]
     return PlanarPose(yaw=yaw, reach=p[0] * math.cos(yaw) + p[1] * math.sin(yaw), height=p[2])
+
+
+def camera_poses(q: np.ndarray, mount: CameraMount) -> np.ndarray:
+    """:func:`camera_pose` for many poses: ``q`` (T, n) → (T, 4, 4)."""
+    return mount.arm.link_frames_batch(q)[:, -1] @ mount.in_gripper()
+
+
+def planar_poses(q: np.ndarray, mount: CameraMount) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`planar_pose` for many poses: (yaw, reach, height), each (T,)."""
+    p = camera_poses(q, mount)[:, :3, 3]
+    yaw = np.asarray(q, dtype=float)[:, 0]
+    return yaw, p[:, 0] * np.cos(yaw) + p[:, 1] * np.sin(yaw), p[:, 2]
+
+
+def planar_ik_batch(yaw: np.ndarray, reach: np.ndarray, height: np.ndarray,
+                    mount: CameraMount) -> np.ndarray:
+    """:func:`planar_ik` for many poses at once: (T, n), a row of NaN where out of reach."""
+    chain = mount.planar
+    (sx, sz), (lu, u0), (lf, f0) = chain.shoulder, chain.upper, chain.fore
+    cx, cz = chain.camera
+    cd, sd = math.cos(chain.down), math.sin(chain.down)
+    dx = np.asarray(reach, dtype=float) - (cd * cx - sd * cz) - sx
+    dz = np.asarray(height, dtype=float) - (sd * cx + cd * cz) - sz
+    c = (dx * dx + dz * dz - lu * lu - lf * lf) / (2 * lu * lf)
+    ok = (c >= -1.0) & (c <= 1.0)
+    bend = -np.arccos(np.where(ok, c, 0.0))
+    psi_u = np.arctan2(dz, dx) - np.arctan2(lf * np.sin(bend), lu + lf * np.cos(bend))
+    wrap = lambda a: (a + math.pi) % (2 * math.pi) - math.pi  # noqa: E731
+    turn_u, turn_e = wrap(psi_u - u0), wrap(bend - (f0 - u0))
+    k_s, k_e, k_w = chain.senses
+    s, e, w = mount.arm.pitch_joints
+    q = np.zeros((len(dx), len(mount.arm.dh)))
+    q[:, 0] = yaw
+    q[:, s], q[:, e], q[:, w] = turn_u / k_s, turn_e / k_e, wrap(chain.down - turn_u - turn_e) / k_w
+    q[~ok] = np.nan
+    return q
 
 
 def planar_ik(pose: PlanarPose, mount: CameraMount) -> np.ndarray | None:

@@ -238,3 +238,24 @@ def test_a_kinematics_table_the_planar_mapping_cannot_use_is_one_clear_line(tmp_
         load_rig(path)
     assert says in str(err.value) and "\n" not in str(err.value)
     assert "arm.kinematics" in str(err.value)
+
+
+@pytest.mark.parametrize("rig", [Rig(), SO101], ids=["pioneer", "so101"])
+def test_the_batched_kinematics_are_the_scalar_ones(rig):
+    """Forward kinematics to the last bit; the IK within 1e-12 rad (numpy's arctan2 and
+    arccos may differ from math's by an ulp)."""
+    from hgtool.arm_model import camera_poses, planar_ik_batch, planar_poses
+
+    mount = rig_mount(rig)
+    q = np.random.default_rng(0).uniform(-1.2, 1.2, (50, 5))
+    assert np.array_equal(camera_poses(q, mount), np.array([camera_pose(p, mount) for p in q]))
+    yaw, reach, height = planar_poses(q, mount)
+    singles = [planar_pose(p, mount) for p in q]
+    assert np.array_equal(np.column_stack([yaw, reach, height]),
+                          [[s.yaw, s.reach, s.height] for s in singles])
+    home = planar_pose(home_rad(rig), mount)
+    reaches = home.reach + np.linspace(-0.5, 0.1, 25)  # some beyond reach
+    batch = planar_ik_batch(np.full(25, 0.2), reaches, np.full(25, home.height), mount)
+    for r, row in zip(reaches, batch, strict=True):
+        one = planar_ik(PlanarPose(0.2, float(r), home.height), mount)
+        assert (one is None and np.isnan(row).all()) or np.allclose(row, one, rtol=0, atol=1e-12)

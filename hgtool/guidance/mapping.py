@@ -16,7 +16,15 @@ import math
 
 import numpy as np
 
-from hgtool.arm_model import CameraMount, JointLimits, PlanarPose, planar_ik, planar_pose
+from hgtool.arm_model import (
+    CameraMount,
+    JointLimits,
+    PlanarPose,
+    planar_ik,
+    planar_ik_batch,
+    planar_pose,
+    planar_poses,
+)
 from hgtool.drivers.base import JoystickState, deadzone
 from hgtool.rig import MappingCfg
 
@@ -85,6 +93,36 @@ class PlanarMapping:
         return np.zeros(len(q)) if there is None else there - q
 
 
+    def moves(self, q: np.ndarray, sticks: np.ndarray, dt: float,
+              height: float | None = None) -> np.ndarray:
+        """:meth:`move` for many poses at once: ``q`` (T, 5), ``sticks`` (T, 2) of (x, y);
+        (T, 5) changes. The same arithmetic, a row at a time only where a joint's limit or
+        the reach turns the move away (the slow case)."""
+        cfg = self.cfg
+        q = np.asarray(q, dtype=float)
+        yaw0, reach0, z0 = planar_poses(q, self.mount)
+        dz = cfg.deadzone
+        ax, ay = np.abs(sticks[:, 0]), np.abs(sticks[:, 1])
+        dx = np.where(ax <= dz, 0.0, np.sign(sticks[:, 0]) * (ax - dz) / (1.0 - dz))
+        dy = np.where(ay <= dz, 0.0, np.sign(sticks[:, 1]) * (ay - dz) / (1.0 - dz))
+        reach = reach0 + dy * cfg.reach_rate_m_s * dt
+        beyond = ((dy > 0) & (reach0 >= cfg.reach_max_m)) | ((dy < 0) & (reach0 <= cfg.reach_min_m))
+        reach = np.where(beyond, reach0, reach)
+        rate = cfg.reach_rate_m_s * dt
+        z = z0 if height is None else z0 + np.clip(height - z0, -rate, rate)
+        yaw = yaw0 - dx * math.radians(cfg.yaw_rate_deg_s) * dt
+        there = planar_ik_batch(yaw, reach, z, self.mount)
+        ok = ~np.isnan(there).any(axis=1)
+        safe = np.where(ok[:, None], there, q)  # rows out of reach are not compared
+        ok &= np.all(safe >= self.limits.low - 1e-9, axis=1) & \
+            np.all(safe <= self.limits.high + 1e-9, axis=1)
+        out = np.where(ok[:, None], there - q, 0.0)
+        for i in np.flatnonzero(~ok):  # a limit in the way: the row's own search
+            out[i] = self.move(q[i], JoystickState(x=float(sticks[i, 0]), y=float(sticks[i, 1])),
+                               dt, height)
+        return out
+
+
 class JointMapping:
     def __init__(self, cfg: MappingCfg, limits: JointLimits) -> None:
         self.cfg = cfg
@@ -108,6 +146,12 @@ class JointMapping:
         by its own axis: no camera height to keep)."""
         self.reset(q)
         return self.step(js, dt) - np.asarray(q, dtype=float)
+
+    def moves(self, q: np.ndarray, sticks: np.ndarray, dt: float,
+              height: float | None = None) -> np.ndarray:
+        """:meth:`move` for many poses: ``q`` (T, 5), ``sticks`` (T, 2) of (x, y)."""
+        return np.array([self.move(qi, JoystickState(x=float(s[0]), y=float(s[1])), dt, height)
+                         for qi, s in zip(q, sticks, strict=True)]).reshape(np.shape(q))
 
 
 def make_mapping(cfg: MappingCfg, mount: CameraMount,

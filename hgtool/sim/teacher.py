@@ -36,7 +36,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from hgtool.arm_model import PlanarPose, camera_pose, planar_ik, planar_pose
+from hgtool.arm_model import (
+    camera_pose,
+    camera_poses,
+    planar_ik_batch,
+    planar_pose,
+    planar_poses,
+)
 from hgtool.drivers.base import JoystickState
 from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.mapping import make_mapping
@@ -80,6 +86,23 @@ class PersonTeacher:
             return np.asarray(q, dtype=float)  # let go: the arm stays where it is
         return q + self.mapping.move(q, stick, self.dt, self.height)
 
+    def answers(self, theta: np.ndarray, obj: np.ndarray,
+                forces: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`answer` for every state of a path at once: poses ``theta`` (T, 5), the
+        object seen at ``obj`` (T, 2), the forces felt (T, 2, or None); (T, 5)."""
+        theta = np.asarray(theta, dtype=float)
+        sticks = np.array([[s.x, s.y] for s in (
+            self.stick(o, None if forces is None else forces[t]) for t, o in enumerate(obj))])
+        if not len(theta):
+            return theta.copy()
+        held = (sticks[:, 0] == 0.0) & (sticks[:, 1] == 0.0)  # let go: the arm stays
+        out = theta.copy()
+        moving = np.flatnonzero(~held)
+        if len(moving):
+            out[moving] = theta[moving] + self.mapping.moves(theta[moving], sticks[moving],
+                                                             self.dt, self.height)
+        return out
+
     def pushes(self, offset_px: np.ndarray) -> bool:
         """Whether the person's hand pushes at all, seeing the object there (or has let go)."""
         ix, iy = self.person.practised_intent((float(offset_px[0]), float(offset_px[1])))
@@ -95,10 +118,8 @@ class PersonTeacher:
     def label(self, trial: Trial) -> Trial:
         """The trial with ``target`` and ``pushing``: the person's next command at each of
         its states, and whether their hand pushes there."""
-        out = np.empty((trial.steps, trial.theta.shape[1]))
-        for t in range(trial.steps):
-            felt = trial.force[t] if trial.guided and trial.force is not None else None
-            out[t] = self.answer(trial.theta[t], trial.obj[t], felt)
+        felt = trial.force[:trial.steps] if trial.guided and trial.force is not None else None
+        out = self.answers(trial.theta[:trial.steps], trial.obj[:trial.steps], felt)
         return replace(trial, target=out,
                        pushing=np.array([self.pushes(o) for o in trial.obj[:-1]]))
 
@@ -111,6 +132,22 @@ class PersonTeacher:
         obj = np.array([[place[0], place[1], self.rig.sim.table_z_m + OBJECT_THICKNESS_M]])
         seen = offset_in_view(obj, self.intrinsics, camera_pose(q, self.mount))
         return None if seen is None else np.array(seen)
+
+    def seen_all(self, theta: np.ndarray, point: np.ndarray) -> np.ndarray | None:
+        """Where ``point`` (1×3, base frame) appears from each pose of ``theta``: offsets
+        from the image centre (T, 2, px), or None if it is out of view from any of them."""
+        poses = camera_poses(theta, self.mount)
+        # as to_camera and Intrinsics.project do it, a pose at a time, to the last bit
+        cam = ((point[0] - poses[:, :3, 3])[:, None, :] @ poses[:, :3, :3])[:, 0]
+        if np.any(cam[:, 2] <= 1e-3):
+            return None
+        intr = self.intrinsics
+        cx, cy = intr.center
+        px = cam[:, :2] * (intr.f / cam[:, 2:3]) + np.array([cx, cy])
+        u, v = px[:, 0], px[:, 1]
+        if np.any((u < 0) | (u >= intr.width) | (v < 0) | (v >= intr.height)):
+            return None
+        return np.column_stack([u - cx, v - cy])
 
     def closed_loop_errors(self, policy: Policy, trials: Sequence[Trial],
                            seed: int) -> list[TrialError]:
@@ -131,19 +168,17 @@ class PersonTeacher:
         if trial.object_place is None:
             return []
         out = []
+        yaw, reach, height = planar_poses(trial.theta, self.mount)
+        place = np.array([[trial.object_place[0], trial.object_place[1],
+                           self.rig.sim.table_z_m + OBJECT_THICKNESS_M]])
         for _ in range(copies):
             dyaw, dreach = rng.normal(0.0, sigma_rad), rng.normal(0.0, sigma_rad) * self.height_scale
-            theta = []
-            for q in trial.theta:
-                p = planar_pose(q, self.mount)
-                moved = planar_ik(PlanarPose(p.yaw + dyaw, p.reach + dreach, p.height), self.mount)
-                theta.append(moved if moved is not None else q)
-            theta_a = np.array(theta)
-            seen = [self.seen_from(q, trial.object_place) for q in theta_a]
-            if any(s is None for s in seen):
+            moved = planar_ik_batch(yaw + dyaw, reach + dreach, height, self.mount)
+            theta_a = np.where(np.isnan(moved).any(axis=1)[:, None], trial.theta, moved)
+            obj = self.seen_all(theta_a, place)
+            if obj is None:
                 continue
-            obj = np.array(seen)
-            labels = np.array([self.answer(q, o, None) for q, o in zip(theta_a[:-1], obj[:-1], strict=True)])
+            labels = self.answers(theta_a[:-1], obj[:-1])
             out.append(replace(trial, obj=obj, theta=theta_a, force=None, target=labels,
                                pushing=np.array([self.pushes(o) for o in obj[:-1]])))
         return out
