@@ -7,28 +7,28 @@ what was expected (see :func:`load_rig`, in :mod:`hgtool.rig_file`, re-exported 
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 import tomli_w
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    field_validator,
-    model_validator,
-)
+from pydantic import Field, model_validator
 
-Byte = Annotated[int, Field(ge=0, le=255)]
-Hue = Annotated[int, Field(ge=0, le=179)]  # OpenCV's 8-bit hue is 0..179
-Sign = Annotated[float, Field(ge=-1.0, le=1.0)]
-Metres = Annotated[float, Field(ge=-10.0, le=10.0)]
-Degrees = Annotated[float, Field(ge=-360.0, le=360.0)]
-
-
-class Section(BaseModel):
-    # strict: a TOML string is never taken for a number; extra='forbid': typos are errors;
-    # no NaN or infinity anywhere (TOML has both, and no rig value can be either).
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
+# the sections and types that live in modules of their own, re-exported: a rig is read
+# from ``hgtool.rig`` alone
+from hgtool.rig_arm import ArmCfg as ArmCfg
+from hgtool.rig_arm import CameraAxis as CameraAxis
+from hgtool.rig_arm import JointCfg as JointCfg
+from hgtool.rig_arm import KinematicsCfg as KinematicsCfg
+from hgtool.rig_base import Byte as Byte
+from hgtool.rig_base import Degrees as Degrees
+from hgtool.rig_base import Hue as Hue
+from hgtool.rig_base import Metres as Metres
+from hgtool.rig_base import Section as Section
+from hgtool.rig_base import Sign as Sign
+from hgtool.rig_base import triple as triple
+from hgtool.rig_sim import DistractorCfg as DistractorCfg
+from hgtool.rig_sim import GraspCfg as GraspCfg
+from hgtool.rig_sim import OperatorCfg as OperatorCfg
+from hgtool.rig_sim import SimCfg as SimCfg
 
 
 class CameraCfg(Section):
@@ -59,164 +59,6 @@ class JoystickCfg(Section):
     """Ends the session."""
     deadman_button: str = "BTN_TRIGGER"
     """A live replay runs only while this is held ("" for none)."""
-
-
-class JointCfg(Section):
-    """One joint as the controller knows it (the P2OS ARMINFOpac fields)."""
-
-    name: str
-    center: Byte = 128
-    ticks_per_90: int = Field(105, ge=1, le=255)
-    min: Byte = 23
-    max: Byte = 233
-    speed_ms: int = Field(20, ge=1, le=127)
-    sign: Literal[-1, 1] = 1
-    # SSC-32 only: the servo's channel and its pulse-width calibration (µs)
-    channel: int | None = Field(None, ge=0, le=31)
-    us_center: int = Field(1500, ge=500, le=2500)
-    us_per_90: float = Field(1000.0, gt=0, le=2000)
-    us_min: int = Field(500, ge=500, le=2500)
-    us_max: int = Field(2500, ge=500, le=2500)
-    # Feetech only: the servo's bus id (default: its place in the list, from 1) and the
-    # step at which the joint is at 0° (the servo's own limits are read from it)
-    servo_id: int | None = Field(None, ge=0, le=253)
-    steps_center: int = Field(2048, ge=0, le=4095)
-    steps_min: int | None = Field(None, ge=0, le=4095)
-    """Feetech: the range ``hgtool calibrate-arm`` saw the joint move through (commands stay
-    inside it and inside the servo's own limits)."""
-    steps_max: int | None = Field(None, ge=0, le=4095)
-
-    @model_validator(mode="after")
-    def _ordered(self) -> JointCfg:
-        if not self.min <= self.center <= self.max:
-            raise ValueError(f"expected min <= center <= max, got {self.min}, {self.center}, {self.max}")
-        if not self.us_min < self.us_max:
-            raise ValueError(f"expected us_min < us_max, got {self.us_min}, {self.us_max}")
-        if self.steps_min is not None and self.steps_max is not None and \
-                not self.steps_min < self.steps_max:
-            raise ValueError(f"expected steps_min < steps_max, got {self.steps_min}, "
-                             f"{self.steps_max}")
-        if not self.us_min <= self.us_center <= self.us_max:
-            raise ValueError(f"expected us_min <= us_center <= us_max, got {self.us_min}, "
-                             f"{self.us_center}, {self.us_max}")
-        return self
-
-
-def _default_joints() -> list[JointCfg]:
-    # Documented simulated values (no public default table exists): a symmetric ±90° range
-    # on every joint, 105 ticks per 90° (0.857°/tick), one tick per 20 ms (43°/s). Joints
-    # 1-3 count ticks against the angle, as ARIA and Player convert them.
-    signs: tuple[Literal[-1, 1], ...] = (-1, -1, -1, 1, 1)
-    joints = [JointCfg(name=f"j{i + 1}", sign=s) for i, s in enumerate(signs)]
-    # The elbow folds further down than up (-130°..+50°), so that the camera can come
-    # close to the base while it looks straight down.
-    joints[2] = JointCfg(name="j3", sign=-1, center=81)
-    return [*joints, JointCfg(name="gripper", min=40, max=200, center=120)]
-
-
-CameraAxis = Literal["x", "-x", "y", "-y", "z", "-z"]
-
-
-def _pioneer_dh() -> list[list[float]]:
-    # the Pioneer Arm's standard DH table (Player's kinecalc lengths; see arm_model)
-    return [[0.0, 0.0, 0.06875, 90.0], [0.0, 0.0, 0.16, 0.0], [90.0, 0.0, 0.0, 90.0],
-            [0.0, 0.13775, 0.0, -90.0], [-90.0, 0.0, 0.11321, 0.0]]
-
-
-def _pioneer_camera_axes() -> list[CameraAxis]:
-    return ["z", "-y", "x"]  # image right = z5, image down = −y5, optical axis = x5
-
-
-class KinematicsCfg(Section):
-    """The arm's geometry (default: the Pioneer Arm's): everything that draws the arm, turns
-    the stick into joint angles or places the simulated camera reads it from here."""
-
-    dh: list[Annotated[list[Annotated[float, Field(ge=-360, le=360)]],
-                       Field(min_length=4, max_length=4)]] = Field(
-        default_factory=_pioneer_dh, min_length=5, max_length=5)
-    """Standard DH, one row a joint: [θ offset (°), d (m), a (m), α (°)]."""
-    links: list[str] = Field(default_factory=lambda: ["link1", "link2", "link3", "link4", "gripper"],
-                             min_length=5, max_length=5)
-    """The frames' names on /tf (the last is the gripper's)."""
-    pitch_joints: list[Annotated[int, Field(ge=2, le=5)]] = Field(
-        default_factory=lambda: [2, 3, 5], min_length=3, max_length=3)
-    """The shoulder, elbow and wrist joints that fold the arm in its vertical plane."""
-    roll_joint: int = Field(4, ge=2, le=5)
-    """The joint that turns the gripper about its axis (held at 0 by the planar mapping)."""
-    camera_axes: list[CameraAxis] = Field(default_factory=_pioneer_camera_axes,
-                                          min_length=3, max_length=3)
-    """The camera's x (image right), y (image down) and optical axis, in the last frame's axes."""
-
-    @model_validator(mode="after")
-    def _shape(self) -> KinematicsCfg:
-        if sorted([*self.pitch_joints, self.roll_joint]) != [2, 3, 4, 5]:
-            raise ValueError(f"pitch_joints and roll_joint expected to name joints 2-5 once each, "
-                             f"got {self.pitch_joints} and {self.roll_joint}")
-        if len({a.lstrip("-") for a in self.camera_axes}) != 3:
-            raise ValueError(f"camera_axes expected three different axes, got {self.camera_axes}")
-        from hgtool.arm_model import CameraMount
-        from hgtool.geometry import kinematics
-
-        # the planar mapping must be solvable for this arm (the camera's place on the
-        # gripper does not change which way it looks)
-        _ = CameraMount((0.0, 0.0, 0.0), kinematics(self)).planar
-        return self
-
-
-class ArmCfg(Section):
-    protocol: Literal["sim", "p2os", "ssc32", "feetech"] = "sim"
-    port: str = ""
-    baud: Literal[9600, 19200, 38400, 57600, 115200, 1000000] = 9600
-    """Bits per second, a whole number (9600.0 is refused: a TOML float is not a baud rate)."""
-    joints: list[JointCfg] = Field(default_factory=_default_joints, min_length=6, max_length=6)
-    home_deg: list[Degrees] = Field(
-        # camera 0.34 m out, 0.25 m above the table, looking straight down (see arm_model)
-        default_factory=lambda: [0.0, 15.8339, -69.1349, 0.0, -36.699],
-        min_length=5,
-        max_length=5,
-    )
-    camera_offset_m: list[Annotated[float, Field(ge=-0.5, le=0.5)]] = Field(
-        # camera on top of the gripper: 3 cm behind its tip, 3.5 cm above the jaws' axis
-        default_factory=lambda: [-0.03, 0.035, 0.0],
-        min_length=3,
-        max_length=3,
-    )
-    kinematics: KinematicsCfg = KinematicsCfg()
-    at_exit: Literal["park", "stop", "home"] = "park"
-    torque_at_exit: Literal["hold", "release"] = "hold"
-    """Feetech: after the ending pose, keep the servos' torque on (hold) or release it (an
-    SO-101 without torque falls under gravity)."""
-    home_timeout_s: float = Field(5.0, gt=0, le=60)
-    # P2OS connection timings (the controller's; unverified, hence configurable)
-    init_wait_s: float = Field(0.7, ge=0, le=10)
-    """ARM_INIT resets the controller; arm commands are ignored meanwhile."""
-    power_wait_s: float = Field(2.0, ge=0, le=10)
-    """After ARM_POWER on the arm shakes for a moment."""
-    reply_timeout_s: float = Field(1.0, gt=0, le=30)
-    """No reply (or status) for this long is an arm fault."""
-    armpac_status_first: bool = True
-    """ARMpac byte order: the manual's and Player's (status, then motion), or ARIA's."""
-
-    @field_validator("baud", mode="before")
-    @classmethod
-    def _whole_baud(cls, value: Any) -> Any:
-        if not isinstance(value, int) or isinstance(value, bool):
-            raise ValueError(f"expected a whole number of bits per second, got {value!r}")
-        return value
-
-    @model_validator(mode="after")
-    def _home_in_limits(self) -> ArmCfg:
-        from hgtool.joints import limits_deg, servo_params
-
-        for i, (deg, joint, params) in enumerate(zip(self.home_deg, self.joints,
-                                                     servo_params(self), strict=False)):
-            lo, hi = limits_deg(params)
-            if not lo <= deg <= hi:
-                raise ValueError(
-                    f"home_deg[{i}] expected within {joint.name}'s limits "
-                    f"[{lo:.1f}, {hi:.1f}], got {deg}"
-                )
-        return self
 
 
 class VisionCfg(Section):
@@ -280,12 +122,6 @@ class GuidanceCfg(Section):
                 f"got {self.too_close_sizes}"
             )
         return self
-
-
-def triple(values: list[int]) -> tuple[int, int, int]:
-    """A colour or HSV bound of the rig file (validated to three values) as a 3-tuple."""
-    a, b, c = values
-    return (a, b, c)
 
 
 StickAxis = Literal["x", "y", "twist", "throttle"]
@@ -354,45 +190,6 @@ class TrialsCfg(Section):
         return self
 
 
-class OperatorCfg(Section):
-    """The simulated person. docs/operator-model.md says where each default comes from."""
-
-    reaction_s: float = Field(0.2, ge=0, le=2)
-    """Visual reaction time: the person acts on what they saw this long ago."""
-    haptic_reaction_s: float = Field(0.13, ge=0, le=2)
-    """The same for what they feel: touch is answered sooner than sight."""
-    perception_noise_px: float = Field(2.0, ge=0, le=50)
-    decision_s: float = Field(1.8225, ge=0, le=30)
-    """With no evidence of which way to push, the person tries a guess after this long (fitted)."""
-    decision_jitter: float = Field(0.2, ge=0, le=1)
-    practice_rate: float = Field(0.0448, ge=0, le=1)
-    """How far one trial's conclusion moves the next trial's starting belief and trust (fitted)."""
-    prior_belief: float = Field(0.0, ge=-1, le=1)
-    """A newcomer's belief that pushing toward the object brings it to the centre (0: no idea)."""
-    evidence_px: float = Field(15.0, gt=0, le=500)
-    """Object motion in the view (px) that takes the person from unsure to sure."""
-    tentative: float = Field(0.4, ge=0, le=1)
-    """Share of the full gain with which an unsure person pushes."""
-    force_trust: float = Field(0.5, ge=0, le=1)
-    """How far a newcomer believes what an unfamiliar force says."""
-    force_decision_s: float = Field(0.4, gt=0, le=10)
-    """A fully trusted, clearly felt force decides the direction in this long (a choice reaction)."""
-    force_direction: float = Field(0.1, gt=0, le=1)
-    """A force component (of the maximum) whose sign is felt clearly."""
-    visual_gain: float = Field(1.1, gt=0, le=20)
-    """Stick deflection per 100 px of seen offset, when sure."""
-    max_deflection: float = Field(0.75, gt=0, le=1)
-    min_push: float = Field(0.15, ge=0, le=1)
-    """The least deflection a person gives while the object looks off centre: a nudge past
-    the stick's deadzone (they feel when nothing moves)."""
-    settle_px: float = Field(6.0, ge=0, le=100)
-    mass: float = Field(0.02, gt=0, le=10)
-    hand_stiffness: float = Field(2.0, gt=0, le=1000)
-    damping: float = Field(0.3, ge=0, le=100)
-    force_gain: float = Field(1.0, ge=0, le=100)
-    motor_noise: float = Field(0.03, ge=0, le=1)
-
-
 class BaselineCfg(Section):
     """The hand-written controller that every learned figure is read against: the object's
     pixel offset, proportionally, as a stick deflection through the rig's teleoperation
@@ -411,69 +208,6 @@ class ReplayCfg(Section):
     the fastest joint a person's full stick commands through the mapping (46°/s on the
     simulated rig's elbow), so that a sane model never meets it and a broken one cannot
     swing the arm."""
-
-
-class GraspCfg(Section):
-    """``--task grasp``: the jaws' geometry and the grasp's rules (hgtool/sim/grasp.py and
-    docs/grasp.md say what each does), and the rates the stick drives the extra axes at."""
-
-    open_width_m: float = Field(0.054, gt=0, le=0.5)
-    """The gap between the fingers when open (the Pioneer gripper's inner opening)."""
-    finger_width_m: float = Field(0.025, gt=0, le=0.2)
-    finger_thickness_m: float = Field(0.008, gt=0, le=0.05)
-    min_depth_m: float = Field(0.004, gt=0, le=0.1)
-    """The tips must be this far below the object's top to grip it."""
-    max_yaw_error_deg: float = Field(15.0, gt=0, le=45)
-    """Jaws further off square to the object's faces than this: it rolls out (a miss)."""
-    weak_yaw_deg: float = Field(8.0, ge=0, le=45)
-    weak_depth_m: float = Field(0.006, ge=0, le=0.1)
-    slip_per_s: float = Field(0.5, ge=0, le=100)
-    """A weak grip (off square over weak_yaw_deg, or shallower than weak_depth_m) lets the
-    object fall with this probability per second it is off the table."""
-    lift_m: float = Field(0.05, gt=0, le=1)
-    lift_hold_s: float = Field(1.0, ge=0, le=30)
-    push_turn_deg: float = Field(10.0, ge=0, le=90)
-    """A finger that comes down on the object slides it clear and turns it up to this."""
-    height_rate_m_s: float = Field(0.04, gt=0, le=1)
-    """Full throttle raises or lowers the camera this fast."""
-    roll_rate_deg_s: float = Field(45.0, gt=0, le=360)
-    """Full twist turns the jaws this fast."""
-    grip_rate_s: float = Field(0.5, gt=0, le=10)
-    """The jaws open or close fully in this long."""
-    clearance_m: float = Field(0.001, ge=0, le=0.1)
-    """The lowest the fingertips go: this far over the table."""
-    grip_button: str = "BTN_TOP"
-    """Each press closes the jaws, or opens them."""
-    timeout_s: float = Field(40.0, gt=0, le=600)
-    """A grasp trial not lifted by then times out."""
-
-
-class DistractorCfg(Section):
-    """Another object on the simulated table: somewhere, some size, some colour."""
-
-    x_m: Metres
-    y_m: Metres
-    yaw_deg: Degrees = 0.0
-    size_mm: list[Annotated[float, Field(gt=0, le=1000)]] = Field(min_length=2, max_length=2)
-    bgr: list[Byte] = Field(min_length=3, max_length=3)
-
-
-class SimCfg(Section):
-    table_z_m: float = Field(-0.40, ge=-10, le=0)
-    """The table's height in the arm's base frame (the detector also takes from it how far
-    below the camera the object lies)."""
-    table_bgr: list[Byte] = Field(default_factory=lambda: [150, 158, 166], min_length=3, max_length=3)
-    object_bgr: list[Byte] = Field(default_factory=lambda: [40, 70, 225], min_length=3, max_length=3)
-    noise_std: float = Field(3.0, ge=0, le=50)
-    # a scene that is not easy (all seeded; none of it by default)
-    distractors: list[DistractorCfg] = Field(default_factory=list, max_length=50)
-    table_texture: float = Field(0.0, ge=0, le=100)
-    """Grey levels of a fixed, blotchy texture on the table (0: uniform)."""
-    light_drift: float = Field(0.0, ge=0, le=0.5)
-    """The light's level swings by this fraction over ``drift_period_s``."""
-    white_balance_drift: float = Field(0.0, ge=0, le=0.5)
-    """Each colour channel's gain swings by this fraction, out of step with the others."""
-    drift_period_s: float = Field(60.0, gt=0, le=3600)
 
 
 class Rig(Section):

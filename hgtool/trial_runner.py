@@ -11,15 +11,14 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, JoystickState
 from hgtool.errors import RunFault
+from hgtool.grasp_trial import GraspTrial, pick
 from hgtool.guidance.divided_force import GuidanceForce
-from hgtool.guidance.vision import Target
 from hgtool.log.schemas import log_message
 from hgtool.loop import Loop, Tick, force_message
 from hgtool.presenter import SessionEnded, TrialPresenter
@@ -37,25 +36,6 @@ class TrialResult:
     outcome: str
     lifted: bool | None = None  # --task grasp: picked up and held (None: a centring task)
     time_to_lift_ms: float = math.nan
-
-
-class GraspTrial(Protocol):
-    """What a grasp trial needs beyond centring (``--task grasp``): the pick begins once the
-    object is centred; the events of the jaws (``grasped``, ``missed``, ``dropped``,
-    ``pushed``, ``lifted``: judged by the simulation's truth) with their times; where the
-    guidance leads the object from then on (the grasp point)."""
-
-    timeout_s: float
-
-    def begin(self, t: float) -> None: ...
-
-    def end(self) -> None:
-        """The trial is over: the person lets go of the pick."""
-        ...
-
-    def events(self) -> list[tuple[str, float]]: ...
-
-    def aim(self, target: Target) -> Target: ...
 
 
 @dataclass(frozen=True)
@@ -79,14 +59,14 @@ class TrialRunner:
     """Runs ``plan`` on ``loop``: each trial's events go to the loop's log, its outcome to
     :attr:`results`. ``steps``: per trial, run exactly that many frames (a replay);
     ``ramp_deg_s``: go home no faster than this; ``deadline``: a wall time (monotonic)
-    at which the session ends as if the person had ended it (benchmarks)."""
+    at which the session ends as if the person had ended it (benchmarks); ``grasp``: a
+    grasp trial's pick after centring (:mod:`hgtool.grasp_trial`)."""
 
     def __init__(self, rig: Rig, loop: Loop, clock: Clock, arm: Arm, presenter: TrialPresenter,
                  plan: Sequence[TrialSpec], places: Sequence[PlaceCfg], home: np.ndarray, *,
                  out: Path, t0: float, steps: Sequence[int] | None = None,
                  ramp_deg_s: float | None = None, deadline: float | None = None,
-                 status: StatusFn | None = None,
-                 dropped_frames: Callable[[], int] = lambda: 0,
+                 status: StatusFn | None = None, dropped_frames: Callable[[], int] = lambda: 0,
                  grasp: GraspTrial | None = None) -> None:
         self.rig, self.loop, self.clock, self.arm, self.presenter = rig, loop, clock, arm, presenter
         self.plan, self.places, self.home, self.out, self.t0 = plan, places, home, out, t0
@@ -95,10 +75,8 @@ class TrialRunner:
         self.results: list[TrialResult] = []
         self.spec: TrialSpec | None = None
         self.started = False  # the trial in ``spec`` has logged its start
-        self.phase = "starting"
-        self.trial_t0 = 0.0
-        self._status_due = 0.0
-        self._status_mark = (0.0, 0)  # (wall time, frames) at the last status line
+        self.phase, self.trial_t0 = "starting", 0.0
+        self._status_due, self._status_mark = 0.0, (0.0, 0)  # (wall time, frames) last shown
 
     def run(self) -> None:
         """Every trial of the plan; the person ending the session ends it here."""
@@ -161,7 +139,7 @@ class TrialRunner:
     def idle_until(self, done: Callable[[JoystickState], bool]) -> None:
         """Run the loop (arm held, no force, logging) until ``done(stick)``."""
         while not done(self.tick().joystick):
-            pass
+            continue
 
     def run_trial(self, spec: TrialSpec) -> None:
         loop, rig = self.loop, self.rig
@@ -196,49 +174,23 @@ class TrialRunner:
         time_ms = clock.time_to_center_ms if centered else math.nan
         lift_ms = math.nan
         if centered and self.grasp is not None:
-            self._event(tick.frame.t_ns, spec, "centered", time_ms)
-            tick, outcome, lift_ms = self.pick(spec, tick)
+            self.event(tick.frame.t_ns, spec, "centered", time_ms)
+            tick, outcome, lift_ms = pick(self, spec, tick)
         elif centered and steps is None:
             tick = self.settle(tick.frame.t + rig.trials.settle_s, tick)
         self.presenter.end()
         elapsed = lift_ms if outcome == "lifted" else time_ms if outcome == "centered" \
             else clock.elapsed_ms(tick.frame.t)
-        self._event(tick.frame.t_ns, spec, outcome, elapsed)
+        self.event(tick.frame.t_ns, spec, outcome, elapsed)
         self.results.append(TrialResult(spec.index, spec.place, spec.guided, centered, time_ms,
                                         outcome, None if self.grasp is None else
                                         outcome == "lifted", lift_ms))
         loop.hold(self.home)
 
-    def _event(self, t_ns: int, spec: TrialSpec, event: str, elapsed_ms: float) -> None:
+    def event(self, t_ns: int, spec: TrialSpec, event: str, elapsed_ms: float) -> None:
         self.loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
                                              "guidance": spec.guided, "event": event,
                                              "elapsed_ms": round(elapsed_ms, 3)})
-
-    def pick(self, spec: TrialSpec, tick: Tick) -> tuple[Tick, str, float]:
-        """After centring (``--task grasp``): the person descends, aligns, closes and lifts;
-        each event of the jaws goes to ``/trial``. (the last tick, the outcome — lifted,
-        timeout or abort —, the time to lift in ms)."""
-        assert self.grasp is not None
-        grasp, loop = self.grasp, self.loop
-        self.phase = "picking"
-        grasp.begin(tick.frame.t)
-        loop.aim = grasp.aim  # the guidance now leads the object to the grasp point
-        deadline = self.trial_t0 + grasp.timeout_s
-        try:
-            while True:
-                tick, asked = self.tick_asking()
-                for event, t in grasp.events():
-                    elapsed = (t - self.trial_t0) * 1000
-                    if event == "lifted":
-                        return tick, "lifted", elapsed
-                    self._event(round(t * 1e9), spec, event, elapsed)
-                if asked == "abort":
-                    return tick, "abort", math.nan
-                if tick.frame.t >= deadline:
-                    return tick, "timeout", math.nan
-        finally:
-            loop.aim = None
-            grasp.end()
 
     def settle(self, until: float, tick: Tick) -> Tick:
         """The trial's tail after centring (``trials.settle_s``): the loop runs on as before

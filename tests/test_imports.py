@@ -7,11 +7,31 @@ import sys
 
 import pytest
 
-FIRST = ["hgtool.rig_file", "hgtool.rig", "hgtool.learn.dataset", "hgtool.export.lerobot",
-         "hgtool.cli_learn", "hgtool.cli_bench", "hgtool.cli_tools", "hgtool.session",
-         "hgtool.devices", "hgtool.sim.teacher"]
+FIRST = ["hgtool.rig_file", "hgtool.rig", "hgtool.rig_arm", "hgtool.rig_sim",
+         "hgtool.learn.dataset", "hgtool.export.lerobot", "hgtool.cli_learn", "hgtool.cli_bench",
+         "hgtool.cli_tools", "hgtool.session", "hgtool.devices", "hgtool.sim.teacher",
+         "hgtool.grasp_trial", "hgtool.sim.grasp_task", "hgtool.guidance.grasp_mapping"]
 
 
 @pytest.mark.parametrize("module", FIRST)
 def test_imports_first(module):
     subprocess.run([sys.executable, "-c", f"import {module}"], check=True, timeout=60)
+
+
+def test_modules_stay_small_and_the_real_rig_needs_no_simulation():
+    """No module over 400 lines, no class over 200; learn/, drivers/, guidance/ and log/
+    import nothing from hgtool.sim (a real rig never loads the simulation)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).parent.parent / "hgtool"
+    for path in root.rglob("*.py"):
+        text = path.read_text()
+        assert len(text.splitlines()) <= 400, path
+        tree = ast.parse(text)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ClassDef):
+                assert node.end_lineno - node.lineno + 1 <= 200, (path, node.name)
+            if path.parent.name in ("learn", "drivers", "guidance", "log") and \
+                    isinstance(node, ast.ImportFrom) and node.module:
+                assert not node.module.startswith("hgtool.sim"), (path, node.module)

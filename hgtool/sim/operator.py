@@ -96,9 +96,7 @@ class SimOperator:
         self.sticks: deque[tuple[float, Offset]] = deque()  # (t, stick), for what the eyes see
         self.active = False
         self.buttons: tuple[str, ...] = ()  # the buttons the hand holds down
-        # where the hand means to hold the stick, when another routine than centring
-        # decides it (the grasp's, once the object is centred)
-        self.override: Callable[[], tuple[float, float]] | None = None
+        self.override: Callable[[], tuple[float, float]] | None = None  # the grasp's aim
         # what the person carries from trial to trial
         self.prior = np.full(2, cfg.prior_belief)
         self.trust = np.full(2, cfg.force_trust)
