@@ -37,8 +37,13 @@ class WallClock:
             time.sleep(delay)
 
 
+SIM_EPOCH = 1_767_225_600.0  # 2026-01-01 00:00:00 UTC: where a simulated session's time starts
+
+
 class VirtualClock:
-    """Time that moves only when the loop waits: waiting is instant."""
+    """Time that moves only when the loop waits: waiting is instant. A simulated session
+    starts it at :data:`SIM_EPOCH` whatever the date, so that its recording is the seed's
+    alone, byte for byte (the file's own date says when it was made)."""
 
     virtual = True
 

@@ -155,6 +155,7 @@ class Loop:
         self.last_t: float | None = None
         self.last_seq: int | None = None
         self.work_us: list[float] = []
+        self.stages_us: dict[str, list[float]] = {s: [] for s in STAGES}  # per tick
         self.ticks = 0
         self.publish, self.disturb = publish, disturb
         # where the guidance leads the object, if not to the image centre: the grasp point
@@ -227,8 +228,14 @@ class Loop:
             self.publish(tick)
             stages["view"] = (pc() - t6) / 1e3
         age_us = max(0.0, (self.clock.now() - frame.t) * 1e6) if not self.clock.virtual else 0.0
-        items.append(("/loop/timing", t_ns, {"stages_us": stages, "work_us": tick.work_us,
-                                             "frame_age_us": age_us, "frame_seq": frame.seq}))
+        # the computer's cost of the tick: in the file with hardware; in virtual time only in
+        # memory (the summary, bench loop), so that the file is what the seed makes of it
+        timing: dict[str, Any] = {"frame_seq": frame.seq} if self.clock.virtual else {
+            "stages_us": stages, "work_us": tick.work_us, "frame_age_us": age_us,
+            "frame_seq": frame.seq}
+        items.append(("/loop/timing", t_ns, timing))
+        for s in STAGES:
+            self.stages_us[s].append(stages[s])
         self.log.put(items)
         self.work_us.append(tick.work_us)
         self.ticks += 1

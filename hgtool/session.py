@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hgtool import __version__, devices, signals
-from hgtool.clock import Clock, VirtualClock, WallClock
+from hgtool.clock import SIM_EPOCH, Clock, VirtualClock, WallClock
 from hgtool.drivers.base import HasLimits, HasServoStep, Powered
 from hgtool.errors import BadInput, HgtoolError
 from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
@@ -85,8 +85,10 @@ class RecordResult:
     work_ms_p99: float
     fault: str | None = None
     # for benchmarks and replays (not in the JSON): the writer thread's time per tick's
-    # batch (µs: "encode", "write", "mirror") and the controller that drove the trials
+    # batch (µs: "encode", "write", "mirror"), the loop's per stage and tick (µs; a
+    # simulated run's file does not hold them) and the controller that drove the trials
     writer_us: dict[str, list[float]] = field(default_factory=dict, repr=False)
+    stages_us: dict[str, list[float]] = field(default_factory=dict, repr=False)
     controller: Any = field(default=None, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -161,7 +163,8 @@ class Session:
                            f"({self.sources[real[0]]}); faults are injected into simulated ones")
         # real devices live in wall time, and so must the session with any of them
         simulated = all(v == "sim" for v in self.sources.values())
-        self.clock: Clock = VirtualClock() if simulated and not opts.realtime else WallClock()
+        self.clock: Clock = VirtualClock(SIM_EPOCH) if simulated and not opts.realtime \
+            else WallClock()
         self.intrinsics = rig_intrinsics(rig)
         self.mount = rig_mount(rig)
         self.home = home_rad(rig)
@@ -277,7 +280,7 @@ class Session:
             work_ms_p50=percentile(work, 50) / 1e3, work_ms_p99=percentile(work, 99) / 1e3,
             fault=fault, writer_us={"encode": log_file.encode_us, "write": log_file.write_us,
                                     "mirror": log_file.mirror_us},
-            controller=loop.controller,
+            stages_us=loop.stages_us, controller=loop.controller,
         )
         if log_file.error is not None and fault is None:
             result.fault = f"{self.opts.out}: recording failed: {log_file.error}"

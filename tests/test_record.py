@@ -103,9 +103,10 @@ def test_contents(recorded):
     tf = rec.topic("/tf")[0].data["transforms"]
     assert [t["child_frame_id"] for t in tf] == ["link1", "link2", "link3", "link4", "gripper",
                                                 "camera"]
-    timing = rec.topic("/loop/timing")[0].data
-    assert set(timing["stages_us"]) == {"capture", "detect", "guidance", "force_write",
-                                        "joystick_read", "arm_write", "log", "view"}
+    # virtual time: the frame's number only; the measured stages stay in memory
+    assert rec.topic("/loop/timing")[0].data == {"frame_seq": 0}
+    assert set(result.stages_us) == {"capture", "detect", "guidance", "force_write",
+                                     "joystick_read", "arm_write", "log", "view"}
     ann = rec.topic("/camera/annotations")[0].data["points"]
     assert [a["type"] for a in ann] == [2, 4]  # '□' then '+'
     arrows = [m.data["entities"][0]["arrows"] for m in rec.topic("/scene")]
@@ -287,3 +288,20 @@ def test_the_log_is_held_with_with(tmp_path):
                               "name": "t", "file": "", "line": 0})])
     rec = hgtool.read_recording(path)
     assert rec.complete and rec.topic("/log")[0].data["message"] == "hi"
+
+
+def test_a_seed_makes_the_same_file_byte_for_byte(tmp_path):
+    """Virtual time starts at the same instant, chunks close by log time, and the
+    computer's timings stay out of the file: two simulated runs of one seed are one file."""
+    from hgtool.rig import Rig
+    from hgtool.session import RecordOptions, Session
+
+    files = []
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        out = tmp_path / name / "r.mcap"
+        Session(Rig(), RecordOptions(out=out, trials=3, seed=4, command="hgtool record",
+                                     view=False, say=lambda s: None)).run()
+        files.append(out.read_bytes())
+    assert len(files[0]) > 500_000 and files[0] == files[1]
+    assert read_recording(tmp_path / "a" / "r.mcap").complete

@@ -23,9 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from hgtool.bench.stats import summary_ms
-from hgtool.log.reader import read_recording
 from hgtool.log.schemas import TOPICS
-from hgtool.loop import STAGES
 from hgtool.rig import CameraCfg, Rig
 from hgtool.session import RecordOptions, Session
 
@@ -121,12 +119,8 @@ def run_once(rig: Rig, seconds: float, paced: bool, tmp: Path,
     finally:
         stop.set()
     cpu, wall = _cpu_s() - cpu0, time.monotonic() - wall0
-    stages: dict[str, list[float]] = {s: [] for s in STAGES}
-    work: list[float] = []
-    for m in read_recording(opts.out, topics=["/loop/timing"]).topic("/loop/timing"):
-        for s in STAGES:
-            stages[s].append(m.data["stages_us"][s])
-        work.append(m.data["work_us"])
+    # the loop's own measurements (a paced run's file holds them too; a fast one's not)
+    stages, work = result.stages_us, session.loop.work_us
     budget_us = 1e6 / rig.camera.fps
     out = {NAMES[s]: summary_ms(v, 0.001) for s, v in stages.items()}
     writer = result.writer_us

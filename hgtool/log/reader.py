@@ -97,9 +97,10 @@ WELL_FORMED: dict[str, Callable[[dict[str, Any]], bool]] = {
     "/guidance/force": lambda d: _opt_num(d.get("fx")) and _opt_num(d.get("fy")),
     "/sim/truth": lambda d: _pair(d.get("object")) and _opt_num(d.get("object_yaw_deg"))
     and (d.get("object_px") is None or _pair(d.get("object_px"))),
-    "/loop/timing": lambda d: isinstance(d.get("frame_seq"), int) and _num(d.get("work_us"))
-    and isinstance(d.get("stages_us"), dict)
-    and all(_num(v) for v in d["stages_us"].values()),
+    # a virtual-time run's holds its frame number only (the timings stay in memory)
+    "/loop/timing": lambda d: isinstance(d.get("frame_seq"), int) and (
+        "work_us" not in d or (_num(d.get("work_us")) and isinstance(d.get("stages_us"), dict)
+                               and all(_num(v) for v in d["stages_us"].values()))),
 }
 
 

@@ -116,7 +116,10 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "elapsed_ms": _NUM,
     }),
     "hgtool.LoopTiming": _obj("hgtool.LoopTiming", {
-        "stages_us": {"type": "object", "additionalProperties": {"type": "number"}},
+        "stages_us": {"type": "object", "additionalProperties": {"type": "number"},
+                      "description": "the tick's measured cost, with hardware; a simulated "
+                      "(virtual-time) run records frame_seq only, so that its file is the "
+                      "seed's alone"},
         "work_us": _NUM, "frame_age_us": _NUM, "frame_seq": {"type": "integer"},
     }),
     "hgtool.SimTruth": _obj("hgtool.SimTruth", {

@@ -212,7 +212,10 @@ class McapLog:
         self._queue.join()
 
     def _run(self) -> None:
+        # chunks close every flush_s: of wall time with hardware (a crash loses no more);
+        # in virtual time of log time, so that where they close is the seed's alone
         last_flush = time.monotonic()
+        last_log: int | None = None
         while True:
             try:
                 batch = self._queue.get(timeout=self._flush_s / 2)
@@ -235,7 +238,14 @@ class McapLog:
                     self.encode_us.append((t1 - t0) / 1e3)
                     self.write_us.append((time.perf_counter_ns() - t1) / 1e3)
                     self._mirror(encoded)
-                if time.monotonic() - last_flush >= self._flush_s:
+                if self._blocking:
+                    if batch:
+                        t_log = batch[0][1]
+                        last_log = t_log if last_log is None else last_log
+                        if t_log - last_log >= self._flush_s * 1e9:
+                            self._writer.flush()
+                            last_log = t_log
+                elif time.monotonic() - last_flush >= self._flush_s:
                     self._writer.flush()
                     last_flush = time.monotonic()
                 if self._file.full is not None and self.error is None:
