@@ -161,17 +161,17 @@ def recover(source: Path, out: Path, force: bool = False) -> Recovery:
                 channel = channels.get(record.channel_id)
                 if channel is None:
                     continue  # its channel was in a damaged chunk
-                writer.write(channel, record.log_time, record.data)
+                channel(record.data, record.log_time)
                 count += 1
                 first, last = min(first, record.log_time), max(last, record.log_time)
             elif isinstance(record, Schema) and record.id not in schemas:
                 schemas[record.id] = record
             elif isinstance(record, Channel) and record.id not in channels:
                 schema = schemas.get(record.schema_id)
-                channels[record.id] = writer.channel(
+                channels[record.id] = McapSink.logger(writer.channel(
                     record.topic, record.message_encoding, schema.name if schema else "",
                     schema.encoding if schema else "", schema.data if schema else b"",
-                    dict(record.metadata))
+                    dict(record.metadata)))
             elif isinstance(record, Metadata):
                 writer.metadata(record.name, dict(record.metadata))
         if count == 0:

@@ -12,7 +12,8 @@ recorded them.
 
 from __future__ import annotations
 
-from typing import Any, BinaryIO
+from collections.abc import Callable
+from typing import Any, BinaryIO, cast
 
 import foxglove
 from foxglove import mcap
@@ -50,8 +51,14 @@ class McapSink:
         self.close()
 
     @staticmethod
-    def write(channel: foxglove.Channel, log_time: int, data: bytes) -> None:
-        channel.log(data, log_time=log_time)
+    def logger(channel: foxglove.Channel) -> Callable[[bytes, int], None]:
+        """``(data, log_time) → None`` for ``channel``, as cheap as a call gets: its Rust
+        binding straight (``Channel.log`` checks the encoding in Python first, half the cost
+        of a message), where this foxglove-sdk has one."""
+        base = getattr(channel, "base", None)
+        if base is not None and callable(getattr(base, "log", None)):
+            return cast(Callable[[bytes, int], None], base.log)
+        return lambda data, log_time: channel.log(data, log_time=log_time)
 
     def metadata(self, name: str, values: dict[str, str]) -> None:
         self._writer.write_metadata(name, values)

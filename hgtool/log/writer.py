@@ -162,6 +162,7 @@ class McapLog:
                                             json.dumps(SCHEMAS[schema]).encode())
                 for topic, schema in TOPICS.items()}
             self._writer.metadata("hgtool", metadata)
+            self._loggers = {t: McapSink.logger(c) for t, c in self._channels.items()}
         except BaseException:  # not even the header fits: leave no empty file behind
             self._file.close()
             path.unlink(missing_ok=True)
@@ -231,9 +232,9 @@ class McapLog:
                     t0 = time.perf_counter_ns()
                     encoded = self._encode(batch)
                     t1 = time.perf_counter_ns()
-                    channels = self._channels
+                    log_to = self._loggers
                     for topic, t_ns, data in encoded:
-                        channels[topic].log(data, log_time=t_ns)  # McapSink.write, unwrapped
+                        log_to[topic](data, t_ns)
                     self.written += len(encoded)
                     self.encode_us.append((t1 - t0) / 1e3)
                     self.write_us.append((time.perf_counter_ns() - t1) / 1e3)
