@@ -176,12 +176,13 @@ def replay(
     """
     from hgtool.bench.figures import figure_replay
     from hgtool.learn.policy import load_policy
+    from hgtool.replay import check_trained_rig, live
     from hgtool.replay import dry_run as run_dry
-    from hgtool.replay import live
     from hgtool.rig import load_rig
 
     policy = load_policy(model)
     rig = load_rig(config)
+    check_trained_rig(policy, rig, model)
     if out is None:
         out = _timestamped("replay")
     from hgtool.session import check_out

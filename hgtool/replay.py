@@ -26,7 +26,7 @@ import numpy as np
 from hgtool.errors import BadInput, RunFault
 from hgtool.geometry import rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.mapping import make_mapping
-from hgtool.learn.dataset import Trial, load_trials
+from hgtool.learn.dataset import Trial, camera_geometry, load_trials
 from hgtool.learn.evaluation import TrialError, Yardsticks, ee_path, ee_path_mm, final_error
 from hgtool.learn.policy import Policy
 from hgtool.log.reader import read_recording
@@ -239,6 +239,20 @@ def closed_loop_errors(policy: Policy, rig: Rig, taught: Sequence[Trial],
         raise RunFault(f"the held-out trials' dry run failed: {fault}")
     return [TrialError(t.source, t.index, r.final_mm, r.final_pct, ee_path_mm(t))
             for t, r in zip(taught, trials, strict=True)]
+
+
+def check_trained_rig(policy: Policy, rig: Rig, model: Path) -> None:
+    """A model drives the arm it learned on: the camera's place and the arm's geometry its
+    recordings were made with (in its header) must be this rig's. Older models do not say."""
+    trained = policy.header.get("camera")
+    if not isinstance(trained, dict):
+        return
+    mine = camera_geometry(rig)
+    for key, what in (("kinematics", "arm's geometry ([arm.kinematics])"),
+                      ("camera_offset_m", "camera's place on the gripper ([arm] camera_offset_m)")):
+        if key in trained and trained[key] != mine[key]:
+            raise BadInput(f"{model}: learned on a rig with another {what} than this one's: "
+                           "give the rig file its recordings were made on (--config)")
 
 
 def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = None,

@@ -3,6 +3,7 @@ P2OS arm (asserted on the bytes the arm received)."""
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -307,3 +308,17 @@ def test_a_live_replay_tells_the_person_where_the_object_goes_and_what_to_hold()
     ReplayPresenter(world, said.append, "BTN_TRIGGER", world.operator).prepare(
         0, 1, 0, spot, lambda done: None)
     assert said == ["replay 1/1"]
+
+
+def test_a_model_is_refused_on_an_arm_it_did_not_learn_on(model_and_recording, capsys):
+    from conftest import run_cli
+
+    from hgtool.learn.policy import load_policy
+
+    model, _ = model_and_recording
+    policy = load_policy(model)
+    assert policy.header["camera"]["kinematics"]["dh"] == Rig().arm.kinematics.dh
+    so101 = Path(__file__).parent.parent / "examples" / "so101.toml"
+    code, _, err = run_cli(["replay", str(model), "--dry-run", "--config", str(so101),
+                            "--places", "1"], capsys)
+    assert code == 2 and "arm's geometry" in err and len(err.strip().splitlines()) == 1

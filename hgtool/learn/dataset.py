@@ -329,4 +329,5 @@ def camera_geometry(rig: Rig | None) -> dict[str, Any]:
         return {}
     intr = rig_intrinsics(rig)
     return {"width": intr.width, "height": intr.height, "f_px": intr.f,
-            "fov_diag_deg": rig.camera.fov_diag_deg, "camera_offset_m": rig.arm.camera_offset_m}
+            "fov_diag_deg": rig.camera.fov_diag_deg, "camera_offset_m": rig.arm.camera_offset_m,
+            "kinematics": rig.arm.kinematics.model_dump(mode="json")}
