@@ -93,12 +93,17 @@ class ArmKinematics:
     roll_joint: int = 3
     camera_axes: tuple[str, str, str] = ("z", "-y", "x")
 
+    def joint_transforms(self, q: Vector) -> list[np.ndarray]:
+        """Each frame's pose in the one before it (4×4), for joint angles ``q`` (rad)."""
+        return [dh_transform(qi + offset, d, a, alpha)
+                for qi, (offset, d, a, alpha) in zip(q, self.dh, strict=True)]
+
     def link_frames(self, q: Vector) -> list[np.ndarray]:
         """Poses (4×4, base frame) of frames 1..n for joint angles ``q`` (rad)."""
         frames = []
         pose = np.eye(4)
-        for qi, (offset, d, a, alpha) in zip(q, self.dh, strict=True):
-            pose = pose @ dh_transform(qi + offset, d, a, alpha)
+        for step in self.joint_transforms(q):
+            pose = pose @ step
             frames.append(pose)
         return frames
 
@@ -187,6 +192,12 @@ class CameraMount:
     arm: ArmKinematics = field(default=PIONEER)
 
     def in_gripper(self) -> np.ndarray:
+        """The camera's pose in the gripper frame (4×4; a copy)."""
+        return self.pose_in_gripper.copy()
+
+    @cached_property
+    def pose_in_gripper(self) -> np.ndarray:
+        """The camera's pose in the gripper frame (4×4), computed once: not to be changed."""
         pose = np.eye(4)
         pose[:3, :3] = self.arm.r_gripper_camera
         pose[:3, 3] = self.offset
@@ -199,7 +210,7 @@ class CameraMount:
 
 def camera_pose(q: Vector, mount: CameraMount) -> np.ndarray:
     """Pose (4×4) of the camera frame (x right, y down in the image, z optical axis)."""
-    return mount.arm.link_frames(q)[-1] @ mount.in_gripper()
+    return mount.arm.link_frames(q)[-1] @ mount.pose_in_gripper
 
 
 @dataclass(frozen=True)
@@ -220,7 +231,7 @@ def planar_pose(q: Vector, mount: CameraMount) -> PlanarPose:
 
 def camera_poses(q: np.ndarray, mount: CameraMount) -> np.ndarray:
     """:func:`camera_pose` for many poses: ``q`` (T, n) → (T, 4, 4)."""
-    return mount.arm.link_frames_batch(q)[:, -1] @ mount.in_gripper()
+    return mount.arm.link_frames_batch(q)[:, -1] @ mount.pose_in_gripper
 
 
 def planar_poses(q: np.ndarray, mount: CameraMount) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

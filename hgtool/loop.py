@@ -59,13 +59,12 @@ def tf_message(t_ns: int, q: np.ndarray, mount: CameraMount) -> dict[str, Any]:
     """/tf: base → link1 … gripper → camera, from the arm's reported joint angles."""
     ts = stamp(t_ns)
     transforms = []
-    parent, parent_pose = "base", np.eye(4)
-    frames = mount.arm.link_frames(q[:5])
-    for name, pose in zip(mount.arm.links, frames, strict=True):
-        rel = np.linalg.solve(parent_pose, pose)
+    parent = "base"
+    # each link in the one before: the DH steps themselves, no inverse needed
+    for name, rel in zip(mount.arm.links, mount.arm.joint_transforms(q[:5]), strict=True):
         transforms.append(_transform(ts, parent, name, rel))
-        parent, parent_pose = name, pose
-    transforms.append(_transform(ts, "gripper", "camera", mount.in_gripper()))
+        parent = name
+    transforms.append(_transform(ts, parent, "camera", mount.pose_in_gripper))
     return {"transforms": transforms}
 
 

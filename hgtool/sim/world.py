@@ -120,7 +120,7 @@ class SimWorld:
 
         def message() -> dict[str, float | list[float] | None]:
             frames = mount.arm.link_frames(q)
-            pose = frames[-1] @ mount.in_gripper()
+            pose = frames[-1] @ mount.pose_in_gripper
             seen = self.object_offset_px(pose, placed)
             return {"object": obj, "object_yaw_deg": yaw,
                     "end_effector": [float(v) for v in frames[-1][:3, 3]],
