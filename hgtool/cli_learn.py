@@ -157,7 +157,7 @@ def replay(
         "--arm-port", help="Live: the arm's serial port (with --sim: a `hgtool sim-arm` pty).")
     ] = None,
     arm_protocol: Annotated[str | None, typer.Option(
-        "--arm-protocol", help="Live: p2os or ssc32 (default: the rig file's).")] = None,
+        "--arm-protocol", help="Live: p2os, ssc32 or feetech (default: the rig file's).")] = None,
     view: ViewOpt = None,
     view_port: ViewPortOpt = 8090,
     view_host: ViewHostOpt = "127.0.0.1",

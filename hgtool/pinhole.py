@@ -55,6 +55,20 @@ def offset_in_view(point_base: np.ndarray, intrinsics: Intrinsics,
     return (float(u - cx), float(v - cy))
 
 
+def offsets_in_view(point_base: np.ndarray, intrinsics: Intrinsics,
+                    camera_poses: np.ndarray) -> np.ndarray:
+    """:func:`offset_in_view` from many camera poses (T×4×4) at once, with the same
+    arithmetic: (T, 2) px, a row of NaN where the point is behind the camera or outside."""
+    cam = ((point_base[0] - camera_poses[:, :3, 3])[:, None, :] @ camera_poses[:, :3, :3])[:, 0]
+    ahead = cam[:, 2] > 1e-3
+    z = np.where(ahead, cam[:, 2], 1.0)[:, None]
+    cx, cy = intrinsics.center
+    px = cam[:, :2] * (intrinsics.f / z) + np.array([cx, cy])
+    u, v = px[:, 0], px[:, 1]
+    inside = ahead & (u >= 0) & (u < intrinsics.width) & (v >= 0) & (v < intrinsics.height)
+    return np.where(inside[:, None], px - np.array([cx, cy]), np.nan)
+
+
 def backproject_to_plane(u: float, v: float, intrinsics: Intrinsics, camera_pose: np.ndarray,
                          z: float) -> np.ndarray | None:
     """The base-frame point (x, y, z) on the horizontal plane at ``z`` seen at pixel (u, v)."""

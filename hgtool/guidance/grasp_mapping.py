@@ -108,11 +108,6 @@ class GraspMapping(PlanarMapping):
         self.grip = self.grip_target = float(q[5]) if len(q) > 5 else self.open_rad
         self._pressed = False
 
-    def gap(self, open_width_m: float) -> float:
-        """The jaws' gap (m) the gripper's angle commands."""
-        share = (self.grip - self.closed_rad) / (self.open_rad - self.closed_rad)
-        return open_width_m * min(max(share, 0.0), 1.0)
-
     def step(self, js: JoystickState, dt: float) -> np.ndarray:
         g = self.grasp
         climb = deadzone(js.throttle, self.cfg.deadzone) * g.height_rate_m_s * dt

@@ -123,14 +123,13 @@ class GuardedFile:
 
 
 # a message's dict, a frame, a dict made on the writer thread, or bytes already encoded
-Payload = dict[str, Any] | Image | Callable[[], dict[str, Any]] | bytes
+Encodable = dict[str, Any] | Image | Callable[[], dict[str, Any]]
+Payload = Encodable | bytes
 Item = tuple[str, int, Payload]
 _STOP = object()
 
 
-def encode(t_ns: int, payload: Payload) -> bytes:
-    if isinstance(payload, bytes):
-        return payload
+def encode(t_ns: int, payload: Encodable) -> bytes:
     if isinstance(payload, Image):
         ok, jpeg = cv2.imencode(".jpg", payload.bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
         if not ok:

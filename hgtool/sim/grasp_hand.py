@@ -25,13 +25,12 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TypeVar
 
 import numpy as np
 
 from hgtool.rig import GraspCfg, OperatorCfg
+from hgtool.sim.operator import delayed
 
-T = TypeVar("T")
 ALIGN_PX, ALIGN_DEG = 10.0, 5.0  # close enough to go down
 LIFT_TO_M = 0.07  # fingertips this high over the table: lifted far enough
 GRIP_NOISE_DEG = 2.0
@@ -99,16 +98,6 @@ class GraspHand:
     def feel(self, t: float, feel: Feel) -> None:
         self._felt.append((t, feel))
 
-    @staticmethod
-    def _late(line: deque[tuple[float, T]], t: float) -> T | None:
-        """The newest entry of ``line`` at or before ``t`` (older ones are dropped)."""
-        got: T | None = None
-        while line and line[0][0] <= t:
-            got = line.popleft()[1]
-        if got is not None:
-            line.appendleft((t, got))
-        return got
-
     def _press(self, t: float) -> None:
         self._press_until = t + 0.1
 
@@ -120,8 +109,8 @@ class GraspHand:
         if not self.active:
             return
         cfg = self.cfg
-        view = self._late(self._seen, t - cfg.reaction_s)
-        feel = self._late(self._felt, t - cfg.haptic_reaction_s)
+        view = delayed(self._seen, t - cfg.reaction_s)
+        feel = delayed(self._felt, t - cfg.haptic_reaction_s)
         self.buttons = (self.grip_button,) if t < self._press_until else ()
         if feel is None:
             return

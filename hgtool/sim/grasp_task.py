@@ -42,6 +42,7 @@ class Grasping:
         # the jaws' approach in the gripper frame: the camera's optical axis (it looks along it)
         self._approach = world.mount.arm.r_gripper_camera[:, 2]
         self.aim = GraspAim(world.mount, world.intrinsics)
+        self._tool: tuple[bytes, tuple[Tool, float, np.ndarray]] | None = None  # the last pose's
 
     def reset(self) -> None:
         """A new trial: the object placed anew, nothing in the jaws."""
@@ -63,23 +64,28 @@ class Grasping:
         out, self.jaws.events[:] = list(self.jaws.events), []
         return out
 
-    def tool(self, q: np.ndarray) -> tuple[Tool, float]:
-        """The jaws at joint angles ``q`` (j1..j5 and the gripper), and the closing axis' yaw."""
+    def tool(self, q: np.ndarray) -> tuple[Tool, float, np.ndarray]:
+        """The jaws at joint angles ``q`` (j1..j5 and the gripper), the closing axis' yaw and
+        the gripper's pose; worked out once for a pose (the step, the view and the fingers
+        drawn all ask for the same one in a tick)."""
+        key = np.asarray(q, dtype=float).tobytes()
+        if self._tool is not None and self._tool[0] == key:
+            return self._tool[1]
         grip = self.world.mount.arm.link_frames(q[:5])[-1]
-        right = grip[:3, :3] @ self.world.mount.arm.r_gripper_camera[:, 0]  # the image's right
-        yaw = math.atan2(right[1], right[0])
+        yaw = self._axis_yaw(grip)
         share = (q[5] - self.closed_rad) / (self.open_rad - self.closed_rad)
         gap = self.rig.grasp.open_width_m * min(max(float(share), 0.0), 1.0)
         p = grip[:3, 3]
-        return Tool((float(p[0]), float(p[1]), float(p[2])), (math.cos(yaw), math.sin(yaw)),
-                    gap), yaw
+        out = (Tool((float(p[0]), float(p[1]), float(p[2])), (math.cos(yaw), math.sin(yaw)),
+                    gap), yaw, grip)
+        self._tool = (key, out)
+        return out
 
     def fingers(self, q: np.ndarray) -> list[np.ndarray]:
         """The two fingers as boxes (8 corners, base frame), for the camera to see: each
         ``finger_thickness_m`` × ``finger_width_m``, reaching FINGER_M up from the tips."""
         g = self.rig.grasp
-        tool, _ = self.tool(q)
-        grip = self.world.mount.arm.link_frames(q[:5])[-1]
+        tool, _, grip = self.tool(q)
         up = -grip[:3, :3] @ self._approach  # from the tips toward the gripper
         axis = np.array([*tool.axis, 0.0])
         across = np.cross(up, axis)
@@ -99,16 +105,16 @@ class Grasping:
         roll = self.world.mount.arm.roll_joint
         turned = q.copy()
         turned[roll] += 0.01
-        a, b = self._axis_yaw(q), self._axis_yaw(turned)
+        a, b = (self._axis_yaw(self.world.mount.arm.link_frames(p[:5])[-1]) for p in (q, turned))
         return 1.0 if math.remainder(b - a, 2 * math.pi) > 0 else -1.0
 
-    def _axis_yaw(self, q: np.ndarray) -> float:
-        grip = self.world.mount.arm.link_frames(q[:5])[-1]
+    def _axis_yaw(self, grip: np.ndarray) -> float:
+        """The jaws' closing axis (the image's right) as a yaw in the table's plane."""
         right = grip[:3, :3] @ self.world.mount.arm.r_gripper_camera[:, 0]
         return math.atan2(right[1], right[0])
 
     def step(self, t: float, obj: SceneObject) -> SceneObject:
-        tool, yaw = self.tool(self.world.joints_rad())
+        tool, yaw, _ = self.tool(self.world.joints_rad())
         obj = self.jaws.step(t, obj, tool, yaw)
         self.hand.feel(t, Feel(tool.point[2] - self.rig.sim.table_z_m, self.jaws.gap(tool.gap)))
         return obj
@@ -121,6 +127,6 @@ class Grasping:
         obj = self.world.object
         depth = float(to_camera(obj.center(), pose)[0, 2])
         gu, gv = grasp_point_px(self.world.mount, self.world.intrinsics, depth)
-        _, yaw = self.tool(self.world.joints_rad())
+        _, yaw, _ = self.tool(self.world.joints_rad())
         off = math.remainder(yaw - obj.yaw, math.pi / 2)  # the jaws off square, signed
         self.hand.see(t, View((seen[0] - gu, seen[1] - gv), math.degrees(off)))

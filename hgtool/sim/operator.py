@@ -76,7 +76,7 @@ Offset = tuple[float, float]
 T = TypeVar("T")
 
 
-def _delayed(line: deque[tuple[float, T]], t: float) -> T | None:
+def delayed(line: deque[tuple[float, T]], t: float) -> T | None:
     """The newest entry of a time-ordered delay line at or before ``t`` (older ones dropped)."""
     while len(line) > 1 and line[1][0] <= t:
         line.popleft()
@@ -150,7 +150,7 @@ class SimOperator:
 
     def _seen(self, t: float) -> Offset | None:
         """The newest percept old enough to be acted on at ``t``, in the stick's frame."""
-        seen = _delayed(self.percepts, t - self.cfg.reaction_s)
+        seen = delayed(self.percepts, t - self.cfg.reaction_s)
         if seen is None:
             return None
         du, dv = seen
@@ -170,7 +170,7 @@ class SimOperator:
         if seen is not None and self.last_seen is not None:
             t_prev, prev = self.last_seen
             if when > t_prev:
-                stick = _delayed(self.sticks, t_prev)
+                stick = delayed(self.sticks, t_prev)
                 if stick is not None:
                     for i in range(2):
                         # how far the push went beyond the deadzone, as a share of a
@@ -185,7 +185,7 @@ class SimOperator:
                             self.belief[i] += e
         if seen is not None and (self.last_seen is None or when > self.last_seen[0]):
             self.last_seen = (when, seen)
-        force = _delayed(self.felt, t - cfg.haptic_reaction_s)
+        force = delayed(self.felt, t - cfg.haptic_reaction_s)
         if force is not None and seen is not None and dt > 0:
             for i in range(2):
                 f = force[i]

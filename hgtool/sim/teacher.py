@@ -37,7 +37,6 @@ from dataclasses import replace
 import numpy as np
 
 from hgtool.arm_model import (
-    camera_pose,
     camera_poses,
     planar_ik_batch,
     planar_pose,
@@ -49,7 +48,7 @@ from hgtool.guidance.mapping import make_mapping
 from hgtool.learn.dataset import Trial
 from hgtool.learn.evaluation import TrialError
 from hgtool.learn.policy import Policy
-from hgtool.pinhole import offset_in_view
+from hgtool.pinhole import offsets_in_view
 from hgtool.rig import Rig
 from hgtool.sim.camera import OBJECT_THICKNESS_M
 from hgtool.sim.operator import SimOperator
@@ -129,25 +128,16 @@ class PersonTeacher:
     def seen_from(self, q: np.ndarray, place: tuple[float, float, float]) -> np.ndarray | None:
         """Where the object at ``place`` (x, y m, yaw deg) appears from pose ``q``: offset
         from the image centre (px), None if out of view."""
-        obj = np.array([[place[0], place[1], self.rig.sim.table_z_m + OBJECT_THICKNESS_M]])
-        seen = offset_in_view(obj, self.intrinsics, camera_pose(q, self.mount))
-        return None if seen is None else np.array(seen)
+        seen = self.seen_along(np.asarray(q, dtype=float)[None], place)
+        return None if seen is None else seen[0]
 
-    def seen_all(self, theta: np.ndarray, point: np.ndarray) -> np.ndarray | None:
-        """Where ``point`` (1×3, base frame) appears from each pose of ``theta``: offsets
-        from the image centre (T, 2, px), or None if it is out of view from any of them."""
-        poses = camera_poses(theta, self.mount)
-        # as to_camera and Intrinsics.project do it, a pose at a time, to the last bit
-        cam = ((point[0] - poses[:, :3, 3])[:, None, :] @ poses[:, :3, :3])[:, 0]
-        if np.any(cam[:, 2] <= 1e-3):
-            return None
-        intr = self.intrinsics
-        cx, cy = intr.center
-        px = cam[:, :2] * (intr.f / cam[:, 2:3]) + np.array([cx, cy])
-        u, v = px[:, 0], px[:, 1]
-        if np.any((u < 0) | (u >= intr.width) | (v < 0) | (v >= intr.height)):
-            return None
-        return np.column_stack([u - cx, v - cy])
+    def seen_along(self, theta: np.ndarray,
+                   place: tuple[float, float, float]) -> np.ndarray | None:
+        """Where the object at ``place`` appears from each pose of ``theta``: offsets from
+        the image centre (T, 2, px), or None if it is out of view from any of them."""
+        obj = np.array([[place[0], place[1], self.rig.sim.table_z_m + OBJECT_THICKNESS_M]])
+        seen = offsets_in_view(obj, self.intrinsics, camera_poses(theta, self.mount))
+        return None if np.isnan(seen).any() else seen
 
     def closed_loop_errors(self, policy: Policy, trials: Sequence[Trial],
                            seed: int) -> list[TrialError]:
@@ -169,13 +159,11 @@ class PersonTeacher:
             return []
         out = []
         yaw, reach, height = planar_poses(trial.theta, self.mount)
-        place = np.array([[trial.object_place[0], trial.object_place[1],
-                           self.rig.sim.table_z_m + OBJECT_THICKNESS_M]])
         for _ in range(copies):
             dyaw, dreach = rng.normal(0.0, sigma_rad), rng.normal(0.0, sigma_rad) * self.height_scale
             moved = planar_ik_batch(yaw + dyaw, reach + dreach, height, self.mount)
             theta_a = np.where(np.isnan(moved).any(axis=1)[:, None], trial.theta, moved)
-            obj = self.seen_all(theta_a, place)
+            obj = self.seen_along(theta_a, trial.object_place)
             if obj is None:
                 continue
             labels = self.answers(theta_a[:-1], obj[:-1])
