@@ -18,6 +18,7 @@ from hgtool.cli import (
     FoxgloveOpt,
     FoxglovePortOpt,
     JsonOpt,
+    TaskOpt,
     ViewHostOpt,
     ViewOpt,
     ViewPortOpt,
@@ -106,9 +107,32 @@ def _exclusive(*options: tuple[str, bool]) -> None:
         raise BadInput(f"{' and '.join(given)} cannot be used together")
 
 
+def _grasp_replay(policy, rig, out: Path, dry_run: bool, other_mode: bool, places: int | None,
+                  steps: int | None, seed: int, controller: str, as_json: bool) -> None:
+    """replay --task grasp: picks at new places (a dry run)."""
+    from hgtool.replay import CONTROLLERS
+    from hgtool.replay_grasp import grasp_dry_run
+
+    if not dry_run:
+        raise BadInput("--task grasp: replays in a dry run only (--dry-run): whether the "
+                       "object was lifted is judged by the simulation's truth")
+    if other_mode:
+        raise BadInput("--task grasp: replays at new places (--places K); --recording, --place "
+                       "and --open-loop are for the centring task")
+    if controller not in CONTROLLERS:
+        raise BadInput(f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
+    result = grasp_dry_run(policy, rig, out, places=places or 20, steps=steps, seed=seed,
+                           controller=controller)
+    ui.print_grasp_replay(result)
+    if as_json:
+        ui.print_json(result.to_json())
+
+
 @app.command()
 def replay(
-    model: Annotated[Path, typer.Argument(help="A model file from hgtool train.", show_default=False)],
+    model: Annotated[Path | None, typer.Argument(
+        help="A model file from hgtool train (not needed with --controller visual-servo).",
+        show_default=False)] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="On the simulated rig: no device is touched.")
                        ] = False,
     recording: Annotated[Path | None, typer.Option(
@@ -164,6 +188,7 @@ def replay(
     foxglove: FoxgloveOpt = False,
     foxglove_port: FoxglovePortOpt = 8765,
     foxglove_host: FoxgloveHostOpt = "127.0.0.1",
+    task: TaskOpt = "center",
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
@@ -180,9 +205,13 @@ def replay(
     from hgtool.replay import dry_run as run_dry
     from hgtool.rig import load_rig
 
-    policy = load_policy(model)
     rig = load_rig(config)
-    check_trained_rig(policy, rig, model)
+    if model is None and controller != "visual-servo":
+        raise BadInput("replay: give a model file (hgtool train makes one), or --controller "
+                       "visual-servo --dry-run to run the hand-written baseline alone")
+    policy = load_policy(model) if model is not None else None
+    if policy is not None and model is not None:
+        check_trained_rig(policy, rig, model)
     if out is None:
         out = _timestamped("replay")
     from hgtool.session import check_out
@@ -203,6 +232,12 @@ def replay(
     elif places is not None or open_loop or controller != "model" or recording is not None:
         raise BadInput("--places, --recording, --open-loop and --controller are for dry runs "
                        "(--dry-run)")
+    if task not in ("center", "grasp"):
+        raise BadInput(f"--task: expected center or grasp, got {task!r}")
+    if task == "grasp":
+        _grasp_replay(policy, rig, out, dry_run, recording is not None or place is not None
+                      or open_loop, places, steps, seed, controller, as_json)
+        return
     if dry_run:
         if foxglove or view:
             raise BadInput(f"{'--foxglove' if foxglove else '--view'} watches a live replay; a "
@@ -215,6 +250,7 @@ def replay(
             err.print(plan, markup=False, highlight=False)
             return yes or typer.confirm("Move the arm?", default=False)
 
+        assert policy is not None  # a live replay runs the model (checked above)
         result = live(policy, rig, out, model=str(model), speed=speed, confirm=confirm,
                       say=ui.say,
                       steps=steps, sim=sim, camera=camera, joystick=joystick, arm_port=arm_port,

@@ -42,19 +42,28 @@ def pick(runner: TrialRunner, spec: TrialSpec, tick: Tick) -> tuple[Tick, str, f
     runner.phase = "picking"
     grasp.begin(tick.frame.t)
     loop.aim = grasp.aim  # the guidance now leads the object to the grasp point
-    deadline = runner.trial_t0 + grasp.timeout_s
     try:
-        while True:
-            tick, asked = runner.tick_asking()
-            for event, t in grasp.events():
-                elapsed = (t - runner.trial_t0) * 1000
-                if event == "lifted":
-                    return tick, "lifted", elapsed
-                runner.event(round(t * 1e9), spec, event, elapsed)
-            if asked == "abort":
-                return tick, "abort", math.nan
-            if tick.frame.t >= deadline:
-                return tick, "timeout", math.nan
+        return until_lifted(runner, spec, tick, runner.trial_t0 + grasp.timeout_s)
     finally:
         loop.aim = None
         grasp.end()
+
+
+def until_lifted(runner: TrialRunner, spec: TrialSpec, tick: Tick,
+                 deadline: float) -> tuple[Tick, str, float]:
+    """Run the loop until the jaws' events say lifted, the ``deadline`` (loop time) passes
+    or the person aborts, each event going to ``/trial``: what :func:`pick` runs once the
+    person picks, and a replay (whose controller does the whole task) from the start."""
+    assert runner.grasp is not None
+    grasp = runner.grasp
+    while True:
+        for event, t in grasp.events():
+            elapsed = (t - runner.trial_t0) * 1000
+            if event == "lifted":
+                return tick, "lifted", elapsed
+            runner.event(round(t * 1e9), spec, event, elapsed)
+        if tick.frame.t >= deadline:
+            return tick, "timeout", math.nan
+        tick, asked = runner.tick_asking()
+        if asked == "abort":
+            return tick, "abort", math.nan

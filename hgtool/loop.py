@@ -82,7 +82,7 @@ def target_message(target: Target, category: str) -> dict[str, Any]:
         "offset_u": num(target.offset_u), "offset_v": num(target.offset_v),
         "width": target.width, "height": target.height, "area": target.area,
         "depth_m": num(target.depth_m), "clipped": target.clipped, "category": category,
-        "confidence": target.confidence,
+        "confidence": target.confidence, "angle_deg": num(target.angle_deg),
     }
 
 

@@ -54,7 +54,8 @@ class ReplayTrial:
     reached: bool = False
 
 
-def _q(values: Sequence[float], p: float) -> float | None:
+def quantile(values: Sequence[float], p: float) -> float | None:
+    """The ``p``-th percentile of the values that are not NaN (None if there are none)."""
     ok = [v for v in values if not math.isnan(v)]
     return float(np.percentile(ok, p)) if ok else None
 
@@ -70,7 +71,7 @@ class Outcomes:
         times = [j.time_to_center_ms for j in self.judgements if j.reached]
         return {"success_rate": sum(j.held for j in self.judgements) / n,
                 "reached_rate": sum(j.reached for j in self.judgements) / n,
-                "time_to_center_ms": {"median": _q(times, 50), "p90": _q(times, 90)}}
+                "time_to_center_ms": {"median": quantile(times, 50), "p90": quantile(times, 90)}}
 
 
 @dataclass
@@ -96,8 +97,8 @@ class ReplayResult:
                                "trials": len(self.trials)}
         finals = [t.final_mm for t in self.trials if not math.isnan(t.final_mm)]
         if finals:
-            out["final_error_mm"] = _q(finals, 50)
-            out["final_error_pct"] = _q([t.final_pct for t in self.trials], 50)
+            out["final_error_mm"] = quantile(finals, 50)
+            out["final_error_pct"] = quantile([t.final_pct for t in self.trials], 50)
         out.update(self.outcomes.to_json())
         if self.operator is not None:  # the same judgement of the person
             out.update({f"operator_{k}": v for k, v in self.operator.to_json().items()})
@@ -105,14 +106,19 @@ class ReplayResult:
             out["baseline"] = self.baseline.to_json()
         y = self.yardsticks
         if y is not None and y.repeats:
-            out["repeat_error_pct"] = _q([e.final_pct for e in y.repeats], 50)
-            out["repeat_mean_error_pct"] = _q([e.final_pct for e in y.repeat_mean], 50)
+            out["repeat_error_pct"] = quantile([e.final_pct for e in y.repeats], 50)
+            out["repeat_mean_error_pct"] = quantile([e.final_pct for e in y.repeat_mean], 50)
         if y is not None and y.servo_step:
-            out["servo_step_pct"] = _q([e.final_pct for e in y.servo_step], 50)
-            out["servo_rounding_pct"] = _q([e.final_pct for e in y.servo_rounding], 50)
+            out["servo_step_pct"] = quantile([e.final_pct for e in y.servo_step], 50)
+            out["servo_rounding_pct"] = quantile([e.final_pct for e in y.servo_rounding], 50)
         if self.train_places is not None:
             out["train_places"] = self.train_places
         return out
+
+
+def trained_places(policy: Policy | None) -> list[list[float]]:
+    """Where the objects of a model's training trials lay (x, y m): new places keep away."""
+    return [] if policy is None else list(policy.header.get("train_places", []))
 
 
 def held_out_trials(policy: Policy, trials: Sequence[Trial]) -> list[Trial]:
@@ -172,12 +178,13 @@ CONTROLLERS = ("model", "visual-servo")
 
 def run_at(rig: Rig, places: list[PlaceCfg], out: Path, *, seed: int, steps: list[int] | None,
            controller: ControllerFactory | None = None,
-           command: str | None = None) -> RecordResult:
+           command: str | None = None, task: str = "center") -> RecordResult:
     """A dry run at ``places``: ``controller`` drives the simulated arm (``None``: the
     simulated person, guided, as in a recording), for ``steps`` frames a trial (``None``:
-    each trial as the person's protocol ends it)."""
+    each trial as the person's protocol ends it), at the ``task``."""
     opts = RecordOptions(out=out, trials=len(places), guidance="off" if controller else "on",
-                         seed=seed, command=command or shlex.join(["hgtool", *sys.argv[1:]]))
+                         seed=seed, command=command or shlex.join(["hgtool", *sys.argv[1:]]),
+                         task=task)
     hooks = Hooks(controller=controller,
                   presenter=(lambda s: ReplayPresenter(s.world)) if controller else None,
                   places=places, steps=steps)
@@ -255,21 +262,22 @@ def check_trained_rig(policy: Policy, rig: Rig, model: Path) -> None:
                            "give the rig file its recordings were made on (--config)")
 
 
-def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = None,
+def dry_run(policy: Policy | None, rig: Rig, out: Path, *, recording: Path | None = None,
             trial: int | None = None, held_out: bool = False, place: tuple[float, float] | None = None,
             places: int | None = None, steps: int | None = None, seed: int = 0,
             open_loop: bool = False, controller: str = "model",
             baseline: bool = True) -> ReplayResult:
     """Replay on the simulated rig; see the module's docs for the modes. ``controller``:
     the model, or the hand-written visual servo in its place; ``baseline``: at new places,
-    also run the visual servo there (and, always, the simulated person)."""
+    also run the visual servo there (and, always, the simulated person). ``policy`` may be
+    None with the visual servo alone."""
     if controller not in CONTROLLERS:
         raise BadInput(f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
     taught: list[Trial] = []
     recorded: list[Trial] = []
     if recording is not None:
         recorded = load_trials([recording], include_failed=True)[0]
-        taught = held_out_trials(policy, recorded) if held_out else \
+        taught = held_out_trials(policy, recorded) if held_out and policy is not None else \
             [t for t in recorded if t.index == trial]
         if not taught:
             what = "held-out trials of this model" if held_out else f"trial {trial}"
@@ -285,12 +293,15 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
     elif place is not None:
         spots, lengths = [PlaceCfg(x_m=place[0], y_m=place[1])], None
     else:
-        spots = draw_new_places(rig, policy.header.get("train_places", []), places or 20, seed)
+        spots = draw_new_places(rig, trained_places(policy), places or 20, seed)
         lengths = [round(PLACES_SECONDS * rig.camera.fps)] * len(spots)
     if steps is not None:
         lengths = [steps] * len(spots)
     obj = [t.obj for t in taught] if open_loop else None
-    drive = policy_controller(policy, rig, obj) if controller == "model" else visual_servo(rig)
+    if controller == "model" and policy is None:
+        raise BadInput("replay: the model drives: give a model file")
+    drive = policy_controller(policy, rig, obj) if policy is not None and controller == "model" \
+        else visual_servo(rig)
     trials, fault = replay_at(rig, spots, lengths, out, drive, seed, taught)
     mode = "open-loop" if open_loop else "dry-run"
     res = ReplayResult(mode, out, trials, controller=controller, fault=fault)
@@ -305,7 +316,7 @@ def dry_run(policy: Policy, rig: Rig, out: Path, *, recording: Path | None = Non
         res.operator = judged_at(rig, spots, lengths[0], seed, None, command)
         if baseline and controller == "model":
             res.baseline = judged_at(rig, spots, lengths[0], seed, visual_servo(rig), command)
-        res.train_places = len(policy.header.get("train_places", []))
+        res.train_places = len(trained_places(policy)) if policy is not None else None
     return res
 
 

@@ -183,13 +183,14 @@ class Session:
                            "was lifted is judged by the simulation's truth): add --sim")
         return self.world.enable_grasp()
 
-    def _grasp_teleop(self) -> Teleop:
-        """The person's stick with the grasp's extra axes (throttle, twist, grip button)."""
+    def grasp_mapping(self) -> GraspMapping:
+        """The stick with the grasp's extra axes (throttle, twist, grip button), on this
+        session's arm: for the person (``--task grasp``) or a controller that picks."""
         assert self.world is not None and self.world.grasp is not None
         g = self.world.grasp
-        return Teleop(GraspMapping(self.rig.mapping, self.rig.grasp, self.mount, self.limits,
-                                   (g.closed_rad, g.open_rad), self.rig.sim.table_z_m,
-                                   self.rig.grasp.grip_button))
+        return GraspMapping(self.rig.mapping, self.rig.grasp, self.mount, self.limits,
+                            (g.closed_rad, g.open_rad), self.rig.sim.table_z_m,
+                            self.rig.grasp.grip_button)
 
     def run(self) -> RecordResult:
         wall0 = time.monotonic()
@@ -249,7 +250,7 @@ class Session:
                     truth=self.world.truth if self.world and self.sources["camera"] == "sim"
                     else None,
                     controller=self.hooks.controller(self) if self.hooks.controller else
-                    self._grasp_teleop() if grasping is not None else None,
+                    Teleop(self.grasp_mapping()) if grasping is not None else None,
                     publish=publish if view is not None else None,
                     disturb=Disturbance(noise, self.opts.seed) if noise > 0 else None)
         self.loop = loop

@@ -17,7 +17,7 @@ import numpy as np
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, JoystickState
 from hgtool.errors import RunFault
-from hgtool.grasp_trial import GraspTrial, pick
+from hgtool.grasp_trial import GraspTrial, pick, until_lifted
 from hgtool.guidance.divided_force import GuidanceForce
 from hgtool.log.schemas import log_message
 from hgtool.loop import Loop, Tick, force_message
@@ -55,6 +55,27 @@ class Status:
 StatusFn = Callable[[Status], None]
 
 
+class StatusLine:
+    """The terminal's live line, at most four times a second."""
+
+    def __init__(self, status: StatusFn) -> None:
+        self.status = status
+        self._due, self._mark = 0.0, (0.0, 0)  # (wall time, frames) last shown
+
+    def show(self, runner: TrialRunner, tick: Tick) -> None:
+        now = time.monotonic()
+        if now < self._due or runner.spec is None:
+            return
+        self._due = now + 0.25
+        # frames per second of wall time: ~30 when paced, the simulation's speed when not
+        mark_t, mark_n = self._mark
+        fps = (tick.frame.seq - mark_n) / (now - mark_t) if mark_t else 0.0
+        self._mark = (now, tick.frame.seq)
+        spec = runner.spec
+        self.status(Status(spec.index + 1, len(runner.plan), spec.place + 1, spec.guided,
+                           tick.frame.t - runner.t0, fps, runner.dropped_frames(), runner.phase))
+
+
 class TrialRunner:
     """Runs ``plan`` on ``loop``: each trial's events go to the loop's log, its outcome to
     :attr:`results`. ``steps``: per trial, run exactly that many frames (a replay);
@@ -71,12 +92,12 @@ class TrialRunner:
         self.rig, self.loop, self.clock, self.arm, self.presenter = rig, loop, clock, arm, presenter
         self.plan, self.places, self.home, self.out, self.t0 = plan, places, home, out, t0
         self.steps, self.ramp_deg_s, self.deadline = steps, ramp_deg_s, deadline
-        self.status, self.dropped_frames, self.grasp = status, dropped_frames, grasp
+        self.dropped_frames, self.grasp = dropped_frames, grasp
         self.results: list[TrialResult] = []
         self.spec: TrialSpec | None = None
         self.started = False  # the trial in ``spec`` has logged its start
         self.phase, self.trial_t0 = "starting", 0.0
-        self._status_due, self._status_mark = 0.0, (0.0, 0)  # (wall time, frames) last shown
+        self._line = StatusLine(status) if status is not None else None
 
     def run(self) -> None:
         """Every trial of the plan; the person ending the session ends it here."""
@@ -99,7 +120,8 @@ class TrialRunner:
             raise SessionEnded  # a benchmark's time is up: end as if the person had
         tick = self.loop.tick()
         self.check()
-        self.report(tick)
+        if self._line is not None and self.spec is not None:
+            self._line.show(self, tick)
         return tick
 
     def tick_asking(self) -> tuple[Tick, str | None]:
@@ -166,13 +188,15 @@ class TrialRunner:
                                                    **({"task": "grasp"} if self.grasp else {})})
         self.started = True
         self.check()
-        outcome: str | None = clock.update(tick.frame.t, tick.target)
-        while outcome is None:
-            tick, asked = self.tick_asking()
-            outcome = "abort" if asked == "abort" else clock.update(tick.frame.t, tick.target)
-        centered = outcome == "centered"
-        time_ms = clock.time_to_center_ms if centered else math.nan
         lift_ms = math.nan
+        if self.grasp is not None and steps is not None:  # a replay: its controller picks
+            self.grasp.events()  # nothing before the trial counts
+            tick, outcome, lift_ms = until_lifted(self, spec, tick,
+                                                  self.trial_t0 + (steps - 0.5) / rig.camera.fps)
+            centered, time_ms = False, math.nan
+        else:
+            tick, outcome, time_ms = self.centre(clock, tick)
+            centered = outcome == "centered"
         if centered and self.grasp is not None:
             self.event(tick.frame.t_ns, spec, "centered", time_ms)
             tick, outcome, lift_ms = pick(self, spec, tick)
@@ -186,6 +210,15 @@ class TrialRunner:
                                         outcome, None if self.grasp is None else
                                         outcome == "lifted", lift_ms))
         loop.hold(self.home)
+
+    def centre(self, clock: TrialJudge, tick: Tick) -> tuple[Tick, str, float]:
+        """Run the trial until its judge ends it: (the last tick, the outcome, the time to
+        centre in ms)."""
+        outcome: str | None = clock.update(tick.frame.t, tick.target)
+        while outcome is None:
+            tick, asked = self.tick_asking()
+            outcome = "abort" if asked == "abort" else clock.update(tick.frame.t, tick.target)
+        return tick, outcome, clock.time_to_center_ms if outcome == "centered" else math.nan
 
     def event(self, t_ns: int, spec: TrialSpec, event: str, elapsed_ms: float) -> None:
         self.loop.log_event(t_ns, "/trial", {"trial": spec.index, "place": spec.place,
@@ -240,18 +273,3 @@ class TrialRunner:
                 "offset_px": [round(target.offset_u, 1), round(target.offset_v, 1)]
                 if target.detected else None,
                 "force": [round(tick.force.fx, 3), round(tick.force.fy, 3)]}
-
-    def report(self, tick: Tick) -> None:
-        if self.status is None or self.spec is None:
-            return
-        now = time.monotonic()
-        if now < self._status_due:
-            return
-        self._status_due = now + 0.25
-        # frames per second of wall time: ~30 when paced, the simulation's speed when not
-        mark_t, mark_n = self._status_mark
-        fps = (tick.frame.seq - mark_n) / (now - mark_t) if mark_t else 0.0
-        self._status_mark = (now, tick.frame.seq)
-        spec = self.spec
-        self.status(Status(spec.index + 1, len(self.plan), spec.place + 1, spec.guided,
-                           tick.frame.t - self.t0, fps, self.dropped_frames(), self.phase))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import statistics
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
@@ -17,6 +18,7 @@ if TYPE_CHECKING:  # only for the annotations: the commands import what they run
     from hgtool.learn.train import Report
     from hgtool.log.inspection import Inspection
     from hgtool.replay import ReplayResult
+    from hgtool.replay_grasp import GraspReplay
     from hgtool.session import RecordResult
     from hgtool.trial_runner import Status
 
@@ -220,6 +222,19 @@ def _outcome(j: dict[str, Any], prefix: str = "") -> str:
             f"(p90 {_f(tc['p90'], 0)})")
 
 
+def _side_by_side(j: dict[str, Any], servo: str,
+                  figures: Callable[[dict[str, Any], str], str]) -> list[str]:
+    """A replay's figures, one line each: the driver's, the simulated person's at the same
+    places, the hand-written ``servo``'s (the baseline)."""
+    who = "the model" if j["controller"] == "model" else f"the {servo}"
+    lines = [f"{who}: {figures(j, '')}"]
+    if "operator_success_rate" in j:
+        lines.append(f"the simulated person: {figures(j, 'operator_')}")
+    if "baseline" in j:
+        lines.append(f"the {servo} (baseline): {figures(j['baseline'], '')}")
+    return lines
+
+
 def print_replay(result: ReplayResult) -> None:
     j = result.to_json()
     if not result.trials:
@@ -232,12 +247,7 @@ def print_replay(result: ReplayResult) -> None:
         t.add_row(r.label, "yes" if r.centered else ("reached" if r.reached else "no"),
                   _f(r.time_ms, 0), str(r.steps), _f(r.final_mm), _f(r.final_pct))
     err.print(t)
-    who = "the model" if j["controller"] == "model" else "the visual servo"
-    lines = [f"{who}: {_outcome(j)}"]
-    if "operator_success_rate" in j:
-        lines.append(f"the simulated person: {_outcome(j, 'operator_')}")
-    if "baseline" in j:
-        lines.append(f"the visual servo (baseline): {_outcome(j['baseline'])}")
+    lines = _side_by_side(j, "visual servo", _outcome)
     if "final_error_mm" in j:
         line = (f"final error median {_f(j['final_error_mm'])} mm, "
                 f"{_f(j['final_error_pct'])}% of the path")
@@ -255,6 +265,26 @@ def print_replay(result: ReplayResult) -> None:
     if j.get("train_places") is not None and j["success_rate"] < 0.95 and j["train_places"] < 20:
         err.print(f"the model learned from {j['train_places']} places; for places it never saw, "
                   "teach it more of them (hgtool record --places 20)")
+
+
+def print_grasp_replay(result: GraspReplay) -> None:
+    """Each new place and whether it was lifted, then the three figures side by side."""
+    from hgtool.replay_grasp import lift_line
+
+    j = result.to_json()
+    t = Table(title=f"replay (dry run, grasp, {j['controller']}): {result.out}",
+              title_justify="left")
+    for col in ("place x (m)", "y (m)", "yaw (°)", "lifted", "time to lift (s)"):
+        t.add_column(col, justify="right")
+    for p, r in zip(j["places"], result.driven.results, strict=True):
+        t.add_row(f"{p['x_m']:.3f}", f"{p['y_m']:.3f}", f"{p['yaw_deg']:.0f}",
+                  "yes" if p["lifted"] else r.outcome,
+                  _f(r.time_to_lift_ms / 1000) if p["lifted"] else "—")
+    err.print(t)
+    for line in _side_by_side(j, "grasp servo", lift_line):
+        err.print(line, markup=False, highlight=False)
+    err.print(f"lifted: gripped, raised and held, within {j['seconds']:.0f} s of the start "
+              "(by the simulation's truth)", style="dim")
 
 
 MAX_TRIAL_ROWS = 40  # more trials than this are summed up per condition

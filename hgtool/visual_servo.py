@@ -22,11 +22,18 @@ from hgtool.rig import BaselineCfg
 
 
 def servo_stick(target: Target, gain: float, max_deflection: float) -> tuple[float, float]:
-    """The stick deflection for an offset: (gain·du/100, −gain·dv/100), scaled down to
-    ``max_deflection`` as a vector; none when the object is not seen."""
+    """The stick deflection for the target's offset (:func:`servo_xy`); none when the
+    object is not seen."""
     if not target.detected:
         return (0.0, 0.0)
-    x, y = gain * target.offset_u / 100.0, -gain * target.offset_v / 100.0
+    return servo_xy((target.offset_u, target.offset_v), gain, max_deflection)
+
+
+def servo_xy(offset_px: tuple[float, float], gain: float,
+             max_deflection: float) -> tuple[float, float]:
+    """The stick deflection for an offset (du, dv px): (gain·du/100, −gain·dv/100), scaled
+    down to ``max_deflection`` as a vector."""
+    x, y = gain * offset_px[0] / 100.0, -gain * offset_px[1] / 100.0
     norm = math.hypot(x, y)
     if norm > max_deflection:
         x, y = x * max_deflection / norm, y * max_deflection / norm

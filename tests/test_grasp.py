@@ -164,3 +164,45 @@ def test_grasp_trials_on_a_simulated_so101_are_lifted_as_the_truth_says(tmp_path
     truth = rec.topic("/sim/truth")
     heights = [m.data["object"][2] for m in truth]
     assert max(heights) - min(heights) >= 0.05  # the object truly rose
+
+
+def test_a_gripped_block_stalls_the_gripper_servo_where_the_jaws_met_it():
+    from hgtool.sim.world import SimWorld
+
+    world = SimWorld(SO101, seed=0, t0=0.0)
+    grasping = world.enable_grasp()
+    servo = world.servos.servos[5]
+    grasping.jaws.closed_on = 0.025  # as if the jaws had just closed on a 25 mm block
+    here = servo.position
+    grasping._stall()
+    closed = world.servos.servos[5].joint
+    world.servos.set_targets_deg([*world.servos.degrees[:5], math.degrees(grasping.closed_rad)])
+    world.servos.advance(5.0)
+    assert servo.position == here  # it stalls against the block, and reports so
+    grasping.jaws.closed_on = None  # let go: it moves on to where it was sent
+    grasping._stall()
+    world.servos.advance(10.0)
+    assert servo.position != here and closed is servo.joint
+
+
+def test_the_baseline_picks_at_new_places_on_the_detectors_output_beside_the_person(tmp_path, capsys):
+    """The hand-written pick (a state machine on the detector's target and the arm's
+    reported joints) and the simulated person at the same new places, judged by truth."""
+    from conftest import run_cli
+
+    out = tmp_path / "r.mcap"
+    code, stdout, stderr = run_cli(
+        ["replay", "--dry-run", "--task", "grasp", "--places", "3", "--seed", "1",
+         "--controller", "visual-servo", "--config",
+         str(Path(__file__).parent.parent / "examples" / "so101.toml"), "--out", str(out),
+         "--json"], capsys)
+    assert code == 0, stderr
+    j = json.loads(stdout)
+    assert j["task"] == "grasp" and j["trials"] == 3
+    assert j["success_rate"] == 1.0 and j["operator_success_rate"] == 1.0
+    # the baseline knows no reaction time: it is quicker than the person
+    assert j["time_to_lift_ms"]["median"] < j["operator_time_to_lift_ms"]["median"]
+    code, _, stderr = run_cli(["replay", "--dry-run", "--task", "grasp", "--config",
+                               str(Path(__file__).parent.parent / "examples" / "so101.toml"),
+                               "--out", str(tmp_path / "r2.mcap")], capsys)
+    assert code == 2 and "give a model file" in stderr

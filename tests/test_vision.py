@@ -181,3 +181,21 @@ def test_the_table_texture_is_fixed_to_the_table_and_the_light_drifts():
     assert shift[0] == pytest.approx(-392 * 0.01 / 0.4, abs=1.0) and abs(shift[1]) < 1.0
     bright, dim = r.render(far, pose, 1.0), r.render(far, pose, 3.0)  # a quarter and 3/4 period
     assert float(bright.mean()) / float(dim.mean()) == pytest.approx(1.2 / 0.8, rel=0.05)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 12.0, 31.0, 44.0, 58.0, -20.0])
+def test_the_objects_edge_angle_is_the_jaws_error_from_square(yaw):
+    """``angle_deg``: the block's edges against the image's u axis, folded to ±45°: what the
+    jaws (along u) must turn by to be square to it."""
+    from hgtool.rig import PlaceCfg, load_rig
+
+    so101 = load_rig(Path(__file__).parent.parent / "examples" / "so101.toml")
+    world = SimWorld(so101, seed=0, t0=0.0)
+    grasping = world.enable_grasp()
+    p = so101.trials.places[0]
+    world.place_object(PlaceCfg(x_m=p.x_m, y_m=p.y_m, yaw_deg=yaw))
+    target = Detector.for_rig(so101).detect(world.capture(0.0))
+    _, jaw_yaw, _ = grasping.tool(world.joints_rad())
+    truth = math.degrees(math.remainder(jaw_yaw - world.object.yaw, math.pi / 2))
+    assert not target.clipped
+    assert abs(math.remainder(target.angle_deg - truth, 90.0)) < 1.0

@@ -46,6 +46,30 @@ def grasp_point_px(mount: CameraMount, intrinsics: Intrinsics, depth_m: float) -
     return (intrinsics.f * x / d, intrinsics.f * y / d)
 
 
+def jaw_axis_yaw(mount: CameraMount, grip: np.ndarray) -> float:
+    """The jaws' closing axis (the image's right) as a yaw in the table's plane (rad), for
+    the gripper frame ``grip`` (4×4, base frame)."""
+    right = grip[:3, :3] @ mount.arm.r_gripper_camera[:, 0]
+    return math.atan2(right[1], right[0])
+
+
+def twist_sign(mount: CameraMount, q: np.ndarray) -> float:
+    """Which way (±1) turning the roll joint up turns the jaws' closing axis, from pose
+    ``q`` (j1..j5, rad): what a person learns from the view turning as they twist."""
+    turned = np.array(q[:5], dtype=float)
+    turned[mount.arm.roll_joint] += 0.01
+    a, b = (jaw_axis_yaw(mount, mount.arm.link_frames(p)[-1]) for p in (np.asarray(q[:5]), turned))
+    return 1.0 if math.remainder(b - a, 2 * math.pi) > 0 else -1.0
+
+
+def jaws_gap(grasp: GraspCfg, gripper_rad: tuple[float, float], angle: float) -> float:
+    """The gap between the fingers (m) at gripper angle ``angle`` (rad), ``gripper_rad`` its
+    (closed, open) ends: from 0 closed to ``open_width_m`` open."""
+    closed, opened = gripper_rad
+    share = (angle - closed) / (opened - closed)
+    return grasp.open_width_m * min(max(float(share), 0.0), 1.0)
+
+
 class GraspAim:
     """The target re-expressed from the grasp point instead of the image centre, for the
     guidance once a grasp trial is centred; the depth from the object's apparent size (the

@@ -42,6 +42,9 @@ class Target:
     depth_m: float = NAN  # from the known object size; NaN when the object is cut by the border
     clipped: bool = False  # touches the image border: only part of it is in view
     confidence: float = 1.0  # how sure the detector is that this is the object (0..1)
+    # the object's edges against the image's u axis, toward +v (deg, −45..45: a block is the
+    # same every 90°); NaN when it is cut by the border
+    angle_deg: float = NAN
 
     @property
     def size_px(self) -> float:
@@ -77,6 +80,13 @@ def paper_marks(center: Point, half_side: float,
         return box, []
     u, v, hw, hh = target.u, target.v, target.width / 2, target.height / 2
     return box, [((u - hw, v), (u + hw, v)), ((u, v - hh), (u, v + hh))]
+
+
+def edge_angle_deg(contour: np.ndarray) -> float:
+    """The angle (deg, −45..45) of a blob's edges from the image's u axis toward +v: its
+    minimum-area rectangle's, folded to the quarter turn (a block's faces repeat every 90°)."""
+    _, _, angle = cv2.minAreaRect(contour)
+    return (float(angle) + 45.0) % 90.0 - 45.0
 
 
 class Detector:
@@ -148,9 +158,10 @@ class Detector:
         cx, cy = self.intrinsics.center
         # a flat object seen from above covers f²·A/Z² pixels
         depth = NAN if clipped else self.intrinsics.f * math.sqrt(self.object_area_m2 / area)
+        angle = NAN if clipped else edge_angle_deg(best)
         self._last, self._unseen = (u, v, float(area)), 0
         return Target(True, u, v, u - cx, v - cy, float(w), float(h), float(area), depth, clipped,
-                      round(confidence, 3))
+                      round(confidence, 3), angle)
 
     def _lost(self) -> Target:
         self._unseen += 1

@@ -95,6 +95,8 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         "category": {"enum": ["far", "near", "too_close", "centered", "none"]},
         "confidence": {"type": "number", "description": "how sure the detector is that this "
                        "is the object, 0..1 (1: the only candidate)"},
+        "angle_deg": {"type": ["number", "null"], "description": "the object's edges from "
+                      "the image's u axis toward +v, deg, -45..45 (null: cut by the border)"},
     }),
     "hgtool.GuidanceForce": _obj("hgtool.GuidanceForce", {
         "enabled": {"type": "boolean"}, "fx": _NUM, "fy": _NUM,

@@ -57,12 +57,15 @@ class Feel:
 class GraspHand:
     def __init__(self, cfg: OperatorCfg, grasp: GraspCfg, rng: np.random.Generator,
                  grip_button: str, twist_sign: float,
-                 aim: Callable[[tuple[float, float]], tuple[float, float]]) -> None:
+                 aim: Callable[[tuple[float, float]], tuple[float, float]],
+                 angle_noise_deg: float = GRIP_NOISE_DEG) -> None:
         """``twist_sign``: which way a positive twist turns the jaws (the person knows it
         from the view turning as they twist); ``aim``: the stick a practised person holds
         for an offset (px, u right, v down): the centring person's own
-        (:meth:`hgtool.sim.operator.SimOperator.practised_intent`)."""
+        (:meth:`hgtool.sim.operator.SimOperator.practised_intent`); ``angle_noise_deg``: how
+        well the eye judges the jaws' squareness."""
         self.cfg, self.grasp, self.rng, self.aim = cfg, grasp, rng, aim
+        self.angle_noise_deg = angle_noise_deg
         self.grip_button, self.twist_sign = grip_button, twist_sign
         self.active = False
         self._seen: deque[tuple[float, View]] = deque()
@@ -74,10 +77,10 @@ class GraspHand:
         self._since = 0.0
         self._last_tip: tuple[float, float] | None = None  # (t, tip) when it last went down
         self._press_until = -1.0
-        self._gap_at: tuple[float, float] | None = None
 
     def start(self, t: float) -> None:
         self.active, self.phase, self._since = True, "align", t
+        self._press_until, self._last_tip = -math.inf, None
         self._seen.clear()
         self._felt.clear()
 
@@ -92,7 +95,7 @@ class GraspHand:
             n = self.cfg.perception_noise_px
             off = (off[0] + n * float(noise[0]), off[1] + n * float(noise[1]))
         yaw = None if view.yaw_error_deg is None else \
-            view.yaw_error_deg + GRIP_NOISE_DEG * float(noise[2])
+            view.yaw_error_deg + self.angle_noise_deg * float(noise[2])
         self._seen.append((t, View(off, yaw)))
 
     def feel(self, t: float, feel: Feel) -> None:

@@ -8,8 +8,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hgtool.guidance.grasp_mapping import GraspAim, check_grasp_arm, grasp_point_px
-from hgtool.joints import servo_params, ticks_to_deg
+from hgtool.guidance.grasp_mapping import (
+    GraspAim,
+    check_grasp_arm,
+    grasp_point_px,
+    jaw_axis_yaw,
+    jaws_gap,
+    twist_sign,
+)
+from hgtool.joints import deg_to_ticks, servo_params, ticks_to_deg
 from hgtool.pinhole import to_camera
 from hgtool.sim.camera import OBJECT_THICKNESS_M, SceneObject
 from hgtool.sim.grasp import GraspWorld, Tool
@@ -36,7 +43,7 @@ class Grasping:
         self.jaws = GraspWorld(rig.grasp, rig.sim.table_z_m, OBJECT_THICKNESS_M,
                                np.random.default_rng([world.seed, 0x6A5]))
         self.hand = GraspHand(rig.operator, rig.grasp, np.random.default_rng([world.seed, 0x4A4D]),
-                              rig.grasp.grip_button, self._twist_sign(),
+                              rig.grasp.grip_button, twist_sign(world.mount, np.radians(rig.arm.home_deg)),
                               world.operator.practised_intent)
         self.timeout_s = rig.grasp.timeout_s
         # the jaws' approach in the gripper frame: the camera's optical axis (it looks along it)
@@ -72,9 +79,8 @@ class Grasping:
         if self._tool is not None and self._tool[0] == key:
             return self._tool[1]
         grip = self.world.mount.arm.link_frames(q[:5])[-1]
-        yaw = self._axis_yaw(grip)
-        share = (q[5] - self.closed_rad) / (self.open_rad - self.closed_rad)
-        gap = self.rig.grasp.open_width_m * min(max(float(share), 0.0), 1.0)
+        yaw = jaw_axis_yaw(self.world.mount, grip)
+        gap = jaws_gap(self.rig.grasp, (self.closed_rad, self.open_rad), float(q[5]))
         p = grip[:3, 3]
         out = (Tool((float(p[0]), float(p[1]), float(p[2])), (math.cos(yaw), math.sin(yaw)),
                     gap), yaw, grip)
@@ -100,22 +106,23 @@ class Grasping:
             boxes.append(np.array(corners))
         return boxes
 
-    def _twist_sign(self) -> float:
-        q = np.append(np.radians(self.rig.arm.home_deg), 0.0)
-        roll = self.world.mount.arm.roll_joint
-        turned = q.copy()
-        turned[roll] += 0.01
-        a, b = (self._axis_yaw(self.world.mount.arm.link_frames(p[:5])[-1]) for p in (q, turned))
-        return 1.0 if math.remainder(b - a, 2 * math.pi) > 0 else -1.0
-
-    def _axis_yaw(self, grip: np.ndarray) -> float:
-        """The jaws' closing axis (the image's right) as a yaw in the table's plane."""
-        right = grip[:3, :3] @ self.world.mount.arm.r_gripper_camera[:, 0]
-        return math.atan2(right[1], right[0])
+    def _stall(self) -> None:
+        """A gripped block stops the gripper's servo where the jaws met it, and the servo
+        reports that position (as a real one does: what a controller feels the grip by)."""
+        if self.world.arm_source is not None:
+            return
+        servo = self.world.servos.servos[5]
+        if self.jaws.closed_on is None:
+            servo.blocked = None
+        elif servo.blocked is None:
+            closed = deg_to_ticks(math.degrees(self.closed_rad), servo.joint)
+            here = servo.position
+            servo.blocked = (here, 1 << 30) if closed < here else (-(1 << 30), here)
 
     def step(self, t: float, obj: SceneObject) -> SceneObject:
         tool, yaw, _ = self.tool(self.world.joints_rad())
         obj = self.jaws.step(t, obj, tool, yaw)
+        self._stall()
         self.hand.feel(t, Feel(tool.point[2] - self.rig.sim.table_z_m, self.jaws.gap(tool.gap)))
         return obj
 

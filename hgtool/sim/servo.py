@@ -22,8 +22,16 @@ class Servo:
     position: int
     target: int
     next_step: float = 0.0  # when the next tick may be taken (s)
+    # something in the way (a gripped object): the positions it lets the servo reach
+    # (low, high), however far on the target lies; the servo stalls against it
+    blocked: tuple[int, int] | None = None
 
     def advance(self, t: float) -> None:
+        if self.blocked is not None:
+            low, high = self.blocked
+            if not low <= self.target <= high and self.position == min(max(self.target, low), high):
+                self.next_step = max(self.next_step, t)
+                return  # stalled against it
         if self.position == self.target:
             self.next_step = max(self.next_step, t)
             return
@@ -35,6 +43,8 @@ class Servo:
         taken = min(steps, abs(gap))
         self.position += taken if gap > 0 else -taken
         self.next_step += taken * period
+        if self.blocked is not None:
+            self.position = min(max(self.position, self.blocked[0]), self.blocked[1])
 
 
 class ServoBank:

@@ -1,0 +1,135 @@
+"""replay --dry-run --task grasp: who picks the object up at new places, by the truth.
+
+At K new places (none near the training ones), the model drives the simulated arm for a
+fixed time (``GRASP_SECONDS``, or ``--steps``) from home, the whole task: centre, descend,
+align, close, lift. A place counts as a success if the object was lifted (gripped, raised
+``[grasp] lift_m`` and held ``lift_hold_s``: the simulation's truth, not the detector's)
+within that time. Beside it, at the same places and judged alike: the simulated person
+(guided, their own protocol: centre, then pick) and the hand-written baseline
+(:class:`hgtool.grasp_servo.GraspServo`, a state machine on the detector's output).
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from hgtool.errors import BadInput, RunFault
+from hgtool.grasp_servo import GraspServo
+from hgtool.learn.policy import Policy
+from hgtool.replay import ControllerFactory, draw_new_places, quantile, run_at, trained_places
+from hgtool.rig import Rig
+from hgtool.trial_runner import TrialResult
+
+GRASP_SECONDS = 20.0  # how long each replay of a pick runs (the person takes about 10 s)
+
+
+@dataclass
+class Lifts:
+    """How the picks at a set of places ended: lifted within ``within_s``, and how soon."""
+
+    results: list[TrialResult]
+    within_s: float
+
+    @property
+    def lifted(self) -> list[bool]:
+        return [bool(r.lifted) and r.time_to_lift_ms <= self.within_s * 1000 + 1e-6
+                for r in self.results]
+
+    def to_json(self) -> dict[str, Any]:
+        times = [r.time_to_lift_ms for r, ok in zip(self.results, self.lifted, strict=True) if ok]
+        return {"success_rate": sum(self.lifted) / max(len(self.results), 1),
+                "time_to_lift_ms": {"median": quantile(times, 50), "p90": quantile(times, 90)}}
+
+
+@dataclass
+class GraspReplay:
+    """A grasp dry run: the driver's picks and, at the same places, the person's and the
+    baseline's."""
+
+    out: Path
+    controller: str
+    places: list[tuple[float, float, float]]
+    driven: Lifts
+    operator: Lifts | None = None
+    baseline: Lifts | None = None
+    train_places: int | None = None
+    fault: str | None = None
+
+    @property
+    def trials(self) -> list[Any]:  # the CLI plots replayed paths; a pick has none to plot
+        return []
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"mode": "dry-run", "task": "grasp", "controller": self.controller,
+                               "out": str(self.out), "trials": len(self.driven.results),
+                               "seconds": self.driven.within_s, **self.driven.to_json()}
+        if self.operator is not None:
+            out.update({f"operator_{k}": v for k, v in self.operator.to_json().items()})
+        if self.baseline is not None:
+            out["baseline"] = self.baseline.to_json()
+        if self.train_places is not None:
+            out["train_places"] = self.train_places
+        out["places"] = [{"x_m": round(x, 4), "y_m": round(y, 4), "yaw_deg": round(a, 1),
+                          "lifted": ok} for (x, y, a), ok in zip(self.places, self.driven.lifted,
+                                                                 strict=True)]
+        return out
+
+
+def grasp_servo(rig: Rig) -> ControllerFactory:
+    """The hand-written pick, through the session's grasp mapping."""
+    return lambda s: GraspServo(s.grasp_mapping(), rig.baseline, rig.grasp, s.mount,
+                                s.intrinsics, rig.sim.table_z_m, lambda: s.arm.state().positions)
+
+
+def picks(rig: Rig, spots: Sequence[Any], seconds: float, seed: int,
+          controller: ControllerFactory | None, out: Path, command: str) -> Lifts:
+    """``controller`` (None: the simulated person, guided) at ``spots``, each for
+    ``seconds`` (the person: their own protocol, judged within as long)."""
+    steps = None if controller is None else [round(seconds * rig.camera.fps)] * len(spots)
+    result = run_at(rig, list(spots), out, seed=seed, steps=steps, controller=controller,
+                    command=command, task="grasp")
+    if result.fault:
+        raise RunFault(f"{command}: {result.fault}")
+    return Lifts(result.trials, seconds)
+
+
+def grasp_dry_run(policy: Policy | None, rig: Rig, out: Path, *, places: int = 20,
+                  steps: int | None = None, seed: int = 0, controller: str = "model",
+                  baseline: bool = True, model_factory: ControllerFactory | None = None,
+                  ) -> GraspReplay:
+    """The picks at ``places`` new places (see the module's docs)."""
+    if controller == "model" and model_factory is None:
+        raise BadInput("--task grasp: this model does not pick (it was not trained on grasp "
+                       "recordings); --controller visual-servo runs the hand-written pick")
+    taken = trained_places(policy)
+    spots = draw_new_places(rig, taken, places, seed)
+    seconds = steps / rig.camera.fps if steps is not None else GRASP_SECONDS
+    drive = model_factory if controller == "model" else grasp_servo(rig)
+    assert drive is not None
+    driven = picks(rig, spots, seconds, seed, drive, out, "replay --task grasp")
+    res = GraspReplay(out, controller, [(p.x_m, p.y_m, p.yaw_deg) for p in spots], driven,
+                      train_places=len(taken) if policy is not None else None)
+    with tempfile.TemporaryDirectory() as tmp:
+        res.operator = picks(rig, spots, seconds, seed, None, Path(tmp) / "person.mcap",
+                             "replay --task grasp: the person at the same places")
+        if baseline and controller == "model":
+            res.baseline = picks(rig, spots, seconds, seed, grasp_servo(rig),
+                                 Path(tmp) / "baseline.mcap",
+                                 "replay --task grasp: the baseline at the same places")
+    return res
+
+
+def lift_line(j: dict[str, Any], prefix: str = "") -> str:
+    """'lifted 18/20 (0.90), median 10.2 s to lift' for a summary's figures."""
+    rate, times = j[f"{prefix}success_rate"], j[f"{prefix}time_to_lift_ms"]
+    med = times["median"]
+    return f"lifted {rate:.2f}" + ("" if med is None or math.isnan(med) else
+                                  f", median {med / 1000:.1f} s to lift")
+
+
+__all__ = ["GRASP_SECONDS", "GraspReplay", "Lifts", "grasp_dry_run", "grasp_servo"]
