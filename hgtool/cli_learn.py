@@ -66,11 +66,21 @@ def train(
     hold: Annotated[bool, typer.Option(
         "--hold/--no-hold", help="Also learn when the person lets go of the stick (every "
         "joint then keeps its angle).")] = True,
+    dagger_rounds: Annotated[int | None, typer.Option(
+        "--dagger-rounds", min=0, max=20, help="With the simulated person as teacher: rounds "
+        "of the model driving the simulated rig at the training places and the person "
+        "labelling where it went (default: 3 for grasp recordings, none for centring).")
+    ] = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Learn the commanded joint-angle sequence with the paper's hierarchical network."""
+    """Learn the commanded joint-angle sequence with the paper's hierarchical network.
+
+    From grasp recordings (record --task grasp) the model drives the gripper too: the
+    hierarchy's sixth level decides whether the jaws close, and every level also sees the
+    object's size and angle and the arm's pose (replay it with --task grasp).
+    """
     from hgtool.learn.train import TrainConfig, train_model
-    from hgtool.sim.teacher import PersonTeacher
+    from hgtool.sim.teacher import simulated_person
 
     if arch not in ("hierarchical", "flat"):
         raise BadInput(f"--arch: expected hierarchical or flat, got {arch!r}")
@@ -80,9 +90,9 @@ def train(
                       rollout_epochs=rollout_epochs, val_fraction=val_fraction, seed=seed,
                       teacher_forcing=teacher_forcing, include_failed=include_failed,
                       settle_steps=settle_steps, teacher=teacher, cut_idle=cut_idle,  # type: ignore[arg-type]
-                      hold=hold)
+                      hold=hold, dagger_rounds=dagger_rounds)
     with ui.level_progress() as progress:
-        report = train_model(recordings, cfg, out, progress, ask=PersonTeacher)
+        report = train_model(recordings, cfg, out, progress, ask=simulated_person)
     ui.print_train_report(report)
     if as_json:
         ui.print_json(report.to_json())

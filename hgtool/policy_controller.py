@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from hgtool.arm_model import JointLimits
+from hgtool.arm_model import ArmKinematics, JointLimits
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
 from hgtool.guidance.vision import Target
@@ -38,17 +38,37 @@ class PolicyController:
     - ``strict=False`` (dry runs, which evaluate): a bad output does not end the run; the
       arm holds (non-finite) or is clamped (out of range), and ``bad_outputs`` counts them,
       so that one diverging replay fails its trial, not the evaluation.
+    - ``gripper_rad``: (closed, open) for a model that drives the jaws too (``--task
+      grasp``): its sixth output is clamped to that stroke (the gripper's own rate is not a
+      joint's, so it is not held to ``max_step_rad``); it starts open.
+    - ``floor``: (the arm's kinematics, the lowest height the fingertips may go to, m in the
+      base frame): a step that would take them lower is cut short where they reach it,
+      as the person's mapping stops the arm there (a model must not drive the jaws into
+      the table, nor push a block along it).
     """
 
     def __init__(self, policy: Policy, limits: JointLimits, *, deadman: str | None = None,
                  measured: Callable[[], Sequence[float]] | None = None,
                  lost_s: float | None = None, fps: float = 30.0,
                  margin_rad: float = math.radians(10), max_step_rad: float = math.inf,
-                 obj: Sequence[np.ndarray] | None = None, strict: bool = True) -> None:
-        if policy.joints != len(JOINTS):
+                 obj: Sequence[np.ndarray] | None = None, strict: bool = True,
+                 gripper_rad: tuple[float, float] | None = None,
+                 floor: tuple[ArmKinematics, float] | None = None) -> None:
+        jaws = policy.task == "grasp"
+        if policy.joints != len(JOINTS) + jaws:
             raise BadInput(f"the model drives {policy.joints} joints "
                            f"({', '.join(policy.joint_names)}); this arm has {len(JOINTS)}")
-        self.policy, self.limits, self.max_step = policy, limits, max_step_rad
+        if jaws and gripper_rad is None:
+            raise BadInput("this model picks (it drives the gripper): replay it with --task grasp")
+        self.n = policy.joints
+        if jaws:
+            assert gripper_rad is not None
+            low, high = sorted(gripper_rad)
+            limits = JointLimits(np.append(limits.low[:5], low), np.append(limits.high[:5], high))
+            self.gripper_open: float | None = gripper_rad[1]
+        else:
+            self.gripper_open = None
+        self.policy, self.limits, self.max_step, self.floor = policy, limits, max_step_rad, floor
         self.outbox: list[tuple[str, int, Any]] = []  # the loop logs these with the tick
         self.deadman, self.measured, self.lost_s, self.fps = deadman, measured, lost_s, fps
         self.margin, self.recorded, self.strict = margin_rad, obj, strict
@@ -62,9 +82,12 @@ class PolicyController:
         self.trial += 1
         if self.recorded is not None:
             self.recorded_obj = self.recorded[min(self.trial, len(self.recorded) - 1)]
-        self.state = self.policy.start(np.asarray(q, dtype=float)[:5])
-        self.last_q = np.asarray(q, dtype=float)[:5].copy()
-        self.last_obj = (0.0, 0.0)
+        q = np.asarray(q, dtype=float)
+        if self.gripper_open is not None and len(q) < self.n:
+            q = np.append(q[:5], self.gripper_open)
+        self.state = self.policy.start(q[: self.n])
+        self.last_q = q[: self.n].copy()
+        self.last_obj = np.zeros(len(self.policy.view))
         self.unseen = 0
         self.held: np.ndarray | None = None
         self.steps = 0
@@ -73,15 +96,16 @@ class PolicyController:
         if self.deadman is not None and self.deadman not in stick.buttons:
             if self.held is None:  # just released: hold where the arm is now
                 self.held = np.asarray(self.measured() if self.measured else self.last_q,
-                                       dtype=float)[:5]
+                                       dtype=float)[: self.n]
             self.paused_ticks += 1
             return self.held
         if self.held is not None:  # pressed again: go on from where it stands
             self.last_q, self.held = self.held, None
         if self.recorded_obj is not None:
-            obj = tuple(self.recorded_obj[min(self.steps, len(self.recorded_obj) - 1)])
-        elif target.detected:
-            obj, self.unseen = (target.offset_u, target.offset_v), 0
+            obj = self.recorded_obj[min(self.steps, len(self.recorded_obj) - 1)]
+        elif target.detected:  # as it learnt: an angle the detector cannot tell is 0
+            now = np.array([getattr(target, k) for k in self.policy.view], dtype=float)
+            obj, self.unseen = np.where(np.isnan(now), 0.0, now), 0
         else:
             self.unseen += 1
             if self.lost_s is not None and self.unseen > self.lost_s * self.fps:
@@ -90,7 +114,7 @@ class PolicyController:
         self.last_obj = obj
         nxt = self.policy.step(self.state, obj)
         self.steps += 1
-        self.outbox.append(("/replay/prediction", t_ns, joint_states(t_ns, JOINTS, nxt)))
+        self.outbox.append(("/replay/prediction", t_ns, joint_states(t_ns, self.policy.joint_names, nxt)))
         if not np.all(np.isfinite(nxt)):
             if not self.strict:
                 self.bad_outputs += 1
@@ -99,23 +123,48 @@ class PolicyController:
             raise RunFault(f"model: non-finite output at step {self.steps}: {np.round(nxt, 4).tolist()}")
         low, high = self.limits.low - self.margin, self.limits.high + self.margin
         bad = np.flatnonzero((nxt <= low) | (nxt >= high))  # at the bound is beyond it
-        jump = np.flatnonzero(np.abs(nxt - self.last_q) >= self.max_step)
+        jump = np.flatnonzero(np.abs(nxt - self.last_q)[:5] >= self.max_step)
         if (bad.size or jump.size) and not self.strict:
             self.bad_outputs += 1
-            nxt = self.last_q + np.clip(nxt - self.last_q, -0.999 * self.max_step,
-                                        0.999 * self.max_step)
+            moved = np.clip(nxt - self.last_q, -0.999 * self.max_step, 0.999 * self.max_step)
+            moved[5:] = (nxt - self.last_q)[5:]  # the jaws: their stroke's clamp only
+            nxt = self.last_q + moved
         elif bad.size:
             j = int(bad[0])
-            raise RunFault(f"model: output out of range at step {self.steps}: {JOINTS[j]} = "
+            name = self.policy.joint_names[j]
+            raise RunFault(f"model: output out of range at step {self.steps}: {name} = "
                            f"{math.degrees(nxt[j]):.1f}° (limits {math.degrees(self.limits.low[j]):.1f}°"
                            f"..{math.degrees(self.limits.high[j]):.1f}°)")
         elif jump.size:
             j = int(jump[0])
-            raise RunFault(f"model: {JOINTS[j]} would move "
+            raise RunFault(f"model: {self.policy.joint_names[j]} would move "
                            f"{math.degrees(abs(nxt[j] - self.last_q[j])):.1f}° in one step at step "
                            f"{self.steps} (at most {math.degrees(self.max_step):.1f}°)")
-        self.last_q = self.limits.clamp(nxt)
+        self.last_q = self.above_floor(self.limits.clamp(nxt))
         return self.last_q
+
+    def above_floor(self, q: np.ndarray) -> np.ndarray:
+        """``q``, or, where it would take the fingertips below the floor, the step toward
+        it cut short where they reach it (bisected; a step that raises them is let be)."""
+        if self.floor is None:
+            return q
+        arm, low = self.floor
+
+        def tip(p: np.ndarray) -> float:
+            return float(arm.link_frames(p[:5])[-1][2, 3]) - low
+
+        if tip(q) >= 0.0 or tip(q) >= tip(self.last_q):
+            return q
+        lo, hi = 0.0, 1.0  # the share of the step taken: lo is above the floor
+        for _ in range(12):
+            mid = (lo + hi) / 2
+            if tip(self.last_q + mid * (q - self.last_q)) >= 0.0:
+                lo = mid
+            else:
+                hi = mid
+        out = self.last_q + lo * (q - self.last_q)
+        out[5:] = q[5:]  # the jaws do as they were told
+        return out
 
 
 class ReplayPresenter:

@@ -127,20 +127,34 @@ def held_out_trials(policy: Policy, trials: Sequence[Trial]) -> list[Trial]:
     return [t for t in trials if (Path(t.source).name, t.index) in held]
 
 
+def new_place_gap_m(taken: Sequence[Sequence[float]]) -> float:
+    """Half the training places' median spacing (m): how far a new place keeps from each
+    where 2 cm leaves none (a small arm's view, covered evenly by its 20 places, has no
+    spot 2 cm from all of them; halfway between two is new)."""
+    if len(taken) < 2:
+        return 0.02
+    xy = np.asarray(taken, dtype=float)[:, :2]
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=2) + np.eye(len(xy)) * 1e9
+    return min(0.02, 0.5 * float(np.median(d.min(axis=1))))
+
+
 def draw_new_places(rig: Rig, taken: Sequence[Sequence[float]], count: int,
                     seed: int) -> list[PlaceCfg]:
     """``count`` places from where the object starts in view, none within 2 cm of a place
-    in ``taken`` (x, y: the training places)."""
+    in ``taken`` (x, y: the training places), or, where that leaves too few, none within
+    :func:`new_place_gap_m`."""
     intr, mount, limits = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
     one = rig.model_copy(update={"trials": rig.trials.model_copy(
         update={"places": rig.trials.places[:1]})})
     fresh: list[PlaceCfg] = []
-    for pool_size in (4 * count, 16 * count, 64 * count):  # draw more until enough are far enough
-        pool = resolve_places(one, 1 + pool_size, seed + 7919, intr, mount, limits,
-                              spread=False)[1:]
-        fresh = [p for p in pool if all(math.hypot(p.x_m - x, p.y_m - y) > 0.02 for x, y in taken)]
-        if len(fresh) >= count:
-            return fresh[:count]
+    for gap in (0.02, new_place_gap_m(taken)):
+        for pool_size in (4 * count, 16 * count, 64 * count):  # more until enough are far enough
+            pool = resolve_places(one, 1 + pool_size, seed + 7919, intr, mount, limits,
+                                  spread=False)[1:]
+            fresh = [p for p in pool
+                     if all(math.hypot(p.x_m - x, p.y_m - y) > gap for x, y in taken)]
+            if len(fresh) >= count:
+                return fresh[:count]
     raise BadInput(f"--places {count}: only {len(fresh)} places found away from the training ones")
 
 

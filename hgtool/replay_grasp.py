@@ -21,8 +21,17 @@ from typing import Any
 from hgtool.errors import BadInput, RunFault
 from hgtool.grasp_servo import GraspServo
 from hgtool.learn.policy import Policy
-from hgtool.replay import ControllerFactory, draw_new_places, quantile, run_at, trained_places
+from hgtool.policy_controller import PolicyController
+from hgtool.replay import (
+    ControllerFactory,
+    draw_new_places,
+    max_step_rad,
+    quantile,
+    run_at,
+    trained_places,
+)
 from hgtool.rig import Rig
+from hgtool.session import Session
 from hgtool.trial_runner import TrialResult
 
 GRASP_SECONDS = 20.0  # how long each replay of a pick runs (the person takes about 10 s)
@@ -98,19 +107,32 @@ def picks(rig: Rig, spots: Sequence[Any], seconds: float, seed: int,
     return Lifts(result.trials, seconds)
 
 
+def picking_model(policy: Policy, rig: Rig) -> ControllerFactory:
+    """A model that picks as a dry run's controller: all six joints, the jaws' stroke
+    clamped, the fingertips kept over the table, a bad output failing its trial, not the
+    run."""
+    def make(s: Session) -> PolicyController:
+        g = s.grasp_mapping()
+        return PolicyController(policy, s.limits, fps=rig.camera.fps,
+                                max_step_rad=max_step_rad(rig), strict=False,
+                                gripper_rad=(g.closed_rad, g.open_rad),
+                                floor=(s.mount.arm, rig.sim.table_z_m + rig.grasp.clearance_m))
+
+    return make
+
+
 def grasp_dry_run(policy: Policy | None, rig: Rig, out: Path, *, places: int = 20,
                   steps: int | None = None, seed: int = 0, controller: str = "model",
-                  baseline: bool = True, model_factory: ControllerFactory | None = None,
-                  ) -> GraspReplay:
+                  baseline: bool = True) -> GraspReplay:
     """The picks at ``places`` new places (see the module's docs)."""
-    if controller == "model" and model_factory is None:
+    if controller == "model" and (policy is None or policy.task != "grasp"):
         raise BadInput("--task grasp: this model does not pick (it was not trained on grasp "
                        "recordings); --controller visual-servo runs the hand-written pick")
     taken = trained_places(policy)
     spots = draw_new_places(rig, taken, places, seed)
     seconds = steps / rig.camera.fps if steps is not None else GRASP_SECONDS
-    drive = model_factory if controller == "model" else grasp_servo(rig)
-    assert drive is not None
+    drive = picking_model(policy, rig) if policy is not None and controller == "model" \
+        else grasp_servo(rig)
     driven = picks(rig, spots, seconds, seed, drive, out, "replay --task grasp")
     res = GraspReplay(out, controller, [(p.x_m, p.y_m, p.yaw_deg) for p in spots], driven,
                       train_places=len(taken) if policy is not None else None)

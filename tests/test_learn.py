@@ -22,7 +22,7 @@ from hgtool.log.schemas import joint_states
 from hgtool.log.writer import McapLog
 from hgtool.rig import Rig
 from hgtool.session import RecordOptions, Session
-from hgtool.sim.teacher import PersonTeacher
+from hgtool.sim.teacher import PersonTeacher, simulated_person
 
 T0 = 1_700_000_000 * 10**9
 STEP = 33_333_333
@@ -190,7 +190,7 @@ def test_the_learned_arm_keeps_the_camera_looking_down(sim_trials):
 
 def test_short_training_learns_the_task(sim_trials, tmp_path):
     path, _ = sim_trials
-    report = train_model([path], SMALL, tmp_path / "m.safetensors", ask=PersonTeacher)
+    report = train_model([path], SMALL, tmp_path / "m.safetensors", ask=simulated_person)
     errs = report.to_json()
     # one-step errors of a fraction of a degree
     assert all(e["val"] < 0.3 for e in errs["joint_error_deg"].values())
@@ -269,7 +269,7 @@ def hold_still() -> Policy:
 def test_model_file_round_trip(sim_trials, tmp_path):
     path, (trials, _) = sim_trials
     out = tmp_path / "m.safetensors"
-    train_model([path], SMALL, out, ask=PersonTeacher)
+    train_model([path], SMALL, out, ask=simulated_person)
     policy = load_policy(out)
     header = policy.header
     assert header["arch"] == "hierarchical" and header["history"] == 3
@@ -290,15 +290,15 @@ def test_model_file_round_trip(sim_trials, tmp_path):
 
 def test_same_seed_same_weights(sim_trials, tmp_path):
     path, _ = sim_trials
-    train_model([path], SMALL, tmp_path / "a.safetensors", ask=PersonTeacher)
-    train_model([path], SMALL, tmp_path / "b.safetensors", ask=PersonTeacher)
+    train_model([path], SMALL, tmp_path / "a.safetensors", ask=simulated_person)
+    train_model([path], SMALL, tmp_path / "b.safetensors", ask=simulated_person)
     assert (tmp_path / "a.safetensors").read_bytes() == (tmp_path / "b.safetensors").read_bytes()
 
 
 def test_flat_baseline_trains_through_the_same_pipeline(sim_trials, tmp_path):
     path, _ = sim_trials
     cfg = TrainConfig(arch="flat", epochs=60, rollout_epochs=10, hidden=16)
-    report = train_model([path], cfg, tmp_path / "flat.safetensors", ask=PersonTeacher)
+    report = train_model([path], cfg, tmp_path / "flat.safetensors", ask=simulated_person)
     assert load_policy(tmp_path / "flat.safetensors").arch == "flat"
     assert report.to_json()["final_error_mm"]["median"] is not None
 

@@ -24,7 +24,7 @@ from hgtool.replay import PolicyController, dry_run, live
 from hgtool.rig import Rig
 from hgtool.session import RecordOptions, Session
 from hgtool.sim.pty_arm import P2OSController
-from hgtool.sim.teacher import PersonTeacher
+from hgtool.sim.teacher import simulated_person
 from hgtool.sim.world import SimWorld
 
 HOME = home_rad(Rig())
@@ -130,7 +130,8 @@ def model_and_recording(tmp_path_factory):
     rec = d / "sim.mcap"
     Session(Rig(), RecordOptions(out=rec, trials=10, seed=5, command="test")).run()
     model = d / "m.safetensors"
-    train_model([rec], TrainConfig(epochs=60, rollout_epochs=10, hidden=16, seed=1), model, ask=PersonTeacher)
+    train_model([rec], TrainConfig(epochs=60, rollout_epochs=10, hidden=16, seed=1), model,
+                ask=simulated_person)
     return model, rec
 
 

@@ -199,3 +199,25 @@ def test_the_objects_edge_angle_is_the_jaws_error_from_square(yaw):
     truth = math.degrees(math.remainder(jaw_yaw - world.object.yaw, math.pi / 2))
     assert not target.clipped
     assert abs(math.remainder(target.angle_deg - truth, 90.0)) < 1.0
+
+
+def test_a_block_cut_by_the_border_shows_its_angle_by_an_edge_that_is_not_the_borders():
+    from hgtool.rig import load_rig
+
+    so101 = load_rig(Path(__file__).parent.parent / "examples" / "so101.toml")
+    world = SimWorld(so101, seed=0, t0=0.0)
+    grasping = world.enable_grasp()
+    detector = Detector.for_rig(so101)
+    p = so101.trials.places[0]
+    errors = []
+    for dx in np.linspace(-0.08, 0.08, 9):
+        for yaw in (10.0, 30.0, -25.0, 40.0):
+            world.place_object(PlaceCfg(x_m=p.x_m + dx, y_m=p.y_m + 0.06, yaw_deg=yaw))
+            target = detector.detect(world.capture(0.0))
+            if not (target.detected and target.clipped):
+                continue
+            _, jaw_yaw, _ = grasping.tool(world.joints_rad())
+            truth = math.degrees(math.remainder(jaw_yaw - world.object.yaw, math.pi / 2))
+            errors.append(abs(math.remainder(target.angle_deg - truth, 90.0)))
+    assert len(errors) >= 10
+    assert np.nanpercentile(errors, 90) < 2.5 and np.mean(np.isnan(errors)) < 0.1

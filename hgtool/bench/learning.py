@@ -32,7 +32,7 @@ from hgtool.learn.evaluation import TrialError, Yardsticks
 from hgtool.learn.policy import Policy
 from hgtool.learn.train import TrainConfig, split_trials, teach
 from hgtool.rig import PlaceCfg, Rig
-from hgtool.sim.teacher import PersonTeacher
+from hgtool.sim.teacher import simulated_person
 
 PAPER_FINAL_ERROR_PCT = 4.4
 PLACES_SECONDS = 5.0
@@ -68,7 +68,7 @@ class VariantResult:
             cfg: TrainConfig, rig: Rig | None) -> Policy:
         """One training run: its time, its end errors on ``test``, and (the first time) the
         time of one inference step."""
-        taught = teach(train, val, cfg, rig, ask=PersonTeacher)
+        taught = teach(train, val, cfg, rig, ask=simulated_person)
         self.train_seconds.append(taught.seconds)
         errors, self.final_mode = taught.held_out(test, cfg)
         for e in errors:
@@ -262,7 +262,7 @@ def guidance_effect(rig: Rig, base: TrainConfig, *, trials: int, places: int, se
                 on_step(f"{'guided' if guidance == 'on' else 'unguided'} demonstrations, "
                         f"taught by the {teacher}")
                 cfg = replace(base, teacher=teacher)  # type: ignore[arg-type]
-                taught = teach(train, val, cfg, rig, ask=PersonTeacher)
+                taught = teach(train, val, cfg, rig, ask=simulated_person)
                 errors, mode = taught.held_out(val, cfg)
                 final = float(np.median([e.final_pct for e in errors])) if errors else None
                 rows.append(EffectRow("guided" if guidance == "on" else "unguided", teacher,

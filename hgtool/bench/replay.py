@@ -25,7 +25,7 @@ from hgtool.learn.train import TrainConfig, train_on
 from hgtool.replay import dry_run
 from hgtool.rig import Rig
 from hgtool.session import RecordOptions, Session
-from hgtool.sim.teacher import PersonTeacher
+from hgtool.sim.teacher import simulated_person
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ def run_pipeline(rig: Rig, record_seeds: Sequence[int], replay_seeds: Sequence[i
             on_step(f"seed {s}: training")
             model = Path(tmp) / f"model-{s}.safetensors"
             loaded, sources = load_trials([rec])
-            report = train_on(loaded, sources, cfg, model, ask=PersonTeacher)
+            report = train_on(loaded, sources, cfg, model, ask=simulated_person)
             policy = load_policy(model)
             on_step(f"seed {s}: replaying the held-out trials")
             held = dry_run(policy, rig, Path(tmp) / f"held-{s}.mcap", recording=rec,

@@ -94,10 +94,11 @@ class PlanarMapping:
 
 
     def moves(self, q: np.ndarray, sticks: np.ndarray, dt: float,
-              height: float | None = None) -> np.ndarray:
-        """:meth:`move` for many poses at once: ``q`` (T, 5), ``sticks`` (T, 2) of (x, y);
-        (T, 5) changes. The same arithmetic, a row at a time only where a joint's limit or
-        the reach turns the move away (the slow case)."""
+              height: float | np.ndarray | None = None) -> np.ndarray:
+        """:meth:`move` for many poses at once: ``q`` (T, 5), ``sticks`` (T, 2) of (x, y),
+        ``height`` one for all or one per pose; (T, 5) changes. The same arithmetic, a row
+        at a time only where a joint's limit or the reach turns the move away (the slow
+        case)."""
         cfg = self.cfg
         q = np.asarray(q, dtype=float)
         yaw0, reach0, z0 = planar_poses(q, self.mount)
@@ -118,8 +119,9 @@ class PlanarMapping:
             np.all(safe <= self.limits.high + 1e-9, axis=1)
         out = np.where(ok[:, None], there - q, 0.0)
         for i in np.flatnonzero(~ok):  # a limit in the way: the row's own search
+            z_i = None if height is None else float(np.broadcast_to(height, len(q))[i])
             out[i] = self.move(q[i], JoystickState(x=float(sticks[i, 0]), y=float(sticks[i, 1])),
-                               dt, height)
+                               dt, z_i)
         return out
 
 

@@ -43,7 +43,7 @@ class Target:
     clipped: bool = False  # touches the image border: only part of it is in view
     confidence: float = 1.0  # how sure the detector is that this is the object (0..1)
     # the object's edges against the image's u axis, toward +v (deg, −45..45: a block is the
-    # same every 90°); NaN when it is cut by the border
+    # same every 90°); NaN when no edge of it is in view long enough to tell
     angle_deg: float = NAN
 
     @property
@@ -82,11 +82,27 @@ def paper_marks(center: Point, half_side: float,
     return box, [((u - hw, v), (u + hw, v)), ((u, v - hh), (u, v + hh))]
 
 
-def edge_angle_deg(contour: np.ndarray) -> float:
-    """The angle (deg, −45..45) of a blob's edges from the image's u axis toward +v: its
-    minimum-area rectangle's, folded to the quarter turn (a block's faces repeat every 90°)."""
-    _, _, angle = cv2.minAreaRect(contour)
-    return (float(angle) + 45.0) % 90.0 - 45.0
+MIN_EDGE_PX = 8.0  # a cut block's angle is read off a visible edge at least this long
+
+
+def edge_angle_deg(contour: np.ndarray, size: tuple[int, int] | None = None) -> float:
+    """The angle (deg, −45..45) of a blob's edges from the image's u axis toward +v, folded
+    to the quarter turn (a block's faces repeat every 90°): its minimum-area rectangle's;
+    for a blob cut by the border of an image of ``size`` (w, h), its longest straight edge
+    that is not the border's (NaN if none is ``MIN_EDGE_PX`` long)."""
+    if size is None:
+        _, _, angle = cv2.minAreaRect(contour)
+        return (float(angle) + 45.0) % 90.0 - 45.0
+    w, h = size
+    poly = cv2.approxPolyDP(contour, 1.5, True)[:, 0, :].astype(float)
+    best, angle = MIN_EDGE_PX, math.nan
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        on_border = any((abs(a[k] - e) <= 1 and abs(b[k] - e) <= 1)
+                        for k, e in ((0, 0), (0, w - 1), (1, 0), (1, h - 1)))
+        length = math.hypot(*(b - a))
+        if not on_border and length > best:
+            best, angle = length, math.degrees(math.atan2(b[1] - a[1], b[0] - a[0]))
+    return angle if math.isnan(angle) else (angle + 45.0) % 90.0 - 45.0
 
 
 class Detector:
@@ -158,7 +174,7 @@ class Detector:
         cx, cy = self.intrinsics.center
         # a flat object seen from above covers f²·A/Z² pixels
         depth = NAN if clipped else self.intrinsics.f * math.sqrt(self.object_area_m2 / area)
-        angle = NAN if clipped else edge_angle_deg(best)
+        angle = edge_angle_deg(best, (img_w, img_h) if clipped else None)
         self._last, self._unseen = (u, v, float(area)), 0
         return Target(True, u, v, u - cx, v - cy, float(w), float(h), float(area), depth, clipped,
                       round(confidence, 3), angle)

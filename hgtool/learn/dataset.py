@@ -37,8 +37,15 @@ from hgtool.rig import Rig
 log = logging.getLogger(__name__)
 
 JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")  # the joints a model drives
+GRASP_JOINTS = (*JOINT_NAMES, "gripper")  # and a model of --task grasp, the jaws too
 TOPICS = ("/trial", "/vision/target", "/arm/command", "/sim/truth", "/guidance/force")
 N_JOINTS = 5
+# what a model sees of the object at each step: the paper's P_O^C (the offset from the
+# image centre, px); for a grasp also its apparent size (px: the depth cue as it comes
+# near) and its edges' angle in the image (deg: how far the jaws are off square)
+CENTER_VIEW = ("offset_u", "offset_v")
+GRASP_VIEW = (*CENTER_VIEW, "size_px", "angle_deg")
+SUCCESS = ("centered", "lifted")  # the outcomes a trial teaches by default
 
 
 @dataclass(frozen=True)
@@ -47,7 +54,7 @@ class Trial:
     index: int  # the trial's number in its recording
     place: int
     guided: bool
-    outcome: str  # centered, timeout or abort
+    outcome: str  # centered (or lifted, a grasp), timeout or abort
     t_ns: np.ndarray  # (T+1,)
     obj: np.ndarray  # (T+1, 2) P_O^C: object offset from the image centre, px
     theta: np.ndarray  # (T+1, N) commanded joint angles, rad
@@ -61,6 +68,10 @@ class Trial:
     # command differs from the current one)
     pushing: np.ndarray | None = None
     arm: ArmKinematics = PIONEER  # the arm it was recorded on (its rig file's kinematics)
+    task: str = "center"  # or "grasp": obj has GRASP_VIEW's columns, theta the gripper too
+    # (T+1, 4) where the simulated object truly was at each step: x, y, z (m, its top),
+    # yaw (rad); a grasp's teacher reads it (the object moves: pushed, carried)
+    truth: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -117,6 +128,36 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def task_of(trials: Sequence[Trial]) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
+    """The trials' task, the joints a model of it drives, and what it sees of the object."""
+    if trials and trials[0].task == "grasp":
+        return "grasp", GRASP_JOINTS, GRASP_VIEW
+    return "center", JOINT_NAMES, CENTER_VIEW
+
+
+def recorded_task(rec: Recording) -> str:
+    """What its trials were: "grasp" if its first trial's start says so, else "center"."""
+    spans = rec.trial_spans()
+    return "grasp" if spans and spans[0][0].data.get("task") == "grasp" else "center"
+
+
+def seen(data: dict[str, Any], view: Sequence[str]) -> list[float]:
+    """A ``/vision/target`` message's columns of ``view`` (NaN where the object was not
+    seen; its angle 0 where the detector could not tell it: nothing to turn by)."""
+    out = []
+    for key in view:
+        if key == "size_px":  # as Target.size_px: its side when whole, its extent when cut
+            area = data.get("area") or 0.0
+            value = (max(data["width"], data["height"]) if data.get("clipped") else
+                     float(np.sqrt(area))) if data.get("detected") else None
+        elif key == "angle_deg" and data.get("detected") and data.get(key) is None:
+            value = 0.0  # seen, but no edge long enough: unknown, not the last one seen
+        else:
+            value = data.get(key)
+        out.append(np.nan if value is None else float(value))
+    return out
+
+
 def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
     """The trials of one recording, split by its ``/trial`` events."""
     targets = rec.topic("/vision/target")
@@ -124,13 +165,13 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
     if not commands or not targets:
         raise BadInput(f"{rec.path}: no /arm/command or /vision/target messages: "
                        "not an hgtool recording")
+    task = recorded_task(rec)
+    joints, view = (len(GRASP_JOINTS), GRASP_VIEW) if task == "grasp" else (N_JOINTS, CENTER_VIEW)
     cmd_t = np.array([m.log_time for m in commands], dtype=np.int64)
-    theta_all = np.array([[j["position"] for j in m.data["joints"][:N_JOINTS]] for m in commands],
+    theta_all = np.array([[j["position"] for j in m.data["joints"][:joints]] for m in commands],
                          dtype=float)
     tgt_t = np.array([m.log_time for m in targets], dtype=np.int64)
-    obj_all = _carry_forward(np.array(
-        [[np.nan if m.data["offset_u"] is None else m.data["offset_u"],
-          np.nan if m.data["offset_v"] is None else m.data["offset_v"]] for m in targets]))
+    obj_all = _carry_forward(np.array([seen(m.data, view) for m in targets]).reshape(-1, len(view)))
     truth = rec.topic("/sim/truth")
     truth_all = (np.array([m.log_time for m in truth], dtype=np.int64), truth)
     forces = rec.topic("/guidance/force")
@@ -141,7 +182,7 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
     out: list[Trial] = []
     for start, end in rec.trial_spans():
         outcome = end.data["event"] if end is not None else "abort"
-        if outcome == "centered" or include_failed:
+        if outcome in SUCCESS or include_failed:
             trial = _cut(rec, start, end, cmd_t, theta_all, tgt_t, obj_all, truth_all)
             if trial is not None:
                 felt = None
@@ -149,7 +190,7 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
                     k = np.clip(np.searchsorted(force_t, trial.t_ns, "right") - 1, 0,
                                 len(force_t) - 1)
                     felt = force_all[k]
-                out.append(replace(trial, joint_step=step, force=felt))
+                out.append(replace(trial, joint_step=step, force=felt, task=task))
     return out
 
 
@@ -169,14 +210,15 @@ def joint_step(rec: Recording) -> np.ndarray | None:
 
 
 def _carry_forward(obj: np.ndarray) -> np.ndarray:
-    """Frames where the object was not seen take the last seen position (0, 0 before any)."""
+    """Frames where the object was not seen take the last seen position (0, 0 before any);
+    each column on its own (an angle unknown while the object is cut keeps the last)."""
     out = obj.copy()
-    last = np.zeros(2)
-    for i, row in enumerate(out):
-        if np.isnan(row).any():
-            out[i] = last
-        else:
-            last = row
+    for col in out.T:
+        bad = np.isnan(col)
+        if bad.any():  # the index of the last good value at or before each frame
+            idx = np.where(~bad, np.arange(len(col)), -1)
+            np.maximum.accumulate(idx, out=idx)
+            col[:] = np.where(idx >= 0, col[np.maximum(idx, 0)], 0.0)
     return out
 
 
@@ -192,14 +234,19 @@ def _cut(rec: Recording, start, end, cmd_t, theta_all, tgt_t, obj_all,
     k = np.clip(np.searchsorted(tgt_t, t_ns, "right") - 1, 0, len(tgt_t) - 1)
     d = start.data
     outcome = end.data["event"] if end is not None else "abort"
-    place = None
+    place, along = None, None
     truth_t, truth = truth_all
     i = int(np.searchsorted(truth_t, t0))
     if i < len(truth):  # where the simulated object lay at the trial's start
         x, y = truth[i].data["object"][:2]
         place = (float(x), float(y), float(truth[i].data.get("object_yaw_deg") or 0.0))
+        # and at each step (the truth logged at or just before each command)
+        j = np.clip(np.searchsorted(truth_t, t_ns, "right") - 1, 0, len(truth) - 1)
+        along = np.array([[*truth[n].data["object"][:3],
+                           np.radians(truth[n].data.get("object_yaw_deg") or 0.0)] for n in j],
+                         dtype=float)
     return Trial(str(rec.path), int(d["trial"]), int(d["place"]), bool(d["guidance"]), outcome,
-                 t_ns, obj_all[k], theta_all[lo:hi], place)
+                 t_ns, obj_all[k], theta_all[lo:hi], place, truth=along)
 
 
 def load_trials(paths: Sequence[Path | str],
@@ -222,7 +269,12 @@ def load_trials(paths: Sequence[Path | str],
         sources.append(Source(str(path), sha256(path), len(got), rec.complete, rig))
     if not trials:
         raise BadInput("no usable trials in " + ", ".join(map(str, paths)) +
-                       ("" if include_failed else " (only centred ones count; see --include-failed)"))
+                       ("" if include_failed else " (only centred or lifted ones count; see "
+                        "--include-failed)"))
+    tasks = sorted({t.task for t in trials})
+    if len(tasks) > 1:
+        raise BadInput("the recordings hold trials of two tasks (" + " and ".join(tasks) +
+                       "): a model learns one; train on each task's recordings apart")
     return trials, sources
 
 
@@ -230,6 +282,15 @@ def history_window(theta_n: np.ndarray, t: np.ndarray, history: int) -> np.ndarr
     """θ_n(t), θ_n(t−1), …, θ_n(t−H) for each t (before step 0: θ_n(0)). Shape (len(t), H+1)."""
     idx = np.clip(t[:, None] - np.arange(history + 1)[None, :], 0, None)
     return theta_n[idx]
+
+
+def seen_inputs(trial: Trial) -> np.ndarray:
+    """(T+1, ·) what every level of a model sees at each step besides the joints' own
+    angles: P_O^C(t) (the paper's); for a pick, the object's size and angle too, and the
+    whole arm's current pose θ(t) (a pick moves the camera in height as well as in the
+    plane, and a level that sees only its own joint cannot tell where on that path it
+    stands: its step depends on the others' angles)."""
+    return np.hstack([trial.obj, trial.theta]) if trial.task == "grasp" else trial.obj
 
 
 def level_inputs(obj: np.ndarray, next_lower: np.ndarray, theta_n: np.ndarray, t: np.ndarray,
@@ -246,7 +307,7 @@ def flat_inputs(trial: Trial, history: int) -> np.ndarray:
     """The flat baseline's input patterns at every step:
     [P_O^C(t), θ_1(t..t−H), …, θ_N(t..t−H)]."""
     t = np.arange(trial.steps)
-    return np.hstack([trial.obj[t], *(history_window(trial.theta[:, n], t, history)
+    return np.hstack([seen_inputs(trial)[t], *(history_window(trial.theta[:, n], t, history)
                                       for n in range(trial.theta.shape[1]))])
 
 
@@ -269,7 +330,7 @@ def level_samples(trials: Sequence[Trial], n: int, history: int,
         t = np.arange(tr.steps)
         nxt = tr.next_theta
         lower = nxt[:, : n - 1] if next_lower is None else next_lower[i]
-        xs.append(level_inputs(tr.obj, lower, tr.theta[:, n - 1], t, history))
+        xs.append(level_inputs(seen_inputs(tr), lower, tr.theta[:, n - 1], t, history))
         ys.append(nxt[:, n - 1 : n])
         cs.append(tr.theta[:-1, n - 1 : n])
     return LevelData(np.vstack(xs), np.vstack(ys), np.vstack(cs))
@@ -281,9 +342,11 @@ def settled(trial: Trial, steps: int) -> Trial:
     Without the settling tail (``trials.settle_s`` = 0, or a recording from before it), a
     trial ends 0.1 s after the object reaches the centre, too soon for a net to learn
     that a centred object means *stop*; a person who has centred it does hold still, and
-    while the arm is still the view does not change. Only centred trials are extended.
+    while the arm is still the view does not change. Only centred trials are extended, and
+    lifted ones (a grasp trial ends the moment the object has been held up 1 s: a person
+    goes on holding it, and a model that never saw that lets go).
     """
-    if steps <= 0 or not trial.centered:
+    if steps <= 0 or trial.outcome not in SUCCESS:
         return trial
     period = int(np.median(np.diff(trial.t_ns))) if trial.steps else 33_333_333
     t_ns = np.concatenate([trial.t_ns, trial.t_ns[-1] + period * np.arange(1, steps + 1)])
@@ -291,7 +354,8 @@ def settled(trial: Trial, steps: int) -> Trial:
         return np.vstack([a, np.repeat(a[-1:], steps, 0)])
 
     return replace(trial, t_ns=t_ns, obj=longer(trial.obj), theta=longer(trial.theta),
-                   force=None if trial.force is None else longer(trial.force))
+                   force=None if trial.force is None else longer(trial.force),
+                   truth=None if trial.truth is None else longer(trial.truth))
 
 
 def idle_start(trial: Trial) -> int:
@@ -314,7 +378,8 @@ def without_idle_start(trial: Trial) -> Trial:
         return trial
     return replace(trial, t_ns=trial.t_ns[k:], obj=trial.obj[k:], theta=trial.theta[k:],
                    force=None if trial.force is None else trial.force[k:],
-                   target=None if trial.target is None else trial.target[k:])
+                   target=None if trial.target is None else trial.target[k:],
+                   truth=None if trial.truth is None else trial.truth[k:])
 
 
 def recorded_rig(trials: Sequence[Trial], sources: Sequence[Source]) -> Rig | None:

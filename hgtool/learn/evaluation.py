@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hgtool.arm_model import end_effector
-from hgtool.learn.dataset import JOINT_NAMES, N_JOINTS, Trial
+from hgtool.learn.dataset import Trial, task_of
 from hgtool.learn.policy import Policy
 
 
@@ -44,7 +44,7 @@ class Yardsticks:
 
 def ee_path(trial: Trial) -> np.ndarray:
     """End-effector positions (m) along a trial's commanded joint angles, on its arm."""
-    return np.array([end_effector(q, trial.arm)[:3, 3] for q in trial.theta])
+    return np.array([end_effector(q[:5], trial.arm)[:3, 3] for q in trial.theta])
 
 
 def ee_path_mm(trial: Trial) -> float:
@@ -66,7 +66,7 @@ def final_errors(policy: Policy, trials: Sequence[Trial]) -> list[TrialError]:
     out = []
     for tr in trials:
         learned = policy.rollout(tr.obj, tr.theta[0], tr.steps)
-        mm, pct, path_mm = final_error(end_effector(learned[-1], tr.arm)[:3, 3], ee_path(tr))
+        mm, pct, path_mm = final_error(end_effector(learned[-1][:5], tr.arm)[:3, 3], ee_path(tr))
         out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
     return out
 
@@ -89,7 +89,7 @@ def repeat_errors(held_out: Sequence[Trial], trials: Sequence[Trial],
         if not others:
             continue
         path = ee_path(tr)
-        ends = np.array([end_effector(o.theta[-1], o.arm)[:3, 3] for o in others])
+        ends = np.array([end_effector(o.theta[-1, :5], o.arm)[:3, 3] for o in others])
         errs = [final_error(e, path) for e in (ends.mean(axis=0)[None] if mean_end else ends)]
         mm, pct, path_mm = (float(np.median([e[i] for e in errs])) for i in range(3))
         out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
@@ -112,7 +112,7 @@ def servo_steps(held_out: Sequence[Trial], rounded: bool = False) -> list[TrialE
         step = tr.joint_step
         if step is None or not np.any(step > 0):
             continue
-        path, q = ee_path(tr), tr.theta[-1]
+        path, q = ee_path(tr), tr.theta[-1, :5]
         if rounded:
             moved = [end_effector(np.where(step > 0, np.round(q / np.where(step > 0, step, 1.0))
                                            * step, q), tr.arm)[:3, 3]]
@@ -127,12 +127,14 @@ def servo_steps(held_out: Sequence[Trial], rounded: bool = False) -> list[TrialE
 def joint_errors(policy: Policy, train: Sequence[Trial],
                  val: Sequence[Trial]) -> dict[str, dict[str, float]]:
     """One-step RMS error (deg) per joint, on the training and the held-out trials."""
+    _, names, _ = task_of(train or val)
+
     def rms(trials: Sequence[Trial]) -> np.ndarray:
         if not trials:
-            return np.full(N_JOINTS, math.nan)
+            return np.full(len(names), math.nan)
         err = np.vstack([policy.one_step(t) - t.next_theta for t in trials])
         return np.degrees(np.sqrt(np.mean(err**2, axis=0)))
 
     tr, va = rms(train), rms(val)
     return {name: {"train": float(tr[i]), "val": float(va[i])}
-            for i, name in enumerate(JOINT_NAMES)}
+            for i, name in enumerate(names)}

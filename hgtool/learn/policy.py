@@ -22,13 +22,22 @@ from safetensors.numpy import save
 from hgtool import __version__
 from hgtool.arm_model import Vector
 from hgtool.errors import BadInput
-from hgtool.learn.dataset import Trial, flat_inputs, level_inputs
+from hgtool.learn.dataset import (
+    CENTER_VIEW,
+    GRASP_VIEW,
+    Trial,
+    flat_inputs,
+    level_inputs,
+    seen_inputs,
+)
 from hgtool.learn.model import Norm
 from hgtool.log import files
 
 FORMAT = "hgtool.model"
-FORMAT_VERSION = 3  # 2: each net has a direct linear path (ws); 3: an optional hold net
-READS = (2, 3)
+# 2: each net has a direct linear path (ws); 3: an optional hold net; 4: what it sees of
+# the object is named ("view": the paper's offset, or a grasp's offset, size and angle)
+FORMAT_VERSION = 4
+READS = (2, 3, 4)
 WEIGHTS = ("w1", "b1", "w2", "b2", "ws")  # each net's tensors in the file, in Net's order
 HOLD_WEIGHTS = ("w1", "b1", "w2", "b2")
 
@@ -71,6 +80,22 @@ class Hold:
         return bool(self.logit(obj) > 0.0)
 
 
+@dataclass(frozen=True)
+class Jaws:
+    """How a picking model's last level drives the gripper: its net's output is a logit,
+    whether the jaws should be closed (> 0) or open; the gripper then moves toward that
+    end at its own rate. A decision, not a regressed angle: the jaws close all the way or
+    not at all, and a net that hedges between the two would leave them half shut."""
+
+    closed: float  # rad
+    open: float
+    rate: float  # rad per step
+
+    def move(self, current: float | np.ndarray, logit: float | np.ndarray) -> np.ndarray:
+        goal = np.where(np.asarray(logit) > 0.0, self.closed, self.open)
+        return np.asarray(current + np.clip(goal - current, -self.rate, self.rate), dtype=float)
+
+
 @dataclass
 class Policy:
     arch: str  # "hierarchical" or "flat"
@@ -79,10 +104,17 @@ class Policy:
     nets: list[Net]
     header: dict[str, Any] = field(default_factory=dict)
     hold: Hold | None = None
+    view: tuple[str, ...] = CENTER_VIEW  # what it sees of the object (dataset.GRASP_VIEW)
+    jaws: Jaws | None = None  # a pick's last net decides the gripper (hierarchical only)
 
     @property
     def joints(self) -> int:
         return len(self.joint_names)
+
+    @property
+    def task(self) -> str:
+        """"grasp" for a model that picks (it sees the object's size and angle too)."""
+        return "grasp" if self.view == GRASP_VIEW else "center"
 
     # -- step by step (closed loop) ------------------------------------------------------
 
@@ -95,6 +127,8 @@ class Policy:
         obj = np.asarray(obj, dtype=float)
         hist = [np.fromiter(h, float) for h in state]  # each: θ_n(t), θ_n(t−1), …
         current = np.array([h[0] for h in hist])
+        if self.task == "grasp":  # as dataset.seen_inputs: the whole pose too
+            obj = np.concatenate([obj, current])
         if self.hold is not None and not self.hold.moves(obj):
             nxt = current
         elif self.arch == "flat":
@@ -103,7 +137,10 @@ class Policy:
             nxt = np.empty(self.joints)
             for n, net in enumerate(self.nets):
                 x = np.concatenate([obj, nxt[:n], hist[n]])
-                nxt[n] = hist[n][0] + net(x)[0]
+                if self.jaws is not None and n == self.joints - 1:
+                    nxt[n] = float(self.jaws.move(hist[n][0], net(x)[0]))
+                else:
+                    nxt[n] = hist[n][0] + net(x)[0]
         for h, a in zip(state, nxt, strict=True):
             h.appendleft(float(a))
         return nxt
@@ -124,14 +161,19 @@ class Policy:
             return trial.theta[:-1] + self.nets[0](flat_inputs(trial, self.history))
         lower = np.zeros((trial.steps, 0))
         for n, net in enumerate(self.nets, start=1):
-            lower = np.hstack([lower, one_step_level(net, trial, lower, n, self.history)])
+            got = one_step_level(net, trial, lower, n, self.history)
+            if self.jaws is not None and n == self.joints:  # got = current + logit
+                current = trial.theta[:-1, n - 1 : n]
+                got = self.jaws.move(current, got - current)
+            lower = np.hstack([lower, got])
         return lower
 
 
 def one_step_level(net: Net, trial: Trial, lower: np.ndarray, n: int, history: int) -> np.ndarray:
     """Level n's θ_n(t+1) for t = 0..T−1 from the recorded inputs at each step, given the
     lower levels' θ_1..θ_{n−1}(t+1) (``lower``), shape (T, 1)."""
-    x = level_inputs(trial.obj, lower, trial.theta[:, n - 1], np.arange(trial.steps), history)
+    x = level_inputs(seen_inputs(trial), lower, trial.theta[:, n - 1], np.arange(trial.steps),
+                     history)
     return trial.theta[:-1, n - 1 : n] + net(x)
 
 
@@ -146,7 +188,10 @@ def save_policy(path: Path, policy: Policy, force: bool = False) -> None:
     header = {**policy.header, "format": FORMAT, "format_version": FORMAT_VERSION,
               "hgtool_version": __version__, "arch": policy.arch, "history": policy.history,
               "joint_names": list(policy.joint_names), "nets": len(policy.nets),
-              "normalisation": norms}
+              "normalisation": norms, "view": list(policy.view)}
+    if policy.jaws is not None:
+        header["jaws"] = {"closed_rad": policy.jaws.closed, "open_rad": policy.jaws.open,
+                          "rate_rad": policy.jaws.rate}
     if policy.hold is not None:
         for name in HOLD_WEIGHTS:
             tensors[f"hold.{name}"] = np.ascontiguousarray(getattr(policy.hold, name),
@@ -267,6 +312,11 @@ def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
             or not all(isinstance(n, str) and n for n in names) or len(set(names)) != len(names)):
         raise ModelError(f"joint_names expected 1..{MAX_JOINTS} distinct names, got {names!r}"[:200])
     joints = len(names)
+    view = tuple(header.get("view", CENTER_VIEW))
+    if view not in (CENTER_VIEW, GRASP_VIEW):
+        raise ModelError(f"view expected {list(CENTER_VIEW)} or {list(GRASP_VIEW)}, got "
+                         f"{header.get('view')!r}"[:200])
+    seen = len(view) + (joints if view == GRASP_VIEW else 0)  # dataset.seen_inputs
     expected_nets = joints if arch == "hierarchical" else 1
     nets_declared = _int(header, "nets", 0, MAX_JOINTS)
     if nets_declared != expected_nets:
@@ -276,9 +326,9 @@ def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
     if not isinstance(norms, dict):
         raise ModelError("normalisation expected an object")
     if arch == "flat":
-        nets = [_net(tensors, norms, 1, 2 + joints * (history + 1), joints)]
+        nets = [_net(tensors, norms, 1, seen + joints * (history + 1), joints)]
     else:  # level n: [P_O^C, θ_1..θ_{n−1}(t+1), θ_n(t..t−H)] → θ_n(t+1)
-        nets = [_net(tensors, norms, n, 2 + (n - 1) + history + 1, 1)
+        nets = [_net(tensors, norms, n, seen + (n - 1) + history + 1, 1)
                 for n in range(1, joints + 1)]
     expected = {f"net{i}.{k}" for i in range(1, len(nets) + 1) for k in WEIGHTS}
     hold = None
@@ -297,4 +347,14 @@ def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
     extra = sorted(set(tensors) - expected)
     if extra:
         raise ModelError(f"unexpected tensors {', '.join(extra[:3])}")
-    return Policy(arch, history, tuple(names), nets, header, hold)
+    jaws = None
+    if "jaws" in header:
+        j = header["jaws"]
+        if not isinstance(j, dict) or arch != "hierarchical":
+            raise ModelError("jaws expected an object, in a hierarchical model")
+        closed, opened, rate = _vector([j.get("closed_rad"), j.get("open_rad"), j.get("rate_rad")],
+                                       3, "jaws")
+        if rate <= 0:
+            raise ModelError(f"jaws.rate_rad expected a positive number, got {rate}")
+        jaws = Jaws(float(closed), float(opened), float(rate))
+    return Policy(arch, history, tuple(names), nets, header, hold, view, jaws)

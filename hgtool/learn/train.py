@@ -24,8 +24,7 @@ import torch
 
 from hgtool.errors import BadInput
 from hgtool.learn.dataset import (
-    JOINT_NAMES,
-    N_JOINTS,
+    LevelData,
     Source,
     Trial,
     camera_geometry,
@@ -33,7 +32,9 @@ from hgtool.learn.dataset import (
     level_samples,
     load_trials,
     recorded_rig,
+    seen_inputs,
     settled,
+    task_of,
     without_idle_start,
 )
 from hgtool.learn.evaluation import (
@@ -42,12 +43,14 @@ from hgtool.learn.evaluation import (
     final_errors,
     joint_errors,
 )
-from hgtool.learn.model import Sequences, fit_hold, fit_net, fit_rollout, net_weights
-from hgtool.learn.policy import Hold, Net, Policy, one_step_level, save_policy
+from hgtool.learn.model import Norm, Sequences, fit_hold, fit_net, fit_rollout, net_weights
+from hgtool.learn.policy import Hold, Jaws, Net, Policy, one_step_level, save_policy
 from hgtool.log import files
 from hgtool.rig import Rig
 
 Arch = Literal["hierarchical", "flat"]
+GRASP_DAGGER_ROUNDS = 3
+GRASP_SETTLE_STEPS = 60  # a lifted object held 2 s more (dataset.settled)
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,10 @@ class TrainConfig:
     hold_views: int = 2000  # with the person as teacher: views all over the image they judge
     nearby: int = 4  # with the person as teacher: copies of each trial a little off its poses
     nearby_deg: float = 3.0  # how far off (std of the base yaw, and as much of the reach)
+    # with the person as teacher: rounds of DAgger (the policy drives at the training
+    # places, the person labels where it went, the nets learn again); None: the task's
+    # default (GRASP_DAGGER_ROUNDS for a pick; none for centring, where they did not help)
+    dagger_rounds: int | None = None
 
 
 @dataclass(frozen=True)
@@ -160,6 +167,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     torch.set_num_threads(1)  # tiny nets: threads cost more than they give, and vary results
     val_set = list(val) if val else list(train)
     total = cfg.epochs + cfg.rollout_epochs
+    _, names, view = task_of(train)
 
     def fit(x_tr, d_tr, x_va, d_va, seq_tr, seq_va, seed: int):
         result = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed,
@@ -176,7 +184,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     val_shown = [t for t in val_set if t.target is None] or val_set
     if cfg.arch == "flat":
         def flat_seqs(trials: Sequence[Trial]) -> Callable[[], Sequences]:
-            return lambda: Sequences.pad([t.obj[:-1] for t in trials],
+            return lambda: Sequences.pad([seen_inputs(t)[:-1] for t in trials],
                                          [np.zeros((t.steps, 0)) for t in trials],
                                          [t.theta for t in trials])
 
@@ -186,7 +194,8 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                           np.vstack([flat_inputs(t, cfg.history) for t in val_set]),
                           np.vstack([t.next_theta - t.theta[:-1] for t in val_set]),
                           flat_seqs(shown), flat_seqs(val_shown), cfg.seed)
-        return Policy("flat", cfg.history, JOINT_NAMES, [net]), [epochs]
+        return Policy("flat", cfg.history, names, [net], view=view), [epochs]
+    jaws = jaws_of(train) if names[-1] == "gripper" else None
     nets: list[Net] = []
     epochs_run: list[int] = []
     # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels output them
@@ -195,33 +204,69 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     shown_tr = [i for i, t in enumerate(train) if t.target is None] or list(range(len(train)))
     shown_va = [i for i, t in enumerate(val_set) if t.target is None] or list(range(len(val_set)))
     tf = cfg.teacher_forcing
-    for n in range(1, N_JOINTS + 1):
+    for n in range(1, len(names) + 1):
         def seqs(trials: Sequence[Trial], lower: list[np.ndarray], which: list[int],
                  n: int = n) -> Callable[[], Sequences]:
             return lambda: Sequences.pad(
-                [trials[i].obj[:-1] for i in which],
+                [seen_inputs(trials[i])[:-1] for i in which],
                 [trials[i].theta[1:, : n - 1] if tf else lower[i] for i in which],
                 [trials[i].theta[:, n - 1 : n] for i in which])
 
         dtr = level_samples(train, n, cfg.history, None if tf else lower_tr)
         dva = level_samples(val_set, n, cfg.history, None if tf else lower_va)
-        progress.level_start(f"level {n} ({JOINT_NAMES[n - 1]})", total)
-        net, epochs = fit(dtr.x, dtr.y - dtr.current, dva.x, dva.y - dva.current,
-                          seqs(train, lower_tr, shown_tr), seqs(val_set, lower_va, shown_va),
-                          cfg.seed + n)
+        progress.level_start(f"level {n} ({names[n - 1]})", total)
+        if jaws is not None and n == len(names):  # the jaws: a decision (policy.Jaws)
+            net, epochs = fit_jaws(dtr, dva, jaws, cfg, cfg.seed + n)
+            progress.level_end(epochs, epochs)
+        else:
+            net, epochs = fit(dtr.x, dtr.y - dtr.current, dva.x, dva.y - dva.current,
+                              seqs(train, lower_tr, shown_tr), seqs(val_set, lower_va, shown_va),
+                              cfg.seed + n)
         nets.append(net)
         epochs_run.append(epochs)
         for trials, lower in ((train, lower_tr), (val_set, lower_va)):
             for i, tr in enumerate(trials):
                 lower[i] = np.hstack([lower[i], one_step_level(net, tr, lower[i], n, cfg.history)])
-    return Policy("hierarchical", cfg.history, JOINT_NAMES, nets), epochs_run
+    return Policy("hierarchical", cfg.history, names, nets, view=view, jaws=jaws), epochs_run
+
+
+def jaws_of(trials: Sequence[Trial]) -> Jaws:
+    """The gripper's closed and open ends and its rate per step, as the trials show them."""
+    g = np.concatenate([t.theta[:, -1] for t in trials])
+    steps = np.concatenate([np.abs(t.next_theta[:, -1] - t.theta[:-1, -1]) for t in trials])
+    return Jaws(float(g.min()), float(g.max()), max(float(steps.max()), 1e-6))
+
+
+def closing(data: LevelData, jaws: Jaws) -> np.ndarray:
+    """(S,) whether the jaws are to be closed at each sample: closing, or held short of open."""
+    nxt, cur = data.y[:, 0], data.current[:, 0]
+    return ((nxt < cur - 1e-9) | ((nxt <= cur + 1e-9) & (nxt < jaws.open - 1e-3))).astype(float)
+
+
+def fit_jaws(dtr: LevelData, dva: LevelData, jaws: Jaws, cfg: TrainConfig,
+             seed: int) -> tuple[Net, int]:
+    """The gripper's level as a decision: a logistic net on the level's inputs, trained by
+    cross-entropy on whether the jaws are to be closed (:func:`closing`), as a Net whose
+    output is the logit."""
+    fit = fit_hold(dtr.x, closing(dtr, jaws), dva.x, closing(dva, jaws), cfg.hidden,
+                   cfg.epochs, seed)
+
+    def arr(p: torch.Tensor) -> np.ndarray:
+        return p.detach().numpy().astype(np.float32).astype(float)
+
+    h = fit.net
+    inputs = dtr.x.shape[1]
+    net = Net(arr(h.hidden.weight), arr(h.hidden.bias), arr(h.out.weight), arr(h.out.bias),
+              np.zeros((1, inputs)), Norm(fit.x_mean, fit.x_std, np.zeros(1), np.ones(1)))
+    return net, fit.epochs
 
 
 def prepared(trial: Trial, cfg: TrainConfig) -> Trial:
     """A trial as the nets learn from it: from its first movement on (``cut_idle``), and
     ending the way a person ends it, holding still once centred (``settle_steps``, for
     recordings without the settling tail)."""
-    return settled(without_idle_start(trial) if cfg.cut_idle else trial, cfg.settle_steps)
+    steps = max(cfg.settle_steps, GRASP_SETTLE_STEPS if trial.task == "grasp" else 0)
+    return settled(without_idle_start(trial) if cfg.cut_idle else trial, steps)
 
 
 def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
@@ -236,8 +281,16 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         near = [n for t in tr for n in teacher.nearby(t, cfg.nearby, math.radians(cfg.nearby_deg), rng)]
         tr, va = teacher.label_all(tr) + near, teacher.label_all(va)
         cfg = replace(cfg, rollout_epochs=0)
+    if task_of(tr)[0] == "grasp":  # its pose inputs are the recorded ones: no rollouts
+        cfg = replace(cfg, rollout_epochs=0)
     policy, epochs = fit_policy(tr, va, cfg, progress)
-    if cfg.hold:
+    rounds = cfg.dagger_rounds if cfg.dagger_rounds is not None else \
+        (GRASP_DAGGER_ROUNDS if policy.task == "grasp" else 0)
+    for r in range(rounds if teacher is not None else 0):
+        # DAgger: the policy drives, the teacher labels the states it went to
+        tr = tr + teacher.visited(policy, train, cfg.seed + r)  # type: ignore[union-attr]
+        policy, epochs = fit_policy(tr, va, cfg, progress)
+    if cfg.hold and policy.task == "center":  # letting go once centred (a pick never does)
         policy.hold = fit_hold_policy(tr, va, cfg, teacher)
     return policy, epochs
 
@@ -290,8 +343,14 @@ class Teacher(Protocol):
         """The paper's end error of ``trials`` with ``policy`` driving, closed loop."""
         ...
 
+    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int) -> list[Trial]:
+        """The states ``policy`` goes to, driving the simulated rig from the starts of
+        ``trials``, labelled (a round of DAgger)."""
+        ...
 
-TeacherFactory = Callable[[Rig], Teacher]  # the rig the recordings were made on → teacher
+
+# the rig the recordings were made on, and their task → the teacher
+TeacherFactory = Callable[[Rig, str], Teacher]
 
 
 def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial],
@@ -308,7 +367,7 @@ def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial],
                        "(only a simulated person can be asked; use --teacher commands)")
     if ask is None:
         raise BadInput("--teacher person: no simulated person to ask was given")
-    return ask(rig)
+    return ask(rig, task_of(trials)[0])
 
 
 def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
@@ -342,7 +401,7 @@ class Taught:
         taught by the person answers the view, so it is judged driving the simulated rig
         (closed loop); one taught the commands, by its rollout fed the recorded object
         positions (open loop, the paper's)."""
-        if self.teacher is not None:
+        if self.teacher is not None and self.policy.task == "center":
             return self.teacher.closed_loop_errors(self.policy, trials, cfg.seed), "closed loop"
         return final_errors(self.policy, self.shown(trials, cfg)), "open loop"
 

@@ -51,6 +51,7 @@ from hgtool.learn.policy import Policy
 from hgtool.pinhole import offsets_in_view
 from hgtool.rig import Rig
 from hgtool.sim.camera import OBJECT_THICKNESS_M
+from hgtool.sim.grasp_teacher import GraspTeacher
 from hgtool.sim.operator import SimOperator
 
 
@@ -147,6 +148,10 @@ class PersonTeacher:
 
         return closed_loop_errors(policy, self.rig, trials, seed)
 
+    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int) -> list[Trial]:
+        """None: rounds of DAgger made the centring policy worse (see the module's docs)."""
+        return []
+
     def nearby(self, trial: Trial, copies: int, sigma_rad: float,
                rng: np.random.Generator) -> list[Trial]:
         """``copies`` of the trial with its path moved a little within the mapping's plane
@@ -170,3 +175,8 @@ class PersonTeacher:
             out.append(replace(trial, obj=obj, theta=theta_a, force=None, target=labels,
                                pushing=np.array([self.pushes(o) for o in obj[:-1]])))
         return out
+
+
+def simulated_person(rig: Rig, task: str = "center") -> PersonTeacher | GraspTeacher:
+    """The simulated person as the teacher of a rig's demonstrations of ``task``."""
+    return GraspTeacher(rig) if task == "grasp" else PersonTeacher(rig)

@@ -1,0 +1,205 @@
+"""The simulated person as the teacher of a pick (``--task grasp``): at every state of a
+grasp demonstration, the command their pick routine gives from there.
+
+The routine (:mod:`hgtool.sim.grasp_hand`) keeps a phase: align, descend, close, lift. A
+recording does not hold the phase, and a policy that learns from the recorded commands
+copies the routine's timing (how long the person waited at the grasp point, when they
+happened to press) instead of what the view says; replayed, it centres the object and
+waits there for ever (measured: no lift at 10 new places). So the teacher reads the
+phase off the state itself, as the routine's own rules put it:
+
+- the jaws **not open**: while they close, keep still; closed, with the object between
+  them, lift to ``LIFT_TO_M``; with nothing between them (a miss), open and rise, and
+  while they open (their last move says so), go on;
+- the jaws **open**: push the object toward the grasp point (the person's practised aim),
+  square the jaws once it is within 2·``ALIGN_PX`` of it and in view (twist), go down
+  while it is there and square within ``ALIGN_DEG`` (2·``ALIGN_DEG`` while it is in
+  view, squaring it on the way), back up where it is out of view and off square; the
+  fingertips at the table with it between them and square, close; far off it and low,
+  rise.
+
+What it sees is the truth (where the object is, how it lies: ``Trial.truth``), as the
+person's eyes see it in the simulation; its answer goes through the grasp mapping from
+the commanded pose (:class:`hgtool.guidance.grasp_mapping.GraspMapping`'s arithmetic, a
+state at a time in batches). Only a simulated rig's demonstrations carry the truth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from hgtool.arm_model import camera_poses, planar_pose
+from hgtool.drivers.base import deadzone
+from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
+from hgtool.guidance.grasp_mapping import grasp_point_px, tool_in_camera, twist_sign
+from hgtool.guidance.mapping import PlanarMapping
+from hgtool.joints import servo_params, ticks_to_deg
+from hgtool.learn.dataset import Trial
+from hgtool.learn.evaluation import TrialError
+from hgtool.learn.policy import Policy
+from hgtool.rig import Rig
+from hgtool.sim.grasp_hand import ALIGN_DEG, ALIGN_PX, LIFT_TO_M
+from hgtool.sim.operator import SimOperator
+
+OPEN, CLOSE = 0.0, 1.0
+VISIT_PLACES = 20  # a round of DAgger picks at this many of the training places
+
+
+class GraspTeacher:
+    """Labels a rig's grasp demonstrations with the person's pick routine's answers."""
+
+    def __init__(self, rig: Rig) -> None:
+        self.rig, g = rig, rig.grasp
+        self.mount, self.intrinsics = rig_mount(rig), rig_intrinsics(rig)
+        self.limits = rig_limits(rig)
+        self.mapping = PlanarMapping(rig.mapping, self.mount, self.limits)
+        self.person = SimOperator(rig.operator, np.random.default_rng(0), rig.mapping.deadzone)
+        self.dt = 1.0 / rig.camera.fps
+        gripper = servo_params(rig.arm)[5]
+        self.closed, self.open = sorted(math.radians(ticks_to_deg(v, gripper))
+                                        for v in (gripper.min, gripper.max))
+        home = home_rad(rig)
+        self.twist_sign = twist_sign(self.mount, home)
+        self.roll = self.mount.arm.roll_joint
+        self.table_z = rig.sim.table_z_m
+        below = float(tool_in_camera(self.mount)[2])  # the camera over the fingertips
+        self.floor_m = self.table_z + g.clearance_m + below  # the camera's lowest height
+        self.ceiling_m = planar_pose(home, self.mount).height
+
+    def sticks(self, q: np.ndarray, obj: np.ndarray) -> np.ndarray:
+        """The routine's answer at each state of a path: poses ``q`` (T, 6, in order: the
+        jaws' last move tells closing from opening), the object ``obj`` (T, 4: x, y, z of
+        its top, yaw); (T, 5): stick x, y, twist, throttle, and the jaws' target (1
+        closed, 0 open)."""
+        g, arm = self.rig.grasp, self.mount.arm
+        frames = arm.link_frames_batch(q[:, :5])[:, -1]  # the gripper frame, per state
+        tip = frames[:, 2, 3] - self.table_z
+        right = frames[:, :3, :3] @ arm.r_gripper_camera[:, 0]
+        jaw_yaw = np.arctan2(right[:, 1], right[:, 0])
+        err = np.degrees(np.remainder(jaw_yaw - obj[:, 3] + math.pi / 4, math.pi / 2) - math.pi / 4)
+        cams = camera_poses(q[:, :5], self.mount)
+        rel = ((obj[:, :3] - cams[:, :3, 3])[:, None, :] @ cams[:, :3, :3])[:, 0]
+        depth = np.maximum(rel[:, 2], 1e-3)
+        judged = self.in_view(obj, cams)
+        opening = np.r_[False, np.diff(q[:, 5]) > 1e-6]
+        out = np.zeros((len(q), 5))
+        for i in range(len(q)):
+            gu, gv = grasp_point_px(self.mount, self.intrinsics, float(depth[i]))
+            du = self.intrinsics.f * rel[i, 0] / depth[i] - gu
+            dv = self.intrinsics.f * rel[i, 1] / depth[i] - gv
+            off = math.hypot(du, dv)
+            along = obj[i, :2] - frames[i, :2, 3]  # the object from the tool point, on the table
+            between = float(np.hypot(*along)) <= g.finger_width_m / 2 and \
+                tip[i] <= obj[i, 2] - self.table_z - g.min_depth_m
+            if q[i, 5] < self.open - 1e-3:  # the jaws not open
+                if opening[i]:  # opening after a miss: on, and up
+                    out[i] = (0.0, 0.0, 0.0, 0.7, OPEN)
+                elif q[i, 5] > self.closed + 1e-3:  # still closing: wait for them, still
+                    out[i] = (0.0, 0.0, 0.0, 0.0, CLOSE)
+                elif between:
+                    out[i] = (0.0, 0.0, 0.0, 0.8 if tip[i] < LIFT_TO_M else 0.0, CLOSE)
+                else:  # a miss: open and rise
+                    out[i] = (0.0, 0.0, 0.0, 0.7, OPEN)
+                continue
+            x, y = self.person.practised_intent((du, dv))
+            near = off <= 2 * ALIGN_PX
+            # the jaws' squareness is judged where the block is in view
+            twist = max(-0.8, min(0.8, -self.twist_sign * err[i] / 20.0)) \
+                if near and judged[i] and abs(err[i]) >= 1.0 else 0.0
+            square = abs(err[i]) <= ALIGN_DEG
+            if near and between and tip[i] <= g.clearance_m + 0.0015 and square:
+                out[i] = (0.0, 0.0, 0.0, 0.0, CLOSE)  # down, around it, square: close
+            elif near and (square or (judged[i] and abs(err[i]) <= 2 * ALIGN_DEG)):
+                out[i] = (x, y, twist, -0.7, OPEN)  # down, squaring it on the way
+            elif near and not judged[i]:  # too close to judge it, and off square: back up
+                out[i] = (x, y, 0.0, 0.7, OPEN)
+            elif near:
+                out[i] = (x, y, twist, 0.0, OPEN)
+            else:
+                rise = 0.7 if off > 4 * ALIGN_PX and tip[i] < LIFT_TO_M else 0.0
+                out[i] = (x, y, twist, rise, OPEN)
+        return out
+
+    def in_view(self, obj: np.ndarray, cams: np.ndarray) -> np.ndarray:
+        """(T,) whether the block's centre is in the image from each camera pose: enough
+        of it to judge how it lies (the detector reads a cut block's angle off an edge)."""
+        rel = ((obj[:, :3] - cams[:, :3, 3])[:, None, :] @ cams[:, :3, :3])[:, 0]
+        z = np.maximum(rel[:, 2], 1e-3)
+        cx, cy = self.intrinsics.center
+        u, v = cx + self.intrinsics.f * rel[:, 0] / z, cy + self.intrinsics.f * rel[:, 1] / z
+        return (rel[:, 2] > 1e-3) & (u >= 0) & (u < self.intrinsics.width) & (v >= 0) & \
+            (v < self.intrinsics.height)
+
+    def answers(self, q: np.ndarray, obj: np.ndarray) -> np.ndarray:
+        """The next command (T, 6) from each pose of ``q`` (T, 6) seeing the object ``obj``:
+        the routine's stick through the grasp mapping (the planar plane at the height the
+        throttle moves to, the roll by the twist, the jaws toward their target)."""
+        q = np.asarray(q, dtype=float)
+        s = self.sticks(q, obj)
+        g, cfg = self.rig.grasp, self.rig.mapping
+        flat = q[:, :5].copy()
+        flat[:, self.roll] = 0.0  # the mapping's plane is the camera's with the roll at 0
+        z0 = camera_poses(flat, self.mount)[:, 2, 3]
+        climb = np.array([deadzone(t, cfg.deadzone) for t in s[:, 3]]) * g.height_rate_m_s * self.dt
+        height = np.clip(z0 + climb, self.floor_m, max(self.ceiling_m, self.floor_m))
+        nxt = q.copy()
+        nxt[:, :5] = flat + self.mapping.moves(flat, s[:, :2], self.dt, height)
+        turn = np.array([deadzone(t, cfg.deadzone) for t in s[:, 2]]) * \
+            math.radians(g.roll_rate_deg_s) * self.dt
+        nxt[:, self.roll] = np.clip(q[:, self.roll] + turn, self.limits.low[self.roll],
+                                    self.limits.high[self.roll])
+        rate = (self.open - self.closed) / g.grip_rate_s * self.dt
+        goal = np.where(s[:, 4] > 0.5, self.closed, self.open)
+        nxt[:, 5] = q[:, 5] + np.clip(goal - q[:, 5], -rate, rate)
+        return nxt
+
+    def label(self, trial: Trial) -> Trial:
+        if trial.truth is None:
+            raise ValueError("a grasp demonstration without the simulation's truth")
+        steps = trial.steps
+        return replace(trial, target=self.answers(trial.theta[:steps], trial.truth[:steps]))
+
+    def label_all(self, trials: Sequence[Trial]) -> list[Trial]:
+        return [self.label(t) for t in trials]
+
+    def nearby(self, trial: Trial, copies: int, sigma_rad: float,
+               rng: np.random.Generator) -> list[Trial]:
+        """No copies off the demonstrated paths: the object moves with the jaws, so the
+        view from another pose is not the recording's geometry alone."""
+        return []
+
+    def views(self, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """None: a pick learns no hold net (the person never lets go midway)."""
+        return np.zeros((0, 2)), np.zeros(0)
+
+    def closed_loop_errors(self, policy: Policy, trials: Sequence[Trial],
+                           seed: int) -> list[TrialError]:
+        """None: a pick is judged by whether it lifts (``replay --task grasp``), and its
+        end error is measured open loop (the paper's way)."""
+        return []
+
+    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int) -> list[Trial]:
+        """``policy`` picking at the places of ``trials`` (each once, the first
+        ``VISIT_PLACES``; :data:`hgtool.replay_grasp.GRASP_SECONDS` each, or till lifted),
+        every state it went to labelled with the routine's answer."""
+        import tempfile
+        from pathlib import Path
+
+        from hgtool.learn.dataset import load_trials
+        from hgtool.replay_grasp import GRASP_SECONDS, picking_model, picks
+        from hgtool.rig import PlaceCfg
+
+        spots = list(dict.fromkeys(t.object_place for t in trials if t.object_place))
+        places = [PlaceCfg(x_m=x, y_m=y, yaw_deg=yaw) for x, y, yaw in spots[:VISIT_PLACES]]
+        if not places:
+            return []
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "visited.mcap"
+            picks(self.rig, places, GRASP_SECONDS, seed, picking_model(policy, self.rig), out,
+                  "train: the model's own picks, for the teacher")
+            went = load_trials([out], include_failed=True)[0]
+        return self.label_all(went)

@@ -1,0 +1,119 @@
+"""Learning the pick (--task grasp): the teacher that reads the routine off the state, the
+model that drives the jaws, its file, and its replay beside the person and the baseline."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_cli
+
+from hgtool.learn.dataset import GRASP_JOINTS, GRASP_VIEW, load_trials, recorded_rig
+from hgtool.learn.policy import Jaws, load_policy
+from hgtool.learn.train import TrainConfig, closing, jaws_of, train_model
+from hgtool.rig import load_rig
+from hgtool.sim.grasp_teacher import GraspTeacher
+from hgtool.sim.teacher import simulated_person
+
+SO101 = Path(__file__).parent.parent / "examples" / "so101.toml"
+
+
+@pytest.fixture(scope="module")
+def grasps(tmp_path_factory) -> Path:
+    from hgtool.session import RecordOptions, Session
+
+    out = tmp_path_factory.mktemp("grasps") / "g.mcap"
+    result = Session(load_rig(SO101), RecordOptions(out=out, trials=6, places=3, seed=3,
+                                                    task="grasp")).run()
+    assert result.fault is None and all(t.lifted for t in result.trials)
+    return out
+
+
+@pytest.fixture(scope="module")
+def model(grasps, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("model") / "m.safetensors"
+    train_model([grasps], TrainConfig(dagger_rounds=0, epochs=100), out, ask=simulated_person)
+    return out
+
+
+def test_grasp_trials_carry_the_jaws_the_view_and_the_truth(grasps):
+    trials, _ = load_trials([grasps])
+    assert len(trials) == 6 and all(t.task == "grasp" and t.outcome == "lifted" for t in trials)
+    t = trials[0]
+    assert t.theta.shape[1] == 6 and t.obj.shape[1] == len(GRASP_VIEW)
+    assert t.truth is not None and t.truth.shape == (len(t.t_ns), 4)
+    assert not np.isnan(t.obj).any()  # carried forward, a cut block's angle 0
+    assert t.truth[-1, 2] - t.truth[0, 2] >= 0.05  # the object rose with the jaws
+
+
+def test_the_teacher_answers_what_the_person_did_where_the_routine_is_plain(grasps):
+    """The teacher's answer, read off the state alone, is the person's recorded next
+    command (to 0.2° on every joint) at most steps, and nearly always once the jaws are
+    shut and lifting; it differs where the person reacts late (0.2 s) or still centres on
+    the image's centre, where the routine already aims at the grasp point."""
+    trials, sources = load_trials([grasps])
+    teacher = GraspTeacher(recorded_rig(trials, sources))
+    everywhere, lifting = [], []
+    for t in trials:
+        label = teacher.answers(t.theta[:-1], t.truth[:-1])
+        same = np.all(np.abs(label - t.theta[1:]) < math.radians(0.2), axis=1)
+        shut = t.theta[:-1, 5] < t.theta[0, 5] - 0.5
+        everywhere.append(same.mean())
+        lifting.append(same[shut].mean())
+    assert float(np.median(everywhere)) >= 0.5 and float(np.median(lifting)) >= 0.8
+
+
+def test_the_jaws_are_a_decision_and_the_model_file_says_what_it_sees(model):
+    policy = load_policy(model)
+    assert policy.task == "grasp" and policy.joint_names == GRASP_JOINTS
+    assert policy.view == GRASP_VIEW and policy.hold is None
+    assert policy.jaws is not None and policy.jaws.closed < policy.jaws.open
+    jaws = Jaws(0.0, 1.0, 0.1)
+    assert float(jaws.move(0.5, 3.0)) == pytest.approx(0.4)  # closing: at its rate
+    assert float(jaws.move(0.95, -3.0)) == pytest.approx(1.0)  # opening: to the open end
+
+
+def test_closing_labels_read_the_gripper_commands():
+    class Data:
+        current = np.array([[1.0], [0.9], [0.0], [0.0], [0.5], [1.0]])
+        y = np.array([[0.9], [0.8], [0.0], [0.1], [0.6], [1.0]])
+
+    assert closing(Data(), Jaws(0.0, 1.0, 0.1)).tolist() == [1, 1, 1, 0, 0, 0]
+
+
+def test_jaws_of_reads_the_stroke_and_rate(grasps):
+    trials, _ = load_trials([grasps])
+    jaws = jaws_of(trials)
+    assert jaws.closed < jaws.open and 0 < jaws.rate < jaws.open - jaws.closed
+
+
+def test_a_learned_pick_replays_beside_the_person_and_the_baseline(model, tmp_path, capsys):
+    code, stdout, stderr = run_cli(
+        ["replay", str(model), "--dry-run", "--task", "grasp", "--places", "2", "--seed", "5",
+         "--config", str(SO101), "--out", str(tmp_path / "r.mcap"), "--json"], capsys)
+    assert code == 0, stderr
+    j = json.loads(stdout)
+    assert j["controller"] == "model" and j["trials"] == 2
+    assert 0.0 <= j["success_rate"] <= 1.0
+    assert j["operator_success_rate"] == 1.0 and j["baseline"]["success_rate"] == 1.0
+    from hgtool.log.reader import read_recording
+
+    rec = read_recording(tmp_path / "r.mcap", topics=["/arm/command", "/sim/truth"])
+    grip = [m.data["joints"][5]["position"] for m in rec.topic("/arm/command")]
+    assert max(grip) - min(grip) > 0.5  # the model closed the jaws
+    rig = load_rig(SO101)
+    from hgtool.geometry import rig_mount
+
+    arm = rig_mount(rig).arm
+    tips = [arm.link_frames(np.array([j["position"] for j in m.data["joints"][:5]]))[-1][2, 3]
+            for m in rec.topic("/arm/command")]
+    # the floor gate: the fingertips never below the table's clearance
+    assert min(tips) >= rig.sim.table_z_m + rig.grasp.clearance_m - 1e-6
+
+
+def test_a_picking_model_is_refused_for_the_centring_task(model, tmp_path, capsys):
+    code, _, stderr = run_cli(["replay", str(model), "--dry-run", "--places", "2",
+                               "--config", str(SO101), "--out", str(tmp_path / "r.mcap")],
+                              capsys)
+    assert code == 2 and "--task grasp" in stderr
