@@ -18,7 +18,6 @@ from hgtool.cli import (
     FoxgloveOpt,
     FoxglovePortOpt,
     JsonOpt,
-    TaskOpt,
     ViewHostOpt,
     ViewOpt,
     ViewPortOpt,
@@ -198,7 +197,11 @@ def replay(
     foxglove: FoxgloveOpt = False,
     foxglove_port: FoxglovePortOpt = 8765,
     foxglove_host: FoxgloveHostOpt = "127.0.0.1",
-    task: TaskOpt = "center",
+    task: Annotated[str, typer.Option(
+        "--task", help="center (the paper's), or grasp: a model that picks (trained on grasp "
+        "recordings) does the whole task at --places K new places, 20 s each, beside the "
+        "simulated person and the hand-written grasp servo (dry run; examples/so101.toml).")
+    ] = "center",
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:

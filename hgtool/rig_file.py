@@ -90,13 +90,43 @@ def rig_in_metadata(metadata: Mapping[str, Mapping[str, str]], source: str) -> R
     return parse_rig(data, f"{source} (its rig)")
 
 
+MAX_EXTENDS = 4  # how deep rig files may build on one another
+
+
+def merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``: tables merge key by key, anything else replaces."""
+    out = dict(base)
+    for key, value in over.items():
+        out[key] = merged(out[key], value) if isinstance(value, dict) and \
+            isinstance(out.get(key), dict) else value
+    return out
+
+
 def load_rig(path: Path | str | None) -> Rig:
-    """The rig described by ``path`` (``None``: the simulated rig's defaults)."""
+    """The rig described by ``path`` (``None``: the simulated rig's defaults). A rig file
+    may build on another: ``extends = "other.toml"`` (relative to it) reads that one first
+    and lays this one's tables over it."""
     from hgtool.rig import Rig
 
     if path is None:
         return Rig()
-    path = Path(path)
+    return parse_rig(rig_data(Path(path)), str(path))
+
+
+def rig_data(path: Path, depth: int = 0) -> dict[str, Any]:
+    """A rig file's TOML tables, with what it ``extends`` laid under them."""
+    data = _read_toml(path)
+    base = data.pop("extends", None)
+    if base is None:
+        return data
+    if not isinstance(base, str) or not base:
+        raise BadInput(f"{path}: extends: expected the path of another rig file, got {base!r}")
+    if depth >= MAX_EXTENDS:
+        raise BadInput(f"{path}: extends: more than {MAX_EXTENDS} rig files deep (a loop?)")
+    return merged(rig_data(path.parent / base, depth + 1), data)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
     if path.is_dir():
         raise BadInput(f"{path}: cannot read the rig file: it is a directory")
     try:
@@ -114,4 +144,4 @@ def load_rig(path: Path | str | None) -> Rig:
         raise BadInput(f"{path}: TOML syntax error: {exc}") from None
     except RecursionError:
         raise BadInput(f"{path}: TOML nested too deeply to be a rig file") from None
-    return parse_rig(data, str(path))
+    return data

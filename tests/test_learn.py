@@ -13,9 +13,10 @@ from safetensors.numpy import save_file
 from hgtool.bench.learning import ONE_SEQUENCE, one_sequence
 from hgtool.errors import BadInput
 from hgtool.learn import model as model_mod
-from hgtool.learn.dataset import level_samples, load_trials, settled
+from hgtool.learn.dataset import load_trials, settled
 from hgtool.learn.evaluation import ee_path, final_errors
 from hgtool.learn.model import Norm, fit_net
+from hgtool.learn.patterns import level_samples
 from hgtool.learn.policy import Net, Policy, load_policy, one_step_level, save_policy
 from hgtool.learn.train import TrainConfig, fit_policy, learn, split_trials, train_model
 from hgtool.log.schemas import joint_states

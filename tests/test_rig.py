@@ -16,10 +16,28 @@ def test_the_simulated_example_is_the_builtin_default():
 
 
 @pytest.mark.parametrize("name", ["sim.toml", "pioneer-sidewinder.toml", "ssc32.toml", "so101.toml",
-                                  "hard-scene.toml"])
+                                  "hard-scene.toml", "so101-hard.toml"])
 def test_examples_load(name):
     rig = load_rig(EXAMPLES / name)
     assert rig.name
+
+
+def test_a_rig_file_builds_on_another_with_extends(tmp_path):
+    hard = load_rig(EXAMPLES / "so101-hard.toml")
+    so101 = load_rig(EXAMPLES / "so101.toml")
+    assert hard.arm == so101.arm and hard.trials == so101.trials  # what it does not say
+    assert hard.sim.table_z_m == so101.sim.table_z_m  # a table merges key by key
+    assert len(hard.sim.distractors) == 3 and hard.name != so101.name
+    (tmp_path / "a.toml").write_text('extends = "b.toml"\n')
+    (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
+    with pytest.raises(BadInput, match="extends: more than 4 rig files deep"):
+        load_rig(tmp_path / "a.toml")
+    (tmp_path / "c.toml").write_text("extends = 3\n")
+    with pytest.raises(BadInput, match=r"c\.toml: extends: expected the path of another rig file"):
+        load_rig(tmp_path / "c.toml")
+    (tmp_path / "d.toml").write_text('extends = "missing.toml"\n')
+    with pytest.raises(BadInput, match=r"missing\.toml: cannot read the rig file"):
+        load_rig(tmp_path / "d.toml")
 
 
 def test_resolved_config_round_trips_through_toml(tmp_path):

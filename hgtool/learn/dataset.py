@@ -1,18 +1,11 @@
-"""Recordings → trials → the paper's input patterns (section II.B, Figure 3).
+"""Recordings → trials (the input patterns built from them: :mod:`hgtool.learn.patterns`).
 
 A trial runs from its ``/trial`` start event to its end event. Its steps t = 0..T are the
 frames in between, aligned by ``log_time``: the object's position in the camera frame
 P_O^C(t) (``/vision/target`` offset from the image centre, px; while the object is not
 seen, the last seen position is carried forward) and the commanded joint angles θ(t)
-(``/arm/command``, rad, joints 1..N).
-
-For level n (joint n, 1-based) at step t, the input pattern is, in this order::
-
-    [ P_O^C(t) (2 values),
-      θ_1(t+1), …, θ_{n−1}(t+1)          (the next angles of the lower joints),
-      θ_n(t), θ_n(t−1), …, θ_n(t−H) ]    (the joint's current angle and its history)
-
-and the target is θ_n(t+1). Before the trial's first step the history repeats θ_n(0).
+(``/arm/command``, rad, joints 1..N); for a grasp trial also the object's apparent size
+and angle, the gripper's command and where the object truly lay at each step.
 """
 
 from __future__ import annotations
@@ -72,6 +65,7 @@ class Trial:
     # (T+1, 4) where the simulated object truly was at each step: x, y, z (m, its top),
     # yaw (rad); a grasp's teacher reads it (the object moves: pushed, carried)
     truth: np.ndarray | None = None
+    table_z: float = 0.0  # the table's height (m, base frame), from its rig file
 
     @property
     def steps(self) -> int:
@@ -264,7 +258,7 @@ def load_trials(paths: Sequence[Path | str],
         rig = rig_file.rig_in_metadata(rec.metadata, str(path))
         if rig is not None:
             arm = arm_kinematics(rig.arm)
-            got = [replace(t, arm=arm) for t in got]
+            got = [replace(t, arm=arm, table_z=rig.sim.table_z_m) for t in got]
         trials.extend(got)
         sources.append(Source(str(path), sha256(path), len(got), rec.complete, rig))
     if not trials:
@@ -276,64 +270,6 @@ def load_trials(paths: Sequence[Path | str],
         raise BadInput("the recordings hold trials of two tasks (" + " and ".join(tasks) +
                        "): a model learns one; train on each task's recordings apart")
     return trials, sources
-
-
-def history_window(theta_n: np.ndarray, t: np.ndarray, history: int) -> np.ndarray:
-    """θ_n(t), θ_n(t−1), …, θ_n(t−H) for each t (before step 0: θ_n(0)). Shape (len(t), H+1)."""
-    idx = np.clip(t[:, None] - np.arange(history + 1)[None, :], 0, None)
-    return theta_n[idx]
-
-
-def seen_inputs(trial: Trial) -> np.ndarray:
-    """(T+1, ·) what every level of a model sees at each step besides the joints' own
-    angles: P_O^C(t) (the paper's); for a pick, the object's size and angle too, and the
-    whole arm's current pose θ(t) (a pick moves the camera in height as well as in the
-    plane, and a level that sees only its own joint cannot tell where on that path it
-    stands: its step depends on the others' angles)."""
-    return np.hstack([trial.obj, trial.theta]) if trial.task == "grasp" else trial.obj
-
-
-def level_inputs(obj: np.ndarray, next_lower: np.ndarray, theta_n: np.ndarray, t: np.ndarray,
-                 history: int) -> np.ndarray:
-    """Level n's input patterns at steps ``t``: [P_O^C(t), θ_1..θ_{n−1}(t+1), θ_n(t..t−H)].
-
-    ``next_lower`` holds θ_1..θ_{n−1}(t+1) for those steps (recorded, or the lower levels'
-    outputs), shape (len(t), n−1).
-    """
-    return np.hstack([obj[t], next_lower, history_window(theta_n, t, history)])
-
-
-def flat_inputs(trial: Trial, history: int) -> np.ndarray:
-    """The flat baseline's input patterns at every step:
-    [P_O^C(t), θ_1(t..t−H), …, θ_N(t..t−H)]."""
-    t = np.arange(trial.steps)
-    return np.hstack([seen_inputs(trial)[t], *(history_window(trial.theta[:, n], t, history)
-                                      for n in range(trial.theta.shape[1]))])
-
-
-@dataclass(frozen=True)
-class LevelData:
-    x: np.ndarray  # (S, 2 + (n−1) + H+1)
-    y: np.ndarray  # (S, 1): θ_n(t+1)
-    current: np.ndarray  # (S, 1): θ_n(t)
-
-
-def level_samples(trials: Sequence[Trial], n: int, history: int,
-                  next_lower: Sequence[np.ndarray] | None = None) -> LevelData:
-    """Every step of every trial as a sample for level ``n`` (1-based).
-
-    ``next_lower[i]`` gives trial i's θ_1..θ_{n−1}(t+1) for t = 0..T−1 as the lower levels
-    produce them; ``None`` takes the recorded angles (teacher forcing).
-    """
-    xs, ys, cs = [], [], []
-    for i, tr in enumerate(trials):
-        t = np.arange(tr.steps)
-        nxt = tr.next_theta
-        lower = nxt[:, : n - 1] if next_lower is None else next_lower[i]
-        xs.append(level_inputs(seen_inputs(tr), lower, tr.theta[:, n - 1], t, history))
-        ys.append(nxt[:, n - 1 : n])
-        cs.append(tr.theta[:-1, n - 1 : n])
-    return LevelData(np.vstack(xs), np.vstack(ys), np.vstack(cs))
 
 
 def settled(trial: Trial, steps: int) -> Trial:

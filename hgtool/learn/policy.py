@@ -20,17 +20,11 @@ from safetensors import SafetensorError, safe_open
 from safetensors.numpy import save
 
 from hgtool import __version__
-from hgtool.arm_model import Vector
+from hgtool.arm_model import ArmKinematics, Vector
 from hgtool.errors import BadInput
-from hgtool.learn.dataset import (
-    CENTER_VIEW,
-    GRASP_VIEW,
-    Trial,
-    flat_inputs,
-    level_inputs,
-    seen_inputs,
-)
+from hgtool.learn.dataset import CENTER_VIEW, GRASP_VIEW, Trial
 from hgtool.learn.model import Norm
+from hgtool.learn.patterns import fingertips_m, flat_inputs, level_inputs, seen_inputs
 from hgtool.log import files
 
 FORMAT = "hgtool.model"
@@ -106,6 +100,8 @@ class Policy:
     hold: Hold | None = None
     view: tuple[str, ...] = CENTER_VIEW  # what it sees of the object (dataset.GRASP_VIEW)
     jaws: Jaws | None = None  # a pick's last net decides the gripper (hierarchical only)
+    # a pick's arm and table height: the fingertips' height is one of its inputs
+    fingertips: tuple[ArmKinematics, float] | None = None
 
     @property
     def joints(self) -> int:
@@ -127,8 +123,9 @@ class Policy:
         obj = np.asarray(obj, dtype=float)
         hist = [np.fromiter(h, float) for h in state]  # each: θ_n(t), θ_n(t−1), …
         current = np.array([h[0] for h in hist])
-        if self.task == "grasp":  # as dataset.seen_inputs: the whole pose too
-            obj = np.concatenate([obj, current])
+        if self.fingertips is not None:  # a pick's: as dataset.seen_inputs
+            arm, table_z = self.fingertips
+            obj = np.concatenate([obj, current, fingertips_m(current[None], arm, table_z)[0]])
         if self.hold is not None and not self.hold.moves(obj):
             nxt = current
         elif self.arch == "flat":
@@ -192,6 +189,9 @@ def save_policy(path: Path, policy: Policy, force: bool = False) -> None:
     if policy.jaws is not None:
         header["jaws"] = {"closed_rad": policy.jaws.closed, "open_rad": policy.jaws.open,
                           "rate_rad": policy.jaws.rate}
+    if policy.fingertips is not None:
+        arm, table_z = policy.fingertips
+        header["fingertips"] = {"table_z_m": table_z, "dh": [list(row) for row in arm.dh]}
     if policy.hold is not None:
         for name in HOLD_WEIGHTS:
             tensors[f"hold.{name}"] = np.ascontiguousarray(getattr(policy.hold, name),
@@ -316,7 +316,7 @@ def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
     if view not in (CENTER_VIEW, GRASP_VIEW):
         raise ModelError(f"view expected {list(CENTER_VIEW)} or {list(GRASP_VIEW)}, got "
                          f"{header.get('view')!r}"[:200])
-    seen = len(view) + (joints if view == GRASP_VIEW else 0)  # dataset.seen_inputs
+    seen = len(view) + (joints + 1 if view == GRASP_VIEW else 0)  # dataset.seen_inputs
     expected_nets = joints if arch == "hierarchical" else 1
     nets_declared = _int(header, "nets", 0, MAX_JOINTS)
     if nets_declared != expected_nets:
@@ -357,4 +357,12 @@ def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
         if rate <= 0:
             raise ModelError(f"jaws.rate_rad expected a positive number, got {rate}")
         jaws = Jaws(float(closed), float(opened), float(rate))
-    return Policy(arch, history, tuple(names), nets, header, hold, view, jaws)
+    fingertips = None
+    if view == GRASP_VIEW:
+        f = header.get("fingertips")
+        if not isinstance(f, dict) or not isinstance(f.get("dh"), list) or len(f["dh"]) != 5:
+            raise ModelError("fingertips expected the arm's table height and 5 DH rows")
+        dh = tuple(tuple(float(v) for v in _vector(row, 4, "fingertips.dh")) for row in f["dh"])
+        z = float(_vector([f.get("table_z_m")], 1, "fingertips.table_z_m")[0])
+        fingertips = (ArmKinematics(dh=dh), z)  # type: ignore[arg-type]
+    return Policy(arch, history, tuple(names), nets, header, hold, view, jaws, fingertips)

@@ -17,22 +17,18 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
 import numpy as np
 import torch
 
 from hgtool.errors import BadInput
 from hgtool.learn.dataset import (
-    LevelData,
     Source,
     Trial,
     camera_geometry,
-    flat_inputs,
-    level_samples,
     load_trials,
     recorded_rig,
-    seen_inputs,
     settled,
     task_of,
     without_idle_start,
@@ -43,8 +39,11 @@ from hgtool.learn.evaluation import (
     final_errors,
     joint_errors,
 )
-from hgtool.learn.model import Norm, Sequences, fit_hold, fit_net, fit_rollout, net_weights
-from hgtool.learn.policy import Hold, Jaws, Net, Policy, one_step_level, save_policy
+from hgtool.learn.jaws import fit_jaws, jaws_of
+from hgtool.learn.model import Sequences, fit_hold, fit_net, fit_rollout, net_weights
+from hgtool.learn.patterns import flat_inputs, level_samples, seen_inputs
+from hgtool.learn.policy import Hold, Net, Policy, one_step_level, save_policy
+from hgtool.learn.teacher import Teacher, TeacherFactory
 from hgtool.log import files
 from hgtool.rig import Rig
 
@@ -168,6 +167,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     val_set = list(val) if val else list(train)
     total = cfg.epochs + cfg.rollout_epochs
     _, names, view = task_of(train)
+    tips = (train[0].arm, train[0].table_z) if names[-1] == "gripper" else None
 
     def fit(x_tr, d_tr, x_va, d_va, seq_tr, seq_va, seed: int):
         result = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed,
@@ -194,7 +194,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                           np.vstack([flat_inputs(t, cfg.history) for t in val_set]),
                           np.vstack([t.next_theta - t.theta[:-1] for t in val_set]),
                           flat_seqs(shown), flat_seqs(val_shown), cfg.seed)
-        return Policy("flat", cfg.history, names, [net], view=view), [epochs]
+        return Policy("flat", cfg.history, names, [net], view=view, fingertips=tips), [epochs]
     jaws = jaws_of(train) if names[-1] == "gripper" else None
     nets: list[Net] = []
     epochs_run: list[int] = []
@@ -216,7 +216,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         dva = level_samples(val_set, n, cfg.history, None if tf else lower_va)
         progress.level_start(f"level {n} ({names[n - 1]})", total)
         if jaws is not None and n == len(names):  # the jaws: a decision (policy.Jaws)
-            net, epochs = fit_jaws(dtr, dva, jaws, cfg, cfg.seed + n)
+            net, epochs = fit_jaws(dtr, dva, jaws, cfg.hidden, cfg.epochs, cfg.seed + n)
             progress.level_end(epochs, epochs)
         else:
             net, epochs = fit(dtr.x, dtr.y - dtr.current, dva.x, dva.y - dva.current,
@@ -227,38 +227,8 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         for trials, lower in ((train, lower_tr), (val_set, lower_va)):
             for i, tr in enumerate(trials):
                 lower[i] = np.hstack([lower[i], one_step_level(net, tr, lower[i], n, cfg.history)])
-    return Policy("hierarchical", cfg.history, names, nets, view=view, jaws=jaws), epochs_run
-
-
-def jaws_of(trials: Sequence[Trial]) -> Jaws:
-    """The gripper's closed and open ends and its rate per step, as the trials show them."""
-    g = np.concatenate([t.theta[:, -1] for t in trials])
-    steps = np.concatenate([np.abs(t.next_theta[:, -1] - t.theta[:-1, -1]) for t in trials])
-    return Jaws(float(g.min()), float(g.max()), max(float(steps.max()), 1e-6))
-
-
-def closing(data: LevelData, jaws: Jaws) -> np.ndarray:
-    """(S,) whether the jaws are to be closed at each sample: closing, or held short of open."""
-    nxt, cur = data.y[:, 0], data.current[:, 0]
-    return ((nxt < cur - 1e-9) | ((nxt <= cur + 1e-9) & (nxt < jaws.open - 1e-3))).astype(float)
-
-
-def fit_jaws(dtr: LevelData, dva: LevelData, jaws: Jaws, cfg: TrainConfig,
-             seed: int) -> tuple[Net, int]:
-    """The gripper's level as a decision: a logistic net on the level's inputs, trained by
-    cross-entropy on whether the jaws are to be closed (:func:`closing`), as a Net whose
-    output is the logit."""
-    fit = fit_hold(dtr.x, closing(dtr, jaws), dva.x, closing(dva, jaws), cfg.hidden,
-                   cfg.epochs, seed)
-
-    def arr(p: torch.Tensor) -> np.ndarray:
-        return p.detach().numpy().astype(np.float32).astype(float)
-
-    h = fit.net
-    inputs = dtr.x.shape[1]
-    net = Net(arr(h.hidden.weight), arr(h.hidden.bias), arr(h.out.weight), arr(h.out.bias),
-              np.zeros((1, inputs)), Norm(fit.x_mean, fit.x_std, np.zeros(1), np.ones(1)))
-    return net, fit.epochs
+    return Policy("hierarchical", cfg.history, names, nets, view=view, jaws=jaws,
+                  fingertips=tips), epochs_run
 
 
 def prepared(trial: Trial, cfg: TrainConfig) -> Trial:
@@ -319,38 +289,6 @@ def fit_hold_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConf
     net = fit.net
     return Hold(arr(net.hidden.weight), arr(net.hidden.bias), arr(net.out.weight),
                 arr(net.out.bias), fit.x_mean, fit.x_std)
-
-
-class Teacher(Protocol):
-    """Who says what the policy should command at each state, besides the recording: the
-    simulated person (``hgtool.sim.teacher.PersonTeacher``), asked again at every state."""
-
-    def label_all(self, trials: Sequence[Trial]) -> list[Trial]:
-        """The trials with each step's command replaced by the teacher's answer."""
-        ...
-
-    def nearby(self, trial: Trial, copies: int, sigma_rad: float,
-               rng: np.random.Generator) -> list[Trial]:
-        """Copies of a trial a little off its poses, labelled."""
-        ...
-
-    def views(self, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Object offsets, and whether the teacher would move at each (for the hold net)."""
-        ...
-
-    def closed_loop_errors(self, policy: Policy, trials: Sequence[Trial],
-                           seed: int) -> list[TrialError]:
-        """The paper's end error of ``trials`` with ``policy`` driving, closed loop."""
-        ...
-
-    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int) -> list[Trial]:
-        """The states ``policy`` goes to, driving the simulated rig from the starts of
-        ``trials``, labelled (a round of DAgger)."""
-        ...
-
-
-# the rig the recordings were made on, and their task → the teacher
-TeacherFactory = Callable[[Rig, str], Teacher]
 
 
 def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial],

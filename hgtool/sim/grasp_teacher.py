@@ -147,7 +147,11 @@ class GraspTeacher:
         climb = np.array([deadzone(t, cfg.deadzone) for t in s[:, 3]]) * g.height_rate_m_s * self.dt
         height = np.clip(z0 + climb, self.floor_m, max(self.ceiling_m, self.floor_m))
         nxt = q.copy()
-        nxt[:, :5] = flat + self.mapping.moves(flat, s[:, :2], self.dt, height)
+        # from a pose off the mapping's plane (where a policy strays) the mapping's answer
+        # jumps back onto it; a person's stick never moves a joint that fast in one step
+        most = math.radians(self.rig.replay.max_joint_rate_deg_s / 2) * self.dt
+        nxt[:, :5] = q[:, :5] + np.clip(flat + self.mapping.moves(flat, s[:, :2], self.dt, height)
+                                        - q[:, :5], -most, most)
         turn = np.array([deadzone(t, cfg.deadzone) for t in s[:, 2]]) * \
             math.radians(g.roll_rate_deg_s) * self.dt
         nxt[:, self.roll] = np.clip(q[:, self.roll] + turn, self.limits.low[self.roll],
