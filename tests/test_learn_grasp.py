@@ -10,8 +10,8 @@ import pytest
 from conftest import run_cli
 
 from hgtool.learn.dataset import GRASP_JOINTS, GRASP_VIEW, load_trials, recorded_rig
-from hgtool.learn.policy import Jaws, load_policy
 from hgtool.learn.jaws import closing, jaws_of
+from hgtool.learn.policy import Jaws, load_policy
 from hgtool.learn.train import TrainConfig, train_model
 from hgtool.rig import load_rig
 from hgtool.sim.grasp_teacher import GraspTeacher
