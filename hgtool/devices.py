@@ -94,11 +94,13 @@ def open_camera_and_stick(rig: Rig, opts: RecordOptions, sources: dict[str, str]
 
             return camera, BrowserStick(rig.joystick, grip_button=rig.grasp.grip_button), HumanPresenter(
                 rig.joystick, opts.say or log.warning, seen,
-                start_label="space on the view's page (or the gamepad's A)")
+                start_label="space on the view's page (or the gamepad's A)",
+                grip_label="G (or the gamepad's X)")
         from hgtool.drivers.evdev_haptics import EvdevHaptics, find_device
 
         haptics = EvdevHaptics(find_device(sources["joystick"]), rig.joystick)
-        return camera, haptics, HumanPresenter(rig.joystick, opts.say or log.warning, seen)
+        return camera, haptics, HumanPresenter(rig.joystick, opts.say or log.warning, seen,
+                                               grip_label=rig.grasp.grip_button)
     except BaseException:
         camera.close()
         raise

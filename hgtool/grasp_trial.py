@@ -59,6 +59,7 @@ def until_lifted(runner: TrialRunner, spec: TrialSpec, tick: Tick,
     while True:
         for event, t in grasp.events():
             elapsed = (t - runner.trial_t0) * 1000
+            runner.presenter.tell(event)
             if event == "lifted":
                 return tick, "lifted", elapsed
             runner.event(round(t * 1e9), spec, event, elapsed)

@@ -194,6 +194,9 @@ class ReplayPresenter:
     def during(self, stick: JoystickState) -> str | None:
         return None
 
+    def tell(self, event: str) -> None:
+        pass  # the model is told nothing
+
     def end(self) -> None:
         if self.hand is not None:
             self.hand.buttons = ()

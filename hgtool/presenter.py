@@ -33,6 +33,10 @@ class TrialPresenter(Protocol):
         """``abort`` (this trial) or ``end`` (the session), or None to go on."""
         ...
 
+    def tell(self, event: str) -> None:
+        """A grasp trial's phase changed (``centered``, ``grasped``, ``missed``, ...)."""
+        ...
+
     def end(self) -> None: ...
 
 
@@ -51,6 +55,9 @@ class SimPresenter:
     def during(self, stick: JoystickState) -> str | None:
         return None
 
+    def tell(self, event: str) -> None:
+        pass  # the simulated person sees and feels for themself
+
     def end(self) -> None:
         self.world.operator.end_trial()
 
@@ -67,14 +74,27 @@ def enter_pressed() -> bool:
     return False
 
 
+# what a person at a real stick is told as a grasp trial goes on
+PHASES = {
+    "centered": "centred: bring it between the jaws, square them (twist), go down "
+                "(throttle), then {grip} to grip",
+    "grasped": "gripped: lift it (throttle up) and hold it",
+    "missed": "missed: {grip} to open, rise, and try again",
+    "pushed": "a finger pushed it: find it again",
+    "dropped": "it slipped out: {grip} to open, rise, and try again",
+}
+
+
 class HumanPresenter:
     """A person at a real stick: told where to put the object, starts each trial with the
     start button (or Enter); the abort button ends the trial, the end button the session.
     With a simulated camera the object is placed in the simulation instead."""
 
     def __init__(self, cfg: JoystickCfg, say: Callable[[str], None], world: SimWorld | None = None,
-                 enter: Callable[[], bool] = enter_pressed, start_label: str | None = None) -> None:
+                 enter: Callable[[], bool] = enter_pressed, start_label: str | None = None,
+                 grip_label: str = "the grip button") -> None:
         self.cfg, self.say, self.world, self.enter = cfg, say, world, enter
+        self.grip_label = grip_label
         self.start_label = start_label or cfg.start_button  # what the person is told to press
         self._armed = False
 
@@ -112,6 +132,11 @@ class HumanPresenter:
         if self._pressed(stick, self.cfg.abort_button):
             return "abort"
         return None
+
+    def tell(self, event: str) -> None:
+        line = PHASES.get(event)
+        if line is not None:
+            self.say(line.format(grip=self.grip_label))
 
     def end(self) -> None:
         pass

@@ -110,3 +110,9 @@ class SimCfg(Section):
     white_balance_drift: float = Field(0.0, ge=0, le=0.5)
     """Each colour channel's gain swings by this fraction, out of step with the others."""
     drift_period_s: float = Field(60.0, gt=0, le=3600)
+    shadow: float = Field(0.0, ge=0, le=0.9)
+    """The arm's shadow: how much of the light it takes away where it falls, with the
+    fingertips at the table (fainter and wider as they rise; 0: none). The lamp stands over
+    the table, so the shadow lies under the jaws, where the object is when it matters."""
+    shadow_radius_m: float = Field(0.03, gt=0, le=0.5)
+    """The shadow's radius with the fingertips at the table (the gripper's footprint)."""

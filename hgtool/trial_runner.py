@@ -199,6 +199,7 @@ class TrialRunner:
             centered = outcome == "centered"
         if centered and self.grasp is not None:
             self.event(tick.frame.t_ns, spec, "centered", time_ms)
+            self.presenter.tell("centered")
             tick, outcome, lift_ms = pick(self, spec, tick)
         elif centered and steps is None:
             tick = self.settle(tick.frame.t + rig.trials.settle_s, tick)

@@ -206,3 +206,20 @@ def test_the_baseline_picks_at_new_places_on_the_detectors_output_beside_the_per
                                str(Path(__file__).parent.parent / "examples" / "so101.toml"),
                                "--out", str(tmp_path / "r2.mcap")], capsys)
     assert code == 2 and "give a model file" in stderr
+
+
+def test_a_grasp_trial_tells_its_presenter_each_phase(tmp_path):
+    from hgtool.presenter import SimPresenter
+    from hgtool.session import Hooks, RecordOptions, Session
+
+    told: list[str] = []
+
+    class Listening(SimPresenter):
+        def tell(self, event: str) -> None:
+            told.append(event)
+
+    hooks = Hooks(presenter=lambda s: Listening(s.world))
+    result = Session(SO101, RecordOptions(out=tmp_path / "g.mcap", trials=1, seed=3,
+                                          task="grasp"), hooks=hooks).run()
+    assert result.trials[0].lifted
+    assert told[0] == "centered" and "grasped" in told and told[-1] == "lifted"

@@ -77,6 +77,16 @@ class TestHumanStage:
         with pytest.raises(SessionEnded):
             stage.prepare(0, 1, 0, self.place, wait)
 
+    def test_a_person_is_told_each_phase_of_a_grasp(self):
+        said = []
+        stage = HumanPresenter(self.cfg, said.append, grip_label="BTN_TOP")
+        for event in ("centered", "pushed", "grasped", "missed", "dropped", "lifted"):
+            stage.tell(event)
+        assert len(said) == 5  # lifted ends the trial: its end is said elsewhere
+        assert said[0].startswith("centred: bring it between the jaws") and "BTN_TOP" in said[0]
+        assert said[2] == "gripped: lift it (throttle up) and hold it"
+        assert said[3] == "missed: BTN_TOP to open, rise, and try again"
+
     def test_buttons_during_a_trial(self):
         stage = HumanPresenter(self.cfg, lambda s: None)
         assert stage.during(JoystickState()) is None

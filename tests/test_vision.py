@@ -221,3 +221,28 @@ def test_a_block_cut_by_the_border_shows_its_angle_by_an_edge_that_is_not_the_bo
             errors.append(abs(math.remainder(target.angle_deg - truth, 90.0)))
     assert len(errors) >= 10
     assert np.nanpercentile(errors, 90) < 2.5 and np.mean(np.isnan(errors)) < 0.1
+
+
+def test_the_arms_shadow_darkens_the_view_as_the_jaws_come_down_and_the_object_is_still_found():
+    from hgtool.arm_model import PlanarPose, planar_ik, planar_pose
+    from hgtool.rig import load_rig
+
+    hard = load_rig(Path(__file__).parent.parent / "examples" / "so101-hard.toml")
+    assert hard.sim.shadow > 0
+    lit = hard.model_copy(update={"sim": hard.sim.model_copy(update={"shadow": 0.0})})
+    brightness = {}
+    for name, rig in (("shadow", hard), ("none", lit)):
+        world = SimWorld(rig, seed=0, t0=0.0)
+        p = rig.trials.places[3]
+        world.place_object(PlaceCfg(x_m=p.x_m, y_m=p.y_m, yaw_deg=p.yaw_deg))
+        home = planar_pose(np.radians(rig.arm.home_deg), world.mount)
+        for drop in (0.0, 0.04):
+            q = planar_ik(PlanarPose(home.yaw, home.reach, home.height - drop), world.mount)
+            world.servos.jump_to_deg([*np.degrees(q), world.gripper_home_deg])
+            image = world.capture(0.0)
+            assert Detector.for_rig(rig).detect(image).detected
+            brightness[name, drop] = float(image.mean())
+    # the shadow takes light, and more the lower the jaws
+    high = brightness["shadow", 0.0] / brightness["none", 0.0]
+    low = brightness["shadow", 0.04] / brightness["none", 0.04]
+    assert low < high < 1.0 and low < 0.85

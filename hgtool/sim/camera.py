@@ -46,7 +46,8 @@ class SceneObject:
 @dataclass(frozen=True)
 class Scene:
     """What makes a scene hard (the rig file's ``[sim]``; none of it by default): other
-    objects and their colours, a table texture (grey levels), and light that drifts."""
+    objects and their colours, a table texture (grey levels), light that drifts, and the
+    arm's shadow."""
 
     distractors: tuple[tuple[SceneObject, tuple[int, int, int]], ...] = ()
     texture: float = 0.0
@@ -54,8 +55,11 @@ class Scene:
     light_drift: float = 0.0
     white_balance_drift: float = 0.0
     period_s: float = 60.0
+    shadow: float = 0.0  # the arm's shadow's depth at contact (0: none)
+    shadow_radius_m: float = 0.03
 
 
+SHADOW_FADE_M = 0.15  # fingertips this high: no shadow to see
 JAW_BGR = (45, 45, 50)  # the gripper's fingers: dark grey, nothing like the object
 TEXEL_M, TEXTURE_M = 0.002, 1.2  # the table's texture: 2 mm texels over 1.2 m around the base
 
@@ -130,14 +134,44 @@ class Renderer:
             return None
         return self.intrinsics.project(cam)
 
+    def _shadow(self, image: np.ndarray, camera_pose: np.ndarray,
+                tip: tuple[float, float, float]) -> np.ndarray:
+        """The arm's shadow on the table under the fingertips at ``tip`` (base frame):
+        ``shadow`` deep at contact, fading to nothing by ``SHADOW_FADE_M`` up, wider and
+        softer as it fades (a lamp of some size over the table)."""
+        s = self.scene
+        height = max(tip[2] - s.table_z, 0.0)
+        depth = s.shadow * max(0.0, 1.0 - height / SHADOW_FADE_M)
+        if depth <= 0.0:
+            return image
+        radius = s.shadow_radius_m * (1.0 + 2.0 * height / SHADOW_FADE_M)
+        a = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+        ring = np.column_stack([tip[0] + radius * np.cos(a), tip[1] + radius * np.sin(a),
+                                np.full(len(a), s.table_z)])
+        cam = to_camera(ring, camera_pose)
+        if np.any(cam[:, 2] <= 1e-3):
+            return image
+        pts = self.intrinsics.project(cam)
+        if not np.all(np.abs(pts) < 1e5):
+            return image
+        drawn = np.zeros(image.shape[:2], np.float32)
+        cv2.fillConvexPoly(drawn, np.round(pts).astype(np.int32), 1.0, cv2.LINE_AA)
+        soft = 1.0 + 12.0 * height / SHADOW_FADE_M  # px
+        mask = cv2.GaussianBlur(drawn, (0, 0), soft)
+        return (image.astype(np.float32) * (1.0 - depth * mask)[..., None]).astype(np.uint8)
+
     def render(self, obj: SceneObject, camera_pose: np.ndarray, t: float = 0.0,
-               solids: Sequence[np.ndarray] = ()) -> np.ndarray:
+               solids: Sequence[np.ndarray] = (),
+               tip: tuple[float, float, float] | None = None) -> np.ndarray:
         """The view from ``camera_pose`` at time ``t``; ``solids``: boxes in front of the
-        table (8 corners each, base frame: the gripper's fingers), drawn dark over it all."""
+        table (8 corners each, base frame: the gripper's fingers), drawn dark over it all;
+        ``tip``: where the fingertips are (base frame), for the arm's shadow."""
         image = self._table(camera_pose)
         for other, bgr in self.scene.distractors:  # the object lies on top of them
             self._draw(image, other, bgr, camera_pose)
         self._draw(image, obj, self.object_bgr, camera_pose)
+        if tip is not None and self.scene.shadow > 0:
+            image = self._shadow(image, camera_pose, tip)
         for box in solids:
             cam = to_camera(box, camera_pose)
             if np.all(cam[:, 2] > 5e-3):

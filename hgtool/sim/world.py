@@ -41,7 +41,7 @@ class SimWorld:
                                sim.table_z_m + OBJECT_THICKNESS_M), triple(d.bgr))
                   for d in sim.distractors),
             sim.table_texture, sim.table_z_m, sim.light_drift, sim.white_balance_drift,
-            sim.drift_period_s))
+            sim.drift_period_s, sim.shadow, sim.shadow_radius_m))
         joints = servo_params(rig.arm)
         gripper = joints[5]
         self.gripper_home_deg = ticks_to_deg(gripper.max, gripper)  # open
@@ -107,7 +107,11 @@ class SimWorld:
         if self.grasp is not None:
             self.grasp.look(t, pose, seen)
         jaws = self.grasp.fingers(self.joints_rad()) if self.grasp is not None else ()
-        return self.renderer.render(self.object, pose, t, jaws)
+        tip = None
+        if self.rig.sim.shadow > 0:  # the arm's shadow falls under the gripper
+            grip = self.mount.arm.link_frames(self.joints_rad()[:5])[-1][:3, 3]
+            tip = (float(grip[0]), float(grip[1]), float(grip[2]))
+        return self.renderer.render(self.object, pose, t, jaws, tip)
 
     def truth(self) -> Callable[[], dict[str, float | list[float] | None]]:
         """The true object, end-effector and camera positions now (base frame, m), computed
