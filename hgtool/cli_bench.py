@@ -5,7 +5,7 @@ from __future__ import annotations
 import shlex
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -18,6 +18,12 @@ from hgtool.log import files
 bench = typer.Typer(help="Measure: the centring study, the loop, arm drivers, learning.",
                     no_args_is_help=True)
 app.add_typer(bench, name="bench")
+
+
+HardSceneOpt = Annotated[Path | None, typer.Option(
+    "--hard-scene", help="A second rig file, the same rig in a scene that is not easy "
+    "(e.g. examples/hard-scene.toml): run the same again there and report both.",
+    dir_okay=False)]
 
 
 @bench.command("centering")
@@ -38,12 +44,14 @@ def bench_centering(
         "one gain pair, the literal coefficient rule) and with the person's channels cut, side "
         "by side (variants.md).")] = False,
     config: ConfigOpt = None,
+    hard_scene: HardSceneOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """The paper's centring-time study (Table I, Figures 7 and 8): with and without guidance.
 
     Writes to the folder: table1.md, trials.csv, summary.json, figure7.png, figure8.png, and
-    every trial's recording (guided-N.mcap, unguided-N.mcap for simulated person N).
+    every trial's recording (guided-N.mcap, unguided-N.mcap for simulated person N); with
+    --hard-scene, the same again in its hard-scene/ subfolder.
     """
 
     from hgtool.bench.centering import run_study
@@ -54,6 +62,7 @@ def bench_centering(
     if variants and operator != "sim":
         raise BadInput("--variants: the variants are run with simulated people (--operator sim)")
     rig = load_rig(config)
+    hard_rig = load_rig(hard_scene) if hard_scene is not None else None  # before the work
     rows = []
     with ui.status_line() as status:
         study = run_study(rig, out, operator=operator, trials=trials, places=places,
@@ -64,13 +73,23 @@ def bench_centering(
                                 command=shlex.join(["hgtool", *sys.argv[1:]]), status=status)
             files.write_new(out / "variants.md",
                             variants_markdown(rows, study.table["unguided"], PAPER))
+        hard = None
+        if hard_rig is not None:  # the same people, seeds and places in the hard scene
+            hard = run_study(hard_rig, out / "hard-scene", operator=operator,
+                             trials=trials, places=places, seed=seed, people=people,
+                             status=status, say=ui.say)
     tables.print_table_one(study)
     if rows:
         tables.print_variants(rows, study.table["unguided"])
+    if hard is not None:
+        ui.err.print(f"the same study in the hard scene ({hard_scene}):")
+        tables.print_table_one(hard)
     if as_json:
         result = study.to_json()
         if rows:
             result["variants"] = [r.to_json() for r in rows]
+        if hard is not None:
+            result["hard_scene"] = {"config": str(hard_scene), **hard.to_json()}
         ui.print_json(result)
 
 
@@ -266,6 +285,7 @@ def bench_replay(
     new_places: Annotated[int, typer.Option(min=1, max=MAX_PLACES, help="New places per replay.")
                           ] = 20,
     config: ConfigOpt = None,
+    hard_scene: HardSceneOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
     """Record, train and replay on new places, N × M times: success rate and time to centre
@@ -273,14 +293,26 @@ def bench_replay(
     from hgtool.bench.replay import run_pipeline, summary
     from hgtool.rig import load_rig
 
-    rig = load_rig(config)
-    with ui.err.status("bench replay") as status:
-        runs = run_pipeline(rig, range(1, seeds + 1), range(1, replay_seeds + 1), trials=trials,
-                            places=places, new_places=new_places, on_step=status.update)
-    summ = summary(runs)
-    tables.print_replay_bench(runs, summ, new_places)
+    scenes = {"plain": load_rig(config)}
+    if hard_scene is not None:
+        scenes["hard"] = load_rig(hard_scene)
+    result: dict[str, Any] = {}
+    for name, rig in scenes.items():
+        with ui.err.status(f"bench replay ({name} scene)") as status:
+            runs = run_pipeline(rig, range(1, seeds + 1), range(1, replay_seeds + 1),
+                                trials=trials, places=places, new_places=new_places,
+                                on_step=status.update)
+        summ = summary(runs)
+        if hard_scene is not None:
+            ui.err.print(f"{name} scene ({config if name == 'plain' else hard_scene}):")
+        tables.print_replay_bench(runs, summ, new_places)
+        out = {"runs": [r.to_json() for r in runs], "summary": summ}
+        if name == "plain":
+            result.update(out)
+        else:
+            result["hard_scene"] = {"config": str(hard_scene), **out}
     if as_json:
-        ui.print_json({"runs": [r.to_json() for r in runs], "summary": summ})
+        ui.print_json(result)
 
 
 @bench.command("inference")

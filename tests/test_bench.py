@@ -3,6 +3,7 @@ bench commands."""
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 from conftest import run_cli
@@ -160,3 +161,19 @@ def test_guidance_variants_tell_a_force_that_says_nothing_and_one_that_lies():
     assert (rows["zero gains"].first_ms, rows["zero gains"].last_ms) == \
         pytest.approx((unguided.first, unguided.last))
     assert rows["the rig's guidance"].mean_ms < rows["zero gains"].mean_ms < rows["reversed"].mean_ms
+
+
+def test_bench_centering_runs_the_same_study_in_the_hard_scene_too(tmp_path, capsys):
+    hard = Path(__file__).parent.parent / "examples" / "hard-scene.toml"
+    out = tmp_path / "study"
+    code, stdout, err = run_cli(["bench", "centering", "--trials", "2", "--places", "1",
+                                 "--people", "1", "--out", str(out), "--hard-scene", str(hard),
+                                 "--json"], capsys)
+    assert code == 0, err
+    data = json.loads(stdout)
+    assert data["hard_scene"]["config"] == str(hard) and data["hard_scene"]["trials"] == 4
+    assert set(data["hard_scene"]["conditions"]) == {"guided", "unguided"}
+    assert (out / "hard-scene" / "table1.md").exists() and (out / "table1.md").exists()
+    code, _, err = run_cli(["bench", "centering", "--out", str(tmp_path / "x"), "--hard-scene",
+                            str(tmp_path / "missing.toml")], capsys)
+    assert code == 2 and "missing.toml" in err and not (tmp_path / "x").exists()
