@@ -116,15 +116,12 @@ def _exclusive(*options: tuple[str, bool]) -> None:
         raise BadInput(f"{' and '.join(given)} cannot be used together")
 
 
-def _grasp_replay(policy, rig, out: Path, dry_run: bool, other_mode: bool, places: int | None,
+def _grasp_replay(policy, rig, out: Path, other_mode: bool, places: int | None,
                   steps: int | None, seed: int, controller: str, as_json: bool) -> None:
-    """replay --task grasp: picks at new places (a dry run)."""
+    """replay --dry-run --task grasp: picks at new places."""
     from hgtool.replay import CONTROLLERS
     from hgtool.replay_grasp import grasp_dry_run
 
-    if not dry_run:
-        raise BadInput("--task grasp: replays in a dry run only (--dry-run): whether the "
-                       "object was lifted is judged by the simulation's truth")
     if other_mode:
         raise BadInput("--task grasp: replays at new places (--places K); --recording, --place "
                        "and --open-loop are for the centring task")
@@ -247,10 +244,17 @@ def replay(
                        "(--dry-run)")
     if task not in ("center", "grasp"):
         raise BadInput(f"--task: expected center or grasp, got {task!r}")
-    if task == "grasp":
-        _grasp_replay(policy, rig, out, dry_run, recording is not None or place is not None
+    if task == "grasp" and dry_run:
+        _grasp_replay(policy, rig, out, recording is not None or place is not None
                       or open_loop, places, steps, seed, controller, as_json)
         return
+    if task == "grasp" and (policy is None or policy.task != "grasp"):
+        raise BadInput(f"--task grasp: {model} does not pick (it was not trained on grasp "
+                       "recordings)")
+    if task == "grasp" and steps is None:  # live: the same time as a dry run's, or till lifted
+        from hgtool.replay_grasp import GRASP_SECONDS
+
+        steps = round(GRASP_SECONDS * rig.camera.fps)
     if dry_run:
         if foxglove or view:
             raise BadInput(f"{'--foxglove' if foxglove else '--view'} watches a live replay; a "
@@ -269,7 +273,7 @@ def replay(
                       steps=steps, sim=sim, camera=camera, joystick=joystick, arm_port=arm_port,
                       arm_protocol=arm_protocol, place=_xy(place, "--place"), seed=seed,
                       view=view, view_port=view_port, view_host=view_host,
-                      foxglove=(foxglove_host, foxglove_port) if foxglove else None)
+                      foxglove=(foxglove_host, foxglove_port) if foxglove else None, task=task)
         if result.out is None:
             err.print("declined: nothing moved")
     if plot is not None and result.trials:

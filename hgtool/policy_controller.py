@@ -12,9 +12,11 @@ import numpy as np
 from hgtool.arm_model import ArmKinematics, JointLimits
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
+from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.guidance.vision import Target
 from hgtool.learn.policy import Policy
 from hgtool.log.schemas import joint_states
+from hgtool.rig import Rig
 from hgtool.sim.operator import SimOperator
 from hgtool.sim.world import SimWorld
 
@@ -165,6 +167,12 @@ class PolicyController:
         out = self.last_q + lo * (q - self.last_q)
         out[5:] = q[5:]  # the jaws do as they were told
         return out
+
+
+def pick_gates(mapping: GraspMapping, arm: ArmKinematics, rig: Rig) -> dict[str, Any]:
+    """A picking model's extra gates (``--task grasp``): the jaws' stroke and the floor."""
+    return {"gripper_rad": (mapping.closed_rad, mapping.open_rad),
+            "floor": (arm, rig.sim.table_z_m + rig.grasp.clearance_m)}
 
 
 class ReplayPresenter:

@@ -31,7 +31,7 @@ from hgtool.learn.evaluation import TrialError, Yardsticks, ee_path, ee_path_mm,
 from hgtool.learn.policy import Policy
 from hgtool.log.reader import read_recording
 from hgtool.log.series import trial_truth
-from hgtool.policy_controller import JOINTS, PolicyController, ReplayPresenter
+from hgtool.policy_controller import JOINTS, PolicyController, ReplayPresenter, pick_gates
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
 from hgtool.trials import Judgement, judge, resolve_places
@@ -85,6 +85,7 @@ class ReplayResult:
     yardsticks: Yardsticks | None = None  # recorded trials: train's figures, for the taught ones
     controller: str = "model"
     fault: str | None = None
+    task: str = "center"  # grasp (live): success is lifted, its time the time to lift
 
     @property
     def outcomes(self) -> Outcomes:
@@ -99,7 +100,11 @@ class ReplayResult:
         if finals:
             out["final_error_mm"] = quantile(finals, 50)
             out["final_error_pct"] = quantile([t.final_pct for t in self.trials], 50)
-        out.update(self.outcomes.to_json())
+        figures = self.outcomes.to_json()
+        if self.task == "grasp":  # a live pick: lifted, and how soon
+            figures = {"task": "grasp", "success_rate": figures["success_rate"],
+                       "time_to_lift_ms": figures["time_to_center_ms"]}
+        out.update(figures)
         if self.operator is not None:  # the same judgement of the person
             out.update({f"operator_{k}": v for k, v in self.operator.to_json().items()})
         if self.baseline is not None:
@@ -352,25 +357,30 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
          arm_protocol: str | None = None, baud: int | None = None,
          place: tuple[float, float] | None = None, seed: int = 0, view: bool | None = None,
          view_port: int = 8090, view_host: str = "127.0.0.1",
-         foxglove: tuple[str, int] | None = None) -> ReplayResult:
+         foxglove: tuple[str, int] | None = None, task: str = "center") -> ReplayResult:
     """Replay on the rig's arm and camera, closed loop, behind the safety gates: the plan
     is confirmed before the arm is powered, the move to the start is slow, the model runs
     only while the deadman is held, and any fault holds then stops or parks the arm.
-    ``foxglove``: (host, port) to stream the replay's topics live to the Foxglove app."""
+    ``foxglove``: (host, port) to stream the replay's topics live to the Foxglove app.
+    ``task`` grasp: a picking model, with the jaws' and the floor's gates too, for
+    ``steps`` frames or till lifted (the simulated camera: lifting is its truth's to say)."""
+    grasp = task == "grasp"
     opts = RecordOptions(out=out, trials=1, guidance="off", seed=seed, sim=sim, camera=camera,
                          joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
                          baud=baud, speed=speed, ramp_deg_s=10.0 * speed, say=say,
                          view=view, view_port=view_port, view_host=view_host,
                          foxglove_host=foxglove[0] if foxglove else "127.0.0.1",
                          foxglove_port=foxglove[1] if foxglove else None,
-                         command=shlex.join(["hgtool", *sys.argv[1:]]))
+                         command=shlex.join(["hgtool", *sys.argv[1:]]), task=task)
     spot = PlaceCfg(x_m=place[0], y_m=place[1]) if place else rig.trials.places[0]
     deadman = rig.joystick.deadman_button or None
     hooks = Hooks(
         controller=lambda s: PolicyController(policy, s.limits, deadman=deadman,
                                               measured=lambda: s.arm.state().positions,
                                               lost_s=0.5, fps=rig.camera.fps,
-                                              max_step_rad=max_step_rad(rig)),
+                                              max_step_rad=max_step_rad(rig),
+                                              **(pick_gates(s.grasp_mapping(), s.mount.arm, rig)
+                                                 if grasp else {})),
         presenter=lambda s: ReplayPresenter(
             s.world if s.sources["camera"] == "sim" else None, say, deadman,
             s.world.operator if s.world and s.sources["joystick"] == "sim" else None),
@@ -383,6 +393,7 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
         return ReplayResult("live", None, [], fault=None)
     # the model's steps (none while the deadman was up)
     ran = cast(PolicyController, result.controller).steps
-    trials = [ReplayTrial("live", t.centered, t.time_ms, ran, reached=t.centered)
-              for t in result.trials]
-    return ReplayResult("live", out, trials, fault=result.fault)
+    trials = [ReplayTrial("live", bool(t.lifted) if grasp else t.centered,
+                          t.time_to_lift_ms if grasp else t.time_ms, ran,
+                          reached=bool(t.lifted) if grasp else t.centered) for t in result.trials]
+    return ReplayResult("live", out, trials, fault=result.fault, task=task)

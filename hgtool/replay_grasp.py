@@ -21,7 +21,7 @@ from typing import Any
 from hgtool.errors import BadInput, RunFault
 from hgtool.grasp_servo import GraspServo
 from hgtool.learn.policy import Policy
-from hgtool.policy_controller import PolicyController
+from hgtool.policy_controller import PolicyController, pick_gates
 from hgtool.replay import (
     ControllerFactory,
     draw_new_places,
@@ -112,11 +112,9 @@ def picking_model(policy: Policy, rig: Rig) -> ControllerFactory:
     clamped, the fingertips kept over the table, a bad output failing its trial, not the
     run."""
     def make(s: Session) -> PolicyController:
-        g = s.grasp_mapping()
         return PolicyController(policy, s.limits, fps=rig.camera.fps,
                                 max_step_rad=max_step_rad(rig), strict=False,
-                                gripper_rad=(g.closed_rad, g.open_rad),
-                                floor=(s.mount.arm, rig.sim.table_z_m + rig.grasp.clearance_m))
+                                **pick_gates(s.grasp_mapping(), s.mount.arm, rig))
 
     return make
 

@@ -239,6 +239,12 @@ def print_replay(result: ReplayResult) -> None:
     j = result.to_json()
     if not result.trials:
         return
+    if j.get("task") == "grasp":  # a live pick
+        from hgtool.replay_grasp import lift_line
+
+        err.print(f"replay (live, grasp): {result.out}: the model {lift_line(j)}",
+                  markup=False, highlight=False)
+        return
     t = Table(title=f"replay ({j['mode']}, {j['controller']}): {result.out}", title_justify="left")
     for col in ("", "held", "time to centre (ms)", "steps", "final error (mm)",
                 "final error (% of path)"):

@@ -118,3 +118,25 @@ def test_a_picking_model_is_refused_for_the_centring_task(model, tmp_path, capsy
                                "--config", str(SO101), "--out", str(tmp_path / "r.mcap")],
                               capsys)
     assert code == 2 and "--task grasp" in stderr
+
+
+def test_a_live_pick_on_the_simulated_rig_keeps_the_gates(model, tmp_path, capsys):
+    """Live (--sim: the simulated hand holds the deadman): the plan confirmed, the model
+    drives the jaws too, the fingertips never below the table's clearance."""
+    out = tmp_path / "live.mcap"
+    code, stdout, stderr = run_cli(["replay", str(model), "--task", "grasp", "--config",
+                                    str(SO101), "--sim", "--yes", "--steps", "150",
+                                    "--out", str(out), "--json"], capsys)
+    assert code == 0, stderr
+    j = json.loads(stdout)
+    assert j["mode"] == "live" and j["task"] == "grasp" and j["steps"] > 0
+    from hgtool.geometry import rig_mount
+    from hgtool.log.reader import read_recording
+
+    rig = load_rig(SO101)
+    arm = rig_mount(rig).arm
+    rec = read_recording(out, topics=["/arm/command", "/trial"])
+    assert rec.topic("/trial")[0].data.get("task") == "grasp"
+    tips = [arm.link_frames(np.array([j["position"] for j in m.data["joints"][:5]]))[-1][2, 3]
+            for m in rec.topic("/arm/command")]
+    assert min(tips) >= rig.sim.table_z_m + rig.grasp.clearance_m - 1e-6
