@@ -154,11 +154,15 @@ class Renderer:
         pts = self.intrinsics.project(cam)
         if not np.all(np.abs(pts) < 1e5):
             return image
-        drawn = np.zeros(image.shape[:2], np.float32)
-        cv2.fillConvexPoly(drawn, np.round(pts).astype(np.int32), 1.0, cv2.LINE_AA)
-        soft = 1.0 + 12.0 * height / SHADOW_FADE_M  # px
-        mask = cv2.GaussianBlur(drawn, (0, 0), soft)
-        return (image.astype(np.float32) * (1.0 - depth * mask)[..., None]).astype(np.uint8)
+        # a soft shadow has no detail to lose: drawn and blurred at a quarter of the size
+        h, w = image.shape[:2]
+        small = np.zeros((h // 4 + 1, w // 4 + 1), np.float32)
+        cv2.fillConvexPoly(small, np.round(pts * 4).astype(np.int32), 1.0, cv2.LINE_AA, 4)
+        soft = 1.0 + 12.0 * height / SHADOW_FADE_M  # px, full size
+        small = cv2.GaussianBlur(small, (0, 0), max(soft / 4, 0.5))
+        light = cv2.resize(1.0 - depth * small, (w + 4 - w % 4, h + 4 - h % 4),
+                           interpolation=cv2.INTER_LINEAR)[:h, :w]
+        return cv2.multiply(image, cv2.merge([light] * 3), dtype=cv2.CV_8U)
 
     def render(self, obj: SceneObject, camera_pose: np.ndarray, t: float = 0.0,
                solids: Sequence[np.ndarray] = (),
