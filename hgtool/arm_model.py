@@ -141,6 +141,14 @@ def end_effector(q: Vector, arm: ArmKinematics = PIONEER) -> np.ndarray:
     return arm.link_frames(q)[-1]
 
 
+def fingertip_heights(q: np.ndarray, arm: ArmKinematics, table_z: float) -> np.ndarray:
+    """(T,) how high the fingertips (the gripper frame's origin) stand over a table at
+    ``table_z`` (m, base frame), at each pose of ``q`` (T × the arm's joints, or more:
+    a gripper's angle after them is left out)."""
+    q = np.asarray(q, dtype=float)[:, : len(arm.dh)]
+    return arm.link_frames_batch(q)[:, -1, 2, 3] - table_z
+
+
 @dataclass(frozen=True)
 class PlanarChain:
     """The arm folded in its vertical plane with the camera looking straight down, in the

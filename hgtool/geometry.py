@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hgtool.arm_model import ArmKinematics, CameraMount, JointLimits
-from hgtool.joints import limits_deg, servo_params
+from hgtool.joints import limits_deg, servo_params, ticks_to_deg
 from hgtool.pinhole import Intrinsics
 
 if TYPE_CHECKING:
@@ -53,6 +53,13 @@ def rig_limits(rig: Rig) -> JointLimits:
     where it tells them, take precedence: see the drivers' ``limits``)."""
     lows, highs = zip(*(limits_deg(j) for j in servo_params(rig.arm)[:5]), strict=True)
     return JointLimits(np.radians(lows), np.radians(highs))
+
+
+def gripper_stroke_rad(rig: Rig) -> tuple[float, float]:
+    """The gripper joint's (closed, open) angles (rad), from its step range."""
+    g = servo_params(rig.arm)[5]
+    closed, opened = sorted(math.radians(ticks_to_deg(v, g)) for v in (g.min, g.max))
+    return closed, opened
 
 
 def home_rad(rig: Rig) -> np.ndarray:

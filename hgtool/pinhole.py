@@ -79,3 +79,9 @@ def backproject_to_plane(u: float, v: float, intrinsics: Intrinsics, camera_pose
         return None
     s = (z - origin[2]) / ray[2]
     return origin + s * ray if s > 0 else None
+
+
+def side_px(width: float, height: float, area: float, clipped: bool) -> float:
+    """A seen object's side in pixels: √area when whole, its longest visible extent when
+    cut by the image's border (its bounding box, px, and its area)."""
+    return max(width, height) if clipped else math.sqrt(area)

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from hgtool.arm_model import ArmKinematics, JointLimits
+from hgtool.arm_model import ArmKinematics, JointLimits, fingertip_heights
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
 from hgtool.guidance.grasp_mapping import GraspMapping
@@ -153,9 +153,10 @@ class PolicyController:
         arm, low = self.floor
 
         def tip(p: np.ndarray) -> float:
-            return float(arm.link_frames(p[:5])[-1][2, 3]) - low
+            return float(fingertip_heights(p[None], arm, low)[0])
 
-        if tip(q) >= 0.0 or tip(q) >= tip(self.last_q):
+        here = tip(q)
+        if here >= 0.0 or here >= tip(self.last_q):
             return q
         lo, hi = 0.0, 1.0  # the share of the step taken: lo is above the floor
         for _ in range(12):

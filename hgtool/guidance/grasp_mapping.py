@@ -46,9 +46,15 @@ def grasp_point_px(mount: CameraMount, intrinsics: Intrinsics, depth_m: float) -
     return (intrinsics.f * x / d, intrinsics.f * y / d)
 
 
-def jaw_axis_yaw(mount: CameraMount, grip: np.ndarray) -> float:
+def jaw_axis_yaws(mount: CameraMount, grips: np.ndarray) -> np.ndarray:
     """The jaws' closing axis (the image's right) as a yaw in the table's plane (rad), for
-    the gripper frame ``grip`` (4×4, base frame)."""
+    each gripper frame of ``grips`` (T×4×4, base frame)."""
+    right = grips[:, :3, :3] @ mount.arm.r_gripper_camera[:, 0]
+    return np.arctan2(right[:, 1], right[:, 0])
+
+
+def jaw_axis_yaw(mount: CameraMount, grip: np.ndarray) -> float:
+    """:func:`jaw_axis_yaws` for one gripper frame (4×4)."""
     right = grip[:3, :3] @ mount.arm.r_gripper_camera[:, 0]
     return math.atan2(right[1], right[0])
 

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from hgtool.geometry import rig_intrinsics
-from hgtool.pinhole import Intrinsics
+from hgtool.pinhole import Intrinsics, side_px
 from hgtool.rig import Rig, triple
 
 NAN = float("nan")
@@ -48,10 +48,8 @@ class Target:
 
     @property
     def size_px(self) -> float:
-        """The object's side in pixels: √area when whole, its longest visible extent when cut."""
-        if not self.detected:
-            return NAN
-        return max(self.width, self.height) if self.clipped else math.sqrt(self.area)
+        """The object's side in pixels (:func:`side_px`); NaN when it is not seen."""
+        return side_px(self.width, self.height, self.area, self.clipped) if self.detected else NAN
 
     def inside(self, half_side_px: float) -> bool:
         """Whether the object's centre lies inside the centre square '□' of that half side."""

@@ -25,6 +25,7 @@ from hgtool.arm_model import PIONEER, ArmKinematics
 from hgtool.errors import BadInput
 from hgtool.geometry import arm_kinematics, rig_intrinsics
 from hgtool.log.reader import Recording, read_recording
+from hgtool.pinhole import side_px
 from hgtool.rig import Rig
 
 log = logging.getLogger(__name__)
@@ -140,10 +141,9 @@ def seen(data: dict[str, Any], view: Sequence[str]) -> list[float]:
     seen; its angle 0 where the detector could not tell it: nothing to turn by)."""
     out = []
     for key in view:
-        if key == "size_px":  # as Target.size_px: its side when whole, its extent when cut
-            area = data.get("area") or 0.0
-            value = (max(data["width"], data["height"]) if data.get("clipped") else
-                     float(np.sqrt(area))) if data.get("detected") else None
+        if key == "size_px":  # as Target.size_px
+            value = side_px(data["width"], data["height"], data.get("area") or 0.0,
+                            bool(data.get("clipped"))) if data.get("detected") else None
         elif key == "angle_deg" and data.get("detected") and data.get(key) is None:
             value = 0.0  # seen, but no edge long enough: unknown, not the last one seen
         else:

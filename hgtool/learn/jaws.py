@@ -6,7 +6,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import torch
 
 from hgtool.learn.dataset import Trial
 from hgtool.learn.model import Norm, fit_hold
@@ -33,12 +32,6 @@ def fit_jaws(dtr: LevelData, dva: LevelData, jaws: Jaws, hidden: int, epochs: in
     cross-entropy on whether the jaws are to be closed (:func:`closing`), as a Net whose
     output is the logit."""
     fit = fit_hold(dtr.x, closing(dtr, jaws), dva.x, closing(dva, jaws), hidden, epochs, seed)
-
-    def arr(p: torch.Tensor) -> np.ndarray:
-        return p.detach().numpy().astype(np.float32).astype(float)
-
-    h = fit.net
-    inputs = dtr.x.shape[1]
-    net = Net(arr(h.hidden.weight), arr(h.hidden.bias), arr(h.out.weight), arr(h.out.bias),
-              np.zeros((1, inputs)), Norm(fit.x_mean, fit.x_std, np.zeros(1), np.ones(1)))
+    net = Net(*fit.weights(), np.zeros((1, dtr.x.shape[1])),
+              Norm(fit.x_mean, fit.x_std, np.zeros(1), np.ones(1)))
     return net, fit.epochs

@@ -280,6 +280,14 @@ class HoldFit:
     epochs: int
     val_loss: float
 
+    def weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """w1, b1, w2, b2 as the model file keeps them (float32), in float64 arrays."""
+        def arr(p: torch.Tensor) -> np.ndarray:
+            return p.detach().numpy().astype(np.float32).astype(float)
+
+        n = self.net
+        return arr(n.hidden.weight), arr(n.hidden.bias), arr(n.out.weight), arr(n.out.bias)
+
 
 def fit_hold(x_train: np.ndarray, moves_train: np.ndarray, x_val: np.ndarray,
              moves_val: np.ndarray, hidden: int, epochs: int, seed: int) -> HoldFit:

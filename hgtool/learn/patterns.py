@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hgtool.arm_model import ArmKinematics
+from hgtool.arm_model import fingertip_heights
 from hgtool.learn.dataset import Trial
 
 
@@ -24,11 +24,6 @@ def history_window(theta_n: np.ndarray, t: np.ndarray, history: int) -> np.ndarr
     """θ_n(t), θ_n(t−1), …, θ_n(t−H) for each t (before step 0: θ_n(0)). Shape (len(t), H+1)."""
     idx = np.clip(t[:, None] - np.arange(history + 1)[None, :], 0, None)
     return theta_n[idx]
-
-
-def fingertips_m(theta: np.ndarray, arm: ArmKinematics, table_z: float) -> np.ndarray:
-    """(T, 1) the fingertips' height over the table (m) at poses ``theta`` (T, ≥5)."""
-    return arm.link_frames_batch(np.asarray(theta, dtype=float)[:, :5])[:, -1, 2, 3:4] - table_z
 
 
 def seen_inputs(trial: Trial) -> np.ndarray:
@@ -41,7 +36,8 @@ def seen_inputs(trial: Trial) -> np.ndarray:
     net reading that off six angles closed them at 7)."""
     if trial.task != "grasp":
         return trial.obj
-    return np.hstack([trial.obj, trial.theta, fingertips_m(trial.theta, trial.arm, trial.table_z)])
+    tips = fingertip_heights(trial.theta, trial.arm, trial.table_z)
+    return np.hstack([trial.obj, trial.theta, tips[:, None]])
 
 
 def level_inputs(obj: np.ndarray, next_lower: np.ndarray, theta_n: np.ndarray, t: np.ndarray,

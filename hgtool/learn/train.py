@@ -166,8 +166,8 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     torch.set_num_threads(1)  # tiny nets: threads cost more than they give, and vary results
     val_set = list(val) if val else list(train)
     total = cfg.epochs + cfg.rollout_epochs
-    _, names, view = task_of(train)
-    tips = (train[0].arm, train[0].table_z) if names[-1] == "gripper" else None
+    task, names, view = task_of(train)
+    tips = (train[0].arm, train[0].table_z) if task == "grasp" else None
 
     def fit(x_tr, d_tr, x_va, d_va, seq_tr, seq_va, seed: int):
         result = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed,
@@ -195,7 +195,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                           np.vstack([t.next_theta - t.theta[:-1] for t in val_set]),
                           flat_seqs(shown), flat_seqs(val_shown), cfg.seed)
         return Policy("flat", cfg.history, names, [net], view=view, fingertips=tips), [epochs]
-    jaws = jaws_of(train) if names[-1] == "gripper" else None
+    jaws = jaws_of(train) if task == "grasp" else None
     nets: list[Net] = []
     epochs_run: list[int] = []
     # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels output them
@@ -282,13 +282,7 @@ def fit_hold_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConf
         x_more, m_more = teacher.views(cfg.hold_views, np.random.default_rng([cfg.seed, 0x401D]))
         x_tr, m_tr = np.vstack([x_tr, x_more]), np.concatenate([m_tr, m_more])
     fit = fit_hold(x_tr, m_tr, x_va, m_va, cfg.hidden, cfg.epochs, cfg.seed + 100)
-
-    def arr(p: torch.Tensor) -> np.ndarray:
-        return p.detach().numpy().astype(np.float32).astype(float)
-
-    net = fit.net
-    return Hold(arr(net.hidden.weight), arr(net.hidden.bias), arr(net.out.weight),
-                arr(net.out.bias), fit.x_mean, fit.x_std)
+    return Hold(*fit.weights(), fit.x_mean, fit.x_std)
 
 
 def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial],

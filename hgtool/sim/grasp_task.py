@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hgtool.geometry import gripper_stroke_rad
 from hgtool.guidance.grasp_mapping import (
     GraspAim,
     check_grasp_arm,
@@ -16,7 +17,7 @@ from hgtool.guidance.grasp_mapping import (
     jaws_gap,
     twist_sign,
 )
-from hgtool.joints import deg_to_ticks, servo_params, ticks_to_deg
+from hgtool.joints import deg_to_ticks
 from hgtool.pinhole import to_camera
 from hgtool.sim.camera import OBJECT_THICKNESS_M, SceneObject
 from hgtool.sim.grasp import GraspWorld, Tool
@@ -37,9 +38,7 @@ class Grasping:
         rig = self.rig = world.rig
         check_grasp_arm(world.mount)
         self.world = world
-        gripper = servo_params(rig.arm)[5]
-        ends = sorted(math.radians(ticks_to_deg(v, gripper)) for v in (gripper.min, gripper.max))
-        self.closed_rad, self.open_rad = ends
+        self.closed_rad, self.open_rad = gripper_stroke_rad(rig)
         self.jaws = GraspWorld(rig.grasp, rig.sim.table_z_m, OBJECT_THICKNESS_M,
                                np.random.default_rng([world.seed, 0x6A5]))
         self.hand = GraspHand(rig.operator, rig.grasp, np.random.default_rng([world.seed, 0x4A4D]),

@@ -34,13 +34,11 @@ import numpy as np
 
 from hgtool.arm_model import camera_poses, planar_pose
 from hgtool.drivers.base import deadzone
-from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
-from hgtool.guidance.grasp_mapping import grasp_point_px, tool_in_camera, twist_sign
-from hgtool.guidance.mapping import PlanarMapping
-from hgtool.joints import servo_params, ticks_to_deg
+from hgtool.geometry import gripper_stroke_rad, home_rad, rig_intrinsics, rig_limits, rig_mount
+from hgtool.guidance.grasp_mapping import GraspMapping, grasp_point_px, jaw_axis_yaws, twist_sign
 from hgtool.learn.dataset import Trial
 from hgtool.learn.evaluation import TrialError
-from hgtool.learn.policy import Policy
+from hgtool.learn.policy import Jaws, Policy
 from hgtool.rig import Rig
 from hgtool.sim.grasp_hand import ALIGN_DEG, ALIGN_PX, LIFT_TO_M
 from hgtool.sim.operator import SimOperator
@@ -56,18 +54,17 @@ class GraspTeacher:
         self.rig, g = rig, rig.grasp
         self.mount, self.intrinsics = rig_mount(rig), rig_intrinsics(rig)
         self.limits = rig_limits(rig)
-        self.mapping = PlanarMapping(rig.mapping, self.mount, self.limits)
-        self.person = SimOperator(rig.operator, np.random.default_rng(0), rig.mapping.deadzone)
+        self.table_z = rig.sim.table_z_m
+        # the person's stick's arithmetic: its planar moves, its floor, the jaws' stroke
+        self.mapping = GraspMapping(rig.mapping, g, self.mount, self.limits,
+                                    gripper_stroke_rad(rig), self.table_z, g.grip_button)
         self.dt = 1.0 / rig.camera.fps
-        gripper = servo_params(rig.arm)[5]
-        self.closed, self.open = sorted(math.radians(ticks_to_deg(v, gripper))
-                                        for v in (gripper.min, gripper.max))
+        self.closed, self.open = self.mapping.closed_rad, self.mapping.open_rad
+        self.jaws = Jaws(self.closed, self.open, (self.open - self.closed) / g.grip_rate_s * self.dt)
+        self.person = SimOperator(rig.operator, np.random.default_rng(0), rig.mapping.deadzone)
         home = home_rad(rig)
         self.twist_sign = twist_sign(self.mount, home)
         self.roll = self.mount.arm.roll_joint
-        self.table_z = rig.sim.table_z_m
-        below = float(tool_in_camera(self.mount)[2])  # the camera over the fingertips
-        self.floor_m = self.table_z + g.clearance_m + below  # the camera's lowest height
         self.ceiling_m = planar_pose(home, self.mount).height
 
     def sticks(self, q: np.ndarray, obj: np.ndarray) -> np.ndarray:
@@ -78,13 +75,12 @@ class GraspTeacher:
         g, arm = self.rig.grasp, self.mount.arm
         frames = arm.link_frames_batch(q[:, :5])[:, -1]  # the gripper frame, per state
         tip = frames[:, 2, 3] - self.table_z
-        right = frames[:, :3, :3] @ arm.r_gripper_camera[:, 0]
-        jaw_yaw = np.arctan2(right[:, 1], right[:, 0])
+        jaw_yaw = jaw_axis_yaws(self.mount, frames)
         err = np.degrees(np.remainder(jaw_yaw - obj[:, 3] + math.pi / 4, math.pi / 2) - math.pi / 4)
         cams = camera_poses(q[:, :5], self.mount)
         rel = ((obj[:, :3] - cams[:, :3, 3])[:, None, :] @ cams[:, :3, :3])[:, 0]
         depth = np.maximum(rel[:, 2], 1e-3)
-        judged = self.in_view(obj, cams)
+        judged = self.in_view(rel)
         opening = np.r_[False, np.diff(q[:, 5]) > 1e-6]
         out = np.zeros((len(q), 5))
         for i in range(len(q)):
@@ -124,10 +120,10 @@ class GraspTeacher:
                 out[i] = (x, y, twist, rise, OPEN)
         return out
 
-    def in_view(self, obj: np.ndarray, cams: np.ndarray) -> np.ndarray:
-        """(T,) whether the block's centre is in the image from each camera pose: enough
-        of it to judge how it lies (the detector reads a cut block's angle off an edge)."""
-        rel = ((obj[:, :3] - cams[:, :3, 3])[:, None, :] @ cams[:, :3, :3])[:, 0]
+    def in_view(self, rel: np.ndarray) -> np.ndarray:
+        """(T,) whether the block's centre (``rel``: T×3, in each camera's frame) is in the
+        image: enough of it to judge how it lies (the detector reads a cut block's angle
+        off an edge)."""
         z = np.maximum(rel[:, 2], 1e-3)
         cx, cy = self.intrinsics.center
         u, v = cx + self.intrinsics.f * rel[:, 0] / z, cy + self.intrinsics.f * rel[:, 1] / z
@@ -145,7 +141,8 @@ class GraspTeacher:
         flat[:, self.roll] = 0.0  # the mapping's plane is the camera's with the roll at 0
         z0 = camera_poses(flat, self.mount)[:, 2, 3]
         climb = np.array([deadzone(t, cfg.deadzone) for t in s[:, 3]]) * g.height_rate_m_s * self.dt
-        height = np.clip(z0 + climb, self.floor_m, max(self.ceiling_m, self.floor_m))
+        floor = self.mapping.floor_m
+        height = np.clip(z0 + climb, floor, max(self.ceiling_m, floor))
         nxt = q.copy()
         # from a pose off the mapping's plane (where a policy strays) the mapping's answer
         # jumps back onto it; a person's stick never moves a joint that fast in one step
@@ -156,9 +153,7 @@ class GraspTeacher:
             math.radians(g.roll_rate_deg_s) * self.dt
         nxt[:, self.roll] = np.clip(q[:, self.roll] + turn, self.limits.low[self.roll],
                                     self.limits.high[self.roll])
-        rate = (self.open - self.closed) / g.grip_rate_s * self.dt
-        goal = np.where(s[:, 4] > 0.5, self.closed, self.open)
-        nxt[:, 5] = q[:, 5] + np.clip(goal - q[:, 5], -rate, rate)
+        nxt[:, 5] = self.jaws.move(q[:, 5], s[:, 4] - 0.5)  # toward the target, at its rate
         return nxt
 
     def label(self, trial: Trial) -> Trial:
