@@ -35,6 +35,8 @@ from hgtool.log.writer import Image, Item, McapLog
 from hgtool.pinhole import Intrinsics
 from hgtool.rig import Rig
 
+# in virtual time, how far (ticks) the writer may fall behind the loop: a second of frames
+DRAIN_TICKS = 30
 STAGES = ("capture", "detect", "guidance", "force_write", "joystick_read", "arm_write", "log",
           "view")
 WORK_STAGES = STAGES[1:]
@@ -183,8 +185,10 @@ class Loop:
         self.log.put([(topic, t_ns, message)])
 
     def tick(self) -> Tick:
-        pc = time.perf_counter_ns
-        if self.clock.virtual:
+        # in virtual time the writer works beside the loop on the other core, so a tick's
+        # work is this thread's CPU time (a wait for the interpreter lock is not work)
+        pc = time.thread_time_ns if self.clock.virtual else time.perf_counter_ns
+        if self.clock.virtual and self.ticks % DRAIN_TICKS == 0:
             self.log.drain()
         c0 = pc()
         frame = self.camera.read()

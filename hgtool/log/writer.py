@@ -179,7 +179,8 @@ class McapLog:
         # also hand each encoded message to this (topic, log time, bytes), on the writer
         # thread: the live stream to the Foxglove app (hgtool.log.foxglove_live)
         self.mirror: Callable[[str, int, bytes], None] | None = None
-        self.error: BaseException | None = None  # the session must stop (see _run)
+        self._error: BaseException | None = None  # the session must stop (see _run)
+        self._told: BaseException | None = None  # what `error` says in virtual time
         self._broken = False  # nothing more can be written
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
@@ -202,14 +203,22 @@ class McapLog:
         except queue.Full:
             self.dropped += len(batch)
 
+    @property
+    def error(self) -> BaseException | None:
+        """Why the session must stop (a full disk, a failed write, a message that could not
+        be encoded), or None. With hardware, as soon as the writer knows; in virtual time,
+        as of the last :meth:`drain`, so that the tick a run stops at is the seed's alone."""
+        return self._told if self._blocking else self._error
+
     def drain(self) -> None:
         """Wait until the writer has written everything queued.
 
-        Virtual-time runs call this between ticks: with hardware the writer works in the
-        frame's idle time, and in virtual time there is no idle time, so without it the
-        writer would compete with the loop for the CPU and the interpreter lock.
+        Virtual-time runs call this every so many ticks: the writer then works beside the
+        loop (on the other core) but never falls more than those ticks behind, so memory
+        stays bounded, and a writer's error reaches the loop at a tick the seed decides.
         """
         self._queue.join()
+        self._told = self._error
 
     def _run(self) -> None:
         # chunks close every flush_s: of wall time with hardware (a crash loses no more);
@@ -248,10 +257,10 @@ class McapLog:
                 elif time.monotonic() - last_flush >= self._flush_s:
                     self._writer.flush()
                     last_flush = time.monotonic()
-                if self._file.full is not None and self.error is None:
-                    self.error = self._file.full  # written so far, but the disk is full: stop
+                if self._file.full is not None and self._error is None:
+                    self._error = self._file.full  # written so far, but the disk is full: stop
             except BaseException as exc:  # the disk, or a bad message: the loop decides
-                self.error, self._broken = exc, True
+                self._error, self._broken = exc, True
                 log.error("recording failed: %s", exc)
             finally:
                 if batch is not None:
@@ -273,8 +282,8 @@ class McapLog:
                 why = f"a {topic} message could not be recorded ({exc}); the session stops"
                 log.error("recording: %s", why)
                 out.append(("/log", t_ns, encode(t_ns, log_message(t_ns, "error", why))))
-                if self.error is None:
-                    self.error = RunFault(f"recording: {why}")
+                if self._error is None:
+                    self._error = RunFault(f"recording: {why}")
         return out
 
     def _mirror(self, encoded: list[tuple[str, int, bytes]]) -> None:
@@ -300,6 +309,7 @@ class McapLog:
         try:
             self._writer.close()
         except BaseException as exc:
-            self.error = self.error or exc
+            self._error = self._error or exc
         finally:
+            self._told = self._error
             self._file.close()
