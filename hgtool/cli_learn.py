@@ -211,7 +211,8 @@ def replay(
     """
     from hgtool.bench.figures import figure_replay
     from hgtool.learn.policy import load_policy
-    from hgtool.replay import check_trained_rig, live
+    from hgtool.replay import check_trained_rig
+    from hgtool.replay_live import live
     from hgtool.replay import dry_run as run_dry
     from hgtool.rig import load_rig
 

@@ -31,7 +31,7 @@ from hgtool.log.schemas import (
     stamp,
     view_annotations,
 )
-from hgtool.log.writer import Image, Item, McapLog
+from hgtool.log.writer import Image, Item, RunLog
 from hgtool.pinhole import Intrinsics
 from hgtool.rig import Rig
 
@@ -135,7 +135,7 @@ class Loop:
     ``disturb`` (added to what the arm receives, not to what is logged as commanded)."""
 
     def __init__(self, rig: Rig, camera: Camera, haptics: Haptics, arm: Arm, clock: Clock,
-                 log: McapLog, intrinsics: Intrinsics, mount: CameraMount, limits: JointLimits,
+                 log: RunLog, intrinsics: Intrinsics, mount: CameraMount, limits: JointLimits,
                  gripper_rad: float, truth: Callable[[], Callable[[], dict[str, Any]]] | None = None,
                  *, detector: Detector | None = None, guidance: DividedForceGuidance | None = None,
                  controller: Controller | None = None,

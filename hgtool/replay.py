@@ -15,28 +15,30 @@ from __future__ import annotations
 import math
 import shlex
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
 from hgtool.errors import BadInput, RunFault
 from hgtool.geometry import rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.mapping import make_mapping
-from hgtool.learn.dataset import Trial, camera_geometry, load_trials
+from hgtool.learn.dataset import TOPICS as DATASET_TOPICS
+from hgtool.learn.dataset import Trial, camera_geometry, load_trials, trials_in
 from hgtool.learn.evaluation import TrialError, Yardsticks, ee_path, ee_path_mm, final_error
 from hgtool.learn.policy import Policy
-from hgtool.log.reader import read_recording
+from hgtool.log.memory import MemoryLog
+from hgtool.log.reader import Recording, read_recording
 from hgtool.log.series import trial_truth
-from hgtool.policy_controller import JOINTS, PolicyController, ReplayPresenter, pick_gates
+from hgtool.policy_controller import PolicyController, ReplayPresenter
 from hgtool.rig import PlaceCfg, Rig
-from hgtool.session import Hooks, NotConfirmed, RecordOptions, RecordResult, Session
+from hgtool.session import Hooks, RecordOptions, RecordResult, Session
 from hgtool.trials import Judgement, judge, resolve_places
 from hgtool.visual_servo import VisualServo
 
+JUDGED_TOPICS = ("/trial", "/sim/truth")  # what judging a run by truth reads
 LAST_S = 0.5  # a fixed-length replay succeeds if the object is in '□' over its last 0.5 s
 PLACES_SECONDS = 5.0  # how long each replay at a new place runs (``--steps`` overrides)
 
@@ -163,10 +165,11 @@ def draw_new_places(rig: Rig, taken: Sequence[Sequence[float]], count: int,
     raise BadInput(f"--places {count}: only {len(fresh)} places found away from the training ones")
 
 
-def judged(rig: Rig, recording: Path, last_s: float = LAST_S) -> dict[int, Judgement]:
-    """Every trial of a simulated recording by its number, judged by where the object
-    truly projected (``/sim/truth``), not by what the detector made of it."""
-    rec = read_recording(recording, topics=["/trial", "/sim/truth"])
+def judged(rig: Rig, recording: Path | Recording, last_s: float = LAST_S) -> dict[int, Judgement]:
+    """Every trial of a simulated recording (a file, or one read) by its number, judged by
+    where the object truly projected (``/sim/truth``), not by what the detector made of it."""
+    rec = recording if isinstance(recording, Recording) else \
+        read_recording(recording, topics=JUDGED_TOPICS)
     return {index: judge(t_s, offsets, rig.vision.center_area_px, rig.trials.hold_s, last_s)
             for index, t_s, offsets in trial_truth(rec)}
 
@@ -197,40 +200,50 @@ CONTROLLERS = ("model", "visual-servo")
 
 def run_at(rig: Rig, places: list[PlaceCfg], out: Path, *, seed: int, steps: list[int] | None,
            controller: ControllerFactory | None = None,
-           command: str | None = None, task: str = "center") -> RecordResult:
+           command: str | None = None, task: str = "center",
+           memory: MemoryLog | None = None) -> RecordResult:
     """A dry run at ``places``: ``controller`` drives the simulated arm (``None``: the
     simulated person, guided, as in a recording), for ``steps`` frames a trial (``None``:
-    each trial as the person's protocol ends it), at the ``task``."""
+    each trial as the person's protocol ends it), at the ``task``; recorded to ``out``, or
+    kept in ``memory`` instead (``out`` then only names it)."""
     opts = RecordOptions(out=out, trials=len(places), guidance="off" if controller else "on",
                          seed=seed, command=command or shlex.join(["hgtool", *sys.argv[1:]]),
                          task=task)
     hooks = Hooks(controller=controller,
                   presenter=(lambda s: ReplayPresenter(s.world)) if controller else None,
-                  places=places, steps=steps)
+                  places=places, steps=steps,
+                  log=None if memory is None else memory.opened)
     return Session(rig, opts, hooks=hooks).run()
 
 
 def judged_at(rig: Rig, places: list[PlaceCfg], steps: int, seed: int,
               controller: ControllerFactory | None, command: str) -> Outcomes:
-    """Run at ``places`` for ``steps`` frames each (in a temporary file) and judge them."""
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "run.mcap"
-        result = run_at(rig, places, out, seed=seed, steps=[steps] * len(places),
-                        controller=controller, command=command)
-        if result.fault:
-            raise RunFault(f"{command}: {result.fault}")
-        return Outcomes(list(judged(rig, out).values()))
+    """Run at ``places`` for ``steps`` frames each (kept in memory) and judge them."""
+    memory = MemoryLog(JUDGED_TOPICS)
+    result = run_at(rig, places, Path("run.mcap"), seed=seed, steps=[steps] * len(places),
+                    controller=controller, command=command, memory=memory)
+    if result.fault:
+        raise RunFault(f"{command}: {result.fault}")
+    return Outcomes(list(judged(rig, memory.recording()).values()))
 
 
-def replay_at(rig: Rig, spots: list[PlaceCfg], lengths: list[int] | None, out: Path,
+def replay_at(rig: Rig, spots: list[PlaceCfg], lengths: list[int] | None, out: Path | None,
               drive: ControllerFactory, seed: int,
               taught: Sequence[Trial] = ()) -> tuple[list[ReplayTrial], str | None]:
-    """``drive`` at ``spots`` for ``lengths`` frames each (recorded to ``out``): each
-    trial judged by truth, and, for the ``taught`` trials it replays, its end against the
-    person's (the paper's figure, closed loop)."""
-    result = run_at(rig, spots, out, seed=seed, steps=lengths, controller=drive)
-    verdicts = judged(rig, out) if lengths is not None else {}
-    learned = {t.index: t for t in load_trials([out], include_failed=True)[0]}
+    """``drive`` at ``spots`` for ``lengths`` frames each (recorded to ``out``; None: kept
+    in memory): each trial judged by truth, and, for the ``taught`` trials it replays, its
+    end against the person's (the paper's figure, closed loop)."""
+    topics = sorted({*JUDGED_TOPICS, *DATASET_TOPICS})
+    if out is None:
+        memory = MemoryLog(topics)
+        result = run_at(rig, spots, Path("replay.mcap"), seed=seed, steps=lengths,
+                        controller=drive, memory=memory)
+        rec = memory.recording()
+    else:
+        result = run_at(rig, spots, out, seed=seed, steps=lengths, controller=drive)
+        rec = read_recording(out, topics=topics)
+    verdicts = judged(rig, rec) if lengths is not None else {}
+    learned = {t.index: t for t in trials_in(rec, include_failed=True)[0]}
     trials = []
     for i, r in enumerate(result.trials):
         lt = learned.get(i)
@@ -258,9 +271,8 @@ def closed_loop_errors(policy: Policy, rig: Rig, taught: Sequence[Trial],
              for t in taught if t.object_place is not None]
     if len(spots) != len(taught) or not taught:
         return []
-    with tempfile.TemporaryDirectory() as tmp:
-        trials, fault = replay_at(rig, spots, [t.steps for t in taught], Path(tmp) / "held.mcap",
-                                  policy_controller(policy, rig), seed, taught)
+    trials, fault = replay_at(rig, spots, [t.steps for t in taught], None,
+                              policy_controller(policy, rig), seed, taught)
     if fault:
         raise RunFault(f"the held-out trials' dry run failed: {fault}")
     return [TrialError(t.source, t.index, r.final_mm, r.final_pct, ee_path_mm(t))
@@ -337,63 +349,3 @@ def dry_run(policy: Policy | None, rig: Rig, out: Path, *, recording: Path | Non
             res.baseline = judged_at(rig, spots, lengths[0], seed, visual_servo(rig), command)
         res.train_places = len(trained_places(policy)) if policy is not None else None
     return res
-
-
-def plan_text(session: Session, policy: Policy, model: str, speed: float) -> str:
-    rig = session.rig
-    lim = session.limits
-    joints = ", ".join(f"{n} {math.degrees(lo):.0f}..{math.degrees(hi):.0f}°"
-                       for n, lo, hi in zip(JOINTS, lim.low, lim.high, strict=True))
-    deadman = rig.joystick.deadman_button or "none"
-    return (f"replay {model} ({policy.arch}, H={policy.history}) on {rig.name}: arm "
-            f"{session.sources['arm']}, speed ×{speed}, limits (from the arm) {joints}; "
-            f"deadman {deadman}; at the end: {rig.arm.at_exit}")
-
-
-def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: float = 0.5,
-         confirm: Callable[[str], bool], say: Callable[[str], None] | None = None,
-         steps: int | None = None, sim: bool = False, camera: str | None = None,
-         joystick: str | None = None, arm_port: str | None = None,
-         arm_protocol: str | None = None, baud: int | None = None,
-         place: tuple[float, float] | None = None, seed: int = 0, view: bool | None = None,
-         view_port: int = 8090, view_host: str = "127.0.0.1",
-         foxglove: tuple[str, int] | None = None, task: str = "center") -> ReplayResult:
-    """Replay on the rig's arm and camera, closed loop, behind the safety gates: the plan
-    is confirmed before the arm is powered, the move to the start is slow, the model runs
-    only while the deadman is held, and any fault holds then stops or parks the arm.
-    ``foxglove``: (host, port) to stream the replay's topics live to the Foxglove app.
-    ``task`` grasp: a picking model, with the jaws' and the floor's gates too, for
-    ``steps`` frames or till lifted (the simulated camera: lifting is its truth's to say)."""
-    grasp = task == "grasp"
-    opts = RecordOptions(out=out, trials=1, guidance="off", seed=seed, sim=sim, camera=camera,
-                         joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
-                         baud=baud, speed=speed, ramp_deg_s=10.0 * speed, say=say,
-                         view=view, view_port=view_port, view_host=view_host,
-                         foxglove_host=foxglove[0] if foxglove else "127.0.0.1",
-                         foxglove_port=foxglove[1] if foxglove else None,
-                         command=shlex.join(["hgtool", *sys.argv[1:]]), task=task)
-    spot = PlaceCfg(x_m=place[0], y_m=place[1]) if place else rig.trials.places[0]
-    deadman = rig.joystick.deadman_button or None
-    hooks = Hooks(
-        controller=lambda s: PolicyController(policy, s.limits, deadman=deadman,
-                                              measured=lambda: s.arm.state().positions,
-                                              lost_s=0.5, fps=rig.camera.fps,
-                                              max_step_rad=max_step_rad(rig),
-                                              **(pick_gates(s.grasp_mapping(), s.mount.arm, rig)
-                                                 if grasp else {})),
-        presenter=lambda s: ReplayPresenter(
-            s.world if s.sources["camera"] == "sim" else None, say, deadman,
-            s.world.operator if s.world and s.sources["joystick"] == "sim" else None),
-        places=[spot], steps=[steps] if steps else None,
-        confirm=lambda s: confirm(plan_text(s, policy, model, speed)))
-    session = Session(rig, opts, hooks=hooks)
-    try:
-        result = session.run()
-    except NotConfirmed:
-        return ReplayResult("live", None, [], fault=None)
-    # the model's steps (none while the deadman was up)
-    ran = cast(PolicyController, result.controller).steps
-    trials = [ReplayTrial("live", bool(t.lifted) if grasp else t.centered,
-                          t.time_to_lift_ms if grasp else t.time_ms, ran,
-                          reached=bool(t.lifted) if grasp else t.centered) for t in result.trials]
-    return ReplayResult("live", out, trials, fault=result.fault, task=task)

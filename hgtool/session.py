@@ -27,7 +27,7 @@ from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.log import files
-from hgtool.log.writer import McapLog
+from hgtool.log.writer import McapLog, RunLog
 from hgtool.loop import Disturbance, Loop, Teleop, Tick, percentile
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.faults import Faults, SimDisk
@@ -118,17 +118,23 @@ def check_out(path: Path) -> None:
     files.check_new(path, forceable=False)
 
 
-def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock, disk: Any = None,
-             arm_step: Sequence[float] | None = None) -> McapLog:
-    """The recording, with its metadata: the version, the rig file, the command, the seed,
-    and the arm's finest step per joint (``joint_step_rad``, where the arm tells it)."""
-    check_out(path)
+def log_metadata(rig: Rig, opts: RecordOptions,
+                 arm_step: Sequence[float] | None = None) -> dict[str, str]:
+    """What a recording says of itself: the version, the rig file, the command, the seed, and
+    the arm's finest step per joint (``joint_step_rad``, where the arm tells it)."""
     metadata = {"version": __version__, "config": rig.to_toml(), "command": opts.command,
                 "seed": str(opts.seed)}
     if arm_step is not None:
         metadata["joint_step_rad"] = json.dumps([float(s) for s in arm_step])
+    return metadata
+
+
+def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock, disk: Any = None,
+             arm_step: Sequence[float] | None = None) -> McapLog:
+    """The recording, with its metadata (:func:`log_metadata`)."""
+    check_out(path)
     try:
-        return McapLog(path, metadata, blocking=clock.virtual, disk=disk)
+        return McapLog(path, log_metadata(rig, opts, arm_step), blocking=clock.virtual, disk=disk)
     except OSError as exc:
         raise BadInput(f"{path}: cannot create the recording: {exc.strerror}") from None
 
@@ -143,6 +149,9 @@ class Hooks:
     places: list[PlaceCfg] | None = None
     steps: list[int] | None = None  # per trial: run exactly this many frames
     confirm: Callable[[Any], bool] | None = None  # given the session (arm open, limits read): go on?
+    # what the run logs to instead of the MCAP file: given the file's name and metadata
+    # (a dry run that only its caller reads: hgtool.log.memory.MemoryLog)
+    log: Callable[[Path, dict[str, str]], Any] | None = None
 
 
 class NotConfirmed(Exception):
@@ -225,8 +234,10 @@ class Session:
             self.foxglove = devices.open_foxglove(self.opts)
             disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
                 self.faults.at else None
-            log_file = open_log(self.opts.out, self.rig, self.opts, self.clock, disk,
-                                self.arm.step_rad if isinstance(self.arm, HasServoStep) else None)
+            step = self.arm.step_rad if isinstance(self.arm, HasServoStep) else None
+            log_file: RunLog = self.hooks.log(self.opts.out, log_metadata(self.rig, self.opts, step)) \
+                if self.hooks.log is not None else \
+                open_log(self.opts.out, self.rig, self.opts, self.clock, disk, step)
         except BaseException:
             with signals.deferred(self.opts.say):
                 for device in reversed(opened):
@@ -287,7 +298,7 @@ class Session:
             result.fault = f"{self.opts.out}: recording failed: {log_file.error}"
         return result
 
-    def _shutdown(self, loop: Loop, log_file: McapLog, fault: str | None) -> None:
+    def _shutdown(self, loop: Loop, log_file: RunLog, fault: str | None) -> None:
         """Force to zero, arm held, then the rig file's ending; each step runs even if an
         earlier one fails (a device may be the reason we are here)."""
         t = self.clock.now()

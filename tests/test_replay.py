@@ -20,8 +20,9 @@ from hgtool.learn.policy import Policy
 from hgtool.learn.train import TrainConfig, train_model
 from hgtool.log.reader import read_recording
 from hgtool.log.schemas import TOPICS
-from hgtool.replay import PolicyController, dry_run, live
-from hgtool.rig import Rig
+from hgtool.replay import PolicyController, dry_run
+from hgtool.replay_live import live
+from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import RecordOptions, Session
 from hgtool.sim.pty_arm import P2OSController
 from hgtool.sim.teacher import simulated_person
@@ -165,6 +166,33 @@ def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
     assert len(replayed.topic("/camera/image")) >= taught.steps
     figure_replay(result.trials, tmp_path / "replay.png")
     assert (tmp_path / "replay.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_run_kept_in_memory_reads_back_as_its_file_does(model_and_recording, tmp_path):
+    """The held-out evaluation keeps its dry run in memory (log.memory.MemoryLog): the
+    trials and the judgements must be those the same run's file gives."""
+    from hgtool.learn.policy import load_policy
+    from hgtool.replay import closed_loop_errors, policy_controller, replay_at
+
+    model, rec = model_and_recording
+    policy, rig = load_policy(model), Rig()
+    taught = load_trials([rec])[0][:3]
+    spots = [PlaceCfg(x_m=t.object_place[0], y_m=t.object_place[1], yaw_deg=t.object_place[2])
+             for t in taught]
+    steps = [t.steps for t in taught]
+    on_file, _ = replay_at(rig, spots, steps, tmp_path / "run.mcap", policy_controller(policy, rig),
+                           3, taught)
+    in_memory, _ = replay_at(rig, spots, steps, None, policy_controller(policy, rig), 3, taught)
+
+    def seen(trials):
+        return [(t.centered, t.time_ms, t.reached, t.steps, t.final_mm, t.final_pct,
+                 t.learned_xy.tolist()) for t in trials]
+
+    assert seen(in_memory) == seen(on_file)
+    assert all(t.final_mm >= 0 for t in in_memory)
+    assert not (tmp_path / "replay.mcap").exists()  # nothing written beside it
+    errors = closed_loop_errors(policy, rig, taught, 3)
+    assert [e.final_mm for e in errors] == [t.final_mm for t in on_file]
 
 
 def test_open_loop_and_new_places(model_and_recording, tmp_path):

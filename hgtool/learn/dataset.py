@@ -243,6 +243,17 @@ def _cut(rec: Recording, start, end, cmd_t, theta_all, tgt_t, obj_all,
                  t_ns, obj_all[k], theta_all[lo:hi], place, truth=along)
 
 
+def trials_in(rec: Recording, include_failed: bool = False) -> tuple[list[Trial], Rig | None]:
+    """The trials of a recording read (:func:`trials_of`), on the arm and table of the rig
+    its metadata holds, and that rig (None if it holds none)."""
+    got = trials_of(rec, include_failed)
+    rig = rig_file.rig_in_metadata(rec.metadata, str(rec.path))
+    if rig is not None:
+        arm = arm_kinematics(rig.arm)
+        got = [replace(t, arm=arm, table_z=rig.sim.table_z_m) for t in got]
+    return got, rig
+
+
 def load_trials(paths: Sequence[Path | str],
                 include_failed: bool = False) -> tuple[list[Trial], list[Source]]:
     """Every (successful, by default) trial of the recordings, and where they came from."""
@@ -254,11 +265,7 @@ def load_trials(paths: Sequence[Path | str],
             span = (rec.messages[-1].log_time - rec.messages[0].log_time) / 1e9 if rec.messages else 0
             log.warning("%s was cut short: using its %d complete messages (%.1f s)", path,
                         len(rec.messages), span)
-        got = trials_of(rec, include_failed)
-        rig = rig_file.rig_in_metadata(rec.metadata, str(path))
-        if rig is not None:
-            arm = arm_kinematics(rig.arm)
-            got = [replace(t, arm=arm, table_z=rig.sim.table_z_m) for t in got]
+        got, rig = trials_in(rec, include_failed)
         trials.extend(got)
         sources.append(Source(str(path), sha256(path), len(got), rec.complete, rig))
     if not trials:

@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import cv2
 import numpy as np
@@ -127,6 +127,26 @@ Encodable = dict[str, Any] | Image | Callable[[], dict[str, Any]]
 Payload = Encodable | bytes
 Item = tuple[str, int, Payload]
 _STOP = object()
+
+
+class RunLog(Protocol):
+    """What a session logs to: :class:`McapLog` (the file), or a log kept in memory for a
+    dry run that only its caller reads (:class:`hgtool.log.memory.MemoryLog`)."""
+
+    dropped: int
+    encode_us: list[float]
+    write_us: list[float]
+    mirror_us: list[float]
+    mirror: Callable[[str, int, bytes], None] | None
+
+    @property
+    def error(self) -> BaseException | None: ...
+
+    def put(self, items: Iterable[Item]) -> None: ...
+
+    def drain(self) -> None: ...
+
+    def close(self) -> None: ...
 
 
 def encode(t_ns: int, payload: Encodable) -> bytes:
