@@ -225,8 +225,8 @@ def bench_learning(
         references,
     )
     from hgtool.bench.learning import guidance_effect as effect
+    from hgtool.learn.config import TrainConfig
     from hgtool.learn.dataset import load_trials
-    from hgtool.learn.train import TrainConfig
     from hgtool.rig import load_rig
 
     base = TrainConfig(history=history, hidden=hidden, epochs=epochs,

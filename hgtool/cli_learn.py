@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import typer
 
@@ -70,6 +70,15 @@ def train(
         "of the model driving the simulated rig at the training places and the person "
         "labelling where it went (default: 3 for grasp recordings, none for centring).")
     ] = None,
+    max_samples: Annotated[int, typer.Option(
+        "--max-samples", min=0, help="The most steps each net is fitted on, a seeded random "
+        "choice of them beyond that (0: all). Keeps training time flat as trials grow; a "
+        "net of a few hundred weights learns no more from more.")] = 16_384,
+    workers: Annotated[str, typer.Option(
+        "--workers", help="Processes beside this one for the fits that do not wait for one "
+        "another and the held-out trials' dry runs: a number (0: none), or auto (one per "
+        "core, at most 2, for recordings of 16 MB or more). The model is the same either "
+        "way.")] = "auto",
     as_json: JsonOpt = False,
 ) -> None:
     """Learn the commanded joint-angle sequence with the paper's hierarchical network.
@@ -78,7 +87,8 @@ def train(
     hierarchy's sixth level decides whether the jaws close, and every level also sees the
     object's size and angle and the arm's pose (replay it with --task grasp).
     """
-    from hgtool.learn.train import TrainConfig, train_model
+    from hgtool.learn.config import TrainConfig
+    from hgtool.learn.train import train_model
     from hgtool.sim.teacher import simulated_person
 
     if arch not in ("hierarchical", "flat"):
@@ -89,12 +99,22 @@ def train(
                       rollout_epochs=rollout_epochs, val_fraction=val_fraction, seed=seed,
                       teacher_forcing=teacher_forcing, include_failed=include_failed,
                       settle_steps=settle_steps, teacher=teacher, cut_idle=cut_idle,  # type: ignore[arg-type]
-                      hold=hold, dagger_rounds=dagger_rounds)
+                      hold=hold, dagger_rounds=dagger_rounds, max_samples=max_samples or None,
+                      workers=worker_count(workers))
     with ui.level_progress() as progress:
         report = train_model(recordings, cfg, out, progress, ask=simulated_person)
     ui.print_train_report(report)
     if as_json:
         ui.print_json(report.to_json())
+
+
+def worker_count(value: str) -> int | Literal["auto"]:
+    """``--workers``: auto, or a count of 0 to 8."""
+    if value == "auto":
+        return "auto"
+    if not value.isdigit() or int(value) > 8:
+        raise BadInput(f"--workers: expected auto or a count from 0 to 8, got {value!r}")
+    return int(value)
 
 
 def _xy(value: str | None, option: str) -> tuple[float, float] | None:
@@ -212,8 +232,8 @@ def replay(
     from hgtool.bench.figures import figure_replay
     from hgtool.learn.policy import load_policy
     from hgtool.replay import check_trained_rig
-    from hgtool.replay_live import live
     from hgtool.replay import dry_run as run_dry
+    from hgtool.replay_live import live
     from hgtool.rig import load_rig
 
     rig = load_rig(config)

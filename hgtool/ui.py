@@ -15,7 +15,7 @@ from rich.table import Table
 from rich.text import Text
 
 if TYPE_CHECKING:  # only for the annotations: the commands import what they run
-    from hgtool.learn.train import Report
+    from hgtool.learn.report import Report
     from hgtool.log.inspection import Inspection
     from hgtool.replay import ReplayResult
     from hgtool.replay_grasp import GraspReplay
@@ -106,7 +106,7 @@ class level_progress:
     """A rich progress bar per level of the network while it trains."""
 
     def __enter__(self) -> Any:
-        from hgtool.learn.train import Progress as Callbacks
+        from hgtool.learn.config import Progress as Callbacks
 
         self.bars = Progress(TextColumn("{task.description:<22}"), BarColumn(),
                              MofNCompleteColumn(), TextColumn("{task.fields[note]}"),

@@ -133,7 +133,7 @@ def test_bench_loop_with_a_foxglove_client(capsys):
 
 def test_replay_bench_runs_the_whole_pipeline():
     from hgtool.bench.replay import run_pipeline, summary
-    from hgtool.learn.train import TrainConfig
+    from hgtool.learn.config import TrainConfig
 
     steps: list[str] = []
     runs = run_pipeline(Rig(), [4], [1, 2], trials=8, places=8, new_places=2,

@@ -13,12 +13,14 @@ from safetensors.numpy import save_file
 from hgtool.bench.learning import ONE_SEQUENCE, one_sequence
 from hgtool.errors import BadInput
 from hgtool.learn import model as model_mod
+from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import load_trials, settled
 from hgtool.learn.evaluation import ee_path, final_errors
+from hgtool.learn.levels import fit_policy
 from hgtool.learn.model import Norm, fit_net
 from hgtool.learn.patterns import level_samples
 from hgtool.learn.policy import Net, Policy, load_policy, one_step_level, save_policy
-from hgtool.learn.train import TrainConfig, fit_policy, learn, split_trials, train_model
+from hgtool.learn.train import learn, split_trials, train_model
 from hgtool.log.schemas import joint_states
 from hgtool.log.writer import McapLog
 from hgtool.rig import Rig
@@ -151,7 +153,7 @@ def test_lower_levels_train_on_the_trained_levels_outputs(sim_trials, monkeypatc
         seen.append(x_tr.copy())
         return real(x_tr, *a, **k)
 
-    monkeypatch.setattr("hgtool.learn.train.fit_net", spy)
+    monkeypatch.setattr("hgtool.learn.levels.fit_net", spy)
     train, val = split_trials(trials, 0.2, 0)
     cfg = TrainConfig(epochs=20, rollout_epochs=5, hidden=8, teacher_forcing=False)
     policy, _ = fit_policy(train, val, cfg)
@@ -294,6 +296,23 @@ def test_same_seed_same_weights(sim_trials, tmp_path):
     train_model([path], SMALL, tmp_path / "a.safetensors", ask=simulated_person)
     train_model([path], SMALL, tmp_path / "b.safetensors", ask=simulated_person)
     assert (tmp_path / "a.safetensors").read_bytes() == (tmp_path / "b.safetensors").read_bytes()
+
+
+def test_the_same_model_from_worker_processes_as_from_this_one(sim_trials, tmp_path):
+    """With the person as teacher the levels, the hold net and the held-out runs are jobs
+    for workers (learn.workers): spawned or not, the file must be the same, byte for byte."""
+    from dataclasses import replace
+
+    path, _ = sim_trials
+    cfg = replace(SMALL, epochs=40)
+    here = train_model([path], replace(cfg, workers=0), tmp_path / "here.safetensors",
+                       ask=simulated_person)
+    there = train_model([path], replace(cfg, workers=2), tmp_path / "there.safetensors",
+                        ask=simulated_person)
+    assert here.teacher == "person" and here.final_mode == "closed loop"
+    assert [e.final_mm for e in there.final] == [e.final_mm for e in here.final]
+    assert (tmp_path / "here.safetensors").read_bytes() == \
+        (tmp_path / "there.safetensors").read_bytes()
 
 
 def test_flat_baseline_trains_through_the_same_pipeline(sim_trials, tmp_path):

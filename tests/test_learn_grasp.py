@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 from conftest import run_cli
 
+from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import GRASP_JOINTS, GRASP_VIEW, load_trials, recorded_rig
 from hgtool.learn.jaws import closing, jaws_of
 from hgtool.learn.policy import Jaws, load_policy
-from hgtool.learn.train import TrainConfig, train_model
+from hgtool.learn.train import train_model
 from hgtool.rig import load_rig
 from hgtool.sim.grasp_teacher import GraspTeacher
 from hgtool.sim.teacher import simulated_person

@@ -15,9 +15,10 @@ from hgtool.drivers.base import JoystickState
 from hgtool.errors import RunFault
 from hgtool.geometry import home_rad, rig_limits
 from hgtool.guidance.vision import NOT_FOUND, Target
+from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import load_trials
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import TrainConfig, train_model
+from hgtool.learn.train import train_model
 from hgtool.log.reader import read_recording
 from hgtool.log.schemas import TOPICS
 from hgtool.replay import PolicyController, dry_run

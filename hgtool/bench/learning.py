@@ -27,10 +27,11 @@ from typing import Any
 import numpy as np
 
 from hgtool.errors import RunFault
+from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import Source, Trial, load_trials, recorded_rig
 from hgtool.learn.evaluation import TrialError, Yardsticks
 from hgtool.learn.policy import Policy
-from hgtool.learn.train import TrainConfig, split_trials, teach
+from hgtool.learn.train import split_trials, teach
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.teacher import simulated_person
 

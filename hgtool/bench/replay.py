@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from hgtool.errors import RunFault
+from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import load_trials
 from hgtool.learn.policy import load_policy
-from hgtool.learn.train import TrainConfig, train_on
+from hgtool.learn.train import train_on
 from hgtool.replay import dry_run
 from hgtool.rig import Rig
 from hgtool.session import RecordOptions, Session

@@ -113,6 +113,20 @@ class BestWeights:
                 p.copy_(saved)
 
 
+def sampled(most: int | None, seed: int, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    """At most ``most`` rows of the arrays (the same rows of each, in their order), a seeded
+    random choice; all of them when there are no more than that (or ``most`` is None).
+
+    Full-batch L-BFGS costs in proportion to the samples, and a net of a few hundred
+    weights has learnt what it can from some ten thousand of them: beyond that, more
+    trials make a fit slower, not better, unless it samples them."""
+    n = len(arrays[0])
+    if most is None or n <= most:
+        return arrays
+    rows = np.sort(np.random.default_rng([seed, 0x5A3]).choice(n, most, replace=False))
+    return tuple(a[rows] for a in arrays)
+
+
 LBFGS_CHUNK = 20  # iterations between looks at the held-out loss
 WEIGHT_DECAY = 1e-4  # a little L2 on the trained weights: full-batch fits do not stop on their own
 
@@ -125,6 +139,7 @@ def lbfgs(net: nn.Module, train_loss: Callable[[], torch.Tensor],
     and stopping when ``patience`` chunks in a row bring no progress. The data are small
     (thousands of steps, a few dozen weights per input): every step sees all of them, the
     result does not depend on a batch order, and it takes a fraction of a second."""
+    torch.set_num_threads(1)  # the same sums in every process (see warm_up)
     params = [p for p in net.parameters() if p.requires_grad]
     opt = torch.optim.LBFGS(params, lr=1.0, max_iter=LBFGS_CHUNK, history_size=20,
                             line_search_fn="strong_wolfe")
@@ -151,11 +166,22 @@ def lbfgs(net: nn.Module, train_loss: Callable[[], torch.Tensor],
     return best, done
 
 
+def warm_up() -> None:
+    """Pay torch's one-time costs before the first fit: one thread per process (tiny nets:
+    threads cost more than they give, and vary results), and the import that an optimizer's
+    first use makes (torch._dynamo, about 1 s)."""
+    torch.set_num_threads(1)
+    torch.optim.LBFGS([torch.zeros(1, requires_grad=True)])
+
+
 def fit_net(x_train: np.ndarray, d_train: np.ndarray, x_val: np.ndarray, d_val: np.ndarray,
             hidden: int, epochs: int, seed: int,
-            on_epoch: Callable[[int], None] | None = None) -> FitResult:
+            on_epoch: Callable[[int], None] | None = None,
+            max_samples: int | None = None) -> FitResult:
     """Train one net on steps ``d`` = next − current angle (at most ``epochs`` L-BFGS
-    iterations over all of them), stopping early on ``x_val``."""
+    iterations over all of them, or over ``max_samples`` of them: :func:`sampled`),
+    stopping early on ``x_val``."""
+    x_train, d_train = sampled(max_samples, seed, x_train, d_train)
     norm = Norm.fit(x_train, d_train)
     torch.manual_seed(seed)
 
@@ -290,9 +316,12 @@ class HoldFit:
 
 
 def fit_hold(x_train: np.ndarray, moves_train: np.ndarray, x_val: np.ndarray,
-             moves_val: np.ndarray, hidden: int, epochs: int, seed: int) -> HoldFit:
+             moves_val: np.ndarray, hidden: int, epochs: int, seed: int,
+             max_samples: int | None = None) -> HoldFit:
     """Train the hold net on ``moves`` (1: the teacher's next command differs from the
-    current one, 0: the arm is held) by cross-entropy, stopping early on the held-out set."""
+    current one, 0: the arm is held) by cross-entropy, stopping early on the held-out set;
+    on at most ``max_samples`` of them (:func:`sampled`)."""
+    x_train, moves_train = sampled(max_samples, seed, x_train, moves_train)
     x_mean, x_std = x_train.mean(axis=0), x_train.std(axis=0)
     x_std = np.where(x_std > 1e-9, x_std, 1.0)
     torch.manual_seed(seed)

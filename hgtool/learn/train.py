@@ -14,126 +14,37 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Literal
 
 import numpy as np
-import torch
 
 from hgtool.errors import BadInput
+from hgtool.learn.config import Progress, TrainConfig
 from hgtool.learn.dataset import (
     Source,
     Trial,
     camera_geometry,
+    find_recordings,
     load_trials,
     recorded_rig,
     settled,
     task_of,
     without_idle_start,
 )
-from hgtool.learn.evaluation import (
-    TrialError,
-    Yardsticks,
-    final_errors,
-    joint_errors,
-)
-from hgtool.learn.jaws import fit_jaws, jaws_of
-from hgtool.learn.model import Sequences, fit_hold, fit_net, fit_rollout, net_weights
-from hgtool.learn.patterns import flat_inputs, level_samples, seen_inputs
-from hgtool.learn.policy import Hold, Net, Policy, one_step_level, save_policy
+from hgtool.learn.evaluation import TrialError, Yardsticks, final_errors, joint_errors
+from hgtool.learn.levels import fit_policy
+from hgtool.learn.model import fit_hold
+from hgtool.learn.policy import Hold, Policy, save_policy
+from hgtool.learn.report import Report
 from hgtool.learn.teacher import Teacher, TeacherFactory
+from hgtool.learn.workers import Workers, auto_count
 from hgtool.log import files
 from hgtool.rig import Rig
 
-Arch = Literal["hierarchical", "flat"]
 GRASP_DAGGER_ROUNDS = 3
 GRASP_SETTLE_STEPS = 60  # a lifted object held 2 s more (dataset.settled)
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    arch: Arch = "hierarchical"
-    history: int = 3
-    hidden: int = 32
-    epochs: int = 300
-    rollout_epochs: int = 150
-    val_fraction: float = 0.2
-    seed: int = 0
-    teacher_forcing: bool = True  # level n learns from the recorded lower angles
-    include_failed: bool = False
-    settle_steps: int = 0  # steps of holding still appended to centred trials (learning only)
-    cut_idle: bool = True  # learn from the first movement on (see dataset.without_idle_start)
-    # what the nets learn at each state: the simulated person's answer (learn.teacher), or
-    # the recorded command (the paper's way); auto: the person where the rig was simulated
-    teacher: Literal["auto", "person", "commands"] = "auto"
-    hold: bool = True  # also learn when the person lets go of the stick (policy.Hold)
-    hold_views: int = 2000  # with the person as teacher: views all over the image they judge
-    nearby: int = 4  # with the person as teacher: copies of each trial a little off its poses
-    nearby_deg: float = 3.0  # how far off (std of the base yaw, and as much of the reach)
-    # with the person as teacher: rounds of DAgger (the policy drives at the training
-    # places, the person labels where it went, the nets learn again); None: the task's
-    # default (GRASP_DAGGER_ROUNDS for a pick; none for centring, where they did not help)
-    dagger_rounds: int | None = None
-
-
-@dataclass(frozen=True)
-class Progress:
-    """Callbacks for a progress display: a level starts (level, epochs), an epoch ends."""
-
-    level_start: Callable[[str, int], None] = lambda name, epochs: None
-    epoch: Callable[[int], None] = lambda epoch: None
-    level_end: Callable[[int, int], None] = lambda epochs_run, best: None
-
-
-@dataclass
-class Report:
-    arch: str
-    history: int
-    trials_train: int
-    trials_val: int
-    joint_error_deg: dict[str, dict[str, float]]
-    final: list[TrialError]
-    train_seconds: float
-    model: str | None = None
-    epochs: list[int] = field(default_factory=list)
-    yardsticks: Yardsticks = field(default_factory=Yardsticks)
-    # how ``final`` was measured: the model's own rollout fed the recorded object
-    # positions (open loop, as the paper extracted its sequence), or the model driving the
-    # simulated rig from each trial's start through the camera (closed loop)
-    final_mode: str = "open loop"
-    teacher: str = "commands"
-
-    def summary(self, values: Sequence[float]) -> dict[str, float | None]:
-        if not values:
-            return {"median": None, "max": None, "p90": None}
-        return {"median": float(np.median(values)), "max": float(np.max(values)),
-                "p90": float(np.percentile(values, 90))}
-
-    def to_json(self) -> dict[str, Any]:
-        mm = self.summary([e.final_mm for e in self.final])
-        pct = self.summary([e.final_pct for e in self.final])
-        y = self.yardsticks
-
-        def median(errs: list[TrialError], of_mm: bool = False) -> dict[str, float | None]:
-            return {"median": self.summary([e.final_mm if of_mm else e.final_pct
-                                            for e in errs])["median"]}
-
-        return {
-            "model": self.model, "arch": self.arch, "history": self.history,
-            "trials": {"train": self.trials_train, "val": self.trials_val},
-            "joint_error_deg": self.joint_error_deg,
-            "final_error_mm": {"median": mm["median"], "max": mm["max"]},
-            "final_error_pct": {"median": pct["median"], "max": pct["max"]},
-            "final_error_mode": self.final_mode, "teacher": self.teacher,
-            "repeat_error_pct": median(y.repeats),
-            "repeat_mean_error_pct": median(y.repeat_mean),
-            "servo_step_mm": median(y.servo_step, of_mm=True),
-            "servo_step_pct": median(y.servo_step),
-            "servo_rounding_pct": median(y.servo_rounding),
-            "train_seconds": round(self.train_seconds, 3),
-        }
 
 
 def split_trials(trials: Sequence[Trial], val_fraction: float,
@@ -149,88 +60,6 @@ def split_trials(trials: Sequence[Trial], val_fraction: float,
     return ([t for i, t in enumerate(trials) if i not in val_idx],
             [t for i, t in enumerate(trials) if i in val_idx])
 
-
-def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
-               progress: Progress = Progress()) -> tuple[Policy, list[int]]:
-    """Train the nets: the hierarchy level by level, or the flat baseline at once.
-
-    Each net is first fitted one step at a time, then fine-tuned on its own rollouts over
-    whole trials (``rollout_epochs``). Level n learns from the recorded angles of the lower
-    joints (teacher forcing): the arm's joints are coupled, and the relation level n must
-    learn is the one between the recorded angles. Without teacher forcing it is fed the
-    trained lower levels' outputs at each step instead, whose small errors it then learns
-    to ignore, and the coupling comes out loose (a camera that tilts and misses).
-    """
-    if cfg.history < 0:
-        raise BadInput(f"--history: expected 0 or more, got {cfg.history}")
-    torch.set_num_threads(1)  # tiny nets: threads cost more than they give, and vary results
-    val_set = list(val) if val else list(train)
-    total = cfg.epochs + cfg.rollout_epochs
-    task, names, view = task_of(train)
-    tips = (train[0].arm, train[0].table_z) if task == "grasp" else None
-
-    def fit(x_tr, d_tr, x_va, d_va, seq_tr, seq_va, seed: int):
-        result = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed,
-                         on_epoch=progress.epoch)
-        if cfg.rollout_epochs > 0:
-            done = result.epochs
-            result = fit_rollout(result, seq_tr(), seq_va(), cfg.history, cfg.rollout_epochs,
-                                 on_epoch=lambda e: progress.epoch(done + e))
-        progress.level_end(result.epochs, result.best_epoch)
-        return Net(**net_weights(result.net), norm=result.norm), result.epochs
-
-    # rollouts follow whole demonstrations; labelled states (dagger) teach single steps
-    shown = [t for t in train if t.target is None] or list(train)
-    val_shown = [t for t in val_set if t.target is None] or val_set
-    if cfg.arch == "flat":
-        def flat_seqs(trials: Sequence[Trial]) -> Callable[[], Sequences]:
-            return lambda: Sequences.pad([seen_inputs(t)[:-1] for t in trials],
-                                         [np.zeros((t.steps, 0)) for t in trials],
-                                         [t.theta for t in trials])
-
-        progress.level_start("flat", total)
-        net, epochs = fit(np.vstack([flat_inputs(t, cfg.history) for t in train]),
-                          np.vstack([t.next_theta - t.theta[:-1] for t in train]),
-                          np.vstack([flat_inputs(t, cfg.history) for t in val_set]),
-                          np.vstack([t.next_theta - t.theta[:-1] for t in val_set]),
-                          flat_seqs(shown), flat_seqs(val_shown), cfg.seed)
-        return Policy("flat", cfg.history, names, [net], view=view, fingertips=tips), [epochs]
-    jaws = jaws_of(train) if task == "grasp" else None
-    nets: list[Net] = []
-    epochs_run: list[int] = []
-    # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels output them
-    lower_tr = [np.zeros((t.steps, 0)) for t in train]
-    lower_va = [np.zeros((t.steps, 0)) for t in val_set]
-    shown_tr = [i for i, t in enumerate(train) if t.target is None] or list(range(len(train)))
-    shown_va = [i for i, t in enumerate(val_set) if t.target is None] or list(range(len(val_set)))
-    tf = cfg.teacher_forcing
-    for n in range(1, len(names) + 1):
-        def seqs(trials: Sequence[Trial], lower: list[np.ndarray], which: list[int],
-                 n: int = n) -> Callable[[], Sequences]:
-            return lambda: Sequences.pad(
-                [seen_inputs(trials[i])[:-1] for i in which],
-                [trials[i].theta[1:, : n - 1] if tf else lower[i] for i in which],
-                [trials[i].theta[:, n - 1 : n] for i in which])
-
-        dtr = level_samples(train, n, cfg.history, None if tf else lower_tr)
-        dva = level_samples(val_set, n, cfg.history, None if tf else lower_va)
-        progress.level_start(f"level {n} ({names[n - 1]})", total)
-        if jaws is not None and n == len(names):  # the jaws: a decision (policy.Jaws)
-            net, epochs = fit_jaws(dtr, dva, jaws, cfg.hidden, cfg.epochs, cfg.seed + n)
-            progress.level_end(epochs, epochs)
-        else:
-            net, epochs = fit(dtr.x, dtr.y - dtr.current, dva.x, dva.y - dva.current,
-                              seqs(train, lower_tr, shown_tr), seqs(val_set, lower_va, shown_va),
-                              cfg.seed + n)
-        nets.append(net)
-        epochs_run.append(epochs)
-        for trials, lower in ((train, lower_tr), (val_set, lower_va)):
-            for i, tr in enumerate(trials):
-                lower[i] = np.hstack([lower[i], one_step_level(net, tr, lower[i], n, cfg.history)])
-    return Policy("hierarchical", cfg.history, names, nets, view=view, jaws=jaws,
-                  fingertips=tips), epochs_run
-
-
 def prepared(trial: Trial, cfg: TrainConfig) -> Trial:
     """A trial as the nets learn from it: from its first movement on (``cut_idle``), and
     ending the way a person ends it, holding still once centred (``settle_steps``, for
@@ -241,10 +70,12 @@ def prepared(trial: Trial, cfg: TrainConfig) -> Trial:
 
 def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
           progress: Progress = Progress(), teacher: Teacher | None = None,
-          ) -> tuple[Policy, list[int]]:
+          workers: Workers | None = None) -> tuple[Policy, list[int]]:
     """The training pipeline on split trials: :func:`prepared` trials, labelled by the
     ``teacher`` if there is one (then the nets learn single steps: a rollout of recorded
-    angles is not what the teacher answers), then :func:`fit_policy` and the hold net."""
+    angles is not what the teacher answers), then :func:`fit_policy` and the hold net (on
+    the ``workers``, beside the levels, when it need not wait for DAgger's rounds)."""
+    workers = workers or Workers()
     tr, va = [prepared(t, cfg) for t in train], [prepared(t, cfg) for t in val]
     if teacher is not None:
         rng = np.random.default_rng([cfg.seed, 0xA11])
@@ -253,15 +84,21 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         cfg = replace(cfg, rollout_epochs=0)
     if task_of(tr)[0] == "grasp":  # its pose inputs are the recorded ones: no rollouts
         cfg = replace(cfg, rollout_epochs=0)
-    policy, epochs = fit_policy(tr, va, cfg, progress)
+    task = task_of(tr)[0]
     rounds = cfg.dagger_rounds if cfg.dagger_rounds is not None else \
-        (GRASP_DAGGER_ROUNDS if policy.task == "grasp" else 0)
-    for r in range(rounds if teacher is not None else 0):
+        (GRASP_DAGGER_ROUNDS if task == "grasp" else 0)
+    rounds = rounds if teacher is not None else 0
+    holds = cfg.hold and task == "center"  # letting go once centred (a pick never does)
+    hold = workers.submit(fit_hold_on, *hold_data(tr, va, cfg, teacher)) \
+        if holds and rounds == 0 else None
+    policy, epochs = fit_policy(tr, va, cfg, progress, workers)
+    for r in range(rounds):
         # DAgger: the policy drives, the teacher labels the states it went to
         tr = tr + teacher.visited(policy, train, cfg.seed + r)  # type: ignore[union-attr]
-        policy, epochs = fit_policy(tr, va, cfg, progress)
-    if cfg.hold and policy.task == "center":  # letting go once centred (a pick never does)
-        policy.hold = fit_hold_policy(tr, va, cfg, teacher)
+        policy, epochs = fit_policy(tr, va, cfg, progress, workers)
+    if holds:
+        policy.hold = hold.result() if hold is not None else \
+            fit_hold_on(*hold_data(tr, va, cfg, teacher))
     return policy, epochs
 
 
@@ -271,17 +108,25 @@ def hold_samples(trials: Sequence[Trial]) -> tuple[np.ndarray, np.ndarray]:
     return x, np.concatenate([t.moves for t in trials]).astype(float)
 
 
-def fit_hold_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
-                    teacher: Teacher | None = None) -> Hold:
-    """The hold net, from the trials' steps; with a teacher, also from what the person
-    says of views all over the image (whether they would push, seeing the object there),
-    so that it knows places the demonstrations never passed."""
+def hold_data(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
+              teacher: Teacher | None = None,
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, TrainConfig]:
+    """The hold net's samples, from the trials' steps; with a teacher, also from what the
+    person says of views all over the image (whether they would push, seeing the object
+    there), so that it knows places the demonstrations never passed."""
     x_tr, m_tr = hold_samples(train)
     x_va, m_va = hold_samples(val or train)
     if teacher is not None:
         x_more, m_more = teacher.views(cfg.hold_views, np.random.default_rng([cfg.seed, 0x401D]))
         x_tr, m_tr = np.vstack([x_tr, x_more]), np.concatenate([m_tr, m_more])
-    fit = fit_hold(x_tr, m_tr, x_va, m_va, cfg.hidden, cfg.epochs, cfg.seed + 100)
+    return x_tr, m_tr, x_va, m_va, cfg
+
+
+def fit_hold_on(x_tr: np.ndarray, m_tr: np.ndarray, x_va: np.ndarray, m_va: np.ndarray,
+                cfg: TrainConfig) -> Hold:
+    """The hold net fitted on :func:`hold_data` (a job for :class:`Workers`)."""
+    fit = fit_hold(x_tr, m_tr, x_va, m_va, cfg.hidden, cfg.epochs, cfg.seed + 100,
+                   max_samples=cfg.max_samples)
     return Hold(*fit.weights(), fit.x_mean, fit.x_std)
 
 
@@ -308,8 +153,11 @@ def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
     teacher for a simulated recording (see :func:`choose_teacher`)."""
     if out is not None:  # before the work, not after it
         files.check_new(out)
-    trials, sources = load_trials(paths, cfg.include_failed)
-    return train_on(trials, sources, cfg, out, progress, ask)
+    count = cfg.workers if cfg.workers != "auto" else \
+        auto_count(sum(p.stat().st_size for p in find_recordings(paths)))
+    with Workers(count) as workers:  # started first: they get ready while the files are read
+        trials, sources = load_trials(paths, cfg.include_failed)
+        return train_on(trials, sources, cfg, out, progress, ask, workers)
 
 
 @dataclass
@@ -328,33 +176,52 @@ class Taught:
         out = [without_idle_start(t) for t in trials] if cfg.cut_idle else list(trials)
         return self.teacher.label_all(out) if self.teacher is not None else out
 
-    def held_out(self, trials: Sequence[Trial], cfg: TrainConfig) -> tuple[list[TrialError], str]:
+    def held_out(self, trials: Sequence[Trial], cfg: TrainConfig,
+                 workers: Workers | None = None) -> tuple[list[TrialError], str]:
         """The paper's end error of held-out ``trials``, and how it was measured: a policy
         taught by the person answers the view, so it is judged driving the simulated rig
-        (closed loop); one taught the commands, by its rollout fed the recorded object
-        positions (open loop, the paper's)."""
+        (closed loop: in :data:`HELD_OUT_RUNS` dry runs, side by side on the ``workers``);
+        one taught the commands, by its rollout fed the recorded object positions (open
+        loop, the paper's)."""
         if self.teacher is not None and self.policy.task == "center":
-            return self.teacher.closed_loop_errors(self.policy, trials, cfg.seed), "closed loop"
+            workers = workers or Workers()
+            size = -(-len(trials) // HELD_OUT_RUNS)
+            runs = [workers.submit(closed_loop_run, self.teacher, self.policy,
+                                   list(trials[i:i + size]), cfg.seed)
+                    for i in range(0, len(trials), size)]
+            return [e for run in runs for e in run.result()], "closed loop"
         return final_errors(self.policy, self.shown(trials, cfg)), "open loop"
 
 
+# the held-out trials are driven in this many dry runs (each a session of its own, seeded
+# alike), whether side by side or one after the other: the figures do not depend on that
+HELD_OUT_RUNS = 2
+
+
+def closed_loop_run(teacher: Teacher, policy: Policy, trials: Sequence[Trial],
+                    seed: int) -> list[TrialError]:
+    """One dry run of held-out trials (a job for :class:`Workers`)."""
+    return teacher.closed_loop_errors(policy, trials, seed)
+
+
 def teach(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig, rig: Rig | None,
-          progress: Progress = Progress(), ask: TeacherFactory | None = None) -> Taught:
+          progress: Progress = Progress(), ask: TeacherFactory | None = None,
+          workers: Workers | None = None) -> Taught:
     """Choose the teacher for these trials and the rig they were recorded on, and learn."""
     teacher = choose_teacher(cfg, rig, [*train, *val], ask)
     t0 = time.perf_counter()
-    policy, epochs = learn(train, val, cfg, progress, teacher)
+    policy, epochs = learn(train, val, cfg, progress, teacher, workers)
     return Taught(policy, epochs, teacher, time.perf_counter() - t0)
 
 
 def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfig,
              out: Path | None, progress: Progress = Progress(),
-             ask: TeacherFactory | None = None) -> Report:
+             ask: TeacherFactory | None = None, workers: Workers | None = None) -> Report:
     train, val = split_trials(trials, cfg.val_fraction, cfg.seed)
     rig = recorded_rig(trials, sources)
-    taught = teach(train, val, cfg, rig, progress, ask)
+    taught = teach(train, val, cfg, rig, progress, ask, workers)
     policy, teacher = taught.policy, taught.teacher
-    final, mode = taught.held_out(val, cfg)
+    final, mode = taught.held_out(val, cfg, workers)
     report = Report(cfg.arch, cfg.history, len(train), len(val),
                     joint_errors(policy, taught.shown(train, cfg), taught.shown(val, cfg)), final,
                     taught.seconds, str(out) if out else None, taught.epochs,
