@@ -70,10 +70,11 @@ def train(
         "of the model driving the simulated rig at the training places and the person "
         "labelling where it went (default: 3 for grasp recordings, none for centring).")
     ] = None,
-    max_samples: Annotated[int, typer.Option(
-        "--max-samples", min=0, help="The most steps each net is fitted on, a seeded random "
-        "choice of them beyond that (0: all). Keeps training time flat as trials grow; a "
-        "net of a few hundred weights learns no more from more.")] = 16_384,
+    max_samples: Annotated[str, typer.Option(
+        "--max-samples", help="The most steps each net is fitted on, a seeded random choice "
+        "of them beyond that: a number (0: all), or auto (16384 for centring, all for a "
+        "pick). Keeps training time flat as trials grow; a net of a few hundred weights "
+        "learns no more from more.")] = "auto",
     workers: Annotated[str, typer.Option(
         "--workers", help="Processes beside this one for the fits that do not wait for one "
         "another and the held-out trials' dry runs: a number (0: none), or auto (one per "
@@ -99,8 +100,8 @@ def train(
                       rollout_epochs=rollout_epochs, val_fraction=val_fraction, seed=seed,
                       teacher_forcing=teacher_forcing, include_failed=include_failed,
                       settle_steps=settle_steps, teacher=teacher, cut_idle=cut_idle,  # type: ignore[arg-type]
-                      hold=hold, dagger_rounds=dagger_rounds, max_samples=max_samples or None,
-                      workers=worker_count(workers))
+                      hold=hold, dagger_rounds=dagger_rounds, max_samples=samples_count(max_samples),
+                      workers=count_or_auto(workers, "--workers", 8))
     with ui.level_progress() as progress:
         report = train_model(recordings, cfg, out, progress, ask=simulated_person)
     ui.print_train_report(report)
@@ -108,13 +109,20 @@ def train(
         ui.print_json(report.to_json())
 
 
-def worker_count(value: str) -> int | Literal["auto"]:
-    """``--workers``: auto, or a count of 0 to 8."""
+def count_or_auto(value: str, option: str, most: int | None = None) -> int | Literal["auto"]:
+    """An option that takes auto or a count (0 to ``most``)."""
     if value == "auto":
         return "auto"
-    if not value.isdigit() or int(value) > 8:
-        raise BadInput(f"--workers: expected auto or a count from 0 to 8, got {value!r}")
+    if not value.isdigit() or (most is not None and int(value) > most):
+        upto = f"from 0 to {most}" if most is not None else "of 0 or more"
+        raise BadInput(f"{option}: expected auto or a count {upto}, got {value!r}")
     return int(value)
+
+
+def samples_count(value: str) -> int | Literal["auto"] | None:
+    """``--max-samples``: auto, a count, or 0 for all of them."""
+    got = count_or_auto(value, "--max-samples")
+    return None if got == 0 else got
 
 
 def _xy(value: str | None, option: str) -> tuple[float, float] | None:

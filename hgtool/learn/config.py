@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 Arch = Literal["hierarchical", "flat"]
+CENTER_MAX_SAMPLES = 16_384
 
 
 @dataclass(frozen=True)
@@ -34,11 +35,21 @@ class TrainConfig:
     # default (GRASP_DAGGER_ROUNDS for a pick; none for centring, where they did not help)
     dagger_rounds: int | None = None
     # the most samples one net is fitted on (a seeded random choice of them beyond that):
-    # what keeps training time flat in the number of trials (model.sampled)
-    max_samples: int | None = 16_384
+    # what keeps training time flat in the number of trials (model.sampled); None: all;
+    # auto: CENTER_MAX_SAMPLES for centring, all for a pick (see samples)
+    max_samples: int | Literal["auto"] | None = "auto"
     # processes beside this one for the fits that do not wait for one another and the
     # held-out trials' dry runs (learn.workers); auto: for large recordings, on 2+ cores
     workers: int | Literal["auto"] = 0
+
+
+    def samples(self, task: str) -> int | None:
+        """The most samples one net of ``task`` is fitted on (None: all). Auto samples a
+        centring net's and not a pick's: sampled, a pick's nets lifted at 17 of 20 new
+        places where all their samples gave 19 (seed 6's recording, places of seed 9)."""
+        if self.max_samples == "auto":
+            return CENTER_MAX_SAMPLES if task == "center" else None
+        return self.max_samples
 
 
 @dataclass(frozen=True)

@@ -18,10 +18,10 @@ from hgtool.learn.workers import Workers
 
 
 def fit_level(x_tr: np.ndarray, d_tr: np.ndarray, x_va: np.ndarray, d_va: np.ndarray,
-              cfg: TrainConfig, seed: int) -> tuple[Net, int, int]:
+              cfg: TrainConfig, seed: int, most: int | None) -> tuple[Net, int, int]:
     """One net fitted one step at a time (:func:`fit_net`), as the policy keeps it: the net,
     the epochs run and the best one (a job for :class:`Workers`)."""
-    r = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed, max_samples=cfg.max_samples)
+    r = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed, max_samples=most)
     return Net(**net_weights(r.net), norm=r.norm), r.epochs, r.best_epoch
 
 
@@ -37,7 +37,7 @@ def fit_side_by_side(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainCon
                      workers: Workers) -> tuple[list[Net], list[int]]:
     """The hierarchy's levels with teacher forcing and without rollouts: each learns from
     the recorded angles below it, so all are fitted at once, on the ``workers``."""
-    names = task_of(train)[1]
+    task, names, _ = task_of(train)
     jobs = []
     for n in range(1, len(names) + 1):
         dtr, dva = level_samples(train, n, cfg.history), level_samples(val, n, cfg.history)
@@ -45,7 +45,8 @@ def fit_side_by_side(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainCon
             jobs.append(workers.submit(fit_decision, dtr, dva, jaws, cfg, cfg.seed + n))
         else:
             jobs.append(workers.submit(fit_level, dtr.x, dtr.y - dtr.current, dva.x,
-                                       dva.y - dva.current, cfg, cfg.seed + n))
+                                       dva.y - dva.current, cfg, cfg.seed + n,
+                                       cfg.samples(task)))
     nets, epochs_run = [], []
     for n, job in enumerate(jobs, start=1):
         progress.level_start(f"level {n} ({names[n - 1]})", cfg.epochs)
@@ -81,7 +82,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
 
     def fit(x_tr, d_tr, x_va, d_va, seq_tr, seq_va, seed: int):
         result = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed,
-                         on_epoch=progress.epoch, max_samples=cfg.max_samples)
+                         on_epoch=progress.epoch, max_samples=cfg.samples(task))
         if cfg.rollout_epochs > 0:
             done = result.epochs
             result = fit_rollout(result, seq_tr(), seq_va(), cfg.history, cfg.rollout_epochs,

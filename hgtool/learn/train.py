@@ -126,7 +126,7 @@ def fit_hold_on(x_tr: np.ndarray, m_tr: np.ndarray, x_va: np.ndarray, m_va: np.n
                 cfg: TrainConfig) -> Hold:
     """The hold net fitted on :func:`hold_data` (a job for :class:`Workers`)."""
     fit = fit_hold(x_tr, m_tr, x_va, m_va, cfg.hidden, cfg.epochs, cfg.seed + 100,
-                   max_samples=cfg.max_samples)
+                   max_samples=cfg.samples("center"))
     return Hold(*fit.weights(), fit.x_mean, fit.x_std)
 
 
