@@ -135,6 +135,13 @@ class ArmCfg(Section):
     torque_at_exit: Literal["hold", "release"] = "hold"
     """Feetech: after the ending pose, keep the servos' torque on (hold) or release it (an
     SO-101 without torque falls under gravity)."""
+    gripper_torque_limit: float | None = Field(0.5, gt=0, le=1)
+    """Feetech: the gripper servo's torque cap while torque is on, a share of its most (the
+    RAM Torque_Limit, 0-1000 for 0-100 % (unverified), written before torque goes on and
+    read back; the servo's own EEPROM limit returns at its next power-up). 0.5, as LeRobot
+    caps the SO-101's gripper: jaws closed on an object otherwise stall at full current.
+    None leaves the servo's own. The Pioneer's and SSC-32's hobby servos have no such
+    register."""
     home_timeout_s: float = Field(5.0, gt=0, le=60)
     # P2OS connection timings (the controller's; unverified, hence configurable)
     init_wait_s: float = Field(0.7, ge=0, le=10)

@@ -113,6 +113,39 @@ def test_power_sets_goals_first_and_commands_stay_within_the_servos_limits(chain
         assert abs(arm.state().positions[0]) == pytest.approx(math.radians(90), abs=0.01)
 
 
+@pytest.mark.parametrize("limit", [0.5, 0.3, None])
+def test_the_grippers_torque_is_capped_before_torque_goes_on(chain, limit):
+    cfg = FAST.arm.model_copy(update={"gripper_torque_limit": limit})
+    with FeetechArm(chain.path, cfg) as arm:
+        arm.power_on()
+        packets = sent(chain)
+        gripper = arm.ids[5]
+        caps = [k for k, (servo, i, p) in enumerate(packets)
+                if servo == gripper and i == ft.WRITE and p[0] == ft.TORQUE_LIMIT]
+        torque_on = next(k for k, (_, i, p) in enumerate(packets)
+                         if i == ft.SYNC_WRITE and p[0] == ft.TORQUE_ENABLE)
+        held = [ft.read_u16(chain.regs[i], ft.TORQUE_LIMIT) for i in arm.ids]
+        if limit is None:  # the servo's own, untouched
+            assert caps == [] and arm.gripper_torque is None and held == [1000] * 6
+        else:
+            assert len(caps) == 1 and caps[0] < torque_on  # capped while it is still limp
+            assert held == [1000] * 5 + [round(1000 * limit)]  # the gripper's alone
+            assert arm.gripper_torque == round(1000 * limit)  # as read back
+
+
+def test_a_gripper_that_keeps_another_torque_limit_is_a_fault(chain, monkeypatch):
+    real = chain._write
+
+    def stubborn(servo, address, data):  # a servo whose RAM limit does not take
+        real(servo, address, ft.u16(1000) if address == ft.TORQUE_LIMIT else data)
+
+    monkeypatch.setattr(chain, "_write", stubborn)
+    with FeetechArm(chain.path, FAST.arm) as arm, \
+            pytest.raises(ArmFault, match=r"keeps Torque_Limit 1000, not the 500"):
+        arm.power_on()
+    assert not any(v for s, v in chain.torque_writes)  # torque never went on
+
+
 @pytest.mark.parametrize(("torque", "released"), [("hold", False), ("release", True)])
 def test_the_end_goes_home_then_holds_or_releases(torque, released):
     rig = FAST.model_copy(update={"arm": FAST.arm.model_copy(update={"torque_at_exit": torque})})

@@ -8,8 +8,9 @@ same safety gates as the other arms. The packets are :mod:`feetech_protocol`'s.
 - ``connect()`` pings every servo (ids from the rig file's joints, 1–6 by default), reads
   each one's model number and its own Min/Max_Position_Limit, and the present positions;
   torque is left as it is (off, on a freshly powered arm).
-- ``power_on()`` (after the plan is confirmed) sets each goal to where the servo stands and
-  only then enables torque, so nothing jumps.
+- ``power_on()`` (after the plan is confirmed) sets each goal to where the servo stands,
+  caps the gripper's torque (``gripper_torque_limit``, read back), and only then enables
+  torque, so nothing jumps and jaws closed on an object do not stall at full current.
 - ``command()`` sync-writes goal positions, each clamped to that servo's own limits;
   ``state()`` sync-reads the present ones.
 - ``close()`` goes to the rest pose (the rig's home; ``at_exit = "stop"`` holds where it
@@ -72,6 +73,7 @@ class FeetechArm(SerialLink):
         self._present: list[int] = []
         self._goal: list[int] | None = None
         self.powered = False
+        self.gripper_torque: int | None = None  # per mille, as the gripper servo reads it
 
     # -- link ----------------------------------------------------------------------------
 
@@ -146,8 +148,23 @@ class FeetechArm(SerialLink):
         self._write_goals(self._read_positions())
         speed = max(1, round(3000 * min(self.speed_scale, 1.0)))
         self._write(ft.sync_write(ft.GOAL_SPEED, {i: ft.u16(speed) for i in self.ids}))
+        self._limit_gripper()
         self._write(ft.sync_write(ft.TORQUE_ENABLE, {i: b"\x01" for i in self.ids}))
         self.powered = True
+
+    def _limit_gripper(self) -> None:
+        """The gripper servo's Torque_Limit, as the rig file asks, and what it then reads
+        (``gripper_torque``, per mille; a servo that keeps another value is an arm fault:
+        it would grip harder than the rig file allows)."""
+        if self.cfg.gripper_torque_limit is None or len(self.ids) < 6:
+            return
+        gripper, want = self.ids[5], round(1000 * self.cfg.gripper_torque_limit)
+        self._ask(ft.packet(gripper, ft.WRITE, bytes([ft.TORQUE_LIMIT]) + ft.u16(want)), 1)
+        self.gripper_torque = ft.read_u16(self._read(gripper, ft.TORQUE_LIMIT, 2))
+        if self.gripper_torque != want:
+            self._fail(f"arm: the gripper (servo {gripper}) keeps Torque_Limit "
+                       f"{self.gripper_torque}, not the {want} asked for ([arm] "
+                       "gripper_torque_limit)")
 
     def release(self) -> None:
         """Torque off on every servo (calibration: the person moves the joints by hand)."""

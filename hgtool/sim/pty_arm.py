@@ -331,6 +331,7 @@ class FeetechController(PtyController):
                            rad_to_steps(math.radians(hi_deg), joint)))
             regs = bytearray(256)
             regs[ft.MODEL_NUMBER:ft.MODEL_NUMBER + 2] = ft.u16(ft.STS3215)
+            regs[ft.TORQUE_LIMIT:ft.TORQUE_LIMIT + 2] = ft.u16(1000)  # as from its EEPROM
             regs[ft.MIN_POSITION_LIMIT:ft.MIN_POSITION_LIMIT + 2] = ft.u16(max(0, ends[0]))
             regs[ft.MAX_POSITION_LIMIT:ft.MAX_POSITION_LIMIT + 2] = ft.u16(min(4095, ends[1]))
             self.regs[servo] = regs
@@ -391,6 +392,8 @@ class FeetechController(PtyController):
         ft = self.ft
         if address == ft.TORQUE_ENABLE:
             self.torque_writes.append((servo, data[0]))
+        if address == ft.TORQUE_LIMIT and len(data) >= 2:  # a servo keeps it within 0-1000
+            data = ft.u16(min(ft.read_u16(data), 1000)) + bytes(data[2:])
         if address == ft.GOAL_POSITION and len(data) >= 2:  # a servo clamps to its limits
             lo, hi = (ft.read_u16(self.regs[servo], a) for a in (ft.MIN_POSITION_LIMIT,
                                                                  ft.MAX_POSITION_LIMIT))
