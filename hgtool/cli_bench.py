@@ -286,10 +286,16 @@ def bench_replay(
                           ] = 20,
     config: ConfigOpt = None,
     hard_scene: HardSceneOpt = None,
+    task: Annotated[str, typer.Option(
+        "--task", help="center (the paper's), or grasp: grasp recordings, and picks at the new "
+        "places (20 s each; needs an arm that can pick: --config examples/so101.toml; about "
+        "5 min per seed).")] = "center",
     as_json: JsonOpt = False,
 ) -> None:
     """Record, train and replay on new places, N × M times: success rate and time to centre
     against the simulated operator's, and the held-out end error (about 50 s per seed)."""
+    if task not in ("center", "grasp"):
+        raise BadInput(f"--task: expected center or grasp, got {task!r}")
     from hgtool.bench.replay import run_pipeline, summary
     from hgtool.rig import load_rig
 
@@ -301,7 +307,7 @@ def bench_replay(
         with ui.err.status(f"bench replay ({name} scene)") as status:
             runs = run_pipeline(rig, range(1, seeds + 1), range(1, replay_seeds + 1),
                                 trials=trials, places=places, new_places=new_places,
-                                on_step=status.update)
+                                task=task, on_step=status.update)
         summ = summary(runs)
         if hard_scene is not None:
             ui.err.print(f"{name} scene ({config if name == 'plain' else hard_scene}):")

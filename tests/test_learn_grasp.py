@@ -141,3 +141,17 @@ def test_a_live_pick_on_the_simulated_rig_keeps_the_gates(model, tmp_path, capsy
     tips = [arm.link_frames(np.array([j["position"] for j in m.data["joints"][:5]]))[-1][2, 3]
             for m in rec.topic("/arm/command")]
     assert min(tips) >= rig.sim.table_z_m + rig.grasp.clearance_m - 1e-6
+
+
+def test_the_replay_bench_runs_the_pick_pipeline_beside_the_person_and_the_grasp_servo():
+    from hgtool.bench.replay import run_pipeline, summary
+
+    runs = run_pipeline(load_rig(SO101), [3], [1], trials=4, places=2, new_places=1,
+                        cfg=TrainConfig(dagger_rounds=0, epochs=40, hidden=8), task="grasp")
+    (r,) = runs
+    assert r.task == "grasp" and r.held_out_final_pct is None  # no held-out run of a pick
+    assert r.success_rate in (0.0, 1.0) and r.operator_success_rate == 1.0
+    assert r.baseline_success_rate == 1.0 and r.baseline_ms and r.baseline_ms > 0
+    assert r.operator_ms and r.operator_ms > 0  # times to lift, not to centre
+    assert summary(runs)["success_rate_min"] == r.success_rate
+

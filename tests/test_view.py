@@ -2,7 +2,9 @@
 once, and a real browser's screenshot of the page."""
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -96,12 +98,23 @@ def test_the_page(served):
 @pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Chromium (.ci/run installs it)")
 def test_a_real_browser_shows_the_image_and_the_overlay(served, tmp_path):
     shot = tmp_path / "page.png"
-    subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                    "--no-first-run", "--disable-background-networking",
-                    "--disable-component-update", "--disable-sync",
-                    f"--user-data-dir={tmp_path / 'profile'}", "--window-size=700,560",
-                    "--virtual-time-budget=3000", f"--screenshot={shot}", served],
-                   check=True, timeout=60, capture_output=True)
+    # its own session, its output to a file: on a timeout the whole browser (zygotes and all)
+    # is killed, and no child left holding a pipe keeps the test waiting (a page that
+    # streams forever can keep a busy headless Chromium from ever taking its screenshot)
+    with open(tmp_path / "chromium.log", "wb") as log:
+        browser = subprocess.Popen(
+            ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+             "--no-first-run", "--disable-background-networking", "--disable-component-update",
+             "--disable-sync", f"--user-data-dir={tmp_path / 'profile'}",
+             "--window-size=700,560", "--virtual-time-budget=3000", "--timeout=20000",
+             f"--screenshot={shot}", served],
+            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            assert browser.wait(timeout=60) == 0, (tmp_path / "chromium.log").read_text()
+        finally:
+            if browser.poll() is None:
+                os.killpg(browser.pid, signal.SIGKILL)
+                browser.wait()
     image = cv2.imread(str(shot))
     assert image is not None and image.shape[1] == 700
     view = image[16:496, 16:656]  # the <img>, 640 px wide at the page's margin

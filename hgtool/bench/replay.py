@@ -6,6 +6,10 @@ For each recording seed S: ``record --sim --trials N --places K --seed S``, ``tr
 simulated person and the hand-written visual servo at the same places, and ``replay
 --dry-run --held-out``. One run per
 (S, R): what varies between runs is the people's noise, the places and the weights.
+
+``task="grasp"``: the same with grasp recordings and picks at the new places (20 s each,
+success = lifted by the simulation's truth; the baseline the grasp servo); there is no
+held-out dry run of a pick.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,6 +29,7 @@ from hgtool.learn.dataset import load_trials
 from hgtool.learn.policy import load_policy
 from hgtool.learn.train import train_on
 from hgtool.replay import dry_run
+from hgtool.replay_grasp import grasp_dry_run
 from hgtool.rig import Rig
 from hgtool.session import RecordOptions, Session
 from hgtool.sim.teacher import simulated_person
@@ -33,7 +39,9 @@ from hgtool.sim.teacher import simulated_person
 class PipelineRun:
     record_seed: int
     replay_seed: int
-    success_rate: float  # held in '□' over the last 0.5 s of 5 s, by the simulation's truth
+    # centring: held in '□' over the last 0.5 s of 5 s; a pick: lifted within 20 s (both by
+    # the simulation's truth); the times below are to centre, or to lift
+    success_rate: float
     reached_rate: float
     model_ms: float | None  # median time to centre of the replays that reached '□'
     operator_ms: float | None  # the simulated person's, at the same places
@@ -44,6 +52,7 @@ class PipelineRun:
     train_final_pct: float | None  # train's figure (open loop, held-out trials)
     repeat_final_pct: float | None  # the same figure for the person's own repeats
     train_seconds: float
+    task: str = "center"
 
     @property
     def time_ratio(self) -> float | None:
@@ -57,16 +66,17 @@ class PipelineRun:
 
 def run_pipeline(rig: Rig, record_seeds: Sequence[int], replay_seeds: Sequence[int], *,
                  trials: int = 100, places: int = 20, new_places: int = 20,
-                 cfg: TrainConfig | None = None,
+                 cfg: TrainConfig | None = None, task: str = "center",
                  on_step: Callable[[str], None] = lambda what: None) -> list[PipelineRun]:
     cfg = cfg or TrainConfig()
+    grasp = task == "grasp"
     runs: list[PipelineRun] = []
     with tempfile.TemporaryDirectory() as tmp:
         for s in record_seeds:
             rec = Path(tmp) / f"record-{s}.mcap"
             on_step(f"seed {s}: recording {trials} trials over {places} places")
             result = Session(rig, RecordOptions(out=rec, trials=trials, places=places, seed=s,
-                                                command="bench replay")).run()
+                                                command="bench replay", task=task)).run()
             if result.fault:
                 raise RunFault(result.fault)
             on_step(f"seed {s}: training")
@@ -74,23 +84,28 @@ def run_pipeline(rig: Rig, record_seeds: Sequence[int], replay_seeds: Sequence[i
             loaded, sources = load_trials([rec])
             report = train_on(loaded, sources, cfg, model, ask=simulated_person)
             policy = load_policy(model)
-            on_step(f"seed {s}: replaying the held-out trials")
-            held = dry_run(policy, rig, Path(tmp) / f"held-{s}.mcap", recording=rec,
-                           held_out=True).to_json()
+            held: dict[str, Any] = {}
+            if not grasp:
+                on_step(f"seed {s}: replaying the held-out trials")
+                held = dry_run(policy, rig, Path(tmp) / f"held-{s}.mcap", recording=rec,
+                               held_out=True).to_json()
             figures = report.to_json()
             train_pct = figures["final_error_pct"]["median"]
             repeat_pct = figures["repeat_error_pct"]["median"]
             for r in replay_seeds:
                 on_step(f"seed {s}: {new_places} new places, replay seed {r}")
-                res = dry_run(policy, rig, Path(tmp) / f"places-{s}-{r}.mcap", places=new_places,
-                              seed=r).to_json()
+                out = Path(tmp) / f"places-{s}-{r}.mcap"
+                res = grasp_dry_run(policy, rig, out, places=new_places, seed=r).to_json() \
+                    if grasp else dry_run(policy, rig, out, places=new_places, seed=r).to_json()
+                when = "time_to_lift_ms" if grasp else "time_to_center_ms"
                 runs.append(PipelineRun(
-                    s, r, float(res["success_rate"]), float(res["reached_rate"]),
-                    res["time_to_center_ms"]["median"],
-                    res["operator_time_to_center_ms"]["median"],
+                    s, r, float(res["success_rate"]),
+                    float(res["success_rate"] if grasp else res["reached_rate"]),
+                    res[when]["median"], res[f"operator_{when}"]["median"],
                     float(res["operator_success_rate"]), float(res["baseline"]["success_rate"]),
-                    res["baseline"]["time_to_center_ms"]["median"],
-                    held.get("final_error_pct"), train_pct, repeat_pct, report.train_seconds))
+                    res["baseline"][when]["median"],
+                    held.get("final_error_pct"), train_pct, repeat_pct, report.train_seconds,
+                    task))
     return runs
 
 

@@ -94,17 +94,25 @@ def print_guidance_effect(rows: Sequence[EffectRow], baseline: Any) -> None:
 
 
 def print_replay_bench(runs: Sequence[PipelineRun], summary: dict[str, Any], new_places: int) -> None:
-    table = Table(title=f"learned models on {new_places} new places each (dry runs, 5 s each)",
-                  title_justify="left", box=box.SIMPLE_HEAD,
-                  caption="rec/rep seed: of the recording / of the new places; held: in the "
-                  "centre area over the last 0.5 s (by the simulation's truth), for the model, "
-                  "the simulated person and the visual servo (servo); model/human/servo ms: "
-                  "median time to centre; held out, train, reps: end error (% of path) of the "
-                  "held-out trials' dry runs, of train's open-loop figure, and of the person's "
-                  "own repeats",
+    pick = bool(runs) and runs[0].task == "grasp"
+    caption = ("rec/rep seed: of the recording / of the new places; lifted: gripped, raised "
+               "5 cm and held 1 s within 20 s (by the simulation's truth), for the model, the "
+               "simulated person and the grasp servo (servo); model/human/servo ms: median "
+               "time to lift; train, reps: train's end error (% of path, open loop) and the "
+               "person's own repeats") if pick else (
+               "rec/rep seed: of the recording / of the new places; held: in the "
+               "centre area over the last 0.5 s (by the simulation's truth), for the model, "
+               "the simulated person and the visual servo (servo); model/human/servo ms: "
+               "median time to centre; held out, train, reps: end error (% of path) of the "
+               "held-out trials' dry runs, of train's open-loop figure, and of the person's "
+               "own repeats")
+    title = f"learned picks at {new_places} new places each (dry runs, 20 s each)" if pick \
+        else f"learned models on {new_places} new places each (dry runs, 5 s each)"
+    table = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, caption=caption,
                   caption_justify="left")
+    ok = "lift\n%" if pick else "held\n%"
     # short headers: the table fits 80 columns; the caption says what they are
-    for col in ("rec\nseed", "rep\nseed", "held\n%", "human\n%", "servo\n%", "model\nms",
+    for col in ("rec\nseed", "rep\nseed", ok, "human\n%", "servo\n%", "model\nms",
                 "human\nms", "servo\nms", "ratio", "held\nout %", "train\n%", "reps\n%",
                 "train\ns"):
         table.add_column(col, justify="right")
@@ -115,8 +123,10 @@ def print_replay_bench(runs: Sequence[PipelineRun], summary: dict[str, Any], new
                       _f(r.time_ratio, 2), _f(r.held_out_final_pct), _f(r.train_final_pct),
                       _f(r.repeat_final_pct), _f(r.train_seconds, 0))
     err.print(table)
-    err.print(f"median held {100 * (summary['success_rate_median'] or 0):.0f}% (worst "
-              f"{100 * (summary['success_rate_min'] or 0):.0f}%; the visual servo "
+    err.print(f"median {'lifted' if pick else 'held'} "
+              f"{100 * (summary['success_rate_median'] or 0):.0f}% (worst "
+              f"{100 * (summary['success_rate_min'] or 0):.0f}%; the "
+              f"{'grasp' if pick else 'visual'} servo "
               f"{100 * (summary['baseline_success_rate_median'] or 0):.0f}%, the person "
               f"{100 * (summary['operator_success_rate_median'] or 0):.0f}%), median time ratio "
               f"{_f(summary['time_ratio_median'], 2)} of the simulated person's", markup=False)
