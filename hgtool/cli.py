@@ -190,12 +190,8 @@ def sim_arm(
     import time
 
     from hgtool.rig import load_rig
-    from hgtool.sim.pty_arm import (
-        FeetechController,
-        P2OSController,
-        PtyController,
-        SSC32Controller,
-    )
+    from hgtool.sim.pty_arm import P2OSController, PtyController, SSC32Controller
+    from hgtool.sim.pty_feetech import FeetechController
 
     rig = load_rig(config)
     sim: PtyController

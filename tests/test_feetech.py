@@ -17,7 +17,7 @@ from hgtool.errors import ArmFault
 from hgtool.log.reader import read_recording
 from hgtool.rig import Rig
 from hgtool.session import RecordOptions, Session
-from hgtool.sim.pty_arm import FeetechController
+from hgtool.sim.pty_feetech import FeetechController
 
 RIG = Rig()
 FAST = RIG.model_copy(update={"arm": RIG.arm.model_copy(update={
