@@ -315,6 +315,17 @@ def test_the_same_model_from_worker_processes_as_from_this_one(sim_trials, tmp_p
         (tmp_path / "there.safetensors").read_bytes()
 
 
+def test_nothing_held_out_is_no_closed_loop_run():
+    from types import SimpleNamespace
+
+    from hgtool.learn.train import Taught
+
+    asked = []
+    teacher = SimpleNamespace(closed_loop_errors=lambda *a: asked.append(a) or [])
+    taught = Taught(SimpleNamespace(task="center"), [], teacher, 0.0)  # type: ignore[arg-type]
+    assert taught.held_out([], SMALL) == ([], "closed loop") and asked == []
+
+
 def test_flat_baseline_trains_through_the_same_pipeline(sim_trials, tmp_path):
     path, _ = sim_trials
     cfg = TrainConfig(arch="flat", epochs=60, rollout_epochs=10, hidden=16)

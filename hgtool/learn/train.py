@@ -185,7 +185,7 @@ class Taught:
         loop, the paper's)."""
         if self.teacher is not None and self.policy.task == "center":
             workers = workers or Workers()
-            size = -(-len(trials) // HELD_OUT_RUNS)
+            size = max(1, -(-len(trials) // HELD_OUT_RUNS))  # none held out: no runs
             runs = [workers.submit(closed_loop_run, self.teacher, self.policy,
                                    list(trials[i:i + size]), cfg.seed)
                     for i in range(0, len(trials), size)]
