@@ -203,7 +203,8 @@ class Session:
 
     def run(self) -> RecordResult:
         wall0 = time.monotonic()
-        check_out(self.opts.out)
+        if self.hooks.log is None:  # a run kept in memory writes no file: out only names it
+            check_out(self.opts.out)
         t0 = self._t0 = self.clock.now()
         # the simulated world, only where some device is simulated
         self.world = SimWorld(self.rig, self.opts.seed, t0) \

@@ -169,7 +169,8 @@ def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
     assert (tmp_path / "replay.png").read_bytes()[:4] == b"\x89PNG"
 
 
-def test_a_run_kept_in_memory_reads_back_as_its_file_does(model_and_recording, tmp_path):
+def test_a_run_kept_in_memory_reads_back_as_its_file_does(model_and_recording, tmp_path,
+                                                          monkeypatch):
     """The held-out evaluation keeps its dry run in memory (log.memory.MemoryLog): the
     trials and the judgements must be those the same run's file gives."""
     from hgtool.learn.policy import load_policy
@@ -192,6 +193,10 @@ def test_a_run_kept_in_memory_reads_back_as_its_file_does(model_and_recording, t
     assert seen(in_memory) == seen(on_file)
     assert all(t.final_mm >= 0 for t in in_memory)
     assert not (tmp_path / "replay.mcap").exists()  # nothing written beside it
+    (tmp_path / "replay.mcap").write_bytes(b"a file of that name is no obstacle")
+    monkeypatch.chdir(tmp_path)
+    again, _ = replay_at(rig, spots, steps, None, policy_controller(policy, rig), 3, taught)
+    assert seen(again) == seen(in_memory)
     errors = closed_loop_errors(policy, rig, taught, 3)
     assert [e.final_mm for e in errors] == [t.final_mm for t in on_file]
 
