@@ -97,7 +97,7 @@ def print_replay_bench(runs: Sequence[PipelineRun], summary: dict[str, Any], new
     pick = bool(runs) and runs[0].task == "grasp"
     caption = ("rec/rep seed: of the recording / of the new places; lifted: gripped, raised "
                "5 cm and held 1 s within 20 s (by the simulation's truth), for the model, the "
-               "simulated person and the grasp servo (servo); model/human/servo ms: median "
+               "simulated person and the grasp servo (servo); model/human/servo s: median "
                "time to lift; train, reps: train's end error (% of path, open loop) and the "
                "person's own repeats") if pick else (
                "rec/rep seed: of the recording / of the new places; held: in the "
@@ -109,18 +109,24 @@ def print_replay_bench(runs: Sequence[PipelineRun], summary: dict[str, Any], new
     title = f"learned picks at {new_places} new places each (dry runs, 20 s each)" if pick \
         else f"learned models on {new_places} new places each (dry runs, 5 s each)"
     table = Table(title=title, title_justify="left", box=box.SIMPLE_HEAD, caption=caption,
-                  caption_justify="left")
-    ok = "lift\n%" if pick else "held\n%"
-    # short headers: the table fits 80 columns; the caption says what they are
-    for col in ("rec\nseed", "rep\nseed", ok, "human\n%", "servo\n%", "model\nms",
-                "human\nms", "servo\nms", "ratio", "held\nout %", "train\n%", "reps\n%",
-                "train\ns"):
+                  caption_justify="left", pad_edge=False, collapse_padding=True)
+    # short headers: the table fits 80 columns; the caption says what they are. A pick's
+    # times in s (they run to 20 s), and it has no held-out dry run
+    unit, scale, digits = ("s", 1e-3, 1) if pick else ("ms", 1.0, 0)
+    cols = ["rec\nseed", "rep\nseed", "lift\n%" if pick else "held\n%", "human\n%",
+            "servo\n%", f"model\n{unit}", f"human\n{unit}", f"servo\n{unit}", "ratio",
+            *([] if pick else ["held\nout %"]), "train\n%", "reps\n%", "train\ns"]
+    for col in cols:
         table.add_column(col, justify="right")
+
+    def t(ms: float | None) -> str:
+        return _f(None if ms is None else ms * scale, digits)
+
     for r in runs:
         table.add_row(str(r.record_seed), str(r.replay_seed), f"{100 * r.success_rate:.0f}",
                       f"{100 * r.operator_success_rate:.0f}", f"{100 * r.baseline_success_rate:.0f}",
-                      _f(r.model_ms, 0), _f(r.operator_ms, 0), _f(r.baseline_ms, 0),
-                      _f(r.time_ratio, 2), _f(r.held_out_final_pct), _f(r.train_final_pct),
+                      t(r.model_ms), t(r.operator_ms), t(r.baseline_ms), _f(r.time_ratio, 2),
+                      *([] if pick else [_f(r.held_out_final_pct)]), _f(r.train_final_pct),
                       _f(r.repeat_final_pct), _f(r.train_seconds, 0))
     err.print(table)
     err.print(f"median {'lifted' if pick else 'held'} "
