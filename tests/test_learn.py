@@ -403,6 +403,20 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
     assert code == 2 and "already exists" in err
 
 
+@pytest.mark.parametrize(("option", "value", "says"), [
+    ("--workers", "abc", "--workers: expected auto or a count from 0 to 8, got 'abc'"),
+    ("--workers", "9", "--workers: expected auto or a count from 0 to 8"),
+    ("--max-samples", "-3", "--max-samples: expected auto or a count of 0 or more"),
+])
+def test_bad_worker_and_sample_counts_are_one_line(sim_trials, tmp_path, capsys, option, value,
+                                                   says):
+    path, _ = sim_trials
+    code, _, err = run_cli(["train", str(path), "--out", str(tmp_path / "m.safetensors"),
+                            option, value], capsys)
+    assert code == 2 and says in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "m.safetensors").exists()
+
+
 def test_bench_learning_runs(sim_trials, capsys):
     path, _ = sim_trials
     code, stdout, err = run_cli(["bench", "learning", str(path), "--folds", "2", "--epochs", "20",
