@@ -12,7 +12,6 @@ within that time. Beside it, at the same places and judged alike: the simulated 
 from __future__ import annotations
 
 import math
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ from typing import Any
 from hgtool.errors import BadInput, RunFault
 from hgtool.grasp_servo import GraspServo
 from hgtool.learn.policy import Policy
+from hgtool.log.memory import MemoryLog
 from hgtool.policy_controller import PolicyController, pick_gates
 from hgtool.replay import (
     ControllerFactory,
@@ -96,12 +96,14 @@ def grasp_servo(rig: Rig) -> ControllerFactory:
 
 
 def picks(rig: Rig, spots: Sequence[Any], seconds: float, seed: int,
-          controller: ControllerFactory | None, out: Path, command: str) -> Lifts:
+          controller: ControllerFactory | None, out: Path, command: str,
+          memory: MemoryLog | None = None) -> Lifts:
     """``controller`` (None: the simulated person, guided) at ``spots``, each for
-    ``seconds`` (the person: their own protocol, judged within as long)."""
+    ``seconds`` (the person: their own protocol, judged within as long); recorded to
+    ``out``, or kept in ``memory`` (``out`` then only names it)."""
     steps = None if controller is None else [round(seconds * rig.camera.fps)] * len(spots)
     result = run_at(rig, list(spots), out, seed=seed, steps=steps, controller=controller,
-                    command=command, task="grasp")
+                    command=command, task="grasp", memory=memory)
     if result.fault:
         raise RunFault(f"{command}: {result.fault}")
     return Lifts(result.trials, seconds)
@@ -134,13 +136,13 @@ def grasp_dry_run(policy: Policy | None, rig: Rig, out: Path, *, places: int = 2
     driven = picks(rig, spots, seconds, seed, drive, out, "replay --task grasp")
     res = GraspReplay(out, controller, [(p.x_m, p.y_m, p.yaw_deg) for p in spots], driven,
                       train_places=len(taken) if policy is not None else None)
-    with tempfile.TemporaryDirectory() as tmp:
-        res.operator = picks(rig, spots, seconds, seed, None, Path(tmp) / "person.mcap",
-                             "replay --task grasp: the person at the same places")
-        if baseline and controller == "model":
-            res.baseline = picks(rig, spots, seconds, seed, grasp_servo(rig),
-                                 Path(tmp) / "baseline.mcap",
-                                 "replay --task grasp: the baseline at the same places")
+    # the person's and the baseline's runs are judged by their results: nothing to keep
+    res.operator = picks(rig, spots, seconds, seed, None, Path("person.mcap"),
+                         "replay --task grasp: the person at the same places", MemoryLog(()))
+    if baseline and controller == "model":
+        res.baseline = picks(rig, spots, seconds, seed, grasp_servo(rig), Path("baseline.mcap"),
+                             "replay --task grasp: the baseline at the same places",
+                             MemoryLog(()))
     return res
 
 

@@ -185,10 +185,10 @@ class GraspTeacher:
         """``policy`` picking at the places of ``trials`` (each once, the first
         ``VISIT_PLACES``; :data:`hgtool.replay_grasp.GRASP_SECONDS` each, or till lifted),
         every state it went to labelled with the routine's answer."""
-        import tempfile
         from pathlib import Path
 
-        from hgtool.learn.dataset import load_trials
+        from hgtool.learn.dataset import TOPICS, trials_in
+        from hgtool.log.memory import MemoryLog
         from hgtool.replay_grasp import GRASP_SECONDS, picking_model, picks
         from hgtool.rig import PlaceCfg
 
@@ -196,9 +196,7 @@ class GraspTeacher:
         places = [PlaceCfg(x_m=x, y_m=y, yaw_deg=yaw) for x, y, yaw in spots[:VISIT_PLACES]]
         if not places:
             return []
-        with tempfile.TemporaryDirectory() as tmp:
-            out = Path(tmp) / "visited.mcap"
-            picks(self.rig, places, GRASP_SECONDS, seed, picking_model(policy, self.rig), out,
-                  "train: the model's own picks, for the teacher")
-            went = load_trials([out], include_failed=True)[0]
-        return self.label_all(went)
+        memory = MemoryLog(TOPICS)  # read back here only: kept in memory, not written
+        picks(self.rig, places, GRASP_SECONDS, seed, picking_model(policy, self.rig),
+              Path("visited.mcap"), "train: the model's own picks, for the teacher", memory)
+        return self.label_all(trials_in(memory.recording(), include_failed=True)[0])
