@@ -42,7 +42,6 @@ class TrainConfig:
     # held-out trials' dry runs (learn.workers); auto: for large recordings, on 2+ cores
     workers: int | Literal["auto"] = 0
 
-
     def samples(self, task: str) -> int | None:
         """The most samples one net of ``task`` is fitted on (None: all). Auto samples a
         centring net's and not a pick's: sampled, a pick's nets lifted at 17 of 20 new

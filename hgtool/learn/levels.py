@@ -107,19 +107,20 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                           flat_seqs(shown), flat_seqs(val_shown), cfg.seed)
         return Policy("flat", cfg.history, names, [net], view=view, fingertips=tips), [epochs]
     jaws = jaws_of(train) if task == "grasp" else None
-    nets: list[Net] = []
-    epochs_run: list[int] = []
-    # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels output them
-    lower_tr = [np.zeros((t.steps, 0)) for t in train]
-    lower_va = [np.zeros((t.steps, 0)) for t in val_set]
-    shown_tr = [i for i, t in enumerate(train) if t.target is None] or list(range(len(train)))
-    shown_va = [i for i, t in enumerate(val_set) if t.target is None] or list(range(len(val_set)))
     tf = cfg.teacher_forcing
     if tf and cfg.rollout_epochs == 0:
         nets, epochs_run = fit_side_by_side(train, val_set, cfg, jaws, progress,
                                             workers or Workers())
         return Policy("hierarchical", cfg.history, names, nets, view=view, jaws=jaws,
                       fingertips=tips), epochs_run
+    nets = []
+    epochs_run = []
+    # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels output them (what level n
+    # learns from without teacher forcing)
+    lower_tr = [np.zeros((t.steps, 0)) for t in train]
+    lower_va = [np.zeros((t.steps, 0)) for t in val_set]
+    shown_tr = [i for i, t in enumerate(train) if t.target is None] or list(range(len(train)))
+    shown_va = [i for i, t in enumerate(val_set) if t.target is None] or list(range(len(val_set)))
     for n in range(1, len(names) + 1):
         def seqs(trials: Sequence[Trial], lower: list[np.ndarray], which: list[int],
                  n: int = n) -> Callable[[], Sequences]:
@@ -140,6 +141,8 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                               cfg.seed + n)
         nets.append(net)
         epochs_run.append(epochs)
+        if tf:
+            continue  # the recorded angles: the lower levels' outputs are not read
         for trials, lower in ((train, lower_tr), (val_set, lower_va)):
             for i, tr in enumerate(trials):
                 lower[i] = np.hstack([lower[i], one_step_level(net, tr, lower[i], n, cfg.history)])

@@ -202,11 +202,14 @@ def fit_net(x_train: np.ndarray, d_train: np.ndarray, x_val: np.ndarray, d_val: 
     return FitResult(net, norm, done, best.epoch, best.loss)
 
 
+def as_float32(p: torch.Tensor) -> np.ndarray:
+    """A trained tensor as the model file keeps it."""
+    return p.detach().numpy().astype(np.float32)
+
+
 def net_weights(net: SkipNet) -> dict[str, np.ndarray]:
     """The weights as float32 arrays: w1 (H×in), b1, w2 (out×H), b2, ws (out×in)."""
-    def arr(p: torch.Tensor) -> np.ndarray:
-        return p.detach().numpy().astype(np.float32)
-
+    arr = as_float32
     return {"w1": arr(net.hidden.weight), "b1": arr(net.hidden.bias), "w2": arr(net.out.weight),
             "b2": arr(net.out.bias + net.skip.bias), "ws": arr(net.skip.weight)}
 
@@ -308,11 +311,10 @@ class HoldFit:
 
     def weights(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """w1, b1, w2, b2 as the model file keeps them (float32), in float64 arrays."""
-        def arr(p: torch.Tensor) -> np.ndarray:
-            return p.detach().numpy().astype(np.float32).astype(float)
-
         n = self.net
-        return arr(n.hidden.weight), arr(n.hidden.bias), arr(n.out.weight), arr(n.out.bias)
+        w1, b1, w2, b2 = (as_float32(p).astype(float)
+                          for p in (n.hidden.weight, n.hidden.bias, n.out.weight, n.out.bias))
+        return w1, b1, w2, b2
 
 
 def fit_hold(x_train: np.ndarray, moves_train: np.ndarray, x_val: np.ndarray,

@@ -82,14 +82,14 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         near = [n for t in tr for n in teacher.nearby(t, cfg.nearby, math.radians(cfg.nearby_deg), rng)]
         tr, va = teacher.label_all(tr) + near, teacher.label_all(va)
         cfg = replace(cfg, rollout_epochs=0)
-    if task_of(tr)[0] == "grasp":  # its pose inputs are the recorded ones: no rollouts
-        cfg = replace(cfg, rollout_epochs=0)
     task = task_of(tr)[0]
+    if task == "grasp":  # its pose inputs are the recorded ones: no rollouts
+        cfg = replace(cfg, rollout_epochs=0)
     rounds = cfg.dagger_rounds if cfg.dagger_rounds is not None else \
         (GRASP_DAGGER_ROUNDS if task == "grasp" else 0)
     rounds = rounds if teacher is not None else 0
     holds = cfg.hold and task == "center"  # letting go once centred (a pick never does)
-    hold = workers.submit(fit_hold_on, *hold_data(tr, va, cfg, teacher)) \
+    hold = workers.submit(fit_hold_on, hold_data(tr, va, cfg, teacher), cfg) \
         if holds and rounds == 0 else None
     policy, epochs = fit_policy(tr, va, cfg, progress, workers)
     for r in range(rounds):
@@ -98,7 +98,7 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         policy, epochs = fit_policy(tr, va, cfg, progress, workers)
     if holds:
         policy.hold = hold.result() if hold is not None else \
-            fit_hold_on(*hold_data(tr, va, cfg, teacher))
+            fit_hold_on(hold_data(tr, va, cfg, teacher), cfg)
     return policy, epochs
 
 
@@ -108,9 +108,12 @@ def hold_samples(trials: Sequence[Trial]) -> tuple[np.ndarray, np.ndarray]:
     return x, np.concatenate([t.moves for t in trials]).astype(float)
 
 
+# the hold net's samples: inputs and moves of the training, then of the held-out steps
+HoldData = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
 def hold_data(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
-              teacher: Teacher | None = None,
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, TrainConfig]:
+              teacher: Teacher | None = None) -> HoldData:
     """The hold net's samples, from the trials' steps; with a teacher, also from what the
     person says of views all over the image (whether they would push, seeing the object
     there), so that it knows places the demonstrations never passed."""
@@ -119,13 +122,12 @@ def hold_data(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     if teacher is not None:
         x_more, m_more = teacher.views(cfg.hold_views, np.random.default_rng([cfg.seed, 0x401D]))
         x_tr, m_tr = np.vstack([x_tr, x_more]), np.concatenate([m_tr, m_more])
-    return x_tr, m_tr, x_va, m_va, cfg
+    return x_tr, m_tr, x_va, m_va
 
 
-def fit_hold_on(x_tr: np.ndarray, m_tr: np.ndarray, x_va: np.ndarray, m_va: np.ndarray,
-                cfg: TrainConfig) -> Hold:
+def fit_hold_on(data: HoldData, cfg: TrainConfig) -> Hold:
     """The hold net fitted on :func:`hold_data` (a job for :class:`Workers`)."""
-    fit = fit_hold(x_tr, m_tr, x_va, m_va, cfg.hidden, cfg.epochs, cfg.seed + 100,
+    fit = fit_hold(*data, cfg.hidden, cfg.epochs, cfg.seed + 100,
                    max_samples=cfg.samples("center"))
     return Hold(*fit.weights(), fit.x_mean, fit.x_std)
 
