@@ -151,7 +151,7 @@ class Hooks:
     confirm: Callable[[Any], bool] | None = None  # given the session (arm open, limits read): go on?
     # what the run logs to instead of the MCAP file: given the file's name and metadata
     # (a dry run that only its caller reads: hgtool.log.memory.MemoryLog)
-    log: Callable[[Path, dict[str, str]], Any] | None = None
+    log: Callable[[Path, dict[str, str]], RunLog] | None = None
 
 
 class NotConfirmed(Exception):

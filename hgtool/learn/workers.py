@@ -52,7 +52,6 @@ class Workers:
     submitted). Leaving ``with`` stops them, waiting for the jobs already running."""
 
     def __init__(self, count: int = 0) -> None:
-        self.count = count
         self._pool: ProcessPoolExecutor | None = None
         if count > 0:
             self._pool = ProcessPoolExecutor(count, mp_context=multiprocessing.get_context("spawn"),
