@@ -60,6 +60,12 @@ def offsets_in_view(point_base: np.ndarray, intrinsics: Intrinsics,
     """:func:`offset_in_view` from many camera poses (T×4×4) at once, with the same
     arithmetic: (T, 2) px, a row of NaN where the point is behind the camera or outside."""
     cam = ((point_base[0] - camera_poses[:, :3, 3])[:, None, :] @ camera_poses[:, :3, :3])[:, 0]
+    return view_offsets(cam, intrinsics)
+
+
+def view_offsets(cam: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """Points each in its own camera's frame (T×3) as :func:`offsets_in_view` sees them:
+    (T, 2) px from the image centre, a row of NaN where one is behind or outside."""
     ahead = cam[:, 2] > 1e-3
     z = np.where(ahead, cam[:, 2], 1.0)[:, None]
     cx, cy = intrinsics.center

@@ -39,6 +39,7 @@ from hgtool.guidance.grasp_mapping import GraspMapping, grasp_point_px, jaw_axis
 from hgtool.learn.dataset import Trial
 from hgtool.learn.evaluation import TrialError
 from hgtool.learn.policy import Jaws, Policy
+from hgtool.pinhole import view_offsets
 from hgtool.rig import Rig
 from hgtool.sim.grasp_hand import ALIGN_DEG, ALIGN_PX, LIFT_TO_M
 from hgtool.sim.operator import SimOperator
@@ -80,7 +81,9 @@ class GraspTeacher:
         cams = camera_poses(q[:, :5], self.mount)
         rel = ((obj[:, :3] - cams[:, :3, 3])[:, None, :] @ cams[:, :3, :3])[:, 0]
         depth = np.maximum(rel[:, 2], 1e-3)
-        judged = self.in_view(rel)
+        # the block's centre in the image: enough of it to judge how it lies (the detector
+        # reads a cut block's angle off an edge)
+        judged = ~np.isnan(view_offsets(rel, self.intrinsics)[:, 0])
         opening = np.r_[False, np.diff(q[:, 5]) > 1e-6]
         out = np.zeros((len(q), 5))
         for i in range(len(q)):
@@ -119,16 +122,6 @@ class GraspTeacher:
                 rise = 0.7 if off > 4 * ALIGN_PX and tip[i] < LIFT_TO_M else 0.0
                 out[i] = (x, y, twist, rise, OPEN)
         return out
-
-    def in_view(self, rel: np.ndarray) -> np.ndarray:
-        """(T,) whether the block's centre (``rel``: T×3, in each camera's frame) is in the
-        image: enough of it to judge how it lies (the detector reads a cut block's angle
-        off an edge)."""
-        z = np.maximum(rel[:, 2], 1e-3)
-        cx, cy = self.intrinsics.center
-        u, v = cx + self.intrinsics.f * rel[:, 0] / z, cy + self.intrinsics.f * rel[:, 1] / z
-        return (rel[:, 2] > 1e-3) & (u >= 0) & (u < self.intrinsics.width) & (v >= 0) & \
-            (v < self.intrinsics.height)
 
     def answers(self, q: np.ndarray, obj: np.ndarray) -> np.ndarray:
         """The next command (T, 6) from each pose of ``q`` (T, 6) seeing the object ``obj``:
