@@ -123,11 +123,15 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def task_spec(task: str) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The joints a model of ``task`` drives, and what it sees of the object."""
+    return (GRASP_JOINTS, GRASP_VIEW) if task == "grasp" else (JOINT_NAMES, CENTER_VIEW)
+
+
 def task_of(trials: Sequence[Trial]) -> tuple[str, tuple[str, ...], tuple[str, ...]]:
     """The trials' task, the joints a model of it drives, and what it sees of the object."""
-    if trials and trials[0].task == "grasp":
-        return "grasp", GRASP_JOINTS, GRASP_VIEW
-    return "center", JOINT_NAMES, CENTER_VIEW
+    task = "grasp" if trials and trials[0].task == "grasp" else "center"
+    return (task, *task_spec(task))
 
 
 def recorded_task(rec: Recording) -> str:
@@ -160,7 +164,8 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
         raise BadInput(f"{rec.path}: no /arm/command or /vision/target messages: "
                        "not an hgtool recording")
     task = recorded_task(rec)
-    joints, view = (len(GRASP_JOINTS), GRASP_VIEW) if task == "grasp" else (N_JOINTS, CENTER_VIEW)
+    names, view = task_spec(task)
+    joints = len(names)
     cmd_t = np.array([m.log_time for m in commands], dtype=np.int64)
     theta_all = np.array([[j["position"] for j in m.data["joints"][:joints]] for m in commands],
                          dtype=float)
