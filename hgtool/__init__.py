@@ -6,7 +6,7 @@ needs it::
 
     import hgtool
 
-    rig = hgtool.load_rig("examples/sim.toml")
+    rig = hgtool.load_rig("sim")  # a shipped rig, or the path of your own
     result = hgtool.record(rig, "demo.mcap", trials=5)   # the simulated rig
     rec = hgtool.read_recording("demo.mcap")
     with hgtool.P2OSArm("/dev/ttyUSB0", rig.arm) as arm:  # connects; never powers

@@ -5,13 +5,16 @@ from __future__ import annotations
 import logging
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from hgtool import __version__, ui
 from hgtool.errors import BadInput, HgtoolError, RunFault
 from hgtool.log import files
+
+if TYPE_CHECKING:
+    from hgtool.rig import Rig
 
 app = typer.Typer(
     name="hgtool",
@@ -27,8 +30,9 @@ BAUDS = (9600, 19200, 38400, 57600, 115200, 1000000)  # the rig file's [arm] bau
 
 ConfigOpt = Annotated[
     Path | None,
-    typer.Option("--config", "-c", help="Rig file (TOML); without it, the simulated rig.",
-                 dir_okay=False),
+    typer.Option("--config", "-c", help="Rig file (TOML), or a shipped rig's name (so101, "
+                 "so101-hard, hard-scene, pioneer-sidewinder, ssc32, sim); without it, the "
+                 "simulated rig (for --task grasp, the simulated SO-101).", dir_okay=False),
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
 ForceOpt = Annotated[bool, typer.Option(
@@ -46,10 +50,24 @@ FoxgloveOpt = Annotated[bool, typer.Option(
 TaskOpt = Annotated[str, typer.Option(
     "--task", help="center: the paper's task, the object centred in the view; grasp: then "
     "descend (throttle), square the jaws to it (twist), close them (the grip button) and "
-    "lift it 5 cm for 1 s (simulated rig; an arm whose last joint rolls the jaws, e.g. "
-    "examples/so101.toml).")]
+    "lift it 5 cm for 1 s (an arm whose last joint rolls the jaws: without --config, the "
+    "simulated SO-101).")]
 FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535, help=_PORT_HELP)]
 FoxgloveHostOpt = Annotated[str, typer.Option("--foxglove-host", help=_HOST_HELP)]
+
+
+def task_rig(config: Path | None, task: str) -> Rig:
+    """The rig a command runs ``task`` on: the one ``--config`` names, else the task's
+    default, said on stderr when it is not the built-in rig."""
+    from hgtool.rig import load_rig
+    from hgtool.rig_file import default_rig_name
+
+    name = default_rig_name(task) if config is None else None
+    if name is not None:
+        err.print(f"--task {task} without --config: on the simulated {name} (--config {name}); "
+                  "the Pioneer Arm cannot square its jaws (docs/grasp.md)", highlight=False,
+                  markup=False, soft_wrap=True)
+    return load_rig(config, task)
 
 
 def _timestamped(prefix: str) -> Path:
@@ -138,7 +156,6 @@ def record(
     devices: before each trial you are told where to put the object; the start button (or
     Enter) begins the trial, the abort button ends it, the end button ends the session.
     """
-    from hgtool.rig import load_rig
     from hgtool.session import RecordOptions, Session
 
     if guidance not in ("on", "off", "alternate"):
@@ -153,7 +170,7 @@ def record(
         if joystick is not None:
             raise BadInput("--operator browser and --joystick cannot be used together")
         joystick = "browser"
-    rig = load_rig(config)
+    rig = task_rig(config, task)
     if out is None:
         out = _timestamped("hgtool")
     opts = RecordOptions(out=out, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]

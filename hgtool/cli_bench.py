@@ -11,7 +11,7 @@ import typer
 
 from hgtool import ui
 from hgtool.bench import tables
-from hgtool.cli import MAX_PLACES, MAX_SEED, MAX_TRIALS, ConfigOpt, JsonOpt, app, err
+from hgtool.cli import MAX_PLACES, MAX_SEED, MAX_TRIALS, ConfigOpt, JsonOpt, app, err, task_rig
 from hgtool.errors import BadInput, RunFault
 from hgtool.log import files
 
@@ -22,7 +22,7 @@ app.add_typer(bench, name="bench")
 
 HardSceneOpt = Annotated[Path | None, typer.Option(
     "--hard-scene", help="A second rig file, the same rig in a scene that is not easy "
-    "(e.g. examples/hard-scene.toml): run the same again there and report both.",
+    "(e.g. hgtool/rigs/hard-scene.toml): run the same again there and report both.",
     dir_okay=False)]
 
 
@@ -288,8 +288,8 @@ def bench_replay(
     hard_scene: HardSceneOpt = None,
     task: Annotated[str, typer.Option(
         "--task", help="center (the paper's), or grasp: grasp recordings, and picks at the new "
-        "places (20 s each; needs an arm that can pick: --config examples/so101.toml; about "
-        "3 min per seed).")] = "center",
+        "places (20 s each; an arm that can pick: without --config, the simulated SO-101; "
+        "about 3 min per seed).")] = "center",
     as_json: JsonOpt = False,
 ) -> None:
     """Record, train and replay on new places, N × M times: success rate and time to centre
@@ -299,9 +299,9 @@ def bench_replay(
     from hgtool.bench.replay import run_pipeline, summary
     from hgtool.rig import load_rig
 
-    scenes = {"plain": load_rig(config)}
+    scenes = {"plain": task_rig(config, task)}
     if hard_scene is not None:
-        scenes["hard"] = load_rig(hard_scene)
+        scenes["hard"] = load_rig(hard_scene, task)
     result: dict[str, Any] = {}
     for name, rig in scenes.items():
         with ui.err.status(f"bench replay ({name} scene)") as status:

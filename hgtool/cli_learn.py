@@ -24,6 +24,7 @@ from hgtool.cli import (
     _timestamped,
     app,
     err,
+    task_rig,
 )
 from hgtool.errors import BadInput, RunFault
 from hgtool.log import files
@@ -225,7 +226,8 @@ def replay(
     task: Annotated[str, typer.Option(
         "--task", help="center (the paper's), or grasp: a model that picks (trained on grasp "
         "recordings) does the whole task at --places K new places, 20 s each, beside the "
-        "simulated person and the hand-written grasp servo (dry run; examples/so101.toml).")
+        "simulated person and the hand-written grasp servo (dry run; without --config, on the "
+        "simulated SO-101).")
     ] = "center",
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
@@ -242,9 +244,10 @@ def replay(
     from hgtool.replay import check_trained_rig
     from hgtool.replay import dry_run as run_dry
     from hgtool.replay_live import live
-    from hgtool.rig import load_rig
 
-    rig = load_rig(config)
+    if task not in ("center", "grasp"):
+        raise BadInput(f"--task: expected center or grasp, got {task!r}")
+    rig = task_rig(config, task)
     if model is None and controller != "visual-servo":
         raise BadInput("replay: give a model file (hgtool train makes one), or --controller "
                        "visual-servo --dry-run to run the hand-written baseline alone")
@@ -271,8 +274,6 @@ def replay(
     elif places is not None or open_loop or controller != "model" or recording is not None:
         raise BadInput("--places, --recording, --open-loop and --controller are for dry runs "
                        "(--dry-run)")
-    if task not in ("center", "grasp"):
-        raise BadInput(f"--task: expected center or grasp, got {task!r}")
     if task == "grasp" and dry_run:
         _grasp_replay(policy, rig, out, recording is not None or place is not None
                       or open_loop, places, steps, seed, controller, as_json)

@@ -24,6 +24,10 @@ else:  # pragma: no cover - exercised on 3.10 only
     import tomli as tomllib
 
 MAX_BYTES = 1 << 20  # a rig file is a few kB; anything near this is not one
+RIGS = Path(__file__).parent / "rigs"  # the rig files hgtool ships: --config so101, say
+# --task grasp without a rig file: the Pioneer Arm (the default) rolls its forearm, not its
+# jaws, so it cannot square them to the object looking down (docs/grasp.md); this one can
+GRASP_RIG = "so101"
 
 
 def _key(loc: tuple[int | str, ...]) -> str:
@@ -102,15 +106,41 @@ def merged(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def load_rig(path: Path | str | None) -> Rig:
-    """The rig described by ``path`` (``None``: the simulated rig's defaults). A rig file
-    may build on another: ``extends = "other.toml"`` (relative to it) reads that one first
-    and lays this one's tables over it."""
+def shipped_rigs() -> list[str]:
+    """The names of the rig files hgtool ships (``hgtool/rigs/``)."""
+    return sorted(p.stem for p in RIGS.glob("*.toml"))
+
+
+def rig_path(name: Path | str, folder: Path = Path()) -> Path:
+    """Where the rig file ``name`` is: ``folder / name`` if that exists or ``name`` is a
+    path; else, for a bare name (``so101`` or ``so101.toml``), the shipped rig of that name
+    when there is one."""
+    given = folder / name
+    if given.exists() or Path(name).parent != Path():
+        return given
+    shipped = RIGS / Path(name).with_suffix(".toml").name
+    return shipped if shipped.is_file() else given
+
+
+def default_rig_name(task: str = "center") -> str | None:
+    """The shipped rig a task runs on when no rig file is given (None: the built-in
+    defaults, the simulated Pioneer Arm)."""
+    return GRASP_RIG if task == "grasp" else None
+
+
+def load_rig(path: Path | str | None, task: str = "center") -> Rig:
+    """The rig described by ``path``: a file, or the name of a shipped one (``so101``);
+    ``None``: the simulated rig's defaults, or for ``task`` "grasp" the shipped SO-101 (see
+    :data:`GRASP_RIG`). A rig file may build on another: ``extends = "other.toml"``
+    (relative to it, or a shipped rig's name) reads that one first and lays this one's
+    tables over it."""
     from hgtool.rig import Rig
 
     if path is None:
-        return Rig()
-    return parse_rig(rig_data(Path(path)), str(path))
+        path = default_rig_name(task)
+        if path is None:
+            return Rig()
+    return parse_rig(rig_data(rig_path(path)), str(path))
 
 
 def rig_data(path: Path, depth: int = 0) -> dict[str, Any]:
@@ -123,7 +153,7 @@ def rig_data(path: Path, depth: int = 0) -> dict[str, Any]:
         raise BadInput(f"{path}: extends: expected the path of another rig file, got {base!r}")
     if depth >= MAX_EXTENDS:
         raise BadInput(f"{path}: extends: more than {MAX_EXTENDS} rig files deep (a loop?)")
-    return merged(rig_data(path.parent / base, depth + 1), data)
+    return merged(rig_data(rig_path(base, path.parent), depth + 1), data)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
@@ -135,6 +165,8 @@ def _read_toml(path: Path) -> dict[str, Any]:
         text = raw.decode("utf-8-sig")  # an editor's byte-order mark is not an error
     except (OSError, UnicodeDecodeError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        if isinstance(exc, FileNotFoundError) and path.parent == Path():
+            reason += f" (nor is it a shipped rig: {', '.join(shipped_rigs())})"
         raise BadInput(f"{path}: cannot read the rig file: {reason}") from None
     if len(raw) > MAX_BYTES:
         raise BadInput(f"{path}: not a rig file: larger than {MAX_BYTES // 1024} KiB")

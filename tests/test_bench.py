@@ -3,7 +3,6 @@ bench commands."""
 
 import json
 import math
-from pathlib import Path
 
 import pytest
 from conftest import run_cli
@@ -11,6 +10,7 @@ from conftest import run_cli
 from hgtool.bench import calibrate as cal
 from hgtool.bench.stats import compare, faster_pct, spread, table_one, table_row
 from hgtool.rig import Rig
+from hgtool.rig_file import RIGS
 from hgtool.trials import plan_trials
 
 NAN = math.nan
@@ -164,7 +164,7 @@ def test_guidance_variants_tell_a_force_that_says_nothing_and_one_that_lies():
 
 
 def test_bench_centering_runs_the_same_study_in_the_hard_scene_too(tmp_path, capsys):
-    hard = Path(__file__).parent.parent / "examples" / "hard-scene.toml"
+    hard = RIGS / "hard-scene.toml"
     out = tmp_path / "study"
     code, stdout, err = run_cli(["bench", "centering", "--trials", "2", "--places", "1",
                                  "--people", "1", "--out", str(out), "--hard-scene", str(hard),

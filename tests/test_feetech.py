@@ -16,6 +16,7 @@ from hgtool.drivers.feetech import FeetechArm, rad_to_steps, steps_to_rad
 from hgtool.errors import ArmFault
 from hgtool.log.reader import read_recording
 from hgtool.rig import Rig
+from hgtool.rig_file import RIGS
 from hgtool.session import RecordOptions, Session
 from hgtool.sim.pty_feetech import FeetechController
 
@@ -245,14 +246,13 @@ def test_a_joint_not_moved_is_refused(chain):
 
 
 def test_a_simulated_so101_records_through_the_driver_inside_every_servos_own_limits(tmp_path):
-    """examples/so101.toml over a pty chain at 1,000,000 baud whose servos each have their
+    """hgtool/rigs/so101.toml over a pty chain at 1,000,000 baud whose servos each have their
     own (uneven) limits: every id pinged, every servo's limits read, every goal inside
     them, and a clean end (home, torque held)."""
-    from pathlib import Path
 
     from hgtool.rig import load_rig
 
-    rig = load_rig(Path(__file__).parent.parent / "examples" / "so101.toml")
+    rig = load_rig(RIGS / "so101.toml")
     assert rig.arm.baud == 1_000_000
     sim = FeetechController(rig).start()
     narrowed = {1: (1400, 2700), 2: (950, 3000), 3: (1000, 3100), 4: (1100, 3000),

@@ -3,18 +3,18 @@ grasp trials on a simulated SO-101 judged by the simulation's truth."""
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hgtool.rig import GraspCfg, Rig, load_rig
+from hgtool.rig_file import RIGS
 from hgtool.sim.camera import OBJECT_THICKNESS_M, SceneObject
 from hgtool.sim.grasp import GraspWorld, Tool, width_across, yaw_error
 
 TABLE = -0.15
 CFG = GraspCfg()
-SO101 = load_rig(Path(__file__).parent.parent / "examples" / "so101.toml")
+SO101 = load_rig(RIGS / "so101.toml")
 
 
 def block(x=0.2, y=0.0, yaw=0.0) -> SceneObject:
@@ -134,24 +134,24 @@ def test_the_stick_lowers_turns_and_grips_within_limits():
 def test_an_arm_that_cannot_turn_its_jaws_is_one_clear_line(tmp_path, capsys):
     from conftest import run_cli
 
-    code, _, err = run_cli(["record", "--sim", "--task", "grasp", "--trials", "1", "--out",
-                            str(tmp_path / "r.mcap")], capsys)
-    assert code == 2 and "roll joint" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run_cli(["record", "--sim", "--task", "grasp", "--config", "pioneer-sidewinder",
+                            "--trials", "1", "--out", str(tmp_path / "r.mcap")], capsys)
+    assert code == 2 and "roll joint" in err and "--config so101" in err
+    assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "r.mcap").exists()
     assert Rig().arm.kinematics.roll_joint == 4  # the Pioneer Arm's rolls its forearm
 
 
 def test_grasp_trials_on_a_simulated_so101_are_lifted_as_the_truth_says(tmp_path, capsys):
+    """Without a rig file, --task grasp runs on the shipped SO-101 (and says so)."""
     from conftest import run_cli
 
     from hgtool.log.reader import read_recording
 
     out = tmp_path / "g.mcap"
-    code, stdout, _ = run_cli(["record", "--sim", "--task", "grasp", "--config",
-                               str(Path(__file__).parent.parent / "examples" / "so101.toml"),
-                               "--trials", "3", "--seed", "3", "--out", str(out), "--json"],
-                              capsys)
-    assert code == 0
+    code, stdout, stderr = run_cli(["record", "--sim", "--task", "grasp", "--trials", "3",
+                                    "--seed", "3", "--out", str(out), "--json"], capsys)
+    assert code == 0 and "--config so101" in stderr
     trials = json.loads(stdout)["trials"]
     assert all(t["lifted"] and t["time_to_lift_ms"] > t["time_ms"] for t in trials)
     rec = read_recording(out)
@@ -194,7 +194,7 @@ def test_the_baseline_picks_at_new_places_on_the_detectors_output_beside_the_per
     code, stdout, stderr = run_cli(
         ["replay", "--dry-run", "--task", "grasp", "--places", "3", "--seed", "1",
          "--controller", "visual-servo", "--config",
-         str(Path(__file__).parent.parent / "examples" / "so101.toml"), "--out", str(out),
+         str(RIGS / "so101.toml"), "--out", str(out),
          "--json"], capsys)
     assert code == 0, stderr
     j = json.loads(stdout)
@@ -203,7 +203,7 @@ def test_the_baseline_picks_at_new_places_on_the_detectors_output_beside_the_per
     # the baseline knows no reaction time: it is quicker than the person
     assert j["time_to_lift_ms"]["median"] < j["operator_time_to_lift_ms"]["median"]
     code, _, stderr = run_cli(["replay", "--dry-run", "--task", "grasp", "--config",
-                               str(Path(__file__).parent.parent / "examples" / "so101.toml"),
+                               str(RIGS / "so101.toml"),
                                "--out", str(tmp_path / "r2.mcap")], capsys)
     assert code == 2 and "give a model file" in stderr
 

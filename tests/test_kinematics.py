@@ -2,7 +2,6 @@
 
 import itertools
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,10 +24,11 @@ from hgtool.arm_model import (
 from hgtool.geometry import home_rad, rig_limits, rig_mount
 from hgtool.joints import deg_to_ticks, limits_deg, tick_rad, ticks_to_deg
 from hgtool.rig import JointCfg, Rig, load_rig
+from hgtool.rig_file import RIGS
 from hgtool.sim.servo import ServoBank
 
 MOUNT = CameraMount()
-EXAMPLES = Path(__file__).parent.parent / "examples"
+
 
 
 def test_zero_pose_reaches_straight_forward():
@@ -186,7 +186,7 @@ def test_the_general_planar_ik_is_the_pioneers_closed_form(yaw, reach, height):
         assert general == pytest.approx(written, abs=1e-9)
 
 
-SO101 = load_rig(EXAMPLES / "so101.toml")
+SO101 = load_rig(RIGS / "so101.toml")
 SO101_MOUNT = rig_mount(SO101)
 
 

@@ -15,10 +15,11 @@ from hgtool.learn.jaws import closing, jaws_of
 from hgtool.learn.policy import Jaws, load_policy
 from hgtool.learn.train import train_model
 from hgtool.rig import load_rig
+from hgtool.rig_file import RIGS
 from hgtool.sim.grasp_teacher import GraspTeacher
 from hgtool.sim.teacher import simulated_person
 
-SO101 = Path(__file__).parent.parent / "examples" / "so101.toml"
+SO101 = RIGS / "so101.toml"
 
 
 @pytest.fixture(scope="module")

@@ -10,10 +10,10 @@ from hgtool.errors import BadInput
 from hgtool.log.reader import read_recording
 from hgtool.presenter import HumanPresenter, SessionEnded
 from hgtool.rig import JoystickCfg, PlaceCfg, Rig, load_rig
+from hgtool.rig_file import RIGS
 from hgtool.session import RecordOptions, Session
 
-EXAMPLES = Path(__file__).parent.parent / "examples"
-PIONEER = load_rig(EXAMPLES / "pioneer-sidewinder.toml")
+PIONEER = load_rig(RIGS / "pioneer-sidewinder.toml")
 
 
 def opts(**kw) -> RecordOptions:

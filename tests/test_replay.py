@@ -3,7 +3,6 @@ P2OS arm (asserted on the bytes the arm received)."""
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +23,7 @@ from hgtool.log.schemas import TOPICS
 from hgtool.replay import PolicyController, dry_run
 from hgtool.replay_live import live
 from hgtool.rig import PlaceCfg, Rig
+from hgtool.rig_file import RIGS
 from hgtool.session import RecordOptions, Session
 from hgtool.sim.pty_arm import P2OSController
 from hgtool.sim.teacher import simulated_person
@@ -353,7 +353,7 @@ def test_a_model_is_refused_on_an_arm_it_did_not_learn_on(model_and_recording, c
     model, _ = model_and_recording
     policy = load_policy(model)
     assert policy.header["camera"]["kinematics"]["dh"] == Rig().arm.kinematics.dh
-    so101 = Path(__file__).parent.parent / "examples" / "so101.toml"
+    so101 = RIGS / "so101.toml"
     code, _, err = run_cli(["replay", str(model), "--dry-run", "--config", str(so101),
                             "--places", "1"], capsys)
     assert code == 2 and "arm's geometry" in err and len(err.strip().splitlines()) == 1

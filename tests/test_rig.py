@@ -1,30 +1,43 @@
-"""The rig file: defaults, the examples, and one clear line for every kind of bad file."""
+"""The rig file: defaults, the shipped rigs, and one clear line for every kind of bad file."""
 
-from pathlib import Path
 
 import pytest
 from conftest import run_cli
 
 from hgtool.errors import BadInput
 from hgtool.rig import Rig, load_rig
-
-EXAMPLES = Path(__file__).parent.parent / "examples"
+from hgtool.rig_file import RIGS
 
 
 def test_the_simulated_example_is_the_builtin_default():
-    assert load_rig(EXAMPLES / "sim.toml") == Rig()
+    assert load_rig(RIGS / "sim.toml") == Rig()
 
 
 @pytest.mark.parametrize("name", ["sim.toml", "pioneer-sidewinder.toml", "ssc32.toml", "so101.toml",
                                   "hard-scene.toml", "so101-hard.toml"])
-def test_examples_load(name):
-    rig = load_rig(EXAMPLES / name)
+def test_shipped_rigs_load(name):
+    rig = load_rig(RIGS / name)
     assert rig.name
 
 
+def test_a_shipped_rig_is_named_without_its_path(tmp_path, monkeypatch):
+    so101 = load_rig(RIGS / "so101.toml")
+    assert load_rig("so101") == load_rig("so101.toml") == so101
+    assert load_rig(None, task="grasp") == so101  # the arm that can pick, by default
+    assert load_rig(None) == load_rig(None, task="center") == Rig()
+    mine = tmp_path / "mine.toml"
+    mine.write_text('extends = "so101"\nname = "mine"\n')  # a shipped rig under my own
+    assert load_rig(mine).arm == so101.arm and load_rig(mine).name == "mine"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "so101.toml").write_text('name = "a file of that name here"\n')
+    assert load_rig("so101.toml").name == "a file of that name here"  # a file comes first
+    with pytest.raises(BadInput, match=r"^so102: cannot read the rig file: .*shipped rig: .*so101"):
+        load_rig("so102")
+
+
 def test_a_rig_file_builds_on_another_with_extends(tmp_path):
-    hard = load_rig(EXAMPLES / "so101-hard.toml")
-    so101 = load_rig(EXAMPLES / "so101.toml")
+    hard = load_rig(RIGS / "so101-hard.toml")
+    so101 = load_rig(RIGS / "so101.toml")
     assert hard.arm == so101.arm and hard.trials == so101.trials  # what it does not say
     assert hard.sim.table_z_m == so101.sim.table_z_m  # a table merges key by key
     assert len(hard.sim.distractors) == 3 and hard.name != so101.name
@@ -89,7 +102,7 @@ def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path, capsys):
 
 
 def test_a_missing_device_is_one_line_and_exit_1(tmp_path, capsys):
-    code, _, err = run_cli(["record", "--config", str(EXAMPLES / "pioneer-sidewinder.toml"),
+    code, _, err = run_cli(["record", "--config", str(RIGS / "pioneer-sidewinder.toml"),
                             "--out", str(tmp_path / "r.mcap")], capsys)
     assert code == 1
     assert err.strip() == "hgtool: error: arm: cannot open /dev/ttyUSB0: No such file or directory"

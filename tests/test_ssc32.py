@@ -3,16 +3,16 @@
 import json
 import math
 import time
-from pathlib import Path
 
 import pytest
 
 from hgtool.drivers.ssc32 import SSC32Arm, deg_to_us, us_to_deg
 from hgtool.log.reader import read_recording
 from hgtool.rig import load_rig
+from hgtool.rig_file import RIGS
 from hgtool.sim.pty_arm import SSC32Controller
 
-RIG = load_rig(Path(__file__).parent.parent / "examples" / "ssc32.toml")
+RIG = load_rig(RIGS / "ssc32.toml")
 
 
 @pytest.fixture

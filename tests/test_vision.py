@@ -1,7 +1,6 @@
 """The detector on rendered frames, degraded frames, and photo-like frames."""
 
 import math
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -10,6 +9,7 @@ import pytest
 from hgtool.guidance.vision import Detector
 from hgtool.pinhole import Intrinsics
 from hgtool.rig import PlaceCfg
+from hgtool.rig_file import RIGS
 from hgtool.sim.world import SimWorld
 
 HEIGHT_ABOVE_OBJECT = 0.24  # camera 0.25 m above the table, object 1 cm thick
@@ -119,7 +119,7 @@ def test_focal_length_of_the_papers_camera():
     assert Intrinsics.from_fov(320, 240, 54.0).f == pytest.approx(200 / math.tan(math.radians(27)))
 
 
-HARD = Path(__file__).parent.parent / "examples" / "hard-scene.toml"
+HARD = RIGS / "hard-scene.toml"
 
 
 def test_a_similar_red_twice_the_size_in_view_is_not_taken_for_the_object():
@@ -189,7 +189,7 @@ def test_the_objects_edge_angle_is_the_jaws_error_from_square(yaw):
     jaws (along u) must turn by to be square to it."""
     from hgtool.rig import PlaceCfg, load_rig
 
-    so101 = load_rig(Path(__file__).parent.parent / "examples" / "so101.toml")
+    so101 = load_rig(RIGS / "so101.toml")
     world = SimWorld(so101, seed=0, t0=0.0)
     grasping = world.enable_grasp()
     p = so101.trials.places[0]
@@ -204,7 +204,7 @@ def test_the_objects_edge_angle_is_the_jaws_error_from_square(yaw):
 def test_a_block_cut_by_the_border_shows_its_angle_by_an_edge_that_is_not_the_borders():
     from hgtool.rig import load_rig
 
-    so101 = load_rig(Path(__file__).parent.parent / "examples" / "so101.toml")
+    so101 = load_rig(RIGS / "so101.toml")
     world = SimWorld(so101, seed=0, t0=0.0)
     grasping = world.enable_grasp()
     detector = Detector.for_rig(so101)
@@ -227,7 +227,7 @@ def test_the_arms_shadow_darkens_the_view_as_the_jaws_come_down_and_the_object_i
     from hgtool.arm_model import PlanarPose, planar_ik, planar_pose
     from hgtool.rig import load_rig
 
-    hard = load_rig(Path(__file__).parent.parent / "examples" / "so101-hard.toml")
+    hard = load_rig(RIGS / "so101-hard.toml")
     assert hard.sim.shadow > 0
     lit = hard.model_copy(update={"sim": hard.sim.model_copy(update={"shadow": 0.0})})
     brightness = {}

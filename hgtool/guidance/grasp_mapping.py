@@ -106,7 +106,7 @@ def check_grasp_arm(mount: CameraMount) -> None:
         raise BadInput(f"--task grasp: this arm's roll joint ({arm.roll_joint + 1}) turns the "
                        "forearm, not the jaws about their approach, so they cannot be squared "
                        "to the object while looking down; use an arm whose last joint rolls "
-                       "the jaws (e.g. --config examples/so101.toml)")
+                       "the jaws (e.g. --config so101)")
 
 
 class GraspMapping(PlanarMapping):
