@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -94,18 +94,13 @@ class ArmKinematics:
     camera_axes: tuple[str, str, str] = ("z", "-y", "x")
 
     def joint_transforms(self, q: Vector) -> list[np.ndarray]:
-        """Each frame's pose in the one before it (4×4), for joint angles ``q`` (rad)."""
-        return [dh_transform(qi + offset, d, a, alpha)
-                for qi, (offset, d, a, alpha) in zip(q, self.dh, strict=True)]
+        """Each frame's pose in the one before it (4×4, read-only), for joint angles ``q``
+        (rad)."""
+        return list(_chain(self.dh, tuple(map(float, q)))[0])
 
     def link_frames(self, q: Vector) -> list[np.ndarray]:
-        """Poses (4×4, base frame) of frames 1..n for joint angles ``q`` (rad)."""
-        frames = []
-        pose = np.eye(4)
-        for step in self.joint_transforms(q):
-            pose = pose @ step
-            frames.append(pose)
-        return frames
+        """Poses (4×4, base frame, read-only) of frames 1..n for joint angles ``q`` (rad)."""
+        return list(_chain(self.dh, tuple(map(float, q)))[1])
 
     def link_frames_batch(self, q: np.ndarray) -> np.ndarray:
         """:meth:`link_frames` for many poses at once: ``q`` (T, n) → (T, n, 4, 4)."""
@@ -129,6 +124,23 @@ class ArmKinematics:
 
 
 PIONEER = ArmKinematics()
+
+
+@lru_cache(maxsize=8)
+def _chain(dh: tuple[tuple[float, float, float, float], ...], q: tuple[float, ...]
+           ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """The DH steps and the link frames they compose to, each computed once for a pose: a
+    tick asks for the same one several times (the camera's view, the detector's depth,
+    ``/tf``, ``/sim/truth``). Read-only, as every caller shares them."""
+    steps, frames = [], []
+    pose = np.eye(4)
+    for qi, (offset, d, a, alpha) in zip(q, dh, strict=True):
+        step = dh_transform(qi + offset, d, a, alpha)
+        pose = pose @ step
+        step.flags.writeable = pose.flags.writeable = False
+        steps.append(step)
+        frames.append(pose)
+    return tuple(steps), tuple(frames)
 
 
 def link_frames(q: Vector, arm: ArmKinematics = PIONEER) -> list[np.ndarray]:
