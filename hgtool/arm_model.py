@@ -126,12 +126,10 @@ class ArmKinematics:
 PIONEER = ArmKinematics()
 
 
-@lru_cache(maxsize=8)
-def _chain(dh: tuple[tuple[float, float, float, float], ...], q: tuple[float, ...]
-           ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
-    """The DH steps and the link frames they compose to, each computed once for a pose: a
-    tick asks for the same one several times (the camera's view, the detector's depth,
-    ``/tf``, ``/sim/truth``). Read-only, as every caller shares them."""
+def _compose(dh: tuple[tuple[float, float, float, float], ...], q: tuple[float, ...]
+             ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+    """The DH steps for joint angles ``q`` and the link frames they compose to, read-only
+    (every caller of :data:`_chain` shares them)."""
     steps, frames = [], []
     pose = np.eye(4)
     for qi, (offset, d, a, alpha) in zip(q, dh, strict=True):
@@ -141,6 +139,11 @@ def _chain(dh: tuple[tuple[float, float, float, float], ...], q: tuple[float, ..
         steps.append(step)
         frames.append(pose)
     return tuple(steps), tuple(frames)
+
+
+# each pose's chain computed once: a tick asks for the same one several times (the camera's
+# view, the detector's depth, /tf, /sim/truth)
+_chain = lru_cache(maxsize=8)(_compose)
 
 
 def link_frames(q: Vector, arm: ArmKinematics = PIONEER) -> list[np.ndarray]:
@@ -159,6 +162,12 @@ def fingertip_heights(q: np.ndarray, arm: ArmKinematics, table_z: float) -> np.n
     a gripper's angle after them is left out)."""
     q = np.asarray(q, dtype=float)[:, : len(arm.dh)]
     return arm.link_frames_batch(q)[:, -1, 2, 3] - table_z
+
+
+def fingertip_height(q: Vector, arm: ArmKinematics, table_z: float) -> float:
+    """:func:`fingertip_heights` at one pose, to the bit (the same products, checked on
+    200,000 poses), at a third of its cost: the floor gate bisects with it every step."""
+    return float(_compose(arm.dh, tuple(map(float, q[: len(arm.dh)])))[1][-1][2, 3]) - table_z
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hgtool.arm_model import CameraMount, fingertip_heights
+from hgtool.arm_model import CameraMount, fingertip_height
 from hgtool.drivers.base import JoystickState
 from hgtool.guidance.grasp_mapping import GraspAim, GraspMapping, jaws_gap, twist_sign
 from hgtool.guidance.vision import Target
@@ -64,7 +64,7 @@ class GraspServo:
 
     def feel(self) -> Feel:
         q = np.asarray(self.measured(), dtype=float)
-        tip = float(fingertip_heights(q[None], self.mount.arm, self.table_z)[0])
+        tip = fingertip_height(q, self.mount.arm, self.table_z)
         gripper = (self.mapping.closed_rad, self.mapping.open_rad)
         return Feel(tip, jaws_gap(self.grasp, gripper, float(q[5])))
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from hgtool.arm_model import ArmKinematics, JointLimits, fingertip_heights
+from hgtool.arm_model import ArmKinematics, JointLimits, fingertip_height
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
 from hgtool.guidance.grasp_mapping import GraspMapping
@@ -153,7 +153,7 @@ class PolicyController:
         arm, low = self.floor
 
         def tip(p: np.ndarray) -> float:
-            return float(fingertip_heights(p[None], arm, low)[0])
+            return fingertip_height(p, arm, low)
 
         here = tip(q)
         if here >= 0.0 or here >= tip(self.last_q):

@@ -17,6 +17,8 @@ from hgtool.arm_model import (
     PlanarPose,
     camera_pose,
     end_effector,
+    fingertip_height,
+    fingertip_heights,
     planar_ik,
     planar_pose,
     rotation_to_quaternion,
@@ -259,3 +261,14 @@ def test_the_batched_kinematics_are_the_scalar_ones(rig):
     for r, row in zip(reaches, batch, strict=True):
         one = planar_ik(PlanarPose(0.2, float(r), home.height), mount)
         assert (one is None and np.isnan(row).all()) or np.allclose(row, one, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("rig", [Rig(), SO101], ids=["pioneer", "so101"])
+def test_one_poses_fingertip_height_is_the_batchs_to_the_bit(rig):
+    """The floor gate's scalar path must gate exactly where the batch (the teacher's) does."""
+    arm = rig_mount(rig).arm
+    q = np.random.default_rng(3).uniform(-2.5, 2.5, (2000, 6))  # a gripper angle after the joints
+    batch = fingertip_heights(q, arm, -0.1)
+    assert [fingertip_height(p, arm, -0.1) for p in q] == batch.tolist()
+    frames = arm.link_frames(q[0, :5])
+    assert not frames[-1].flags.writeable  # shared between a tick's callers: read-only

@@ -20,7 +20,7 @@ from safetensors import SafetensorError, safe_open
 from safetensors.numpy import save
 
 from hgtool import __version__
-from hgtool.arm_model import ArmKinematics, Vector, fingertip_heights
+from hgtool.arm_model import ArmKinematics, Vector, fingertip_height
 from hgtool.errors import BadInput
 from hgtool.learn.dataset import CENTER_VIEW, GRASP_VIEW, Trial
 from hgtool.learn.model import Norm
@@ -125,7 +125,7 @@ class Policy:
         current = np.array([h[0] for h in hist])
         if self.fingertips is not None:  # a pick's: as dataset.seen_inputs
             arm, table_z = self.fingertips
-            obj = np.concatenate([obj, current, fingertip_heights(current[None], arm, table_z)])
+            obj = np.concatenate([obj, current, [fingertip_height(current, arm, table_z)]])
         if self.hold is not None and not self.hold.moves(obj):
             nxt = current
         elif self.arch == "flat":
