@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -32,15 +33,30 @@ class SceneObject:
     z: float  # height of its top face
 
     def corners(self) -> np.ndarray:
+        """Its top face's corners (4×3, base frame; read-only, computed once: an object is
+        drawn every frame, and one that moves is a new one)."""
+        return self._corners
+
+    def center(self) -> np.ndarray:
+        """Its top face's centre (1×3, base frame; read-only)."""
+        return self._center
+
+    @cached_property
+    def _corners(self) -> np.ndarray:
         hx, hy = self.size[0] / 2, self.size[1] / 2
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         local = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
         rot = np.array([[c, -s], [s, c]])
         xy = local @ rot.T + np.array([self.x, self.y])
-        return np.column_stack([xy, np.full(4, self.z)])
+        out = np.column_stack([xy, np.full(4, self.z)])
+        out.flags.writeable = False
+        return out
 
-    def center(self) -> np.ndarray:
-        return np.array([[self.x, self.y, self.z]])
+    @cached_property
+    def _center(self) -> np.ndarray:
+        out = np.array([[self.x, self.y, self.z]])
+        out.flags.writeable = False
+        return out
 
 
 @dataclass(frozen=True)
