@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -57,13 +57,14 @@ class Tick:
         return sum(self.stages_us[s] for s in WORK_STAGES)
 
 
-def tf_message(t_ns: int, q: np.ndarray, mount: CameraMount) -> dict[str, Any]:
-    """/tf: base → link1 … gripper → camera, from the arm's reported joint angles."""
+def tf_message(t_ns: int, steps: Sequence[np.ndarray], mount: CameraMount) -> dict[str, Any]:
+    """/tf: base → link1 … gripper → camera, from the DH steps of the arm's reported joint
+    angles (``mount.arm.joint_transforms(q)``: each link in the one before, no inverse
+    needed; taken in the tick, where the detector's depth hint has just made them)."""
     ts = stamp(t_ns)
     transforms = []
     parent = "base"
-    # each link in the one before: the DH steps themselves, no inverse needed
-    for name, rel in zip(mount.arm.links, mount.arm.joint_transforms(q[:5]), strict=True):
+    for name, rel in zip(mount.arm.links, steps, strict=True):
         transforms.append(_transform(ts, parent, name, rel))
         parent = name
     transforms.append(_transform(ts, parent, "camera", mount.pose_in_gripper))
@@ -71,8 +72,8 @@ def tf_message(t_ns: int, q: np.ndarray, mount: CameraMount) -> dict[str, Any]:
 
 
 def _transform(ts: dict[str, int], parent: str, child: str, pose: np.ndarray) -> dict[str, Any]:
-    x, y, z, w = rotation_to_quaternion(pose[:3, :3])
-    tx, ty, tz = (float(v) for v in pose[:3, 3])
+    x, y, z, w = rotation_to_quaternion(pose)
+    tx, ty, tz = pose[:3, 3].tolist()
     return {"timestamp": ts, "parent_frame_id": parent, "child_frame_id": child,
             "translation": {"x": tx, "y": ty, "z": tz},
             "rotation": {"x": x, "y": y, "z": z, "w": w}}
@@ -251,6 +252,7 @@ class Loop:
         center, half = self.intrinsics.center, self.rig.vision.center_area_px
         state_q = np.asarray(arm_state.positions)
         mount = self.mount
+        steps = mount.arm.joint_transforms(state_q[:5])
         items: list[Item] = [
             ("/camera/image", t_ns, Image(frame.image)),
             ("/camera/annotations", t_ns, lambda: view_annotations(t_ns, center, half, target)),
@@ -260,7 +262,7 @@ class Loop:
                                        "throttle": joy.throttle, "buttons": list(joy.buttons)}),
             ("/arm/command", t_ns, lambda: joint_states(t_ns, names, command)),
             ("/arm/state", t_ns, lambda: joint_states(t_ns, names, state_q)),
-            ("/tf", t_ns, lambda: tf_message(t_ns, state_q, mount)),
+            ("/tf", t_ns, lambda: tf_message(t_ns, steps, mount)),
             ("/scene", t_ns, lambda: force_arrow(t_ns, force.fx, force.fy)),
         ]
         if self.truth is not None:

@@ -114,21 +114,20 @@ class SimWorld:
         return self.renderer.render(self.object, pose, t, jaws, tip)
 
     def truth(self) -> Callable[[], dict[str, float | list[float] | None]]:
-        """The true object, end-effector and camera positions now (base frame, m), computed
-        later: the kinematics run on the log's writer thread, off the loop's hot path."""
-        q = self.joints_rad()[:5]
+        """The true object, end-effector and camera positions now (base frame, m), as a
+        message built later, on the log's writer thread; the gripper's pose is taken now
+        (the camera's view has just composed it for the same joint angles)."""
+        mount = self.mount
+        grip = mount.arm.link_frames(self.joints_rad()[:5])[-1]  # as the camera was just posed
         placed = self.object  # as it is now: the object may be placed anew before this runs
         obj = [placed.x, placed.y, placed.z]
         yaw = math.degrees(placed.yaw)
-        mount = self.mount
 
         def message() -> dict[str, float | list[float] | None]:
-            frames = mount.arm.link_frames(q)
-            pose = frames[-1] @ mount.pose_in_gripper
+            pose = grip @ mount.pose_in_gripper
             seen = self.object_offset_px(pose, placed)
             return {"object": obj, "object_yaw_deg": yaw,
-                    "end_effector": [float(v) for v in frames[-1][:3, 3]],
-                    "camera": [float(v) for v in pose[:3, 3]],
+                    "end_effector": grip[:3, 3].tolist(), "camera": pose[:3, 3].tolist(),
                     # where the object's centre truly projects: what success is judged by
                     "object_px": None if seen is None else [seen[0], seen[1]]}
 
