@@ -69,6 +69,25 @@ def test_the_plain_mcap_reader_opens_it(recorded):
         assert counts[topic] == result.frames
 
 
+def test_an_image_message_is_the_json_a_foxglove_compressed_image_is():
+    """The writer builds the image's JSON around its base64 text: the same bytes as the
+    dict through json.dumps, and the JPEG the frame is."""
+    import base64
+
+    import cv2
+
+    from hgtool.log.writer import Image, encode
+
+    frame = np.random.default_rng(0).integers(0, 256, (240, 320, 3), dtype=np.uint8)
+    data = encode(1_234_567_890_123, Image(frame))
+    msg = json.loads(data)
+    assert set(msg) == {"timestamp", "frame_id", "data", "format"}
+    assert msg["timestamp"] == {"sec": 1234, "nsec": 567_890_123} and msg["format"] == "jpeg"
+    assert data == json.dumps(msg, separators=(",", ":")).encode()
+    seen = cv2.imdecode(np.frombuffer(base64.b64decode(msg["data"]), np.uint8), cv2.IMREAD_COLOR)
+    assert seen.shape == frame.shape
+
+
 def reader_schema(summary, channel) -> str:
     schema = summary.schemas[channel.schema_id]
     assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
