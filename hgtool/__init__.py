@@ -35,6 +35,7 @@ _API = {
     "find_device": "hgtool.drivers.evdev_haptics",
     "open_camera": "hgtool.drivers.camera",
     "McapLog": "hgtool.log.writer",
+    "ProcessLog": "hgtool.log.writer_process",
     "Recording": "hgtool.log.reader",
     "read_recording": "hgtool.log.reader",
     "Policy": "hgtool.learn.policy",
@@ -66,6 +67,7 @@ __all__ = [
     "McapLog",
     "P2OSArm",
     "Policy",
+    "ProcessLog",
     "RecordResult",
     "Recording",
     "Rig",
@@ -101,6 +103,7 @@ if TYPE_CHECKING:
     from hgtool.learn.policy import Policy, load_policy
     from hgtool.log.reader import Recording, read_recording
     from hgtool.log.writer import McapLog
+    from hgtool.log.writer_process import ProcessLog
     from hgtool.rig import Rig, load_rig
     from hgtool.session import RecordResult, record
 

@@ -235,12 +235,16 @@ class Loop:
         # the computer's cost of the tick: in the file with hardware; in virtual time only in
         # memory (the summary, bench loop), so that the file is what the seed makes of it
         timing: dict[str, Any] = {"frame_seq": frame.seq} if self.clock.virtual else {
-            "stages_us": stages, "work_us": tick.work_us, "frame_age_us": age_us,
+            "stages_us": dict(stages), "work_us": tick.work_us, "frame_age_us": age_us,
             "frame_seq": frame.seq}
         items.append(("/loop/timing", t_ns, timing))
+        t7 = pc()
+        self.log.put(items)
+        # the hand-over is the loop's work too (a queue's put with hardware; in virtual time
+        # a writer process's: the lazily built messages built here, the frame copied out)
+        stages["log"] += (pc() - t7) / 1e3
         for s in STAGES:
             self.stages_us[s].append(stages[s])
-        self.log.put(items)
         self.work_us.append(tick.work_us)
         self.ticks += 1
         return tick

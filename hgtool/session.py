@@ -28,6 +28,7 @@ from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.log import files
 from hgtool.log.writer import McapLog, RunLog
+from hgtool.log.writer_process import ProcessLog
 from hgtool.loop import Disturbance, Loop, Teleop, Tick, percentile
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.faults import Faults, SimDisk
@@ -70,6 +71,9 @@ class RecordOptions:
     foxglove_port: int | None = None  # stream the topics live to the Foxglove app (0: any port)
     foxglove_host: str = "127.0.0.1"
     task: str = "center"  # or "grasp": centre, then descend, align, close and lift
+    # in virtual time, write the recording from a process of its own (off where sessions
+    # already run side by side on every core: hgtool.bench.people)
+    writer_process: bool = True
 
 
 @dataclass
@@ -129,12 +133,22 @@ def log_metadata(rig: Rig, opts: RecordOptions,
     return metadata
 
 
-def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock, disk: Any = None,
-             arm_step: Sequence[float] | None = None) -> McapLog:
-    """The recording, with its metadata (:func:`log_metadata`)."""
+def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock,
+             disk_full_at: float | None = None,
+             arm_step: Sequence[float] | None = None) -> McapLog | ProcessLog:
+    """The recording, with its metadata (:func:`log_metadata`): in virtual time written by
+    a process of its own (:class:`ProcessLog`), unless the Foxglove stream reads it as it
+    is written; with hardware by a thread that never makes the loop wait (:class:`McapLog`).
+    ``disk_full_at``: a simulated disk that fills that many seconds in (``--fault disk@``)."""
     check_out(path)
+    metadata = log_metadata(rig, opts, arm_step)
     try:
-        return McapLog(path, log_metadata(rig, opts, arm_step), blocking=clock.virtual, disk=disk)
+        if clock.virtual and opts.writer_process and opts.foxglove_port is None:
+            # the simulated disk told the time by the writer, from the messages' log times
+            return ProcessLog(path, metadata, disk=None if disk_full_at is None else
+                              SimDisk(disk_full_at, t0=clock.now()))
+        disk = None if disk_full_at is None else SimDisk(disk_full_at, clock.now)
+        return McapLog(path, metadata, blocking=clock.virtual, disk=disk)
     except OSError as exc:
         raise BadInput(f"{path}: cannot create the recording: {exc.strerror}") from None
 
@@ -233,12 +247,11 @@ class Session:
             self.view = devices.open_view(self.rig, self.opts, self.sources, self.intrinsics.center,
                                           self.haptics)
             self.foxglove = devices.open_foxglove(self.opts)
-            disk = SimDisk(self.faults.at.get("disk"), self.clock.now) if "disk" in \
-                self.faults.at else None
             step = self.arm.step_rad if isinstance(self.arm, HasServoStep) else None
             log_file: RunLog = self.hooks.log(self.opts.out, log_metadata(self.rig, self.opts, step)) \
                 if self.hooks.log is not None else \
-                open_log(self.opts.out, self.rig, self.opts, self.clock, disk, step)
+                open_log(self.opts.out, self.rig, self.opts, self.clock,
+                         self.faults.at.get("disk"), step)
         except BaseException:
             with signals.deferred(self.opts.say):
                 for device in reversed(opened):

@@ -80,8 +80,9 @@ def test_device_faults(tmp_path, monkeypatch, device, reason):
     assert arm_ending == (None if device == "arm" else "park")
 
 
-def test_disk_full_still_leaves_a_complete_file(tmp_path):
-    session, result = run(tmp_path, ["disk@2s"])
+@pytest.mark.parametrize("writer_process", [True, False], ids=["writer-process", "writer-thread"])
+def test_disk_full_still_leaves_a_complete_file(tmp_path, writer_process):
+    session, result = run(tmp_path, ["disk@2s"], writer_process=writer_process)
     assert_ended_safely(session, result, tmp_path / "r.mcap", "No space left on device")
     assert not (tmp_path / ".r.mcap.hgtool-reserve").exists()  # the reserve went to the summary
     assert session.world.force == (0.0, 0.0) and session.arm.ending == "park"

@@ -48,8 +48,9 @@ def run_people(rig: Rig, guidance: GuidanceMode, seeds: Sequence[int], *, trials
     with tempfile.TemporaryDirectory() as tmp:
         paths = list(outs) if outs is not None else [Path(tmp) / f"person-{k + 1}.mcap"
                                                        for k in range(len(seeds))]
+        # side by side the sessions already keep the cores busy: no writer process each
         opts = [RecordOptions(out=path, trials=trials, places=places, guidance=guidance,
-                              seed=seed, command=command)
+                              seed=seed, command=command, writer_process=jobs <= 1)
                 for path, seed in zip(paths, seeds, strict=True)]
         if jobs <= 1:
             results = []

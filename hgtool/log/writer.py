@@ -5,7 +5,8 @@ writes happen on the writer thread, so a slow disk never delays the force. With 
 the queue never blocks the loop (what does not fit is counted as dropped); in virtual
 time, where nothing is real-time, the loop waits for the writer instead, and no message
 is lost. Chunks are zstd-compressed and flushed at least every ``flush_s`` seconds, so a
-crash loses at most about that much.
+crash loses at most about that much. (Sessions in virtual time host this in a process of
+its own: :mod:`hgtool.log.writer_process`.)
 """
 
 from __future__ import annotations

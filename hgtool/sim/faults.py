@@ -11,7 +11,7 @@ TIME is seconds from the start of the session, on the session's clock.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from hgtool.errors import BadInput
@@ -42,11 +42,21 @@ class Faults:
 
 class SimDisk:
     """A disk that fills up at a given time: writes then fail with ENOSPC, except into space
-    that is freed afterwards (``free``)."""
+    that is freed afterwards (``free``). The time comes from ``clock_now``, or, without one,
+    from :meth:`advance` (a writer process tells it each message's log time); ``t0`` is
+    when it starts counting (default: the clock's now)."""
 
-    def __init__(self, full_at: float | None, clock_now) -> None:
-        self.full_at, self.now, self.spare = full_at, clock_now, 0
-        self.t0 = clock_now()
+    def __init__(self, full_at: float | None, clock_now: Callable[[], float] | None = None,
+                 t0: float | None = None) -> None:
+        self.full_at, self.clock_now, self.spare = full_at, clock_now, 0
+        self.t0 = t0 if t0 is not None else clock_now() if clock_now is not None else 0.0
+        self.told = self.t0
+
+    def advance(self, t: float) -> None:
+        self.told = t
+
+    def now(self) -> float:
+        return self.clock_now() if self.clock_now is not None else self.told
 
     def take(self, size: int) -> None:
         import errno

@@ -1,0 +1,316 @@
+"""The recording written by a process of its own, for runs in virtual time.
+
+In virtual time the loop runs as fast as it can, and the writer's work (each message's
+JSON, the JPEG, compression) is about as large as the loop's own. On a thread, the part
+of it that holds the interpreter lock is serialised with the loop all the same
+(docs/loop.md). :class:`ProcessLog` hosts an :class:`~hgtool.log.writer.McapLog` in a
+process of its own instead (``python -m hgtool.log.writer_process``): each frame goes
+through a ring of shared-memory slots, the rest of a tick's messages (those built lazily,
+built here, in the tick's order) through a socket, a few ticks at a time.
+
+The file is the one McapLog writes, byte for byte, with its guarantees: created new and
+locked, the disk reserve, chunks closed every ``flush_s`` of log time, a complete file at
+:meth:`close`. What the loop is told (``error``) is as of the last :meth:`drain`, as with
+McapLog in virtual time. If the loop's process dies, the writer finishes the file with
+what it was given; if the writer dies, the next drain says so and the session stops.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import socket
+import subprocess
+import sys
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from multiprocessing import resource_tracker
+from multiprocessing.connection import Connection
+from multiprocessing.shared_memory import SharedMemory
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hgtool.errors import RunFault
+from hgtool.log.writer import Image, Item, McapLog
+
+log = logging.getLogger(__name__)
+
+RING = 64  # frame slots; the loop drains far more often (every DRAIN_TICKS)
+SEND_TICKS = 6  # ticks handed over at a time: each send wakes the writer, a cost of its own
+CLOSE_TIMEOUT_S = 120.0  # to write what is queued, the summary and the footer
+
+
+@dataclass(frozen=True)
+class _Slot:
+    """A frame in slot ``index`` of the ring."""
+
+    index: int
+    frame_id: str
+
+
+@dataclass(frozen=True)
+class _Raise:
+    """A lazily built message that failed in the loop: the writer records it as a message
+    that could not be encoded (as McapLog does), with the same reason."""
+
+    error: BaseException
+
+    def __call__(self) -> Any:
+        raise self.error
+
+
+def _portable(exc: BaseException | None) -> BaseException | None:
+    """``exc``, or what it says as a RunFault if it cannot cross to the other process."""
+    import pickle
+
+    try:
+        pickle.dumps(exc)
+        return exc
+    except Exception:
+        return RunFault(f"{type(exc).__name__}: {exc}")
+
+
+class ProcessLog:
+    """A recording being written by a writer process (see the module's docs): what a
+    session asks of a :class:`~hgtool.log.writer.RunLog`. ``disk``: as McapLog's, sent to
+    the writer (so it must pickle); if it has ``advance(t)``, the writer tells it each
+    message's log time (s), the time in the run as it is written.
+
+    Raises: OSError when the file cannot be created (as McapLog's)."""
+
+    def __init__(self, path: Path, metadata: dict[str, str], *, flush_s: float = 1.0,
+                 disk: Any = None) -> None:
+        self.path = path
+        self.dropped = self.written = self.bad_messages = 0
+        self.encode_us: list[float] = []
+        self.write_us: list[float] = []
+        self.mirror_us: list[float] = []
+        self._error: BaseException | None = None
+        self._ring: np.ndarray | None = None
+        self._shm: SharedMemory | None = None
+        self._slot = self._since_drain = 0
+        self._pending: list[list[tuple[str, int, Any]]] = []  # batches not yet sent
+        self._closed = self._no_ring = False
+        # a fresh interpreter (``python -m``, not multiprocessing's spawn: that would run a
+        # caller's unguarded script again), in a session of its own: a terminal's Ctrl-C is
+        # the loop's to handle, and the loop then closes the file
+        ours, theirs = socket.socketpair()
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "hgtool.log.writer_process", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, start_new_session=True)
+        theirs.close()
+        self._conn = Connection(ours.detach())
+        self._send(("open", str(path), metadata, flush_s, disk))
+        started = self._reply()
+        if started is not True:
+            self._end()
+            if isinstance(started, BaseException):
+                raise started
+            raise OSError(f"the recording's writer process did not start ({self._error})")
+
+    @property
+    def mirror(self) -> Callable[[str, int, bytes], None] | None:
+        return None  # the live stream reads a thread's bytes: sessions with it use McapLog
+
+    @mirror.setter
+    def mirror(self, value: Callable[[str, int, bytes], None] | None) -> None:
+        if value is not None:
+            raise ValueError("a ProcessLog has no live mirror: use McapLog for that")
+
+    @property
+    def error(self) -> BaseException | None:
+        """Why the session must stop, as of the last :meth:`drain`."""
+        return self._error
+
+    def __enter__(self) -> ProcessLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def put(self, items: Iterable[Item]) -> None:
+        """Hand one tick's messages over: lazy ones built now, a frame into the ring."""
+        if self._closed:
+            return
+        batch: list[tuple[str, int, Any]] = []
+        for topic, t_ns, payload in items:
+            sent: Any = payload
+            if isinstance(payload, Image):
+                sent = self._into_ring(payload)
+            elif callable(payload):
+                try:
+                    sent = payload()
+                except (ValueError, TypeError, OverflowError) as exc:  # McapLog's reasons
+                    sent = _Raise(exc)
+            batch.append((topic, t_ns, sent))
+        self._pending.append(batch)
+        if len(self._pending) >= SEND_TICKS:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._pending:
+            pending, self._pending = self._pending, []
+            self._send(("put", pending))
+
+    def _into_ring(self, image: Image) -> Image | _Slot:
+        bgr = image.bgr
+        if self._ring is None or self._ring.shape[1:] != bgr.shape or self._ring.dtype != bgr.dtype:
+            if bgr.ndim != 3 or bgr.dtype != np.uint8 or self._no_ring:
+                return image  # not a camera frame: pickled through the socket instead
+            try:
+                self._new_ring(bgr.shape)
+            except OSError as exc:  # shared memory counts toward a file-size limit (ulimit -f)
+                log.info("frames go through the socket: no shared memory for them (%s)", exc)
+                self._no_ring = True
+                return image
+        if self._since_drain >= RING:  # every slot may still be unread: let the writer catch up
+            self.drain()
+        assert self._ring is not None
+        k = self._slot % RING
+        self._ring[k] = bgr
+        self._slot += 1
+        self._since_drain += 1
+        return _Slot(k, image.frame_id)
+
+    def _new_ring(self, shape: tuple[int, ...]) -> None:
+        if self._shm is not None:
+            self.drain()  # the writer has read every slot of the old ring
+        old = self._shm
+        self._shm = SharedMemory(create=True, size=RING * int(np.prod(shape)))
+        self._ring = np.ndarray((RING, *shape), np.uint8, buffer=self._shm.buf)
+        self._send(("ring", self._shm.name, shape))
+        if old is not None:
+            old.close()
+            old.unlink()
+
+    def drain(self) -> None:
+        """Wait until the writer has written everything handed over; learn its error."""
+        if self._closed:
+            return
+        self._flush()
+        self._since_drain = 0
+        self._send(("drain",))
+        reply = self._reply()
+        if reply is not None:
+            self._error, self.written, self.bad_messages = reply
+
+    def close(self) -> None:
+        """Write what is queued, then the summary and footer: a complete, indexed file."""
+        if self._closed:
+            return
+        self._flush()
+        self._send(("close",))
+        reply = self._reply(CLOSE_TIMEOUT_S)
+        self._closed = True
+        if reply is not None:
+            error, self.written, self.bad_messages, self.encode_us, self.write_us = reply
+            self._error = self._error or error
+        self._end()
+
+    def _send(self, message: tuple[Any, ...]) -> None:
+        try:
+            self._conn.send(message)
+        except (OSError, ValueError) as exc:  # the writer is gone (or the socket closed)
+            self._lost(exc)
+
+    def _reply(self, timeout_s: float | None = None) -> Any:
+        """The writer's answer, or None if it ended first (then ``error`` says so)."""
+        waited = 0.0
+        try:
+            while not self._conn.poll(0.2):
+                waited += 0.2
+                if self._proc.poll() is not None and not self._conn.poll(0):
+                    raise EOFError
+                if timeout_s is not None and waited >= timeout_s:
+                    raise TimeoutError(f"no answer in {timeout_s:.0f} s")
+            return self._conn.recv()
+        except (EOFError, OSError) as exc:
+            self._lost(exc)
+            return None
+
+    def _lost(self, exc: BaseException) -> None:
+        if self._error is None:
+            code = self._proc.returncode
+            self._error = RunFault("the recording's writer process ended"
+                                   + (f" (exit code {code})" if code is not None else f" ({exc})")
+                                   + f"; what it wrote can be read with hgtool recover {self.path}")
+            log.error("recording: %s", self._error)
+
+    def _end(self) -> None:
+        self._conn.close()
+        try:
+            self._proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            self._proc.kill()
+            self._proc.wait()
+        if self._shm is not None:
+            self._ring = None
+            self._shm.close()
+            self._shm.unlink()
+            self._shm = None
+
+
+def _serve(conn: Connection) -> None:
+    """The writer process: an McapLog, fed what the loop's process sends."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the loop's to handle: it closes
+    try:
+        _, path, metadata, flush_s, disk = conn.recv()
+    except (EOFError, OSError):
+        return
+    advance = getattr(disk, "advance", None)
+    try:
+        mcap = McapLog(Path(path), metadata, blocking=True, flush_s=flush_s, disk=disk)
+    except BaseException as exc:
+        conn.send(_portable(exc))
+        return
+    conn.send(True)
+    ring: np.ndarray | None = None
+    shm: SharedMemory | None = None
+    try:
+        while True:
+            try:
+                message = conn.recv()
+            except (EOFError, OSError):
+                break  # the loop's process is gone: finish the file with what there is
+            kind = message[0]
+            if kind == "put":
+                for sent in message[1]:
+                    batch = []
+                    for topic, t_ns, payload in sent:
+                        if isinstance(payload, _Slot):
+                            assert ring is not None
+                            payload = Image(ring[payload.index].copy(), payload.frame_id)
+                        batch.append((topic, t_ns, payload))
+                    if advance is not None and batch:
+                        advance(batch[-1][1] / 1e9)
+                    mcap.put(batch)
+            elif kind == "ring":
+                if shm is not None:
+                    shm.close()
+                shm = SharedMemory(name=message[1])
+                # the loop's process made it and unlinks it; this one's resource tracker
+                # would unlink it too when this process ends (and warn of a "leak")
+                resource_tracker.unregister(shm._name, "shared_memory")  # type: ignore[attr-defined]
+                ring = np.ndarray((RING, *message[2]), np.uint8, buffer=shm.buf)
+            elif kind == "drain":
+                mcap.drain()
+                conn.send((_portable(mcap.error), mcap.written, mcap.bad_messages))
+            elif kind == "close":
+                mcap.close()
+                conn.send((_portable(mcap.error), mcap.written, mcap.bad_messages,
+                           mcap.encode_us, mcap.write_us))
+                return
+    finally:
+        mcap.close()
+        ring = None
+        if shm is not None:
+            shm.close()
+
+
+if __name__ == "__main__":  # started by ProcessLog: python -m hgtool.log.writer_process FD
+    # the module by its name, not this __main__ copy: the classes the loop pickles are its
+    from hgtool.log import writer_process
+
+    writer_process._serve(Connection(int(sys.argv[1])))

@@ -1,0 +1,142 @@
+"""The recording written by a process of its own (virtual time): the same file as the
+writer thread's, and every way it can end: the writer killed, the loop's process killed,
+Ctrl-C to both, a file that cannot be made."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from hgtool.errors import RunFault
+from hgtool.log.inspection import inspect
+from hgtool.log.reader import read_recording
+from hgtool.log.writer import Image, McapLog
+from hgtool.log.writer_process import RING, ProcessLog
+
+META = {"hgtool": "test"}
+T0 = 1_700_000_000 * 10**9
+
+
+def ticks(n: int, start: int = 0, size=(48, 64, 3)):
+    """``n`` ticks' messages: a frame, a plain dict and a lazily built one."""
+    rng = np.random.default_rng(start)
+    for i in range(start, start + n):
+        t = T0 + i * 33_333_333
+        frame = rng.integers(0, 256, size, dtype=np.uint8)
+        yield [("/camera/image", t, Image(frame)),
+               ("/joystick/state", t, {"x": i / 10, "y": -i / 10, "twist": 0.0, "throttle": 0.0,
+                                       "buttons": []}),
+               ("/guidance/force", t, lambda i=i: {"fx": i * 0.01, "fy": 0.0, "category": "far"})]
+
+
+def write(log, batches, drain_every=30):
+    for k, batch in enumerate(batches, 1):
+        log.put(batch)
+        if k % drain_every == 0:
+            log.drain()
+    log.close()
+
+
+def test_the_file_is_the_writer_threads_byte_for_byte(tmp_path):
+    """More ticks between drains than the ring has slots, and a frame of another size."""
+    write(McapLog(tmp_path / "thread.mcap", META, blocking=True),
+          [*ticks(200), *ticks(5, 200, (24, 32, 3))], drain_every=150)
+    write(ProcessLog(tmp_path / "process.mcap", META),
+          [*ticks(200), *ticks(5, 200, (24, 32, 3))], drain_every=150)
+    assert RING < 150
+    assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "process.mcap").read_bytes()
+
+
+def test_a_message_that_cannot_be_recorded_stops_the_run_as_the_threads_does(tmp_path):
+    def broken():
+        raise ValueError("no such thing")
+
+    log = ProcessLog(tmp_path / "r.mcap", META)
+    log.put([("/guidance/force", T0, {"fx": float("nan"), "fy": 0.0, "category": "far"})])
+    log.put([("/scene", T0, broken)])
+    assert log.error is None  # told at the drain, at a tick the seed decides
+    log.drain()
+    assert isinstance(log.error, RunFault) and "could not be recorded" in str(log.error)
+    log.close()
+    assert log.bad_messages == 2
+    rec = read_recording(tmp_path / "r.mcap")
+    assert rec.complete and len(rec.topic("/log")) == 2
+
+
+def test_a_writer_that_dies_is_an_error_at_the_next_drain_and_nothing_hangs(tmp_path):
+    out = tmp_path / "r.mcap"
+    log = ProcessLog(out, META)
+    for batch in ticks(40):
+        log.put(batch)
+    log.drain()
+    assert log.error is None and log.written == 120
+    os.kill(log._proc.pid, signal.SIGKILL)
+    log._proc.wait()
+    for batch in ticks(5, 40):
+        log.put(batch)  # never raises: the loop goes on to its safe ending
+    log.drain()
+    assert isinstance(log.error, RunFault) and "hgtool recover" in str(log.error)
+    log.close()
+    assert not inspect(out).complete  # cut where it died: recover reads it
+
+
+SCRIPT = """
+import os, sys
+sys.path.insert(0, {tests!r})
+from test_writer_process import META, ticks
+from hgtool.log.writer_process import ProcessLog
+log = ProcessLog(__import__("pathlib").Path({out!r}), META)
+for batch in ticks(100):
+    log.put(batch)
+log.drain()
+os.kill(os.getpid(), 9)
+"""
+
+
+def test_when_the_loops_process_is_killed_the_writer_finishes_the_file(tmp_path):
+    out = tmp_path / "r.mcap"
+    script = SCRIPT.format(tests=os.path.dirname(__file__), out=str(out))
+    p = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=60)
+    assert p.returncode == -signal.SIGKILL, p.stderr
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and not inspect(out).complete:
+        time.sleep(0.1)
+    rec = read_recording(out)
+    assert rec.complete and len(rec.topic("/camera/image")) == 100
+    assert not (tmp_path / ".r.mcap.hgtool-reserve").exists()
+
+
+def test_a_file_that_cannot_be_made_is_the_same_error_as_the_threads(tmp_path):
+    (tmp_path / "there.mcap").write_bytes(b"mine")
+    for path in (tmp_path / "there.mcap", tmp_path / "no-such-folder" / "r.mcap"):
+        with pytest.raises(OSError) as thread:
+            McapLog(path, META, blocking=True)
+        with pytest.raises(OSError) as process:
+            ProcessLog(path, META)
+        assert type(process.value) is type(thread.value)
+        assert process.value.errno == thread.value.errno
+    assert (tmp_path / "there.mcap").read_bytes() == b"mine"
+
+
+def test_ctrl_c_to_both_processes_still_ends_with_a_complete_file(tmp_path):
+    """A terminal's Ctrl-C reaches the whole process group: the writer leaves it to the
+    loop, which ends the trial and closes the file."""
+    p = subprocess.Popen([sys.executable, "-m", "hgtool", "record", "--sim", "--trials", "200",
+                          "--out", "r.mcap"], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 30
+    out = tmp_path / "r.mcap"
+    while (not out.exists() or out.stat().st_size < 500_000) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 1, err
+    assert "interrupted (Ctrl-C)" in err.strip().splitlines()[-1]
+    rec = read_recording(out)
+    assert rec.complete
+    force = rec.topic("/guidance/force")[-1].data
+    assert (force["fx"], force["fy"]) == (0.0, 0.0)
