@@ -289,7 +289,7 @@ def bench_replay(
     task: Annotated[str, typer.Option(
         "--task", help="center (the paper's), or grasp: grasp recordings, and picks at the new "
         "places (20 s each; an arm that can pick: without --config, the simulated SO-101; "
-        "about 3 min per seed).")] = "center",
+        "about 2¼ min per seed).")] = "center",
     as_json: JsonOpt = False,
 ) -> None:
     """Record, train and replay on new places, N × M times: success rate and time to centre
