@@ -28,7 +28,7 @@ from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.log import files
 from hgtool.log.writer import McapLog, RunLog
-from hgtool.log.writer_process import ProcessLog
+from hgtool.log.writer_process import ProcessLog, WriterDidNotStart
 from hgtool.loop import Disturbance, Loop, Teleop, Tick, percentile
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.faults import Faults, SimDisk
@@ -144,9 +144,11 @@ def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock,
     metadata = log_metadata(rig, opts, arm_step)
     try:
         if clock.virtual and opts.writer_process and opts.foxglove_port is None:
-            # the simulated disk told the time by the writer, from the messages' log times
-            return ProcessLog(path, metadata, disk=None if disk_full_at is None else
-                              SimDisk(disk_full_at, t0=clock.now()))
+            try:  # the simulated disk told the time by the writer, from the messages' log times
+                return ProcessLog(path, metadata, disk=None if disk_full_at is None else
+                                  SimDisk(disk_full_at, t0=clock.now()))
+            except WriterDidNotStart as exc:
+                log.warning("%s: a writer thread takes its place", exc)
         disk = None if disk_full_at is None else SimDisk(disk_full_at, clock.now)
         return McapLog(path, metadata, blocking=clock.virtual, disk=disk)
     except OSError as exc:

@@ -140,3 +140,21 @@ def test_ctrl_c_to_both_processes_still_ends_with_a_complete_file(tmp_path):
     assert rec.complete
     force = rec.topic("/guidance/force")[-1].data
     assert (force["fx"], force["fy"]) == (0.0, 0.0)
+
+
+def test_a_writer_process_that_cannot_start_leaves_a_thread_to_write(tmp_path, monkeypatch,
+                                                                     caplog):
+    """An interpreter that cannot run the writer (here: none at all) creates nothing; the
+    session's recording is then written by a thread, the same file."""
+    from hgtool.log.writer_process import WriterDidNotStart
+    from hgtool.rig import Rig
+    from hgtool.session import RecordOptions, Session
+
+    monkeypatch.setattr(sys, "executable", "/bin/false")
+    with pytest.raises(WriterDidNotStart):
+        ProcessLog(tmp_path / "p.mcap", META)
+    assert not (tmp_path / "p.mcap").exists()
+    result = Session(Rig(), RecordOptions(out=tmp_path / "r.mcap", trials=1, seed=1,
+                                          command="test", view=False)).run()
+    assert result.fault is None and read_recording(tmp_path / "r.mcap").complete
+    assert "a writer thread takes its place" in caplog.text

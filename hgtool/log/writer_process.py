@@ -42,6 +42,11 @@ SEND_TICKS = 6  # ticks handed over at a time: each send wakes the writer, a cos
 CLOSE_TIMEOUT_S = 120.0  # to write what is queued, the summary and the footer
 
 
+class WriterDidNotStart(RuntimeError):
+    """The writer process ended before it opened the file (an interpreter that cannot
+    import hgtool, say): nothing was created, and a writer thread can take its place."""
+
+
 @dataclass(frozen=True)
 class _Slot:
     """A frame in slot ``index`` of the ring."""
@@ -78,7 +83,8 @@ class ProcessLog:
     the writer (so it must pickle); if it has ``advance(t)``, the writer tells it each
     message's log time (s), the time in the run as it is written.
 
-    Raises: OSError when the file cannot be created (as McapLog's)."""
+    Raises: OSError when the file cannot be created (as McapLog's); WriterDidNotStart when
+    the writer process ended before it could try."""
 
     def __init__(self, path: Path, metadata: dict[str, str], *, flush_s: float = 1.0,
                  disk: Any = None) -> None:
@@ -108,7 +114,7 @@ class ProcessLog:
             self._end()
             if isinstance(started, BaseException):
                 raise started
-            raise OSError(f"the recording's writer process did not start ({self._error})")
+            raise WriterDidNotStart(f"the recording's writer process did not start ({self._error})")
 
     @property
     def mirror(self) -> Callable[[str, int, bytes], None] | None:
