@@ -158,3 +158,20 @@ def test_a_writer_process_that_cannot_start_leaves_a_thread_to_write(tmp_path, m
                                           command="test", view=False)).run()
     assert result.fault is None and read_recording(tmp_path / "r.mcap").complete
     assert "a writer thread takes its place" in caplog.text
+
+
+def test_a_message_that_cannot_reach_the_writer_is_one_that_cannot_be_recorded(tmp_path):
+    """As the thread's encoder says of a message it cannot encode: that one is left out, a
+    /log error says which, the rest is written, and the session is told to stop."""
+    import threading
+
+    log = ProcessLog(tmp_path / "r.mcap", META)
+    batches = list(ticks(3))
+    batches[1].append(("/scene", T0, {"lock": threading.Lock()}))  # neither JSON nor pickle
+    for batch in batches:
+        log.put(batch)
+    log.drain()
+    assert isinstance(log.error, RunFault) and "handed to the writer process" in str(log.error)
+    log.close()
+    rec = read_recording(tmp_path / "r.mcap")
+    assert rec.complete and len(rec.topic("/camera/image")) == 3 and len(rec.topic("/log")) == 1

@@ -18,6 +18,7 @@ what it was given; if the writer dies, the next drain says so and the session st
 from __future__ import annotations
 
 import logging
+import pickle
 import signal
 import socket
 import subprocess
@@ -66,10 +67,17 @@ class _Raise:
         raise self.error
 
 
+def _sendable(payload: Any) -> Any:
+    """``payload``, or, if it cannot be pickled, a message that fails to encode, saying why."""
+    try:
+        pickle.dumps(payload)
+        return payload
+    except Exception as exc:
+        return _Raise(TypeError(f"it cannot be handed to the writer process ({exc})"))
+
+
 def _portable(exc: BaseException | None) -> BaseException | None:
     """``exc``, or what it says as a RunFault if it cannot cross to the other process."""
-    import pickle
-
     try:
         pickle.dumps(exc)
         return exc
@@ -156,9 +164,18 @@ class ProcessLog:
             self._flush()
 
     def _flush(self) -> None:
-        if self._pending:
-            pending, self._pending = self._pending, []
-            self._send(("put", pending))
+        if not self._pending:
+            return
+        pending, self._pending = self._pending, []
+        try:
+            data = pickle.dumps(("put", pending), protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:  # a message that cannot cross: recorded as one that cannot be encoded
+            data = pickle.dumps(("put", [[(topic, t_ns, _sendable(payload)) for topic, t_ns, payload
+                                          in batch] for batch in pending]))
+        try:
+            self._conn.send_bytes(data)
+        except (OSError, ValueError) as exc:
+            self._lost(exc)
 
     def _into_ring(self, image: Image) -> Image | _Slot:
         bgr = image.bgr
