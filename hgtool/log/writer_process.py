@@ -67,6 +67,11 @@ class _Raise:
         raise self.error
 
 
+def _pickled(message: tuple[Any, ...]) -> bytes:
+    """A message to the writer as its socket carries it (``Connection.recv`` unpickles it)."""
+    return pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+
+
 def _sendable(payload: Any) -> Any:
     """``payload``, or, if it cannot be pickled, a message that fails to encode, saying why."""
     try:
@@ -168,20 +173,17 @@ class ProcessLog:
             return
         pending, self._pending = self._pending, []
         try:
-            data = pickle.dumps(("put", pending), protocol=pickle.HIGHEST_PROTOCOL)
+            data = _pickled(("put", pending))
         except Exception:  # a message that cannot cross: recorded as one that cannot be encoded
-            data = pickle.dumps(("put", [[(topic, t_ns, _sendable(payload)) for topic, t_ns, payload
-                                          in batch] for batch in pending]))
-        try:
-            self._conn.send_bytes(data)
-        except (OSError, ValueError) as exc:
-            self._lost(exc)
+            data = _pickled(("put", [[(topic, t_ns, _sendable(payload)) for topic, t_ns, payload
+                                      in batch] for batch in pending]))
+        self._send_bytes(data)
 
     def _into_ring(self, image: Image) -> Image | _Slot:
         bgr = image.bgr
-        if self._ring is None or self._ring.shape[1:] != bgr.shape or self._ring.dtype != bgr.dtype:
-            if bgr.ndim != 3 or bgr.dtype != np.uint8 or self._no_ring:
-                return image  # not a camera frame: pickled through the socket instead
+        if bgr.ndim != 3 or bgr.dtype != np.uint8 or self._no_ring:
+            return image  # not a camera frame (or no ring): pickled through the socket
+        if self._ring is None or self._ring.shape[1:] != bgr.shape:
             try:
                 self._new_ring(bgr.shape)
             except OSError as exc:  # shared memory counts toward a file-size limit (ulimit -f)
@@ -233,8 +235,11 @@ class ProcessLog:
         self._end()
 
     def _send(self, message: tuple[Any, ...]) -> None:
+        self._send_bytes(_pickled(message))
+
+    def _send_bytes(self, data: bytes) -> None:
         try:
-            self._conn.send(message)
+            self._conn.send_bytes(data)
         except (OSError, ValueError) as exc:  # the writer is gone (or the socket closed)
             self._lost(exc)
 
