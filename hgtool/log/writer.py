@@ -131,8 +131,10 @@ _STOP = object()
 
 
 class RunLog(Protocol):
-    """What a session logs to: :class:`McapLog` (the file), or a log kept in memory for a
-    dry run that only its caller reads (:class:`hgtool.log.memory.MemoryLog`)."""
+    """What a session logs to: :class:`McapLog` (the file, written by a thread), the same
+    written by a process of its own (:class:`hgtool.log.writer_process.ProcessLog`, in
+    virtual time), or a log kept in memory for a dry run that only its caller reads
+    (:class:`hgtool.log.memory.MemoryLog`)."""
 
     dropped: int
     encode_us: list[float]

@@ -115,8 +115,9 @@ class SimWorld:
 
     def truth(self) -> Callable[[], dict[str, float | list[float] | None]]:
         """The true object, end-effector and camera positions now (base frame, m), as a
-        message built later, on the log's writer thread; the gripper's pose is taken now
-        (the camera's view has just composed it for the same joint angles)."""
+        message the log builds when it encodes it (on its writer thread, or as it hands the
+        tick to a writer process); the gripper's pose is taken now (the camera's view has
+        just composed it for the same joint angles)."""
         mount = self.mount
         grip = mount.arm.link_frames(self.joints_rad()[:5])[-1]  # as the camera was just posed
         placed = self.object  # as it is now: the object may be placed anew before this runs
