@@ -4,7 +4,9 @@ A service manager, ``kill`` or a closing terminal send SIGTERM; a person presses
 (SIGINT). Both become :class:`KeyboardInterrupt` in the main thread, so every command's
 safe ending (force to zero, arm held and parked, the recording closed) runs for either.
 While that ending runs, further signals are only noted and raised after it
-(:func:`deferred`): a second Ctrl-C must not leave a half-written file.
+(:func:`deferred`): a second Ctrl-C must not leave a half-written file. An exchange with
+another process is :func:`held` whole: a message cut in half would garble all that
+follows it.
 """
 
 from __future__ import annotations
@@ -75,3 +77,21 @@ def deferred(say: Callable[[str], None] | None = None) -> Iterator[None]:
         yield
     if got:
         raise KeyboardInterrupt
+
+
+@contextmanager
+def held() -> Iterator[None]:
+    """Let the block finish before SIGINT or SIGTERM act: one that arrives meanwhile is
+    raised again after it, to the handler that was there before (so inside
+    :func:`deferred` it is only noted, outside it ends the run as usual)."""
+    got: list[int] = []
+
+    def note(signum: int, frame: FrameType | None) -> None:
+        got.append(signum)
+
+    try:
+        with _handling(note):
+            yield
+    finally:
+        for signum in dict.fromkeys(got):
+            signal.raise_signal(signum)

@@ -326,3 +326,22 @@ def test_shutdown_is_not_cut_short_by_more_signals(tmp_path, monkeypatch):
 
 def test_rig_defaults_hold():
     assert Rig().replay.max_joint_rate_deg_s == 90.0
+
+
+def test_a_held_exchange_hands_its_signal_to_the_handler_before_it():
+    """Inside the safe ending a held block's signal is only noted (the ending goes on);
+    outside, it ends the run after the block, not in its middle."""
+    from hgtool import signals
+
+    done = []
+    with pytest.raises(KeyboardInterrupt), signals.deferred():
+        with signals.held():
+            os.kill(os.getpid(), signal.SIGINT)
+            done.append("sent")
+        done.append("ending went on")
+    with signals.installed(), pytest.raises(KeyboardInterrupt):
+        with signals.held():
+            os.kill(os.getpid(), signal.SIGTERM)
+            done.append("sent whole")
+    assert done == ["sent", "ending went on", "sent whole"]
+    assert signals.reason() == "interrupted (SIGTERM)"

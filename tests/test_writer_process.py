@@ -11,11 +11,12 @@ import time
 import numpy as np
 import pytest
 
+from hgtool import signals
 from hgtool.errors import RunFault
 from hgtool.log.inspection import inspect
 from hgtool.log.reader import read_recording
 from hgtool.log.writer import Image, McapLog
-from hgtool.log.writer_process import RING, ProcessLog
+from hgtool.log.writer_process import RING, SEND_TICKS, ProcessLog
 
 META = {"hgtool": "test"}
 T0 = 1_700_000_000 * 10**9
@@ -140,6 +141,34 @@ def test_ctrl_c_to_both_processes_still_ends_with_a_complete_file(tmp_path):
     assert rec.complete
     force = rec.topic("/guidance/force")[-1].data
     assert (force["fx"], force["fy"]) == (0.0, 0.0)
+
+
+def test_a_ctrl_c_in_the_middle_of_a_hand_over_acts_after_it(tmp_path):
+    """The signal arrives between two writes of one message to the writer (as a Ctrl-C can
+    while the socket is full): the message goes whole, the Ctrl-C acts after it, and the
+    ticks after it and the file's end are still written."""
+    batches = list(ticks(SEND_TICKS + 1))
+    log = ProcessLog(tmp_path / "r.mcap", META)
+    log.put(batches[0])  # the ring is made: what is cut next is the ticks' hand-over
+    conn = log._conn
+    whole = conn._send  # type: ignore[attr-defined]
+
+    def cut(buf, *args):
+        view = memoryview(buf)
+        whole(view[: len(view) // 2])
+        signal.raise_signal(signal.SIGINT)
+        whole(view[len(view) // 2:])
+
+    conn._send = cut  # type: ignore[attr-defined]
+    with signals.installed(), pytest.raises(KeyboardInterrupt):
+        for batch in batches[1:SEND_TICKS]:
+            log.put(batch)
+    del conn._send  # type: ignore[attr-defined]
+    log.put(batches[-1])
+    log.close()
+    assert log.error is None
+    rec = read_recording(tmp_path / "r.mcap")
+    assert rec.complete and len(rec.topic("/joystick/state")) == SEND_TICKS + 1
 
 
 def test_a_writer_process_that_cannot_start_leaves_a_thread_to_write(tmp_path, monkeypatch,

@@ -13,6 +13,8 @@ locked, the disk reserve, chunks closed every ``flush_s`` of log time, a complet
 :meth:`close`. What the loop is told (``error``) is as of the last :meth:`drain`, as with
 McapLog in virtual time. If the loop's process dies, the writer finishes the file with
 what it was given; if the writer dies, the next drain says so and the session stops.
+Each exchange with the writer is :func:`~hgtool.signals.held` whole: a Ctrl-C that cut a
+message in half would leave the writer waiting for the rest, and the file without its end.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from hgtool import signals
 from hgtool.errors import RunFault
 from hgtool.log.writer import Image, Item, McapLog
 
@@ -121,8 +124,9 @@ class ProcessLog:
             pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, start_new_session=True)
         theirs.close()
         self._conn = Connection(ours.detach())
-        self._send(("open", str(path), metadata, flush_s, disk))
-        started = self._reply()
+        with signals.held():
+            self._send(("open", str(path), metadata, flush_s, disk))
+            started = self._reply()
         if started is not True:
             self._end()
             if isinstance(started, BaseException):
@@ -171,13 +175,14 @@ class ProcessLog:
     def _flush(self) -> None:
         if not self._pending:
             return
-        pending, self._pending = self._pending, []
-        try:
-            data = _pickled(("put", pending))
-        except Exception:  # a message that cannot cross: recorded as one that cannot be encoded
-            data = _pickled(("put", [[(topic, t_ns, _sendable(payload)) for topic, t_ns, payload
-                                      in batch] for batch in pending]))
-        self._send_bytes(data)
+        with signals.held():  # a Ctrl-C must neither lose these ticks nor cut a message in half
+            pending, self._pending = self._pending, []
+            try:
+                data = _pickled(("put", pending))
+            except Exception:  # one that cannot cross: recorded as one that cannot be encoded
+                data = _pickled(("put", [[(topic, t_ns, _sendable(payload))
+                                          for topic, t_ns, payload in batch] for batch in pending]))
+            self._send_bytes(data)
 
     def _into_ring(self, image: Image) -> Image | _Slot:
         bgr = image.bgr
@@ -205,7 +210,8 @@ class ProcessLog:
         old = self._shm
         self._shm = SharedMemory(create=True, size=RING * int(np.prod(shape)))
         self._ring = np.ndarray((RING, *shape), np.uint8, buffer=self._shm.buf)
-        self._send(("ring", self._shm.name, shape))
+        with signals.held():
+            self._send(("ring", self._shm.name, shape))
         if old is not None:
             old.close()
             old.unlink()
@@ -214,10 +220,11 @@ class ProcessLog:
         """Wait until the writer has written everything handed over; learn its error."""
         if self._closed:
             return
-        self._flush()
-        self._since_drain = 0
-        self._send(("drain",))
-        reply = self._reply()
+        with signals.held():  # the question and its answer, whole: or the next answer is this one
+            self._flush()
+            self._since_drain = 0
+            self._send(("drain",))
+            reply = self._reply()
         if reply is not None:
             self._error, self.written, self.bad_messages = reply
 
@@ -225,10 +232,11 @@ class ProcessLog:
         """Write what is queued, then the summary and footer: a complete, indexed file."""
         if self._closed:
             return
-        self._flush()
-        self._send(("close",))
-        reply = self._reply(CLOSE_TIMEOUT_S)
-        self._closed = True
+        with signals.held():
+            self._flush()
+            self._send(("close",))
+            reply = self._reply(CLOSE_TIMEOUT_S)
+            self._closed = True
         if reply is not None:
             error, self.written, self.bad_messages, self.encode_us, self.write_us = reply
             self._error = self._error or error
