@@ -339,9 +339,8 @@ def test_a_held_exchange_hands_its_signal_to_the_handler_before_it():
             os.kill(os.getpid(), signal.SIGINT)
             done.append("sent")
         done.append("ending went on")
-    with signals.installed(), pytest.raises(KeyboardInterrupt):
-        with signals.held():
-            os.kill(os.getpid(), signal.SIGTERM)
-            done.append("sent whole")
+    with signals.installed(), pytest.raises(KeyboardInterrupt), signals.held():
+        os.kill(os.getpid(), signal.SIGTERM)
+        done.append("sent whole")
     assert done == ["sent", "ending went on", "sent whole"]
     assert signals.reason() == "interrupted (SIGTERM)"
