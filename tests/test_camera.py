@@ -131,3 +131,42 @@ def test_the_api_example_guides_on_a_video(video):
     assert len(out) == 60
     assert all("offset" in line for line in out)  # the object is seen in every frame
     assert any("force (+0.00, +0.00)" not in line for line in out)  # and guided toward
+
+
+def test_a_view_drawn_on_the_fixed_table_is_the_full_frame_drawing_to_the_bit():
+    """With no texture, light drift or shadow the renderer draws only the box the object,
+    the distractors and the fingers cover on a table made noisy once: the same image as
+    drawing the whole frame, for views from far, near, cut by the border and none."""
+    import math
+
+    from hgtool.pinhole import Intrinsics
+    from hgtool.sim.camera import Renderer, Scene, SceneObject
+
+    intr = Intrinsics.from_fov(320, 240, 54.0)
+    red = SceneObject(0.30, 0.02, 0.4, (0.04, 0.04), 0.01)
+    scene = Scene(distractors=((SceneObject(0.33, -0.03, 1.1, (0.05, 0.02), 0.01),
+                                (200, 60, 20)),))
+    fast, full = (Renderer(intr, (120, 120, 120), (30, 30, 220), 3.0, seed=4, scene=scene)
+                  for _ in range(2))
+    assert fast.noisy_table is not None
+    full.noisy_table = None
+    rng = np.random.default_rng(0)
+    empty = drawn = cut = 0
+    for _ in range(300):
+        yaw = rng.uniform(-math.pi, math.pi)
+        c, s = math.cos(yaw), math.sin(yaw)
+        pose = np.eye(4)
+        pose[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.diag([1.0, -1.0, -1.0])
+        pose[:3, 3] = (0.30 + rng.normal(0, 0.06), 0.02 + rng.normal(0, 0.06),
+                       rng.uniform(0.03, 0.6))
+        # two fingers in front of the lens, in the camera's frame, then in the base frame
+        fingers = [np.array([[x, y, z] for x in (fx, fx + 0.01) for y in (0.02, 0.035)
+                             for z in (0.02, 0.05)]) @ pose[:3, :3].T + pose[:3, 3]
+                   for fx in (-0.03, 0.02)] if rng.random() < 0.5 else []
+        a, b = fast.render(red, pose, 0.0, fingers), full.render(red, pose, 0.0, fingers)
+        assert np.array_equal(a, b)
+        empty += any(np.array_equal(a, table) for table in fast.noisy_table)
+        red_px = a[..., 2] > 180
+        drawn += int(red_px.sum() > 20)
+        cut += bool(red_px[0].any() or red_px[-1].any() or red_px[:, 0].any() or red_px[:, -1].any())
+    assert drawn > 100 and cut > 20 and empty > 10, (drawn, cut, empty)

@@ -80,6 +80,9 @@ JAW_BGR = (45, 45, 50)  # the gripper's fingers: dark grey, nothing like the obj
 TEXEL_M, TEXTURE_M = 0.002, 1.2  # the table's texture: 2 mm texels over 1.2 m around the base
 
 
+Polygon = tuple[np.ndarray, tuple[int, ...]]  # an outline as cv2 draws it, and its colour
+
+
 class Renderer:
     def __init__(self, intrinsics: Intrinsics, table_bgr: tuple[int, int, int],
                  object_bgr: tuple[int, int, int], noise_std: float, seed: int,
@@ -107,6 +110,15 @@ class Renderer:
             tex = np.clip(self.table_bgr[None, None, :] + blotch[..., None], 0, 255)
             self.texture = tex.astype(np.uint8)
             self.vignette = shade.astype(np.float32)
+        # a table that looks the same from every pose: its noisy frames made once
+        self.noisy_table: np.ndarray | None = None
+        if self.with_noise and self.texture is None and scene.light_drift == 0 \
+                and scene.white_balance_drift == 0 and scene.shadow == 0:
+            bank = np.repeat(self.table[None], _NOISE_BANK, axis=0)
+            for k in range(_NOISE_BANK):
+                cv2.add(bank[k], self.noise_pos[k], dst=bank[k])
+                cv2.subtract(bank[k], self.noise_neg[k], dst=bank[k])
+            self.noisy_table = bank
 
     def _table(self, camera_pose: np.ndarray) -> np.ndarray:
         """The table as the camera sees it: its texture through the plane's homography."""
@@ -134,14 +146,19 @@ class Renderer:
                  + s.white_balance_drift * math.sin(phase * 1.7 + 2.1 * c) for c in range(3)]
         return cv2.multiply(image, (gains[0], gains[1], gains[2], 1.0), dtype=cv2.CV_8U)
 
-    def _draw(self, image: np.ndarray, obj: SceneObject, bgr: tuple[int, ...],
-              camera_pose: np.ndarray) -> None:
+    def _polygon(self, obj: SceneObject, camera_pose: np.ndarray) -> np.ndarray | None:
+        """The object's outline as cv2.fillConvexPoly takes it (fixed point, ``_SHIFT``
+        bits), or None when it cannot be drawn (behind the camera, or far off the image)."""
         corners = self.object_pixels(obj, camera_pose)
-        if corners is not None:
-            # fillConvexPoly samples pixel centres at integer coordinates: shift by half a pixel
-            pts = np.round((corners - 0.5) * (1 << _SHIFT)).astype(np.int32)
-            if np.all(np.abs(pts) < (1 << 30) >> _SHIFT):
-                cv2.fillConvexPoly(image, pts, bgr, cv2.LINE_AA, _SHIFT)
+        return None if corners is None else _fixed(corners)
+
+    def _jaw(self, box: np.ndarray, camera_pose: np.ndarray) -> np.ndarray | None:
+        """A box's (a finger's) outline as it covers the image, as :meth:`_polygon`'s."""
+        cam = to_camera(box, camera_pose)
+        if not np.all(cam[:, 2] > 5e-3):
+            return None
+        return _fixed(cv2.convexHull(self.intrinsics.project(cam).astype(np.float32))
+                      .reshape(-1, 2))
 
     def object_pixels(self, obj: SceneObject, camera_pose: np.ndarray) -> np.ndarray | None:
         """The object's corners in pixels (4×2), or None when it is behind the camera."""
@@ -186,22 +203,64 @@ class Renderer:
         """The view from ``camera_pose`` at time ``t``; ``solids``: boxes in front of the
         table (8 corners each, base frame: the gripper's fingers), drawn dark over it all;
         ``tip``: where the fingertips are (base frame), for the arm's shadow."""
+        # the object lies on top of the distractors; the fingers cover everything
+        flat: list[Polygon] = []
+        for other, bgr in (*self.scene.distractors, (obj, self.object_bgr)):
+            pts = self._polygon(other, camera_pose)
+            if pts is not None:
+                flat.append((pts, bgr))
+        jaws: list[Polygon] = []
+        for box in solids:
+            pts = self._jaw(box, camera_pose)
+            if pts is not None:
+                jaws.append((pts, JAW_BGR))
+        k = int(self.rng.integers(_NOISE_BANK)) if self.with_noise else 0
+        if self.noisy_table is not None:
+            return self._render_on_fixed_table(flat + jaws, k)
         image = self._table(camera_pose)
-        for other, bgr in self.scene.distractors:  # the object lies on top of them
-            self._draw(image, other, bgr, camera_pose)
-        self._draw(image, obj, self.object_bgr, camera_pose)
+        for pts, bgr in flat:
+            cv2.fillConvexPoly(image, pts, bgr, cv2.LINE_AA, _SHIFT)
         if tip is not None and self.scene.shadow > 0:
             image = self._shadow(image, camera_pose, tip)
-        for box in solids:
-            cam = to_camera(box, camera_pose)
-            if np.all(cam[:, 2] > 5e-3):
-                hull = cv2.convexHull(self.intrinsics.project(cam).astype(np.float32))
-                pts = np.round((hull.reshape(-1, 2) - 0.5) * (1 << _SHIFT)).astype(np.int32)
-                if np.all(np.abs(pts) < (1 << 30) >> _SHIFT):
-                    cv2.fillConvexPoly(image, pts, JAW_BGR, cv2.LINE_AA, _SHIFT)
+        for pts, bgr in jaws:
+            cv2.fillConvexPoly(image, pts, bgr, cv2.LINE_AA, _SHIFT)
         image = self._light(image, t)
         if self.with_noise:
-            k = int(self.rng.integers(_NOISE_BANK))
             cv2.add(image, self.noise_pos[k], dst=image)
             cv2.subtract(image, self.noise_neg[k], dst=image)
         return image
+
+    def _render_on_fixed_table(self, polygons: list[Polygon], k: int) -> np.ndarray:
+        """What :meth:`render` draws, to the bit, when the table looks the same from every
+        pose (no texture, light or shadow): the table with noise bank ``k``'s noise is made
+        once, and only the box the polygons cover is drawn and given its noise."""
+        assert self.noisy_table is not None
+        image = self.noisy_table[k].copy()
+        if not polygons:
+            return image
+        h, w = image.shape[:2]
+        every = np.concatenate([pts for pts, _ in polygons]) >> _SHIFT
+        # an anti-aliased edge reaches a pixel past the outline: two of margin
+        x0, y0 = np.maximum(every.min(axis=0) - 2, 0)
+        x1, y1 = np.minimum(every.max(axis=0) + 3, (w, h))
+        if x0 >= x1 or y0 >= y1:
+            return image
+        patch = self.table[y0:y1, x0:x1].copy()
+        origin = np.array([x0, y0], np.int32) << _SHIFT
+        for pts, bgr in polygons:
+            cv2.fillConvexPoly(patch, pts - origin, bgr, cv2.LINE_AA, _SHIFT)
+        cv2.add(patch, self.noise_pos[k][y0:y1, x0:x1], dst=patch)
+        cv2.subtract(patch, self.noise_neg[k][y0:y1, x0:x1], dst=patch)
+        image[y0:y1, x0:x1] = patch
+        return image
+
+
+_FIXED_LIMIT = (1 << 30) >> _SHIFT  # cv2's fixed-point coordinates must not overflow
+
+
+def _fixed(pixels: np.ndarray) -> np.ndarray | None:
+    """Pixel coordinates as cv2.fillConvexPoly takes them: ``_SHIFT`` fractional bits,
+    shifted by half a pixel (it samples pixel centres at integer coordinates); None when
+    they are too far off the image to draw."""
+    pts = np.round((pixels - 0.5) * (1 << _SHIFT)).astype(np.int32)
+    return pts if np.all(np.abs(pts) < _FIXED_LIMIT) else None
