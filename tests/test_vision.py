@@ -246,3 +246,16 @@ def test_the_arms_shadow_darkens_the_view_as_the_jaws_come_down_and_the_object_i
     high = brightness["shadow", 0.0] / brightness["none", 0.0]
     low = brightness["shadow", 0.04] / brightness["none", 0.04]
     assert low < high < 1.0 and low < 0.85
+
+
+@pytest.mark.parametrize("lo,hi", [((170, 120, 70), (12, 255, 255)), ((175, 10, 10), (5, 250, 250)),
+                                   ((100, 50, 50), (99, 200, 200))])
+def test_a_hue_range_that_wraps_takes_the_pixels_of_its_two_halves(lo, hi):
+    """Low hue above high wraps around 180: exactly the pixels of [low, 179] ∪ [0, high]."""
+    every = np.stack(np.meshgrid(np.arange(256), np.arange(256), np.arange(0, 256, 5),
+                                 indexing="ij"), -1).reshape(1, -1, 3).astype(np.uint8)
+    hsv = cv2.cvtColor(every, cv2.COLOR_BGR2HSV)
+    halves = cv2.bitwise_or(cv2.inRange(hsv, lo, (179, hi[1], hi[2])),
+                            cv2.inRange(hsv, (0, lo[1], lo[2]), hi))
+    detector = Detector(Intrinsics(320, 240, 392.0), lo, hi, (0.04, 0.04), open_kernel_px=1)
+    assert np.array_equal(detector.mask(every), halves) and halves.any()

@@ -142,9 +142,10 @@ class Detector:
         lo, hi = self.low, self.high
         if lo[0] <= hi[0]:
             mask = cv2.inRange(hsv, lo, hi)
-        else:  # the hue range wraps around 180
-            mask = cv2.bitwise_or(cv2.inRange(hsv, lo, (179, hi[1], hi[2])),
-                                  cv2.inRange(hsv, (0, lo[1], lo[2]), hi))
+        else:  # the hue range wraps around 180: saturation and value in range, hue not in
+            # the gap between high and low (the same pixels as two ranges, in less time)
+            gap = cv2.inRange(cv2.extractChannel(hsv, 0), hi[0] + 1, lo[0] - 1)
+            mask = cv2.subtract(cv2.inRange(hsv, (0, lo[1], lo[2]), (255, hi[1], hi[2])), gap)
         if self.kernel is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self.kernel)
         return mask
