@@ -12,6 +12,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, Protocol
 
 import numpy as np
@@ -57,17 +58,18 @@ class Tick:
         return sum(self.stages_us[s] for s in WORK_STAGES)
 
 
-def tf_message(t_ns: int, steps: Sequence[np.ndarray], mount: CameraMount) -> dict[str, Any]:
-    """/tf: base → link1 … gripper → camera, from the DH steps of the arm's reported joint
+def tf_message(t_ns: int, steps: Sequence[np.ndarray], links: Sequence[str],
+               camera_in_gripper: np.ndarray) -> dict[str, Any]:
+    """/tf: base → ``links`` … → camera, from the DH steps of the arm's reported joint
     angles (``mount.arm.joint_transforms(q)``: each link in the one before, no inverse
     needed; taken in the tick, where the detector's depth hint has just made them)."""
     ts = stamp(t_ns)
     transforms = []
     parent = "base"
-    for name, rel in zip(mount.arm.links, steps, strict=True):
+    for name, rel in zip(links, steps, strict=True):
         transforms.append(_transform(ts, parent, name, rel))
         parent = name
-    transforms.append(_transform(ts, parent, "camera", mount.pose_in_gripper))
+    transforms.append(_transform(ts, parent, "camera", camera_in_gripper))
     return {"transforms": transforms}
 
 
@@ -257,17 +259,20 @@ class Loop:
         state_q = np.asarray(arm_state.positions)
         mount = self.mount
         steps = mount.arm.joint_transforms(state_q[:5])
+        # built where they are encoded (the writer's thread or process) from what they say
+        # now: module-level functions of plain values, which a writer process is handed
         items: list[Item] = [
             ("/camera/image", t_ns, Image(frame.image)),
-            ("/camera/annotations", t_ns, lambda: view_annotations(t_ns, center, half, target)),
-            ("/vision/target", t_ns, lambda: target_message(target, force.category)),
-            ("/guidance/force", t_ns, lambda: force_message(force, self.haptics.rendering)),
+            ("/camera/annotations", t_ns, partial(view_annotations, t_ns, center, half, target)),
+            ("/vision/target", t_ns, partial(target_message, target, force.category)),
+            ("/guidance/force", t_ns, partial(force_message, force, self.haptics.rendering)),
             ("/joystick/state", t_ns, {"x": joy.x, "y": joy.y, "twist": joy.twist,
                                        "throttle": joy.throttle, "buttons": list(joy.buttons)}),
-            ("/arm/command", t_ns, lambda: joint_states(t_ns, names, command)),
-            ("/arm/state", t_ns, lambda: joint_states(t_ns, names, state_q)),
-            ("/tf", t_ns, lambda: tf_message(t_ns, steps, mount)),
-            ("/scene", t_ns, lambda: force_arrow(t_ns, force.fx, force.fy)),
+            ("/arm/command", t_ns, partial(joint_states, t_ns, names, command)),
+            ("/arm/state", t_ns, partial(joint_states, t_ns, names, state_q)),
+            ("/tf", t_ns, partial(tf_message, t_ns, steps, mount.arm.links,
+                                  mount.pose_in_gripper)),
+            ("/scene", t_ns, partial(force_arrow, t_ns, force.fx, force.fy)),
         ]
         if self.truth is not None:
             items.append(("/sim/truth", t_ns, self.truth()))

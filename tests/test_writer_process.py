@@ -13,10 +13,11 @@ import pytest
 
 from hgtool import signals
 from hgtool.errors import RunFault
+from hgtool.log.frame_ring import RING
 from hgtool.log.inspection import inspect
 from hgtool.log.reader import read_recording
 from hgtool.log.writer import Image, McapLog
-from hgtool.log.writer_process import RING, SEND_TICKS, ProcessLog
+from hgtool.log.writer_process import SEND_TICKS, ProcessLog
 
 META = {"hgtool": "test"}
 T0 = 1_700_000_000 * 10**9
@@ -59,7 +60,9 @@ def test_a_message_that_cannot_be_recorded_stops_the_run_as_the_threads_does(tmp
     log = ProcessLog(tmp_path / "r.mcap", META)
     log.put([("/guidance/force", T0, {"fx": float("nan"), "fy": 0.0, "category": "far"})])
     log.put([("/scene", T0, broken)])
-    assert log.error is None  # told at the drain, at a tick the seed decides
+    assert log.error is None  # told at the drain after the next, at a tick the seed decides
+    log.drain()
+    assert log.error is None  # the writer may not be there yet: this drain learns the last one's
     log.drain()
     assert isinstance(log.error, RunFault) and "could not be recorded" in str(log.error)
     log.close()
@@ -68,17 +71,19 @@ def test_a_message_that_cannot_be_recorded_stops_the_run_as_the_threads_does(tmp
     assert rec.complete and len(rec.topic("/log")) == 2
 
 
-def test_a_writer_that_dies_is_an_error_at_the_next_drain_and_nothing_hangs(tmp_path):
+def test_a_writer_that_dies_is_an_error_within_two_drains_and_nothing_hangs(tmp_path):
     out = tmp_path / "r.mcap"
     log = ProcessLog(out, META)
     for batch in ticks(40):
         log.put(batch)
     log.drain()
+    log.drain()  # answers the first: all 40 ticks are written
     assert log.error is None and log.written == 120
     os.kill(log._proc.pid, signal.SIGKILL)
     log._proc.wait()
     for batch in ticks(5, 40):
         log.put(batch)  # never raises: the loop goes on to its safe ending
+    log.drain()  # may still read the answer the writer gave before it died
     log.drain()
     assert isinstance(log.error, RunFault) and "hgtool recover" in str(log.error)
     log.close()
@@ -200,6 +205,7 @@ def test_a_message_that_cannot_reach_the_writer_is_one_that_cannot_be_recorded(t
     for batch in batches:
         log.put(batch)
     log.drain()
+    log.drain()  # the one that answers the first
     assert isinstance(log.error, RunFault) and "handed to the writer process" in str(log.error)
     log.close()
     rec = read_recording(tmp_path / "r.mcap")

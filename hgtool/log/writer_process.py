@@ -5,14 +5,19 @@ JSON, the JPEG, compression) is about as large as the loop's own. On a thread, t
 of it that holds the interpreter lock is serialised with the loop all the same
 (docs/loop.md). :class:`ProcessLog` hosts an :class:`~hgtool.log.writer.McapLog` in a
 process of its own instead (``python -m hgtool.log.writer_process``): each frame goes
-through a ring of shared-memory slots, the rest of a tick's messages (those built lazily,
-built here, in the tick's order) through a socket, a few ticks at a time.
+through a ring of shared-memory slots, the rest of a tick's messages through a socket, a
+few ticks at a time, in the tick's order. A message built lazily by a ``functools.partial``
+is built there, from its pickled arguments (the loop's process has the less time to
+spare); by any other callable (a closure does not pickle), here.
 
 The file is the one McapLog writes, byte for byte, with its guarantees: created new and
 locked, the disk reserve, chunks closed every ``flush_s`` of log time, a complete file at
-:meth:`close`. What the loop is told (``error``) is as of the last :meth:`drain`, as with
-McapLog in virtual time. If the loop's process dies, the writer finishes the file with
-what it was given; if the writer dies, the next drain says so and the session stops.
+:meth:`close`. A :meth:`drain` marks the point it is called at and learns what the writer
+had done by the drain before (waiting only if it is not there yet): the writer works up to
+a drain behind the loop instead of the loop waiting for its last few ticks at every drain,
+and what the loop is told (``error``) is still the same at the same tick for a seed. If
+the loop's process dies, the writer finishes the file with what it was given; if the
+writer dies, the next drain says so and the session stops.
 Each exchange with the writer is :func:`~hgtool.signals.held` whole: a Ctrl-C that cut a
 message in half would leave the writer waiting for the rest, and the file without its end.
 """
@@ -25,23 +30,21 @@ import signal
 import socket
 import subprocess
 import sys
+from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from multiprocessing import resource_tracker
+from functools import partial
 from multiprocessing.connection import Connection
-from multiprocessing.shared_memory import SharedMemory
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from hgtool import signals
 from hgtool.errors import RunFault
+from hgtool.log.frame_ring import FrameRing, RingReader
 from hgtool.log.writer import Image, Item, McapLog
 
 log = logging.getLogger(__name__)
 
-RING = 64  # frame slots; the loop drains far more often (every DRAIN_TICKS)
 SEND_TICKS = 6  # ticks handed over at a time: each send wakes the writer, a cost of its own
 CLOSE_TIMEOUT_S = 120.0  # to write what is queued, the summary and the footer
 
@@ -75,12 +78,23 @@ def _pickled(message: tuple[Any, ...]) -> bytes:
     return pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
 
 
+def _built(lazy: Callable[[], Any]) -> Any:
+    """The message ``lazy`` builds, or, if it fails as McapLog's encoder would record, that."""
+    try:
+        return lazy()
+    except (ValueError, TypeError, OverflowError) as exc:  # McapLog's reasons
+        return _Raise(exc)
+
+
 def _sendable(payload: Any) -> Any:
-    """``payload``, or, if it cannot be pickled, a message that fails to encode, saying why."""
+    """``payload``, or, if it cannot be pickled, a message that fails to encode, saying why
+    (a call to build it: the message it builds, if that can be)."""
     try:
         pickle.dumps(payload)
         return payload
     except Exception as exc:
+        if isinstance(payload, partial):
+            return _sendable(_built(payload))
         return _Raise(TypeError(f"it cannot be handed to the writer process ({exc})"))
 
 
@@ -110,11 +124,10 @@ class ProcessLog:
         self.write_us: list[float] = []
         self.mirror_us: list[float] = []
         self._error: BaseException | None = None
-        self._ring: np.ndarray | None = None
-        self._shm: SharedMemory | None = None
-        self._slot = self._since_drain = 0
+        self._frames = FrameRing(self._sync, self._announce)
+        self._marks: deque[int] = deque()  # drains not yet answered: the frames before each
         self._pending: list[list[tuple[str, int, Any]]] = []  # batches not yet sent
-        self._closed = self._no_ring = False
+        self._closed = False
         # a fresh interpreter (``python -m``, not multiprocessing's spawn: that would run a
         # caller's unguarded script again), in a session of its own: a terminal's Ctrl-C is
         # the loop's to handle, and the loop then closes the file
@@ -162,11 +175,8 @@ class ProcessLog:
             sent: Any = payload
             if isinstance(payload, Image):
                 sent = self._into_ring(payload)
-            elif callable(payload):
-                try:
-                    sent = payload()
-                except (ValueError, TypeError, OverflowError) as exc:  # McapLog's reasons
-                    sent = _Raise(exc)
+            elif callable(payload) and not isinstance(payload, partial):
+                sent = _built(payload)  # a closure does not pickle: built here
             batch.append((topic, t_ns, sent))
         self._pending.append(batch)
         if len(self._pending) >= SEND_TICKS:
@@ -185,48 +195,39 @@ class ProcessLog:
             self._send_bytes(data)
 
     def _into_ring(self, image: Image) -> Image | _Slot:
-        bgr = image.bgr
-        if bgr.ndim != 3 or bgr.dtype != np.uint8 or self._no_ring:
-            return image  # not a camera frame (or no ring): pickled through the socket
-        if self._ring is None or self._ring.shape[1:] != bgr.shape:
-            try:
-                self._new_ring(bgr.shape)
-            except OSError as exc:  # shared memory counts toward a file-size limit (ulimit -f)
-                log.info("frames go through the socket: no shared memory for them (%s)", exc)
-                self._no_ring = True
-                return image
-        if self._since_drain >= RING:  # every slot may still be unread: let the writer catch up
-            self.drain()
-        assert self._ring is not None
-        k = self._slot % RING
-        self._ring[k] = bgr
-        self._slot += 1
-        self._since_drain += 1
-        return _Slot(k, image.frame_id)
+        k = self._frames.place(image.bgr)
+        return image if k is None else _Slot(k, image.frame_id)  # else through the socket
 
-    def _new_ring(self, shape: tuple[int, ...]) -> None:
-        if self._shm is not None:
-            self.drain()  # the writer has read every slot of the old ring
-        old = self._shm
-        self._shm = SharedMemory(create=True, size=RING * int(np.prod(shape)))
-        self._ring = np.ndarray((RING, *shape), np.uint8, buffer=self._shm.buf)
+    def _announce(self, name: str, shape: tuple[int, ...]) -> None:
         with signals.held():
-            self._send(("ring", self._shm.name, shape))
-        if old is not None:
-            old.close()
-            old.unlink()
+            self._send(("ring", name, shape))
 
     def drain(self) -> None:
-        """Wait until the writer has written everything handed over; learn its error."""
+        """Mark this point; learn what the writer had done by the drain before (its error,
+        what it wrote), waiting until it got there."""
         if self._closed:
             return
-        with signals.held():  # the question and its answer, whole: or the next answer is this one
+        with signals.held():  # a question and its answer, whole: or the next answer is this one
             self._flush()
-            self._since_drain = 0
             self._send(("drain",))
+            self._marks.append(self._frames.placed)
+            self._answers(keep=1)
+
+    def _sync(self) -> None:
+        """Wait until the writer has written everything handed over."""
+        self.drain()
+        with signals.held():
+            self._answers(keep=0)
+
+    def _answers(self, keep: int) -> None:
+        """Read the drains' answers until ``keep`` are left unanswered."""
+        while len(self._marks) > keep:
             reply = self._reply()
-        if reply is not None:
+            if reply is None:  # the writer is gone (``error`` says so): nothing more to read
+                self._marks.clear()
+                return
             self._error, self.written, self.bad_messages = reply
+            self._frames.read = self._marks.popleft()
 
     def close(self) -> None:
         """Write what is queued, then the summary and footer: a complete, indexed file."""
@@ -235,6 +236,7 @@ class ProcessLog:
         with signals.held():
             self._flush()
             self._send(("close",))
+            self._answers(keep=0)
             reply = self._reply(CLOSE_TIMEOUT_S)
             self._closed = True
         if reply is not None:
@@ -281,11 +283,7 @@ class ProcessLog:
         except subprocess.TimeoutExpired:
             self._proc.kill()
             self._proc.wait()
-        if self._shm is not None:
-            self._ring = None
-            self._shm.close()
-            self._shm.unlink()
-            self._shm = None
+        self._frames.close()
 
 
 def _serve(conn: Connection) -> None:
@@ -302,8 +300,7 @@ def _serve(conn: Connection) -> None:
         conn.send(_portable(exc))
         return
     conn.send(True)
-    ring: np.ndarray | None = None
-    shm: SharedMemory | None = None
+    ring: RingReader | None = None
     try:
         while True:
             try:
@@ -317,19 +314,15 @@ def _serve(conn: Connection) -> None:
                     for topic, t_ns, payload in sent:
                         if isinstance(payload, _Slot):
                             assert ring is not None
-                            payload = Image(ring[payload.index].copy(), payload.frame_id)
+                            payload = Image(ring.frame(payload.index), payload.frame_id)
                         batch.append((topic, t_ns, payload))
                     if advance is not None and batch:
                         advance(batch[-1][1] / 1e9)
                     mcap.put(batch)
             elif kind == "ring":
-                if shm is not None:
-                    shm.close()
-                shm = SharedMemory(name=message[1])
-                # the loop's process made it and unlinks it; this one's resource tracker
-                # would unlink it too when this process ends (and warn of a "leak")
-                resource_tracker.unregister(shm._name, "shared_memory")  # type: ignore[attr-defined]
-                ring = np.ndarray((RING, *message[2]), np.uint8, buffer=shm.buf)
+                if ring is not None:
+                    ring.close()
+                ring = RingReader(message[1], message[2])
             elif kind == "drain":
                 mcap.drain()
                 conn.send((_portable(mcap.error), mcap.written, mcap.bad_messages))
@@ -340,9 +333,8 @@ def _serve(conn: Connection) -> None:
                 return
     finally:
         mcap.close()
-        ring = None
-        if shm is not None:
-            shm.close()
+        if ring is not None:
+            ring.close()
 
 
 if __name__ == "__main__":  # started by ProcessLog: python -m hgtool.log.writer_process FD
