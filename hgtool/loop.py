@@ -259,8 +259,8 @@ class Loop:
         state_q = np.asarray(arm_state.positions)
         mount = self.mount
         steps = mount.arm.joint_transforms(state_q[:5])
-        # built where they are encoded (the writer's thread or process) from what they say
-        # now: module-level functions of plain values, which a writer process is handed
+        # built off the loop's thread where the writer is a thread (where they are encoded),
+        # in the hand-over where it is a process: from what they say now
         items: list[Item] = [
             ("/camera/image", t_ns, Image(frame.image)),
             ("/camera/annotations", t_ns, partial(view_annotations, t_ns, center, half, target)),

@@ -5,10 +5,9 @@ JSON, the JPEG, compression) is about as large as the loop's own. On a thread, t
 of it that holds the interpreter lock is serialised with the loop all the same
 (docs/loop.md). :class:`ProcessLog` hosts an :class:`~hgtool.log.writer.McapLog` in a
 process of its own instead (``python -m hgtool.log.writer_process``): each frame goes
-through a ring of shared-memory slots, the rest of a tick's messages through a socket, a
-few ticks at a time, in the tick's order. A message built lazily by a ``functools.partial``
-is built there, from its pickled arguments (the loop's process has the less time to
-spare); by any other callable (a closure does not pickle), here.
+through a ring of shared-memory slots (:mod:`hgtool.log.frame_ring`), the rest of a
+tick's messages (those built lazily, built here, in the tick's order) through a socket, a
+few ticks at a time.
 
 The file is the one McapLog writes, byte for byte, with its guarantees: created new and
 locked, the disk reserve, chunks closed every ``flush_s`` of log time, a complete file at
@@ -33,7 +32,6 @@ import sys
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from functools import partial
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -87,14 +85,11 @@ def _built(lazy: Callable[[], Any]) -> Any:
 
 
 def _sendable(payload: Any) -> Any:
-    """``payload``, or, if it cannot be pickled, a message that fails to encode, saying why
-    (a call to build it: the message it builds, if that can be)."""
+    """``payload``, or, if it cannot be pickled, a message that fails to encode, saying why."""
     try:
         pickle.dumps(payload)
         return payload
     except Exception as exc:
-        if isinstance(payload, partial):
-            return _sendable(_built(payload))
         return _Raise(TypeError(f"it cannot be handed to the writer process ({exc})"))
 
 
@@ -175,8 +170,10 @@ class ProcessLog:
             sent: Any = payload
             if isinstance(payload, Image):
                 sent = self._into_ring(payload)
-            elif callable(payload) and not isinstance(payload, partial):
-                sent = _built(payload)  # a closure does not pickle: built here
+            elif callable(payload):
+                # built here: built in the writer process from pickled arguments, the run
+                # was no faster and the writer fell behind at times (docs/loop.md)
+                sent = _built(payload)
             batch.append((topic, t_ns, sent))
         self._pending.append(batch)
         if len(self._pending) >= SEND_TICKS:
