@@ -57,6 +57,12 @@ def fit_side_by_side(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainCon
     return nets, epochs_run
 
 
+def _demonstrations(trials: Sequence[Trial]) -> list[int]:
+    """Which of ``trials`` are whole demonstrations (not states labelled by a teacher);
+    all of them if none is."""
+    return [i for i, t in enumerate(trials) if t.target is None] or list(range(len(trials)))
+
+
 def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                progress: Progress = Progress(),
                workers: Workers | None = None) -> tuple[Policy, list[int]]:
@@ -91,8 +97,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         return Net(**net_weights(result.net), norm=result.norm), result.epochs
 
     # rollouts follow whole demonstrations; labelled states (dagger) teach single steps
-    shown = [t for t in train if t.target is None] or list(train)
-    val_shown = [t for t in val_set if t.target is None] or val_set
+    shown_tr, shown_va = _demonstrations(train), _demonstrations(val_set)
     if cfg.arch == "flat":
         def flat_seqs(trials: Sequence[Trial]) -> Callable[[], Sequences]:
             return lambda: Sequences.pad([seen_inputs(t)[:-1] for t in trials],
@@ -104,7 +109,8 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                           np.vstack([t.next_theta - t.theta[:-1] for t in train]),
                           np.vstack([flat_inputs(t, cfg.history) for t in val_set]),
                           np.vstack([t.next_theta - t.theta[:-1] for t in val_set]),
-                          flat_seqs(shown), flat_seqs(val_shown), cfg.seed)
+                          flat_seqs([train[i] for i in shown_tr]),
+                          flat_seqs([val_set[i] for i in shown_va]), cfg.seed)
         return Policy("flat", cfg.history, names, [net], view=view, fingertips=tips), [epochs]
     jaws = jaws_of(train) if task == "grasp" else None
     tf = cfg.teacher_forcing
@@ -119,8 +125,6 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     # learns from without teacher forcing)
     lower_tr = [np.zeros((t.steps, 0)) for t in train]
     lower_va = [np.zeros((t.steps, 0)) for t in val_set]
-    shown_tr = [i for i, t in enumerate(train) if t.target is None] or list(range(len(train)))
-    shown_va = [i for i, t in enumerate(val_set) if t.target is None] or list(range(len(val_set)))
     for n in range(1, len(names) + 1):
         def seqs(trials: Sequence[Trial], lower: list[np.ndarray], which: list[int],
                  n: int = n) -> Callable[[], Sequences]:
