@@ -48,6 +48,7 @@ class Image:
 
 
 RESERVE_BYTES = 4 * 1024 * 1024
+BUFFER_BYTES = 64 * 1024  # writes gathered before they go to the OS (a few hundred a chunk)
 
 
 class GuardedFile:
@@ -58,6 +59,11 @@ class GuardedFile:
     writer never sees a half-written record; ``full`` then tells the session to stop, and
     the summary and footer go into the freed space. ``disk`` stands in for the filesystem
     in tests (see ``hgtool.sim.faults.SimDisk``).
+
+    The MCAP writer writes a chunk's records one by one (most under 500 bytes) and asks
+    where it is between them; those writes are gathered here, up to ``BUFFER_BYTES``, and
+    handed to the OS together, before any seek and at every :meth:`flush` (the MCAP writer
+    flushes when it closes a chunk, so a crash still loses no more than the open chunk).
     """
 
     def __init__(self, path: Path, disk: Any = None, reserve_bytes: int = RESERVE_BYTES) -> None:
@@ -69,6 +75,7 @@ class GuardedFile:
             raise OSError(errno.EAGAIN, "another process holds it")
         self.reserve: Path | None = None
         self.full: OSError | None = None
+        self._pending = bytearray()  # written, not yet handed to the OS
         # a file-size limit (ulimit -f) is a full disk that comes at a known size: stop
         # while the summary still fits under it
         soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
@@ -86,21 +93,30 @@ class GuardedFile:
 
     def write(self, data: bytes) -> int:
         if (self.size_limit is not None and self.full is None
-                and self.file.tell() + len(data) > self.size_limit):
+                and self.tell() + len(data) > self.size_limit):
             self.full = OSError(errno.EFBIG, "the file-size limit (ulimit -f) is near")
-        view = memoryview(data)
-        while view:
-            try:
-                self._take(len(view))
-                n = self.file.write(view)
-            except OSError as exc:
-                if exc.errno != errno.ENOSPC or self.reserve is None:
-                    raise
-                self.full = exc
-                self.release()
-                continue
-            view = view[n:]
+        self._pending += data
+        if len(self._pending) >= BUFFER_BYTES:
+            self._write_pending()
         return len(data)
+
+    def _write_pending(self) -> None:
+        view = memoryview(self._pending)
+        try:
+            while view:
+                try:
+                    self._take(len(view))
+                    n = self.file.write(view)
+                except OSError as exc:
+                    if exc.errno != errno.ENOSPC or self.reserve is None:
+                        raise
+                    self.full = exc
+                    self.release()
+                    continue
+                view = view[n:]
+        finally:
+            view.release()
+        self._pending.clear()
 
     def release(self) -> None:
         if self.reserve is not None:
@@ -110,17 +126,24 @@ class GuardedFile:
                 self.disk.free(self.reserve_bytes)
 
     def tell(self) -> int:
-        return self.file.tell()
+        return self.file.tell() + len(self._pending)
 
     def seek(self, offset: int, whence: int = os.SEEK_SET) -> int:
+        if offset == 0 and whence == os.SEEK_CUR:  # "where am I": asked after every record
+            return self.tell()
+        self._write_pending()
         return self.file.seek(offset, whence)
 
     def flush(self) -> None:
-        pass  # unbuffered: every write is already with the OS
+        """Everything written so far, to the OS (the file itself is unbuffered)."""
+        self._write_pending()
 
     def close(self) -> None:
-        self.file.close()
-        self.release()
+        try:
+            self._write_pending()
+        finally:
+            self.file.close()
+            self.release()
 
 
 # a message's dict, a frame, a dict made on the writer thread, or bytes already encoded
@@ -188,6 +211,7 @@ class McapLog:
                                             json.dumps(SCHEMAS[schema]).encode())
                 for topic, schema in TOPICS.items()}
             self._writer.metadata("hgtool", metadata)
+            self._file.flush()  # the header and the metadata on disk: a recording from the start
             self._loggers = {t: McapSink.logger(c) for t, c in self._channels.items()}
         except BaseException:  # not even the header fits: leave no empty file behind
             self._file.close()
