@@ -152,7 +152,8 @@ class ProcessLog:
 
     @property
     def error(self) -> BaseException | None:
-        """Why the session must stop, as of the last :meth:`drain`."""
+        """Why the session must stop: as of the drain before the last (see :meth:`drain`),
+        or the writer process gone."""
         return self._error
 
     def __enter__(self) -> ProcessLog:
@@ -223,7 +224,8 @@ class ProcessLog:
             if reply is None:  # the writer is gone (``error`` says so): nothing more to read
                 self._marks.clear()
                 return
-            self._error, self.written, self.bad_messages = reply
+            error, self.written, self.bad_messages = reply
+            self._error = self._error or error  # one told stays told
             self._frames.read = self._marks.popleft()
 
     def close(self) -> None:
