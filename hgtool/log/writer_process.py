@@ -16,7 +16,8 @@ had done by the drain before (waiting only if it is not there yet): the writer w
 a drain behind the loop instead of the loop waiting for its last few ticks at every drain,
 and what the loop is told (``error``) is still the same at the same tick for a seed. If
 the loop's process dies, the writer finishes the file with what it was given; if the
-writer dies, the next drain says so and the session stops.
+writer dies, one of the next two drains says so and the session stops.
+
 Each exchange with the writer is :func:`~hgtool.signals.held` whole: a Ctrl-C that cut a
 message in half would leave the writer waiting for the rest, and the file without its end.
 """
