@@ -367,7 +367,9 @@ def bench_writer_cmd(
         help="An MCAP recording whose first ticks are written again (default: one made now "
              "on the simulated rig).", show_default=False)] = None,
     ticks: Annotated[int, typer.Option(min=1, max=1_000_000, help="Frames' worth of messages.")] = 3000,
-    repeats: Annotated[int, typer.Option(min=1, max=100, help="Alternated rounds.")] = 5,
+    repeats: Annotated[int, typer.Option(
+        min=1, max=100, help="Alternated rounds (each round is 0.1-0.2 CPU-s a writer; the "
+                             "median of 11 moves about 5 % from run to run).")] = 11,
     as_json: JsonOpt = False,
 ) -> None:
     """The CPU the recording's writer costs: the same ticks' messages, already encoded,

@@ -177,3 +177,19 @@ def test_bench_centering_runs_the_same_study_in_the_hard_scene_too(tmp_path, cap
     code, _, err = run_cli(["bench", "centering", "--out", str(tmp_path / "x"), "--hard-scene",
                             str(tmp_path / "missing.toml")], capsys)
     assert code == 2 and "missing.toml" in err and not (tmp_path / "x").exists()
+
+
+def test_bench_writer_writes_the_same_ticks_both_ways_and_gives_their_ratio(tmp_path, capsys):
+    """The same messages through McapLog and through foxglove-sdk's writer: files of the
+    same size, each writer's CPU, and their ratio."""
+    from hgtool.bench.writer import bench_writer
+    from hgtool.session import RecordOptions, Session
+
+    path = tmp_path / "r.mcap"
+    Session(Rig(), RecordOptions(out=path, trials=1, seed=2, command="test", view=False)).run()
+    result = bench_writer(path, ticks=40, repeats=1)
+    assert result["ticks"] == 40 and result["messages"] >= 40 * 10
+    sizes = result["file_bytes"]
+    assert sizes["McapLog"] == sizes["foxglove-sdk"] > 0
+    cpu = result["cpu_s"]
+    assert result["mcaplog_over_foxglove"] == pytest.approx(cpu["McapLog"] / cpu["foxglove-sdk"])

@@ -73,7 +73,7 @@ def _schema_bytes(name: str) -> bytes:
     return json.dumps(SCHEMAS[name]).encode()
 
 
-def bench_writer(recording: Path, ticks: int = 3000, repeats: int = 5) -> dict[str, Any]:
+def bench_writer(recording: Path, ticks: int = 3000, repeats: int = 11) -> dict[str, Any]:
     """Median process CPU seconds of each writer over ``repeats`` alternated rounds."""
     data = first_ticks(recording, ticks)
     messages = sum(len(t) for t in data)
