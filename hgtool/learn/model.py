@@ -209,9 +209,9 @@ def as_float32(p: torch.Tensor) -> np.ndarray:
 
 def net_weights(net: SkipNet) -> dict[str, np.ndarray]:
     """The weights as float32 arrays: w1 (H×in), b1, w2 (out×H), b2, ws (out×in)."""
-    arr = as_float32
-    return {"w1": arr(net.hidden.weight), "b1": arr(net.hidden.bias), "w2": arr(net.out.weight),
-            "b2": arr(net.out.bias + net.skip.bias), "ws": arr(net.skip.weight)}
+    return {"w1": as_float32(net.hidden.weight), "b1": as_float32(net.hidden.bias),
+            "w2": as_float32(net.out.weight), "b2": as_float32(net.out.bias + net.skip.bias),
+            "ws": as_float32(net.skip.weight)}
 
 
 @dataclass(frozen=True)

@@ -55,14 +55,11 @@ class FrameRing:
 
     def _new(self, shape: tuple[int, ...]) -> None:
         if self._shm is not None:
-            self._sync()  # the writer has read every slot of the old ring
-        old = self._shm
+            self._sync()  # the writer has read every slot of the old ring: it can go
+            self.close()
         self._shm = SharedMemory(create=True, size=RING * int(np.prod(shape)))
         self._ring = np.ndarray((RING, *shape), np.uint8, buffer=self._shm.buf)
         self._announce(self._shm.name, shape)
-        if old is not None:
-            old.close()
-            old.unlink()
 
     def close(self) -> None:
         if self._shm is not None:
