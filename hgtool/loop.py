@@ -157,6 +157,7 @@ class Loop:
         self.hold_q = np.zeros(5)
         self.joystick = JoystickState()
         self.last_t: float | None = None
+        self.last_t_ns: int | None = None  # the last tick's log time (its frame's, exact)
         self.last_seq: int | None = None
         self.work_us: list[float] = []
         self.stages_us: dict[str, list[float]] = {s: [] for s in STAGES}  # per tick
@@ -186,6 +187,14 @@ class Loop:
 
     def log_event(self, t_ns: int, topic: str, message: dict[str, Any]) -> None:
         self.log.put([(topic, t_ns, message)])
+
+    def event_ns(self, t: float) -> int:
+        """The log time of an event at clock time ``t`` (s): never before the last tick's.
+        A float of epoch seconds steps by 238 ns, so ``round(t * 1e9)`` can fall just before
+        the exact ns of the frame the clock last waited for; a zeroed force logged there
+        would sort before the tick's force it ends."""
+        t_ns = round(t * 1e9)
+        return t_ns if self.last_t_ns is None else max(t_ns, self.last_t_ns)
 
     def tick(self) -> Tick:
         # in virtual time the writer works beside the loop on the other core, so a tick's
@@ -219,7 +228,7 @@ class Loop:
         arm_state = self.arm.state()
         self._q = np.asarray(arm_state.positions, dtype=float)
         t5 = pc()
-        t_ns = frame.t_ns
+        t_ns = self.last_t_ns = frame.t_ns
         items = self._messages(t_ns, frame, target, force, command, arm_state)
         if self.controller.outbox:
             items.extend(self.controller.outbox)

@@ -106,7 +106,7 @@ class TrialRunner:
                 self.run_trial(spec)
         except SessionEnded:
             if self.loop.teleop:  # a trial that had begun is aborted
-                self.abort_pending_trial(round(self.clock.now() * 1e9))
+                self.abort_pending_trial(self.loop.event_ns(self.clock.now()))
             self.loop.hold(self.home)
 
     # -- one tick ---------------------------------------------------------------------------
@@ -250,13 +250,13 @@ class TrialRunner:
                                              "elapsed_ms": None})
 
     def abort(self, t: float, fault: str) -> None:
-        t_ns = round(t * 1e9)
+        t_ns = self.loop.event_ns(t)
         self.abort_pending_trial(t_ns)
         self.loop.log_event(t_ns, "/log", log_message(t_ns, "error", f"session aborted: {fault}"))
 
     def log_zero_force(self, t: float) -> None:
         """The file shows the force going to zero at the end, whatever ended the run."""
-        t_ns = round(t * 1e9)
+        t_ns = self.loop.event_ns(t)
         off = GuidanceForce(False, 0.0, 0.0, "none", (0.0, 0.0), (0.0, 0.0),
                             self.rig.guidance.sigma)
         self.loop.log_event(t_ns, "/guidance/force",

@@ -278,6 +278,31 @@ def test_a_second_ctrl_c_during_shutdown_still_closes_the_recording(tmp_path, mo
     assert read_recording(tmp_path / "r.mcap").complete  # closed all the same
 
 
+def test_the_zeroed_force_is_logged_after_the_tick_a_ctrl_c_cut_short(tmp_path, monkeypatch):
+    """The Ctrl-C comes once a tick is logged, at a frame whose exact ns lies past the
+    float clock's ``round(t * 1e9)`` (epoch seconds step by 238 ns): the zeroed force still
+    sorts after that tick's force, so a reader's last force is the zero."""
+    from hgtool.loop import Loop
+
+    real_tick = Loop.tick
+    cut: list[int] = []
+
+    def tick(self):
+        done = real_tick(self)
+        if self.ticks > 30 and round(done.frame.t * 1e9) < done.frame.t_ns:
+            cut.append(done.frame.t_ns)
+            raise KeyboardInterrupt
+        return done
+
+    monkeypatch.setattr(Loop, "tick", tick)
+    _, result = record(tmp_path / "r.mcap", trials=2)
+    assert result.fault == "interrupted (Ctrl-C)" and len(cut) == 1
+    forces = read_recording(tmp_path / "r.mcap").topic("/guidance/force")
+    assert forces[-2].log_time == cut[0]
+    assert forces[-1].log_time >= cut[0]
+    assert (forces[-1].data["fx"], forces[-1].data["fy"]) == (0.0, 0.0)
+
+
 def test_command_noise_disturbs_the_arm_not_the_log(tmp_path):
     from hgtool.loop import Disturbance
 
