@@ -1,10 +1,12 @@
 """The OpenCV camera driver on a generated video file: frames, timestamps, end of file."""
 
+import itertools
 import time
 
 import cv2
 import numpy as np
 import pytest
+from conftest import wait_for
 
 from hgtool.clock import VirtualClock, WallClock
 from hgtool.drivers.camera import LiveCamera, VideoFileCamera, open_camera
@@ -76,14 +78,16 @@ def test_live_capture_thread_keeps_the_newest_and_counts(video, monkeypatch):
     cam = LiveCamera("0", 320, 240, 30, 0.3, WallClock())
     seqs = []
     for _ in range(3):
-        time.sleep(0.02)
+        # Wait (not sleep a fixed time, which a loaded CI races) until the thread has
+        # replaced a frame the loop had not taken: the read must then skip it.
+        before = cam.dropped_frames
+        assert wait_for(lambda b=before: cam.dropped_frames > b, timeout=5)
         seqs.append(cam.read().seq)
-    assert seqs == sorted(seqs) and len(set(seqs)) == 3
+    assert seqs[0] >= 1 and all(b - a >= 2 for a, b in itertools.pairwise(seqs))
     deadline = time.monotonic() + 5
     with pytest.raises(RunFault, match="stopped delivering"):
         while time.monotonic() < deadline:
             cam.read()
-    assert cam.dropped_frames > 0
     cam.close()
 
 
