@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import wait_for
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -39,6 +40,10 @@ def sent(sim) -> list[tuple[int, int, bytes]]:
         seen = len(sim.received)
         time.sleep(0.05)
     return list(ft.PacketReader().feed(bytes(sim.received)))
+
+
+def goal_of(sim, servo: int) -> int:
+    return ft.from_sign_magnitude(ft.read_u16(sim.regs[servo], ft.GOAL_POSITION))
 
 
 def test_reference_packets():
@@ -103,15 +108,13 @@ def test_power_sets_goals_first_and_commands_stay_within_the_servos_limits(chain
         writes = [(p[0]) for _, i, p in sent(chain) if i == ft.SYNC_WRITE]
         assert writes.index(ft.GOAL_POSITION) < writes.index(ft.TORQUE_ENABLE)
         arm.command([math.radians(170), *arm.state().positions[1:]])
-        time.sleep(0.1)
-        goal = ft.from_sign_magnitude(ft.read_u16(chain.regs[1], ft.GOAL_POSITION))
         lo, hi = (ft.read_u16(chain.regs[1], a) for a in (ft.MIN_POSITION_LIMIT,
                                                           ft.MAX_POSITION_LIMIT))
-        assert lo <= goal <= hi and goal in (lo, hi)  # clamped by the driver, at the limit
-        deadline = time.monotonic() + 3  # 1024 steps at 3000 steps/s, and the pty's pace
-        while any(arm.state().moving) and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert abs(arm.state().positions[0]) == pytest.approx(math.radians(90), abs=0.01)
+        # clamped by the driver, at the limit (once the simulator's thread has read it)
+        assert wait_for(lambda: goal_of(chain, 1) in (lo, hi))
+        # 1024 steps at 3000 steps/s, and the pty's pace; then it stands at the limit
+        assert wait_for(lambda: abs(abs(arm.state().positions[0]) - math.radians(90)) < 0.01,
+                        timeout=3)
 
 
 @pytest.mark.parametrize("limit", [0.5, 0.3, None])
@@ -155,10 +158,11 @@ def test_the_end_goes_home_then_holds_or_releases(torque, released):
         with FeetechArm(sim.path, rig.arm, power=True) as arm:
             arm.command([math.radians(30), *arm.state().positions[1:]])
             time.sleep(0.2)
-        time.sleep(0.1)  # the simulator reads the last writes on its own thread
+        # the simulator reads the last writes on its own thread: wait for the torque write
+        assert wait_for(lambda: bool(sim.torque_writes) and
+                        (sim.torque_writes[-1][1] == 0) == released)
         home = rad_to_steps(math.radians(rig.arm.home_deg[0]), rig.arm.joints[0])
         assert abs(sim.position[1] - home) <= 2  # back home before anything else
-        assert (sim.torque_writes[-1][1] == 0) == released
     finally:
         sim.stop()
 
@@ -232,9 +236,8 @@ def test_calibration_by_hand_writes_each_joints_range_and_zero(chain, tmp_path):
                 math.radians(rig.arm.home_deg[i]), abs=2 * math.pi / 4096)
     with FeetechArm(chain.path, rig.arm, power=True) as arm:  # commands stay in the range
         arm.command([3.0] * 6)
-        time.sleep(0.1)
-        goal = ft.from_sign_magnitude(ft.read_u16(chain.regs[1], ft.GOAL_POSITION))
-        assert goal in (rig.arm.joints[0].steps_min, rig.arm.joints[0].steps_max)
+        limits = (rig.arm.joints[0].steps_min, rig.arm.joints[0].steps_max)
+        assert wait_for(lambda: goal_of(chain, 1) in limits)
 
 
 def test_a_joint_not_moved_is_refused(chain):
