@@ -67,6 +67,28 @@ def test_the_teacher_answers_what_the_person_did_where_the_routine_is_plain(gras
     assert float(np.median(everywhere)) >= 0.5 and float(np.median(lifting)) >= 0.8
 
 
+def test_jaws_closing_above_the_table_are_pressed_on_down_to_it(grasps):
+    """A policy's early call (the jaws closing a few mm above the table, the block between
+    them) is answered with "go on down while they close"; at the table, "keep still"."""
+    trials, sources = load_trials([grasps])
+    teacher = GraspTeacher(recorded_rig(trials, sources))
+    t = trials[0]
+    q, obj = t.theta[:-1].copy(), t.truth[:-1]
+    frames = teacher.mount.arm.link_frames_batch(q[:, :5])[:, -1]
+    tip = frames[:, 2, 3] - teacher.table_z
+    reach = np.hypot(*(obj[:, :2] - frames[:, :2, 3]).T) <= teacher.rig.grasp.finger_width_m / 2
+    shut = int(np.argmax(q[:, 5] < teacher.open - 1e-3))  # where the person began to close
+    above = [i for i in range(shut) if reach[i] and 0.003 < tip[i] - tip[shut] < 0.005]
+    assert above, "the person's descent passes 3-5 mm over where they closed"
+    half = (teacher.open + teacher.closed) / 2
+    early, at_table = q[[above[-1]]].copy(), q[[shut]].copy()
+    early[0, 5] = at_table[0, 5] = half
+    down = teacher.sticks(early, obj[[above[-1]]])[0]
+    still = teacher.sticks(at_table, obj[[shut]])[0]
+    assert down[3] < 0 and down[4] == 1.0  # down, the jaws still to close
+    assert still[3] == 0 and still[4] == 1.0
+
+
 def test_the_jaws_are_a_decision_and_the_model_file_says_what_it_sees(model):
     policy = load_policy(model)
     assert policy.task == "grasp" and policy.joint_names == GRASP_JOINTS

@@ -8,7 +8,8 @@ happened to press) instead of what the view says; replayed, it centres the objec
 waits there for ever (measured: no lift at 10 new places). So the teacher reads the
 phase off the state itself, as the routine's own rules put it:
 
-- the jaws **not open**: while they close, keep still; closed, with the object between
+- the jaws **not open**: while they close, keep still (or, begun above the table with the
+  object within reach, go on down to it); closed, with the object between
   them, lift to ``LIFT_TO_M``; with nothing between them (a miss), open and rise, and
   while they open (their last move says so), go on;
 - the jaws **open**: push the object toward the grasp point (the person's practised aim),
@@ -92,13 +93,16 @@ class GraspTeacher:
             dv = self.intrinsics.f * rel[i, 1] / depth[i] - gv
             off = math.hypot(du, dv)
             along = obj[i, :2] - frames[i, :2, 3]  # the object from the tool point, on the table
-            between = float(np.hypot(*along)) <= g.finger_width_m / 2 and \
-                tip[i] <= obj[i, 2] - self.table_z - g.min_depth_m
+            reach = float(np.hypot(*along)) <= g.finger_width_m / 2
+            between = reach and tip[i] <= obj[i, 2] - self.table_z - g.min_depth_m
             if q[i, 5] < self.open - 1e-3:  # the jaws not open
                 if opening[i]:  # opening after a miss: on, and up
                     out[i] = (0.0, 0.0, 0.0, 0.7, OPEN)
-                elif q[i, 5] > self.closed + 1e-3:  # still closing: wait for them, still
-                    out[i] = (0.0, 0.0, 0.0, 0.0, CLOSE)
+                elif q[i, 5] > self.closed + 1e-3:  # still closing: wait for them; jaws
+                    # begun above the table (a policy's early call) are pressed on down
+                    # to it as they close, as a hand squeezing does, so they grip deep
+                    over = reach and tip[i] > g.clearance_m + 0.0015
+                    out[i] = (0.0, 0.0, 0.0, -0.7 if over else 0.0, CLOSE)
                 elif between:
                     out[i] = (0.0, 0.0, 0.0, 0.8 if tip[i] < LIFT_TO_M else 0.0, CLOSE)
                 else:  # a miss: open and rise
