@@ -167,6 +167,11 @@ def print_train_report(report: Report) -> None:
         final.add_row("the person's end, rounded to the servo step",
                       f"{j['servo_rounding_pct']['median']:.2f} %", "")
     err.print(final)
+    rates, kept = j["dagger"]["success_at_training_places"], j["dagger"]["chosen"]
+    if rates:
+        shown = ", ".join(f"{r:.2f}" for r in rates)
+        err.print(f"DAgger's iterates at the training places (0: before any round): {shown} "
+                  f"succeeded; kept iterate {kept}")
     where = f"; model written to {report.model}" if report.model else ""
     err.print(f"trained in {report.train_seconds:.1f} s{where}")
 

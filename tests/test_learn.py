@@ -185,7 +185,7 @@ def test_the_learned_arm_keeps_the_camera_looking_down(sim_trials):
     _, (trials, _) = sim_trials
     pitch = np.degrees(np.vstack([t.theta for t in trials])[:, [1, 2, 4]].sum(1))
     assert np.allclose(pitch, -90.0, atol=1e-6)
-    policy, _ = learn(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL)
+    policy = learn(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL).policy
     for tr in trials[:5]:
         learned = policy.rollout(tr.obj, tr.theta[0], tr.steps)
         assert np.abs(np.degrees(learned[:, [1, 2, 4]].sum(1)) + 90.0).max() < 0.05
@@ -282,8 +282,8 @@ def test_model_file_round_trip(sim_trials, tmp_path):
     assert header["hgtool_version"]
     # the saved model is the model: same outputs after the round trip
     assert header["teacher"] == "person"  # a simulated recording: the person was asked
-    pol2, _ = learn(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL,
-                    teacher=PersonTeacher(Rig()))
+    pol2 = learn(*split_trials(trials, SMALL.val_fraction, SMALL.seed), SMALL,
+                 teacher=PersonTeacher(Rig())).policy
     assert np.allclose(policy.one_step(trials[0]), pol2.one_step(trials[0]), atol=1e-6)
     save_policy(tmp_path / "again.safetensors", policy)
     again = load_policy(tmp_path / "again.safetensors")
@@ -392,8 +392,10 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
     assert set(data) == {"model", "arch", "history", "trials", "joint_error_deg", "final_error_mm",
                          "final_error_pct", "repeat_error_pct", "repeat_mean_error_pct",
                          "servo_step_mm", "servo_step_pct", "servo_rounding_pct", "train_seconds",
-                         "final_error_mode", "teacher"}
+                         "final_error_mode", "teacher", "dagger"}
     assert (data["teacher"], data["final_error_mode"]) == ("person", "closed loop")
+    # no rounds for a centring policy: nothing to choose among
+    assert data["dagger"] == {"success_at_training_places": [], "chosen": None}
     assert data["trials"] == {"train": 12, "val": 3}
     assert "% of the path travelled" in err and "another demonstration" in err
     assert "the mean end of those" in err and "one servo step at the end" in err

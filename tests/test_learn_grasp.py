@@ -178,3 +178,33 @@ def test_the_replay_bench_runs_the_pick_pipeline_beside_the_person_and_the_grasp
     assert r.operator_ms and r.operator_ms > 0  # times to lift, not to centre
     assert summary(runs)["success_rate_min"] == r.success_rate
 
+
+
+@pytest.mark.parametrize(("rates", "kept"), [((0.5, 1.0, 0.5), 1), ((1.0, 0.25, 1.0), 2)])
+def test_dagger_keeps_the_iterate_that_picked_best_at_the_training_places(grasps, monkeypatch,
+                                                                          rates, kept):
+    """Each iterate is judged by its own drive at the training places (the last one too);
+    the best is kept, a tie going to the later one (it learnt from more states)."""
+    from dataclasses import replace
+
+    import hgtool.learn.train as train_mod
+
+    trials, _ = load_trials([grasps])
+    fits = iter(range(10))
+    monkeypatch.setattr(train_mod, "fit_policy", lambda *a, **k: (f"policy {next(fits)}", [0]))
+
+    class Teacher:
+        def label_all(self, ts):
+            return list(ts)
+
+        def nearby(self, *args):
+            return []
+
+        def visited(self, policy, ts, seed):
+            lifted = round(rates[int(policy.split()[1])] * 4)
+            return [replace(t, outcome="lifted" if i < lifted else "timeout")
+                    for i, t in enumerate(trials[:4])]
+
+    got = train_mod.learn(trials[:5], trials[5:], TrainConfig(dagger_rounds=2), teacher=Teacher())
+    assert got.policy == f"policy {kept}"
+    assert got.dagger == train_mod.Dagger(list(rates), kept)

@@ -28,6 +28,9 @@ class Report:
     # simulated rig from each trial's start through the camera (closed loop)
     final_mode: str = "open loop"
     teacher: str = "commands"
+    # DAgger's iterates driving at the training places: each one's success rate, the kept one
+    dagger_success: list[float] = field(default_factory=list)
+    dagger_chosen: int | None = None
 
     def summary(self, values: Sequence[float]) -> dict[str, float | None]:
         if not values:
@@ -56,5 +59,7 @@ class Report:
             "servo_step_mm": median(y.servo_step, of_mm=True),
             "servo_step_pct": median(y.servo_step),
             "servo_rounding_pct": median(y.servo_rounding),
+            "dagger": {"success_at_training_places": self.dagger_success,
+                       "chosen": self.dagger_chosen},
             "train_seconds": round(self.train_seconds, 3),
         }

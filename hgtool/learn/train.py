@@ -15,14 +15,16 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from hgtool.errors import BadInput
 from hgtool.learn.config import Progress, TrainConfig
 from hgtool.learn.dataset import (
+    SUCCESS,
     Source,
     Trial,
     camera_geometry,
@@ -70,11 +72,13 @@ def prepared(trial: Trial, cfg: TrainConfig) -> Trial:
 
 def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
           progress: Progress = Progress(), teacher: Teacher | None = None,
-          workers: Workers | None = None) -> tuple[Policy, list[int]]:
+          workers: Workers | None = None) -> Learned:
     """The training pipeline on split trials: :func:`prepared` trials, labelled by the
     ``teacher`` if there is one (then the nets learn single steps: a rollout of recorded
-    angles is not what the teacher answers), then :func:`fit_policy` and the hold net (on
-    the ``workers``, beside the levels, when it need not wait for DAgger's rounds)."""
+    angles is not what the teacher answers), then :func:`fit_policy`, DAgger's rounds
+    (the iterate that succeeded most at the training places kept: :class:`Dagger`), and
+    the hold net (on the ``workers``, beside the levels, when it need not wait for
+    DAgger's rounds)."""
     workers = workers or Workers()
     tr, va = [prepared(t, cfg) for t in train], [prepared(t, cfg) for t in val]
     if teacher is not None:
@@ -92,14 +96,47 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     hold = workers.submit(fit_hold_on, hold_data(tr, va, cfg, teacher), cfg) \
         if holds and rounds == 0 else None
     policy, epochs = fit_policy(tr, va, cfg, progress, workers)
+    iterates: list[tuple[Policy, list[int], float]] = []
     for r in range(rounds):
         # DAgger: the policy drives, the teacher labels the states it went to
-        tr = tr + teacher.visited(policy, train, cfg.seed + r)  # type: ignore[union-attr]
+        seen = teacher.visited(policy, train, cfg.seed + r)  # type: ignore[union-attr]
+        iterates.append((policy, epochs, success_rate(seen)))
+        tr = tr + seen
         policy, epochs = fit_policy(tr, va, cfg, progress, workers)
+    dagger = Dagger()
+    if iterates and not any(math.isnan(s) for *_, s in iterates):
+        # the last policy judged alike (its own drive, not learnt from), then the best
+        # iterate, as DAgger's guarantee is for the best of its policies, not the last
+        seen = teacher.visited(policy, train, cfg.seed + rounds)  # type: ignore[union-attr]
+        iterates.append((policy, epochs, success_rate(seen)))
+        rates = [s for *_, s in iterates]
+        chosen = max(range(len(rates)), key=lambda i: (rates[i], i))  # a tie: the later
+        policy, epochs, _ = iterates[chosen]
+        dagger = Dagger(rates, chosen)
     if holds:
         policy.hold = hold.result() if hold is not None else \
             fit_hold_on(hold_data(tr, va, cfg, teacher), cfg)
-    return policy, epochs
+    return Learned(policy, epochs, dagger)
+
+
+@dataclass(frozen=True)
+class Dagger:
+    """DAgger's iterates as they drove at the training places: the success rate of each
+    (0: the nets before any round; the last: after all of them), and the one kept."""
+
+    success_rates: list[float] = field(default_factory=list)
+    chosen: int | None = None
+
+
+class Learned(NamedTuple):
+    policy: Policy
+    epochs: list[int]
+    dagger: Dagger
+
+
+def success_rate(trials: Sequence[Trial]) -> float:
+    """The share of ``trials`` that ended in a success (:data:`SUCCESS`); NaN for none."""
+    return float(np.mean([t.outcome in SUCCESS for t in trials])) if trials else math.nan
 
 
 def hold_samples(trials: Sequence[Trial]) -> tuple[np.ndarray, np.ndarray]:
@@ -170,6 +207,7 @@ class Taught:
     epochs: list[int]
     teacher: Teacher | None
     seconds: float
+    dagger: Dagger = field(default_factory=Dagger)
 
     def shown(self, trials: Sequence[Trial], cfg: TrainConfig) -> list[Trial]:
         """Trials as the figures read them: from their first movement (``cut_idle``: the
@@ -212,8 +250,8 @@ def teach(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig, rig: R
     """Choose the teacher for these trials and the rig they were recorded on, and learn."""
     teacher = choose_teacher(cfg, rig, [*train, *val], ask)
     t0 = time.perf_counter()
-    policy, epochs = learn(train, val, cfg, progress, teacher, workers)
-    return Taught(policy, epochs, teacher, time.perf_counter() - t0)
+    policy, epochs, dagger = learn(train, val, cfg, progress, teacher, workers)
+    return Taught(policy, epochs, teacher, time.perf_counter() - t0, dagger)
 
 
 def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfig,
@@ -227,7 +265,8 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
     report = Report(cfg.arch, cfg.history, len(train), len(val),
                     joint_errors(policy, taught.shown(train, cfg), taught.shown(val, cfg)), final,
                     taught.seconds, str(out) if out else None, taught.epochs,
-                    Yardsticks.of(val, trials), mode, "person" if teacher is not None else "commands")
+                    Yardsticks.of(val, trials), mode, "person" if teacher is not None else "commands",
+                    taught.dagger.success_rates, taught.dagger.chosen)
     if out is not None:
         policy.header = {
             "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
