@@ -1,6 +1,7 @@
 """The OpenCV camera driver on a generated video file: frames, timestamps, end of file."""
 
 import itertools
+import threading
 import time
 
 import cv2
@@ -75,7 +76,9 @@ def test_live_capture_thread_keeps_the_newest_and_counts(video, monkeypatch):
             return getattr(self.cap, name)
 
     monkeypatch.setattr(cv2, "VideoCapture", HundredFps)
-    cam = LiveCamera("0", 320, 240, 30, 0.3, WallClock())
+    # a timeout well over a starved thread's pause: under load a 0.3 s one ran out between
+    # two frames and raised "no frame" instead of the end of the source
+    cam = LiveCamera("0", 320, 240, 30, 2.0, WallClock())
     seqs = []
     for _ in range(3):
         # Wait (not sleep a fixed time, which a loaded CI races) until the thread has
@@ -84,7 +87,7 @@ def test_live_capture_thread_keeps_the_newest_and_counts(video, monkeypatch):
         assert wait_for(lambda b=before: cam.dropped_frames > b, timeout=5)
         seqs.append(cam.read().seq)
     assert seqs[0] >= 1 and all(b - a >= 2 for a, b in itertools.pairwise(seqs))
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 15
     with pytest.raises(RunFault, match="stopped delivering"):
         while time.monotonic() < deadline:
             cam.read()
@@ -174,3 +177,45 @@ def test_a_view_drawn_on_the_fixed_table_is_the_full_frame_drawing_to_the_bit():
         drawn += int(red_px.sum() > 20)
         cut += bool(red_px[0].any() or red_px[-1].any() or red_px[:, 0].any() or red_px[:, -1].any())
     assert drawn > 100 and cut > 20 and empty > 10, (drawn, cut, empty)
+
+
+def test_a_failed_read_the_camera_recovers_from_is_forgotten(monkeypatch):
+    """One failed read, then frames again, then silence: the fault is the silence."""
+    frames = iter([(True, np.zeros((240, 320, 3), np.uint8)), (False, None)] +
+                  [(True, np.zeros((240, 320, 3), np.uint8))] * 3)
+    hang = threading.Event()
+
+    class Flaky:
+        def __init__(self, src, api=None):
+            pass
+
+        def read(self):
+            got = next(frames, None)
+            if got is None:
+                hang.wait(5)  # a camera that goes silent
+                return False, None
+            time.sleep(0.01)
+            return got
+
+        def isOpened(self):
+            return True
+
+        def set(self, *args):
+            return True
+
+        def get(self, prop):
+            return {cv2.CAP_PROP_FRAME_WIDTH: 320, cv2.CAP_PROP_FRAME_HEIGHT: 240}.get(prop, 0)
+
+        def release(self):
+            pass
+
+    monkeypatch.setattr(cv2, "VideoCapture", Flaky)
+    cam = LiveCamera("0", 320, 240, 30, 0.5, WallClock())
+    try:
+        assert wait_for(lambda: cam._seq >= 3, timeout=5)  # the frames after the failure
+        cam.read()
+        with pytest.raises(RunFault, match="no frame from 0"):
+            cam.read()
+    finally:
+        hang.set()
+        cam.close()

@@ -97,6 +97,7 @@ class LiveCamera(Device):
                     self._cond.notify_all()
                 time.sleep(0.01)
                 continue
+            self.error = None  # it delivers again: a later silence is not this failure
             if previous is not None and image.shape == previous.shape and \
                     np.array_equal(image, previous):
                 self.repeated += 1
