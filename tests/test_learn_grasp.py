@@ -179,7 +179,6 @@ def test_the_replay_bench_runs_the_pick_pipeline_beside_the_person_and_the_grasp
     assert summary(runs)["success_rate_min"] == r.success_rate
 
 
-
 @pytest.mark.parametrize(("rates", "kept"), [((0.5, 1.0, 0.5), 1), ((1.0, 0.25, 1.0), 2)])
 def test_dagger_keeps_the_iterate_that_picked_best_at_the_training_places(grasps, monkeypatch,
                                                                           rates, kept):

@@ -77,6 +77,7 @@ class GraspTeacher:
         g, arm = self.rig.grasp, self.mount.arm
         frames = arm.link_frames_batch(q[:, :5])[:, -1]  # the gripper frame, per state
         tip = frames[:, 2, 3] - self.table_z
+        at_table = tip <= g.clearance_m + 0.0015  # the fingertips down where the arm stops
         jaw_yaw = jaw_axis_yaws(self.mount, frames)
         err = np.degrees(np.remainder(jaw_yaw - obj[:, 3] + math.pi / 4, math.pi / 2) - math.pi / 4)
         cams = camera_poses(q[:, :5], self.mount)
@@ -101,8 +102,8 @@ class GraspTeacher:
                 elif q[i, 5] > self.closed + 1e-3:  # still closing: wait for them; jaws
                     # begun above the table (a policy's early call) are pressed on down
                     # to it as they close, as a hand squeezing does, so they grip deep
-                    over = reach and tip[i] > g.clearance_m + 0.0015
-                    out[i] = (0.0, 0.0, 0.0, -0.7 if over else 0.0, CLOSE)
+                    down = reach and not at_table[i]
+                    out[i] = (0.0, 0.0, 0.0, -0.7 if down else 0.0, CLOSE)
                 elif between:
                     out[i] = (0.0, 0.0, 0.0, 0.8 if tip[i] < LIFT_TO_M else 0.0, CLOSE)
                 else:  # a miss: open and rise
@@ -114,7 +115,7 @@ class GraspTeacher:
             twist = max(-0.8, min(0.8, -self.twist_sign * err[i] / 20.0)) \
                 if near and judged[i] and abs(err[i]) >= 1.0 else 0.0
             square = abs(err[i]) <= ALIGN_DEG
-            if near and between and tip[i] <= g.clearance_m + 0.0015 and square:
+            if near and between and at_table[i] and square:
                 out[i] = (0.0, 0.0, 0.0, 0.0, CLOSE)  # down, around it, square: close
             elif near and (square or (judged[i] and abs(err[i]) <= 2 * ALIGN_DEG)):
                 out[i] = (x, y, twist, -0.7, OPEN)  # down, squaring it on the way
