@@ -11,6 +11,15 @@ import numpy as np
 from hgtool.learn.evaluation import TrialError, Yardsticks
 
 
+@dataclass(frozen=True)
+class Dagger:
+    """DAgger's iterates as they drove at the training places: the success rate of each
+    (0: the nets before any round; the last: after all of them), and the one kept."""
+
+    success_rates: list[float] = field(default_factory=list)
+    chosen: int | None = None
+
+
 @dataclass
 class Report:
     arch: str
@@ -28,9 +37,7 @@ class Report:
     # simulated rig from each trial's start through the camera (closed loop)
     final_mode: str = "open loop"
     teacher: str = "commands"
-    # DAgger's iterates driving at the training places: each one's success rate, the kept one
-    dagger_success: list[float] = field(default_factory=list)
-    dagger_chosen: int | None = None
+    dagger: Dagger = field(default_factory=Dagger)
 
     def summary(self, values: Sequence[float]) -> dict[str, float | None]:
         if not values:
@@ -59,7 +66,7 @@ class Report:
             "servo_step_mm": median(y.servo_step, of_mm=True),
             "servo_step_pct": median(y.servo_step),
             "servo_rounding_pct": median(y.servo_rounding),
-            "dagger": {"success_at_training_places": self.dagger_success,
-                       "chosen": self.dagger_chosen},
+            "dagger": {"success_at_training_places": self.dagger.success_rates,
+                       "chosen": self.dagger.chosen},
             "train_seconds": round(self.train_seconds, 3),
         }

@@ -39,7 +39,7 @@ from hgtool.learn.evaluation import TrialError, Yardsticks, final_errors, joint_
 from hgtool.learn.levels import fit_policy
 from hgtool.learn.model import fit_hold
 from hgtool.learn.policy import Hold, Policy, save_policy
-from hgtool.learn.report import Report
+from hgtool.learn.report import Dagger, Report
 from hgtool.learn.teacher import Teacher, TeacherFactory
 from hgtool.learn.workers import Workers, auto_count
 from hgtool.log import files
@@ -117,15 +117,6 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         policy.hold = hold.result() if hold is not None else \
             fit_hold_on(hold_data(tr, va, cfg, teacher), cfg)
     return Learned(policy, epochs, dagger)
-
-
-@dataclass(frozen=True)
-class Dagger:
-    """DAgger's iterates as they drove at the training places: the success rate of each
-    (0: the nets before any round; the last: after all of them), and the one kept."""
-
-    success_rates: list[float] = field(default_factory=list)
-    chosen: int | None = None
 
 
 class Learned(NamedTuple):
@@ -266,7 +257,7 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
                     joint_errors(policy, taught.shown(train, cfg), taught.shown(val, cfg)), final,
                     taught.seconds, str(out) if out else None, taught.epochs,
                     Yardsticks.of(val, trials), mode, "person" if teacher is not None else "commands",
-                    taught.dagger.success_rates, taught.dagger.chosen)
+                    taught.dagger)
     if out is not None:
         policy.header = {
             "hidden": cfg.hidden, "teacher_forcing": cfg.teacher_forcing, "seed": cfg.seed,
