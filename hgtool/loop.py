@@ -175,6 +175,11 @@ class Loop:
         z = float(camera_pose(self._q[:5], self.mount)[2, 3]) - self.rig.sim.table_z_m
         return z if z > 0.01 else None
 
+    @property
+    def reported(self) -> np.ndarray | None:
+        """The arm's joints as it last reported them (read at the end of the last tick)."""
+        return self._q
+
     def start_teleop(self, q: np.ndarray, guided: bool) -> None:
         self.controller.reset(q)
         self.guidance.reset((self.joystick.x, self.joystick.y))

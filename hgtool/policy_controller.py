@@ -5,20 +5,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hgtool.arm_model import ArmKinematics, JointLimits, fingertip_height
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
-from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.guidance.vision import Target
 from hgtool.learn.policy import Policy
 from hgtool.log.schemas import joint_states
 from hgtool.rig import Rig
 from hgtool.sim.operator import SimOperator
 from hgtool.sim.world import SimWorld
+
+if TYPE_CHECKING:
+    from hgtool.session import Session
 
 JOINTS = ("j1", "j2", "j3", "j4", "j5")
 
@@ -47,6 +49,8 @@ class PolicyController:
       base frame): a step that would take them lower is cut short where they reach it,
       as the person's mapping stops the arm there (a model must not drive the jaws into
       the table, nor push a block along it).
+    - ``reported``: the arm's last report (j1..j5 and the gripper, rad; the loop's, so no
+      extra read of the arm), for a model that feels the jaws: it is fed the gripper's.
     """
 
     def __init__(self, policy: Policy, limits: JointLimits, *, deadman: str | None = None,
@@ -55,7 +59,8 @@ class PolicyController:
                  margin_rad: float = math.radians(10), max_step_rad: float = math.inf,
                  obj: Sequence[np.ndarray] | None = None, strict: bool = True,
                  gripper_rad: tuple[float, float] | None = None,
-                 floor: tuple[ArmKinematics, float] | None = None) -> None:
+                 floor: tuple[ArmKinematics, float] | None = None,
+                 reported: Callable[[], Sequence[float] | None] | None = None) -> None:
         jaws = policy.task == "grasp"
         if policy.joints != len(JOINTS) + jaws:
             raise BadInput(f"the model drives {policy.joints} joints "
@@ -74,6 +79,7 @@ class PolicyController:
         self.outbox: list[tuple[str, int, Any]] = []  # the loop logs these with the tick
         self.deadman, self.measured, self.lost_s, self.fps = deadman, measured, lost_s, fps
         self.margin, self.recorded, self.strict = margin_rad, obj, strict
+        self.reported = reported if policy.feels_gripper else None
         self.bad_outputs = 0
         self.steps = 0
         self.trial = -1
@@ -114,7 +120,7 @@ class PolicyController:
                 raise RunFault(f"replay: the object has not been seen for {self.lost_s:.1f} s")
             obj = self.last_obj
         self.last_obj = obj
-        nxt = self.policy.step(self.state, obj)
+        nxt = self.policy.step(self.state, obj, self.gripper_reported())
         self.steps += 1
         self.outbox.append(("/replay/prediction", t_ns, joint_states(t_ns, self.policy.joint_names, nxt)))
         if not np.all(np.isfinite(nxt)):
@@ -145,6 +151,11 @@ class PolicyController:
         self.last_q = self.above_floor(self.limits.clamp(nxt))
         return self.last_q
 
+    def gripper_reported(self) -> float | None:
+        """The gripper's position as the arm last reported it (None: unknown)."""
+        q = self.reported() if self.reported is not None else None
+        return float(q[5]) if q is not None and len(q) > 5 else None
+
     def above_floor(self, q: np.ndarray) -> np.ndarray:
         """``q``, or, where it would take the fingertips below the floor, the step toward
         it cut short where they reach it (bisected; a step that raises them is let be)."""
@@ -170,10 +181,13 @@ class PolicyController:
         return out
 
 
-def pick_gates(mapping: GraspMapping, arm: ArmKinematics, rig: Rig) -> dict[str, Any]:
-    """A picking model's extra gates (``--task grasp``): the jaws' stroke and the floor."""
+def pick_gates(session: Session, rig: Rig) -> dict[str, Any]:
+    """A picking model's extra gates (``--task grasp``), the jaws' stroke and the floor, and
+    what it feels of the jaws (the session's loop's last report of the arm)."""
+    mapping = session.grasp_mapping()
     return {"gripper_rad": (mapping.closed_rad, mapping.open_rad),
-            "floor": (arm, rig.sim.table_z_m + rig.grasp.clearance_m)}
+            "floor": (session.mount.arm, rig.sim.table_z_m + rig.grasp.clearance_m),
+            "reported": lambda: session.loop.reported}
 
 
 class ReplayPresenter:

@@ -116,7 +116,7 @@ def picking_model(policy: Policy, rig: Rig) -> ControllerFactory:
     def make(s: Session) -> PolicyController:
         return PolicyController(policy, s.limits, fps=rig.camera.fps,
                                 max_step_rad=max_step_rad(rig), strict=False,
-                                **pick_gates(s.grasp_mapping(), s.mount.arm, rig))
+                                **pick_gates(s, rig))
 
     return make
 

@@ -57,8 +57,7 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
                                               measured=lambda: s.arm.state().positions,
                                               lost_s=0.5, fps=rig.camera.fps,
                                               max_step_rad=max_step_rad(rig),
-                                              **(pick_gates(s.grasp_mapping(), s.mount.arm, rig)
-                                                 if grasp else {})),
+                                              **(pick_gates(s, rig) if grasp else {})),
         presenter=lambda s: ReplayPresenter(
             s.world if s.sources["camera"] == "sim" else None, say, deadman,
             s.world.operator if s.world and s.sources["joystick"] == "sim" else None),

@@ -207,3 +207,88 @@ def test_dagger_keeps_the_iterate_that_picked_best_at_the_training_places(grasps
     got = train_mod.learn(trials[:5], trials[5:], TrainConfig(dagger_rounds=2), teacher=Teacher())
     assert got.policy == f"policy {kept}"
     assert got.dagger == train_mod.Dagger(list(rates), kept)
+
+
+def test_grasp_trials_carry_what_the_hand_feels_of_the_jaws(grasps):
+    """Each step carries the gripper's position as the arm last reported it before that
+    step's command: open as commanded at the start; at the end, stopped by the block it
+    holds, wider than the closed command."""
+    from hgtool.log.reader import read_recording
+
+    trials, _ = load_trials([grasps])
+    rec = read_recording(grasps, topics=["/arm/state"])
+    times = np.array([m.log_time for m in rec.topic("/arm/state")])
+    for t in trials:
+        felt = t.gripper_reported
+        assert felt is not None and felt.shape == (len(t.t_ns),)
+        before = rec.topic("/arm/state")[int(np.searchsorted(times, t.t_ns[5])) - 1]
+        assert before.log_time < t.t_ns[5]
+        assert felt[5] == before.data["joints"][5]["position"]
+        assert felt[5] == pytest.approx(t.theta[5, 5], abs=0.02)  # open, as told
+        assert felt[-1] - t.theta[-1, 5] > 0.1  # the block holds the jaws apart
+
+
+def _without_the_gripper_input(policy):
+    """``policy`` as a version 4 model had it: the gripper's report not among its inputs
+    (each net's column for it dropped)."""
+    from dataclasses import replace
+
+    from hgtool.learn.model import Norm
+
+    col = len(policy.view) + policy.joints + 1  # after the view, the pose and the tips
+
+    def drop(net):
+        keep = np.arange(net.w1.shape[1]) != col
+        n = net.norm
+        return replace(net, w1=net.w1[:, keep], ws=net.ws[:, keep],
+                       norm=Norm(n.x_mean[keep], n.x_std[keep], n.d_mean, n.d_std))
+
+    return replace(policy, nets=[drop(n) for n in policy.nets], feels_gripper=False)
+
+
+def test_a_pick_feels_the_jaws_and_a_version_4_pick_still_loads(model, tmp_path):
+    import json as json_mod
+
+    from safetensors import safe_open
+    from safetensors.numpy import save
+
+    from hgtool.learn.policy import save_policy
+
+    policy = load_policy(model)
+    assert policy.feels_gripper and policy.header["gripper_reported"] is True
+    state = policy.start(np.r_[np.zeros(5), policy.jaws.closed])
+    nets_in = policy.nets[-1].w1.shape[1]
+    assert nets_in == len(GRASP_VIEW) + 6 + 1 + 1 + 5 + policy.history + 1  # view, pose, tip, felt
+    # what the jaws feel reaches the nets: the same state, closed on nothing or on a block
+    view = np.array([0.0, 0.0, 40.0, 0.0])
+    on_nothing = policy.step([h.copy() for h in state], view, policy.jaws.closed)
+    on_block = policy.step([h.copy() for h in state], view, policy.jaws.closed + 0.5)
+    assert not np.allclose(on_nothing, on_block)
+    old = tmp_path / "v4.safetensors"
+    save_policy(old, _without_the_gripper_input(policy))
+    with safe_open(str(old), framework="numpy") as f:
+        header = json_mod.loads(f.metadata()["hgtool"])
+        tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 - not a dict
+    del header["gripper_reported"]
+    header["format_version"] = 4
+    old.write_bytes(save(tensors, metadata={"hgtool": json_mod.dumps(header)}))
+    v4 = load_policy(old)
+    assert not v4.feels_gripper
+    assert np.all(np.isfinite(v4.step(v4.start(np.r_[np.zeros(5), v4.jaws.open]), view)))
+
+
+def test_the_controller_feeds_a_feeling_model_the_loops_last_report(model):
+    from dataclasses import replace
+
+    from hgtool.geometry import rig_limits
+    from hgtool.policy_controller import PolicyController
+
+    policy, limits = load_policy(model), rig_limits(load_rig(SO101))
+    report = [np.r_[np.zeros(5), 0.42]]
+    c = PolicyController(policy, limits, gripper_rad=(0.0, 1.0), reported=lambda: report[0])
+    assert c.gripper_reported() == 0.42
+    report[0] = None  # before the arm's first report: as commanded
+    assert c.gripper_reported() is None
+    deaf = PolicyController(replace(policy, feels_gripper=False), limits, gripper_rad=(0.0, 1.0),
+                            reported=lambda: np.r_[np.zeros(5), 0.42])
+    assert deaf.gripper_reported() is None

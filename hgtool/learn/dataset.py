@@ -5,7 +5,8 @@ frames in between, aligned by ``log_time``: the object's position in the camera 
 P_O^C(t) (``/vision/target`` offset from the image centre, px; while the object is not
 seen, the last seen position is carried forward) and the commanded joint angles θ(t)
 (``/arm/command``, rad, joints 1..N); for a grasp trial also the object's apparent size
-and angle, the gripper's command and where the object truly lay at each step.
+and angle, the gripper's command, the gripper's position as the arm last reported it
+before each step (``/arm/state``) and where the object truly lay at each step.
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ log = logging.getLogger(__name__)
 
 JOINT_NAMES = ("j1", "j2", "j3", "j4", "j5")  # the joints a model drives
 GRASP_JOINTS = (*JOINT_NAMES, "gripper")  # and a model of --task grasp, the jaws too
-TOPICS = ("/trial", "/vision/target", "/arm/command", "/sim/truth", "/guidance/force")
+TOPICS = ("/trial", "/vision/target", "/arm/command", "/arm/state", "/sim/truth",
+          "/guidance/force")
 N_JOINTS = 5
 # what a model sees of the object at each step: the paper's P_O^C (the offset from the
 # image centre, px); for a grasp also its apparent size (px: the depth cue as it comes
@@ -67,6 +69,10 @@ class Trial:
     # yaw (rad); a grasp's teacher reads it (the object moves: pushed, carried)
     truth: np.ndarray | None = None
     table_z: float = 0.0  # the table's height (m, base frame), from its rig file
+    # (T+1,) a grasp's: the gripper's position as the arm last reported it before each step
+    # (rad, ``/arm/state``): what the hand feels, the jaws stopped by a block they grip or
+    # shut on nothing (the command says neither)
+    gripper_reported: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -177,6 +183,7 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
     force_t = np.array([m.log_time for m in forces], dtype=np.int64)
     force_all = np.array([[m.data["fx"] or 0.0, m.data["fy"] or 0.0] for m in forces],
                          dtype=float).reshape(-1, 2)
+    reports = _gripper_reports(rec) if task == "grasp" else None
     step = joint_step(rec)
     out: list[Trial] = []
     for start, end in rec.trial_spans():
@@ -189,8 +196,28 @@ def trials_of(rec: Recording, include_failed: bool = False) -> list[Trial]:
                     k = np.clip(np.searchsorted(force_t, trial.t_ns, "right") - 1, 0,
                                 len(force_t) - 1)
                     felt = force_all[k]
-                out.append(replace(trial, joint_step=step, force=felt, task=task))
+                out.append(replace(trial, joint_step=step, force=felt, task=task,
+                                   gripper_reported=_before(reports, trial.t_ns)))
     return out
+
+
+def _gripper_reports(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
+    """The gripper's reported positions (``/arm/state``, its sixth joint) and their times."""
+    states = [m for m in rec.topic("/arm/state") if len(m.data["joints"]) > N_JOINTS]
+    if not states:
+        raise BadInput(f"{rec.path}: a grasp recording without the gripper's reports "
+                       "(/arm/state with 6 joints)")
+    return (np.array([m.log_time for m in states], dtype=np.int64),
+            np.array([m.data["joints"][N_JOINTS]["position"] for m in states], dtype=float))
+
+
+def _before(reports: tuple[np.ndarray, np.ndarray] | None, t_ns: np.ndarray) -> np.ndarray | None:
+    """The last report before each of ``t_ns`` (the first one before any): what a
+    controller deciding at that tick knows, the arm read at the end of the one before."""
+    if reports is None:
+        return None
+    times, values = reports
+    return values[np.clip(np.searchsorted(times, t_ns, "left") - 1, 0, len(times) - 1)]
 
 
 def joint_step(rec: Recording) -> np.ndarray | None:
@@ -299,11 +326,13 @@ def settled(trial: Trial, steps: int) -> Trial:
     period = int(np.median(np.diff(trial.t_ns))) if trial.steps else 33_333_333
     t_ns = np.concatenate([trial.t_ns, trial.t_ns[-1] + period * np.arange(1, steps + 1)])
     def longer(a: np.ndarray) -> np.ndarray:
-        return np.vstack([a, np.repeat(a[-1:], steps, 0)])
+        return np.concatenate([a, np.repeat(a[-1:], steps, 0)])
 
     return replace(trial, t_ns=t_ns, obj=longer(trial.obj), theta=longer(trial.theta),
                    force=None if trial.force is None else longer(trial.force),
-                   truth=None if trial.truth is None else longer(trial.truth))
+                   truth=None if trial.truth is None else longer(trial.truth),
+                   gripper_reported=None if trial.gripper_reported is None
+                   else longer(trial.gripper_reported))
 
 
 def idle_start(trial: Trial) -> int:
@@ -327,7 +356,9 @@ def without_idle_start(trial: Trial) -> Trial:
     return replace(trial, t_ns=trial.t_ns[k:], obj=trial.obj[k:], theta=trial.theta[k:],
                    force=None if trial.force is None else trial.force[k:],
                    target=None if trial.target is None else trial.target[k:],
-                   truth=None if trial.truth is None else trial.truth[k:])
+                   truth=None if trial.truth is None else trial.truth[k:],
+                   gripper_reported=None if trial.gripper_reported is None
+                   else trial.gripper_reported[k:])
 
 
 def recorded_rig(trials: Sequence[Trial], sources: Sequence[Source]) -> Rig | None:

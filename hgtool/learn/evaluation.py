@@ -65,7 +65,7 @@ def final_error(learned_end: np.ndarray, taught_path: np.ndarray) -> tuple[float
 def final_errors(policy: Policy, trials: Sequence[Trial]) -> list[TrialError]:
     out = []
     for tr in trials:
-        learned = policy.rollout(tr.obj, tr.theta[0], tr.steps)
+        learned = policy.rollout(tr.obj, tr.theta[0], tr.steps, tr.gripper_reported)
         mm, pct, path_mm = final_error(end_effector(learned[-1][:5], tr.arm)[:3, 3], ee_path(tr))
         out.append(TrialError(tr.source, tr.index, mm, pct, path_mm))
     return out

@@ -86,6 +86,10 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     task, names, view = task_of(train)
     tips = (train[0].arm, train[0].table_z) if task == "grasp" else None
 
+    def policy(arch: str, nets: list[Net], jaws: Jaws | None = None) -> Policy:
+        return Policy(arch, cfg.history, names, nets, view=view, jaws=jaws, fingertips=tips,
+                      feels_gripper=tips is not None)
+
     def fit(x_tr, d_tr, x_va, d_va, seq_tr, seq_va, seed: int):
         result = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed,
                          on_epoch=progress.epoch, max_samples=cfg.samples(task))
@@ -111,14 +115,13 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                           np.vstack([t.next_theta - t.theta[:-1] for t in val_set]),
                           flat_seqs([train[i] for i in shown_tr]),
                           flat_seqs([val_set[i] for i in shown_va]), cfg.seed)
-        return Policy("flat", cfg.history, names, [net], view=view, fingertips=tips), [epochs]
+        return policy("flat", [net]), [epochs]
     jaws = jaws_of(train) if task == "grasp" else None
     tf = cfg.teacher_forcing
     if tf and cfg.rollout_epochs == 0:
         nets, epochs_run = fit_side_by_side(train, val_set, cfg, jaws, progress,
                                             workers or Workers())
-        return Policy("hierarchical", cfg.history, names, nets, view=view, jaws=jaws,
-                      fingertips=tips), epochs_run
+        return policy("hierarchical", nets, jaws), epochs_run
     nets = []
     epochs_run = []
     # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels output them (what level n
@@ -150,5 +153,4 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         for trials, lower in ((train, lower_tr), (val_set, lower_va)):
             for i, tr in enumerate(trials):
                 lower[i] = np.hstack([lower[i], one_step_level(net, tr, lower[i], n, cfg.history)])
-    return Policy("hierarchical", cfg.history, names, nets, view=view, jaws=jaws,
-                  fingertips=tips), epochs_run
+    return policy("hierarchical", nets, jaws), epochs_run

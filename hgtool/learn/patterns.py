@@ -31,13 +31,19 @@ def seen_inputs(trial: Trial) -> np.ndarray:
     angles: P_O^C(t) (the paper's); for a pick, the object's size and angle too, the
     whole arm's current pose θ(t) (a pick moves the camera in height as well as in the
     plane, and a level that sees only its own joint cannot tell where on that path it
-    stands: its step depends on the others' angles), and the fingertips' height over the
+    stands: its step depends on the others' angles), the fingertips' height over the
     table (what the person feels: the arm stopping there; the jaws close at 1 mm, and a
-    net reading that off six angles closed them at 7)."""
+    net reading that off six angles closed them at 7), and the gripper's reported
+    position (what the hand feels of the jaws: stopped by the block they grip, or shut on
+    nothing; their command reads the same either way, and a net that saw only it kept
+    jaws shut on nothing shut)."""
     if trial.task != "grasp":
         return trial.obj
+    if trial.gripper_reported is None:
+        raise ValueError(f"{trial.source}: trial {trial.index}: a grasp trial without the "
+                         "gripper's reports")
     tips = fingertip_heights(trial.theta, trial.arm, trial.table_z)
-    return np.hstack([trial.obj, trial.theta, tips[:, None]])
+    return np.hstack([trial.obj, trial.theta, tips[:, None], trial.gripper_reported[:, None]])
 
 
 def level_inputs(obj: np.ndarray, next_lower: np.ndarray, theta_n: np.ndarray, t: np.ndarray,

@@ -29,9 +29,11 @@ from hgtool.log import files
 
 FORMAT = "hgtool.model"
 # 2: each net has a direct linear path (ws); 3: an optional hold net; 4: what it sees of
-# the object is named ("view": the paper's offset, or a grasp's offset, size and angle)
-FORMAT_VERSION = 4
-READS = (2, 3, 4)
+# the object is named ("view": the paper's offset, or a grasp's offset, size and angle);
+# 5: a pick may feel the jaws ("gripper_reported": the gripper's reported position is an
+# input; a version 4 pick's is not)
+FORMAT_VERSION = 5
+READS = (2, 3, 4, 5)
 WEIGHTS = ("w1", "b1", "w2", "b2", "ws")  # each net's tensors in the file, in Net's order
 HOLD_WEIGHTS = ("w1", "b1", "w2", "b2")
 
@@ -102,6 +104,7 @@ class Policy:
     jaws: Jaws | None = None  # a pick's last net decides the gripper (hierarchical only)
     # a pick's arm and table height: the fingertips' height is one of its inputs
     fingertips: tuple[ArmKinematics, float] | None = None
+    feels_gripper: bool = False  # a pick's: the gripper's reported position is an input
 
     @property
     def joints(self) -> int:
@@ -118,14 +121,18 @@ class Policy:
         """The joints' histories at the start of a sequence: θ(0) repeated."""
         return [deque([float(a)] * (self.history + 1), maxlen=self.history + 1) for a in theta0]
 
-    def step(self, state: list[deque[float]], obj: Vector) -> np.ndarray:
-        """θ(t+1) from P_O^C(t) and the histories; the histories move on by one step."""
+    def step(self, state: list[deque[float]], obj: Vector,
+             gripper: float | None = None) -> np.ndarray:
+        """θ(t+1) from P_O^C(t) and the histories; the histories move on by one step.
+        ``gripper``: a pick's, the gripper's position as the arm last reported it (None:
+        as commanded, an arm that reports what it was told)."""
         obj = np.asarray(obj, dtype=float)
         hist = [np.fromiter(h, float) for h in state]  # each: θ_n(t), θ_n(t−1), …
         current = np.array([h[0] for h in hist])
-        if self.fingertips is not None:  # a pick's: as dataset.seen_inputs
+        if self.fingertips is not None:  # a pick's: as patterns.seen_inputs
             arm, table_z = self.fingertips
-            obj = np.concatenate([obj, current, [fingertip_height(current, arm, table_z)]])
+            felt = [current[-1] if gripper is None else gripper] if self.feels_gripper else []
+            obj = np.concatenate([obj, current, [fingertip_height(current, arm, table_z)], felt])
         if self.hold is not None and not self.hold.moves(obj):
             nxt = current
         elif self.arch == "flat":
@@ -142,12 +149,14 @@ class Policy:
             h.appendleft(float(a))
         return nxt
 
-    def rollout(self, obj: np.ndarray, theta0: Vector, steps: int) -> np.ndarray:
-        """The learned sequence θ(0..T) from θ(0), fed the object positions ``obj`` (open loop)."""
+    def rollout(self, obj: np.ndarray, theta0: Vector, steps: int,
+                gripper: np.ndarray | None = None) -> np.ndarray:
+        """The learned sequence θ(0..T) from θ(0), fed the object positions ``obj`` (open
+        loop), and a pick the gripper's reported positions ``gripper`` (recorded)."""
         state = self.start(theta0)
         out = [np.asarray(theta0, dtype=float)]
         for t in range(steps):
-            out.append(self.step(state, obj[t]))
+            out.append(self.step(state, obj[t], None if gripper is None else float(gripper[t])))
         return np.array(out)
 
     # -- one step on recorded inputs ------------------------------------------------------
@@ -192,6 +201,7 @@ def save_policy(path: Path, policy: Policy, force: bool = False) -> None:
     if policy.fingertips is not None:
         arm, table_z = policy.fingertips
         header["fingertips"] = {"table_z_m": table_z, "dh": [list(row) for row in arm.dh]}
+        header["gripper_reported"] = policy.feels_gripper
     if policy.hold is not None:
         for name in HOLD_WEIGHTS:
             tensors[f"hold.{name}"] = np.ascontiguousarray(getattr(policy.hold, name),
@@ -316,7 +326,11 @@ def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
     if view not in (CENTER_VIEW, GRASP_VIEW):
         raise ModelError(f"view expected {list(CENTER_VIEW)} or {list(GRASP_VIEW)}, got "
                          f"{header.get('view')!r}"[:200])
-    seen = len(view) + (joints + 1 if view == GRASP_VIEW else 0)  # dataset.seen_inputs
+    feels = header.get("gripper_reported", False)
+    if not isinstance(feels, bool) or (feels and view != GRASP_VIEW):
+        raise ModelError(f"gripper_reported expected true or false, in a picking model, got "
+                         f"{feels!r}"[:200])
+    seen = len(view) + (joints + 1 + feels if view == GRASP_VIEW else 0)  # patterns.seen_inputs
     expected_nets = joints if arch == "hierarchical" else 1
     nets_declared = _int(header, "nets", 0, MAX_JOINTS)
     if nets_declared != expected_nets:
@@ -365,4 +379,4 @@ def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
         dh = tuple(tuple(float(v) for v in _vector(row, 4, "fingertips.dh")) for row in f["dh"])
         z = float(_vector([f.get("table_z_m")], 1, "fingertips.table_z_m")[0])
         fingertips = (ArmKinematics(dh=dh), z)  # type: ignore[arg-type]
-    return Policy(arch, history, tuple(names), nets, header, hold, view, jaws, fingertips)
+    return Policy(arch, history, tuple(names), nets, header, hold, view, jaws, fingertips, feels)
