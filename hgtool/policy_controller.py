@@ -79,7 +79,7 @@ class PolicyController:
         self.outbox: list[tuple[str, int, Any]] = []  # the loop logs these with the tick
         self.deadman, self.measured, self.lost_s, self.fps = deadman, measured, lost_s, fps
         self.margin, self.recorded, self.strict = margin_rad, obj, strict
-        self.reported = reported if policy.feels_gripper else None
+        self.reported = reported if "gripper_reported_rad" in policy.extras else None
         self.bad_outputs = 0
         self.steps = 0
         self.trial = -1

@@ -12,7 +12,8 @@ from conftest import run_cli
 from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import GRASP_JOINTS, GRASP_VIEW, load_trials, recorded_rig
 from hgtool.learn.jaws import closing, jaws_of
-from hgtool.learn.policy import Jaws, load_policy
+from hgtool.learn.patterns import PICK_EXTRAS
+from hgtool.learn.policy import Jaws, Policy, load_policy
 from hgtool.learn.train import train_model
 from hgtool.rig import load_rig
 from hgtool.rig_file import RIGS
@@ -124,9 +125,10 @@ def test_a_learned_pick_replays_beside_the_person_and_the_baseline(model, tmp_pa
     assert j["operator_success_rate"] == 1.0 and j["baseline"]["success_rate"] == 1.0
     from hgtool.log.reader import read_recording
 
-    rec = read_recording(tmp_path / "r.mcap", topics=["/arm/command", "/sim/truth"])
-    grip = [m.data["joints"][5]["position"] for m in rec.topic("/arm/command")]
-    assert max(grip) - min(grip) > 0.5  # the model closed the jaws
+    rec = read_recording(tmp_path / "r.mcap", topics=["/arm/command", "/replay/prediction"])
+    said = {m.log_time: m.data["joints"][5]["position"] for m in rec.topic("/replay/prediction")}
+    grip = {m.log_time: m.data["joints"][5]["position"] for m in rec.topic("/arm/command")}
+    assert said and all(grip[t] == g for t, g in said.items())  # the model's jaws drive the arm
     rig = load_rig(SO101)
     from hgtool.geometry import rig_mount
 
@@ -228,22 +230,23 @@ def test_grasp_trials_carry_what_the_hand_feels_of_the_jaws(grasps):
         assert felt[-1] - t.theta[-1, 5] > 0.1  # the block holds the jaws apart
 
 
-def _without_the_gripper_input(policy):
-    """``policy`` as a version 4 model had it: the gripper's report not among its inputs
-    (each net's column for it dropped)."""
+def _as_version_4(policy):
+    """``policy`` as a version 4 model had it: no extra inputs (each net's columns for
+    them dropped)."""
     from dataclasses import replace
 
     from hgtool.learn.model import Norm
 
-    col = len(policy.view) + policy.joints + 1  # after the view, the pose and the tips
+    view = len(policy.view)
+    extra = [view, view + 1 + policy.joints + 1]  # after the view; after the pose and the tips
 
     def drop(net):
-        keep = np.arange(net.w1.shape[1]) != col
+        keep = ~np.isin(np.arange(net.w1.shape[1]), extra)
         n = net.norm
         return replace(net, w1=net.w1[:, keep], ws=net.ws[:, keep],
                        norm=Norm(n.x_mean[keep], n.x_std[keep], n.d_mean, n.d_std))
 
-    return replace(policy, nets=[drop(n) for n in policy.nets], feels_gripper=False)
+    return replace(policy, nets=[drop(n) for n in policy.nets], extras=())
 
 
 def test_a_pick_feels_the_jaws_and_a_version_4_pick_still_loads(model, tmp_path):
@@ -255,25 +258,25 @@ def test_a_pick_feels_the_jaws_and_a_version_4_pick_still_loads(model, tmp_path)
     from hgtool.learn.policy import save_policy
 
     policy = load_policy(model)
-    assert policy.feels_gripper and policy.header["gripper_reported"] is True
+    assert policy.extras == PICK_EXTRAS and policy.header["extra_inputs"] == list(PICK_EXTRAS)
     state = policy.start(np.r_[np.zeros(5), policy.jaws.closed])
     nets_in = policy.nets[-1].w1.shape[1]
-    assert nets_in == len(GRASP_VIEW) + 6 + 1 + 1 + 5 + policy.history + 1  # view, pose, tip, felt
+    assert nets_in == len(GRASP_VIEW) + 2 + 6 + 1 + 5 + policy.history + 1  # + 2 extras
     # what the jaws feel reaches the nets: the same state, closed on nothing or on a block
     view = np.array([0.0, 0.0, 40.0, 0.0])
     on_nothing = policy.step([h.copy() for h in state], view, policy.jaws.closed)
     on_block = policy.step([h.copy() for h in state], view, policy.jaws.closed + 0.5)
     assert not np.allclose(on_nothing, on_block)
     old = tmp_path / "v4.safetensors"
-    save_policy(old, _without_the_gripper_input(policy))
+    save_policy(old, _as_version_4(policy))
     with safe_open(str(old), framework="numpy") as f:
         header = json_mod.loads(f.metadata()["hgtool"])
         tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 - not a dict
-    del header["gripper_reported"]
+    del header["extra_inputs"]
     header["format_version"] = 4
     old.write_bytes(save(tensors, metadata={"hgtool": json_mod.dumps(header)}))
     v4 = load_policy(old)
-    assert not v4.feels_gripper
+    assert v4.extras == ()
     assert np.all(np.isfinite(v4.step(v4.start(np.r_[np.zeros(5), v4.jaws.open]), view)))
 
 
@@ -289,6 +292,43 @@ def test_the_controller_feeds_a_feeling_model_the_loops_last_report(model):
     assert c.gripper_reported() == 0.42
     report[0] = None  # before the arm's first report: as commanded
     assert c.gripper_reported() is None
-    deaf = PolicyController(replace(policy, feels_gripper=False), limits, gripper_rad=(0.0, 1.0),
+    deaf = PolicyController(replace(policy, extras=()), limits, gripper_rad=(0.0, 1.0),
                             reported=lambda: np.r_[np.zeros(5), 0.42])
     assert deaf.gripper_reported() is None
+
+
+def test_a_picks_inputs_judge_squareness_either_way_and_feel_the_jaws():
+    from hgtool.learn.patterns import pick_inputs
+
+    view = np.array([[1.0, 2.0, 30.0, -7.0], [1.0, 2.0, 30.0, 7.0]])
+    theta, tips, felt = np.zeros((2, 6)), np.array([0.01, 0.02]), np.array([0.5, 0.9])
+    x = pick_inputs(view, theta, tips, felt)
+    assert x[:, 4].tolist() == [7.0, 7.0]  # 7° off square, whichever way
+    assert x[:, -1].tolist() == [0.5, 0.9] and x[:, -2].tolist() == [0.01, 0.02]
+    v4 = pick_inputs(view, theta, tips, felt, ())
+    assert v4.shape == (2, 4 + 6 + 1) and np.array_equal(v4[:, :4], view)
+
+
+def test_a_pick_that_says_close_shuts_the_jaws_on_the_simulated_arm(tmp_path):
+    """A hand-made pick (its arm's levels hold still, its jaws' level always says close):
+    the jaws close at their own rate, and the gripper reports it."""
+    from test_learn import linear_net
+
+    from hgtool.geometry import arm_kinematics, gripper_stroke_rad
+    from hgtool.log.reader import read_recording
+    from hgtool.replay_grasp import grasp_dry_run
+
+    rig = load_rig(SO101)
+    closed, opened = gripper_stroke_rad(rig)
+    seen = len(GRASP_VIEW) + len(PICK_EXTRAS) + 6 + 1
+    nets = [linear_net([0.0] * (seen + n)) for n in range(1, 6)]
+    nets.append(linear_net([0.0] * (seen + 6), 5.0))  # the jaws' logit: 5, close
+    policy = Policy("hierarchical", 0, GRASP_JOINTS, nets, view=GRASP_VIEW,
+                    jaws=Jaws(closed, opened, (opened - closed) / 10),
+                    fingertips=(arm_kinematics(rig.arm), rig.sim.table_z_m), extras=PICK_EXTRAS)
+    got = grasp_dry_run(policy, rig, tmp_path / "r.mcap", places=1, steps=45, baseline=False)
+    assert got.driven.lifted == [False]  # closed in the air, over the table: nothing lifted
+    rec = read_recording(tmp_path / "r.mcap", topics=["/arm/command", "/arm/state"])
+    told = [m.data["joints"][5]["position"] for m in rec.topic("/arm/command")]
+    felt = [m.data["joints"][5]["position"] for m in rec.topic("/arm/state")]
+    assert min(told) == pytest.approx(closed) and min(felt) < closed + 0.1

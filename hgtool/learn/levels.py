@@ -12,7 +12,13 @@ from hgtool.learn.config import Progress, TrainConfig
 from hgtool.learn.dataset import Trial, task_of
 from hgtool.learn.jaws import fit_jaws, jaws_of
 from hgtool.learn.model import Sequences, fit_net, fit_rollout, net_weights, warm_up
-from hgtool.learn.patterns import LevelData, flat_inputs, level_samples, seen_inputs
+from hgtool.learn.patterns import (
+    PICK_EXTRAS,
+    LevelData,
+    flat_inputs,
+    level_samples,
+    seen_inputs,
+)
 from hgtool.learn.policy import Jaws, Net, Policy, one_step_level
 from hgtool.learn.workers import Workers
 
@@ -88,7 +94,7 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
 
     def policy(arch: str, nets: list[Net], jaws: Jaws | None = None) -> Policy:
         return Policy(arch, cfg.history, names, nets, view=view, jaws=jaws, fingertips=tips,
-                      feels_gripper=tips is not None)
+                      extras=PICK_EXTRAS if tips is not None else ())
 
     def fit(x_tr, d_tr, x_va, d_va, seq_tr, seq_va, seed: int):
         result = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed,

@@ -26,24 +26,41 @@ def history_window(theta_n: np.ndarray, t: np.ndarray, history: int) -> np.ndarr
     return theta_n[idx]
 
 
+# what a pick sees beyond the version 4 model's inputs (model format 5): how far off square
+# the jaws are, |angle| (deg: the person closes them within 5° either way, a rule a net
+# would otherwise have to build out of |·|), and the gripper's position as the arm last
+# reported it (rad: what the hand feels, the jaws stopped by the block they grip or shut
+# on nothing; their command reads the same either way, and a net that saw only it kept
+# jaws shut on nothing shut)
+PICK_EXTRAS = ("off_square_deg", "gripper_reported_rad")
+
+
+def pick_inputs(view: np.ndarray, theta: np.ndarray, tips: np.ndarray, gripper: np.ndarray,
+                extras: Sequence[str] = PICK_EXTRAS) -> np.ndarray:
+    """(T, ·) a pick's inputs besides the joints' histories, a row a step: the view (offset,
+    size, angle), how far off square (``extras``' off_square_deg), the whole pose θ, the
+    fingertips' height over the table, the gripper's report (``extras``'
+    gripper_reported_rad; a version 4 model has neither)."""
+    square = [np.abs(view[:, 3])] if "off_square_deg" in extras else []
+    felt = [gripper] if "gripper_reported_rad" in extras else []
+    return np.column_stack([view, *square, theta, tips, *felt])
+
+
 def seen_inputs(trial: Trial) -> np.ndarray:
     """(T+1, ·) what every level of a model sees at each step besides the joints' own
-    angles: P_O^C(t) (the paper's); for a pick, the object's size and angle too, the
-    whole arm's current pose θ(t) (a pick moves the camera in height as well as in the
-    plane, and a level that sees only its own joint cannot tell where on that path it
-    stands: its step depends on the others' angles), the fingertips' height over the
-    table (what the person feels: the arm stopping there; the jaws close at 1 mm, and a
-    net reading that off six angles closed them at 7), and the gripper's reported
-    position (what the hand feels of the jaws: stopped by the block they grip, or shut on
-    nothing; their command reads the same either way, and a net that saw only it kept
-    jaws shut on nothing shut)."""
+    angles: P_O^C(t) (the paper's); for a pick (:func:`pick_inputs`), the object's size
+    and angle too, the whole arm's current pose θ(t) (a pick moves the camera in height as
+    well as in the plane, and a level that sees only its own joint cannot tell where on
+    that path it stands: its step depends on the others' angles), the fingertips' height
+    over the table (what the person feels: the arm stopping there; the jaws close at 1 mm,
+    and a net reading that off six angles closed them at 7), and :data:`PICK_EXTRAS`."""
     if trial.task != "grasp":
         return trial.obj
     if trial.gripper_reported is None:
         raise ValueError(f"{trial.source}: trial {trial.index}: a grasp trial without the "
                          "gripper's reports")
     tips = fingertip_heights(trial.theta, trial.arm, trial.table_z)
-    return np.hstack([trial.obj, trial.theta, tips[:, None], trial.gripper_reported[:, None]])
+    return pick_inputs(trial.obj, trial.theta, tips, trial.gripper_reported)
 
 
 def level_inputs(obj: np.ndarray, next_lower: np.ndarray, theta_n: np.ndarray, t: np.ndarray,

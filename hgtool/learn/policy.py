@@ -24,14 +24,13 @@ from hgtool.arm_model import ArmKinematics, Vector, fingertip_height
 from hgtool.errors import BadInput
 from hgtool.learn.dataset import CENTER_VIEW, GRASP_VIEW, Trial
 from hgtool.learn.model import Norm
-from hgtool.learn.patterns import flat_inputs, level_inputs, seen_inputs
+from hgtool.learn.patterns import PICK_EXTRAS, flat_inputs, level_inputs, pick_inputs, seen_inputs
 from hgtool.log import files
 
 FORMAT = "hgtool.model"
 # 2: each net has a direct linear path (ws); 3: an optional hold net; 4: what it sees of
 # the object is named ("view": the paper's offset, or a grasp's offset, size and angle);
-# 5: a pick may feel the jaws ("gripper_reported": the gripper's reported position is an
-# input; a version 4 pick's is not)
+# 5: a pick's inputs may go beyond version 4's ("extra_inputs": patterns.PICK_EXTRAS)
 FORMAT_VERSION = 5
 READS = (2, 3, 4, 5)
 WEIGHTS = ("w1", "b1", "w2", "b2", "ws")  # each net's tensors in the file, in Net's order
@@ -104,7 +103,7 @@ class Policy:
     jaws: Jaws | None = None  # a pick's last net decides the gripper (hierarchical only)
     # a pick's arm and table height: the fingertips' height is one of its inputs
     fingertips: tuple[ArmKinematics, float] | None = None
-    feels_gripper: bool = False  # a pick's: the gripper's reported position is an input
+    extras: tuple[str, ...] = ()  # a pick's inputs beyond version 4's (patterns.PICK_EXTRAS)
 
     @property
     def joints(self) -> int:
@@ -126,21 +125,23 @@ class Policy:
         """θ(t+1) from P_O^C(t) and the histories; the histories move on by one step.
         ``gripper``: a pick's, the gripper's position as the arm last reported it (None:
         as commanded, an arm that reports what it was told)."""
-        obj = np.asarray(obj, dtype=float)
+        seen = np.asarray(obj, dtype=float)
         hist = [np.fromiter(h, float) for h in state]  # each: θ_n(t), θ_n(t−1), …
         current = np.array([h[0] for h in hist])
         if self.fingertips is not None:  # a pick's: as patterns.seen_inputs
             arm, table_z = self.fingertips
-            felt = [current[-1] if gripper is None else gripper] if self.feels_gripper else []
-            obj = np.concatenate([obj, current, [fingertip_height(current, arm, table_z)], felt])
-        if self.hold is not None and not self.hold.moves(obj):
+            seen = pick_inputs(seen[None], current[None],
+                               np.array([fingertip_height(current, arm, table_z)]),
+                               np.array([current[-1] if gripper is None else gripper]),
+                               self.extras)[0]
+        if self.hold is not None and not self.hold.moves(seen):
             nxt = current
         elif self.arch == "flat":
-            nxt = np.array([h[0] for h in hist]) + self.nets[0](np.concatenate([obj, *hist]))
+            nxt = np.array([h[0] for h in hist]) + self.nets[0](np.concatenate([seen, *hist]))
         else:
             nxt = np.empty(self.joints)
             for n, net in enumerate(self.nets):
-                x = np.concatenate([obj, nxt[:n], hist[n]])
+                x = np.concatenate([seen, nxt[:n], hist[n]])
                 if self.jaws is not None and n == self.joints - 1:
                     nxt[n] = float(self.jaws.move(hist[n][0], net(x)[0]))
                 else:
@@ -201,7 +202,7 @@ def save_policy(path: Path, policy: Policy, force: bool = False) -> None:
     if policy.fingertips is not None:
         arm, table_z = policy.fingertips
         header["fingertips"] = {"table_z_m": table_z, "dh": [list(row) for row in arm.dh]}
-        header["gripper_reported"] = policy.feels_gripper
+        header["extra_inputs"] = list(policy.extras)
     if policy.hold is not None:
         for name in HOLD_WEIGHTS:
             tensors[f"hold.{name}"] = np.ascontiguousarray(getattr(policy.hold, name),
@@ -326,11 +327,11 @@ def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
     if view not in (CENTER_VIEW, GRASP_VIEW):
         raise ModelError(f"view expected {list(CENTER_VIEW)} or {list(GRASP_VIEW)}, got "
                          f"{header.get('view')!r}"[:200])
-    feels = header.get("gripper_reported", False)
-    if not isinstance(feels, bool) or (feels and view != GRASP_VIEW):
-        raise ModelError(f"gripper_reported expected true or false, in a picking model, got "
-                         f"{feels!r}"[:200])
-    seen = len(view) + (joints + 1 + feels if view == GRASP_VIEW else 0)  # patterns.seen_inputs
+    extras = tuple(header.get("extra_inputs", ()))
+    if extras not in ((), PICK_EXTRAS) or (extras and view != GRASP_VIEW):
+        raise ModelError(f"extra_inputs expected [] or {list(PICK_EXTRAS)}, in a picking model, "
+                         f"got {header.get('extra_inputs')!r}"[:200])
+    seen = len(view) + (joints + 1 + len(extras) if view == GRASP_VIEW else 0)  # seen_inputs
     expected_nets = joints if arch == "hierarchical" else 1
     nets_declared = _int(header, "nets", 0, MAX_JOINTS)
     if nets_declared != expected_nets:
@@ -379,4 +380,4 @@ def _policy(header: dict[str, Any], tensors: dict[str, np.ndarray]) -> Policy:
         dh = tuple(tuple(float(v) for v in _vector(row, 4, "fingertips.dh")) for row in f["dh"])
         z = float(_vector([f.get("table_z_m")], 1, "fingertips.table_z_m")[0])
         fingertips = (ArmKinematics(dh=dh), z)  # type: ignore[arg-type]
-    return Policy(arch, history, tuple(names), nets, header, hold, view, jaws, fingertips, feels)
+    return Policy(arch, history, tuple(names), nets, header, hold, view, jaws, fingertips, extras)
