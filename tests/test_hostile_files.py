@@ -217,6 +217,34 @@ def test_one_damaged_chunk_is_skipped_and_the_rest_kept(recording, tmp_path, cap
     assert code == 0 and "Traceback" not in err
 
 
+@pytest.mark.parametrize("how", [None, "flip", "length"])
+def test_reading_some_topics_gives_what_reading_all_gives_of_them(recording, tmp_path, how):
+    # the scan skips the other topics' messages before slicing them out
+    path = recording if how is None else damaged(recording, tmp_path, how, 1)[0]
+    topics = ["/arm/state", "/trial", "/vision/target"]
+    every, some = read_recording(path), read_recording(path, topics)
+    assert some.messages == [m for m in every.messages if m.topic in topics] != []
+    assert (some.complete, some.damage, some.metadata) == (every.complete, every.damage,
+                                                           every.metadata)
+
+
+@pytest.mark.parametrize("joints", [
+    [{"position": 0.1}] * 4,  # too few
+    [{"position": 0.1}] * 4 + [{"position": True}],  # a bool is not a number
+    [{"position": 0.1}] * 4 + [{"velocity": 0.0}],
+    [{"position": 0.1}] * 4 + ["0.1"],
+    [{"position": 0.1}] * 4 + [{"position": "0.1"}],
+    [{"position": 0.1}] * 4 + [{"position": 1e308}, {"position": 1e308}],  # overflows
+    "joints",
+])
+def test_arm_messages_without_five_finite_positions_are_malformed(joints):
+    from hgtool.log.reader import WELL_FORMED
+
+    good = {"joints": [{"position": 0.1}] * 5 + [{"position": 2}]}
+    assert WELL_FORMED["/arm/state"](good) and WELL_FORMED["/arm/command"](good)
+    assert not WELL_FORMED["/arm/state"]({"joints": joints})
+
+
 @settings(max_examples=40, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(cuts=st.lists(st.tuples(st.floats(0, 1), st.integers(1, 64), st.integers(1, 255)),

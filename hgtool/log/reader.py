@@ -6,7 +6,6 @@ is complete, cut short by a crash, or damaged; the result says which.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 from collections.abc import Callable, Iterable
@@ -14,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import orjson
 from mcap.records import Channel, Metadata, Schema
 
 from hgtool.errors import BadInput
@@ -75,8 +75,18 @@ def _opt_num(v: Any) -> bool:
 
 def _joints(d: dict[str, Any]) -> bool:
     j = d.get("joints")
-    return isinstance(j, list) and len(j) >= 5 and all(
-        isinstance(x, dict) and _num(x.get("position")) for x in j)
+    if not isinstance(j, list) or len(j) < 5:
+        return False
+    try:  # two reads of every arm message in a recording: kept to a few operations each
+        positions = [x["position"] for x in j]
+    except (TypeError, KeyError):  # an entry that is not an object, or has no position
+        return False
+    # int or float, not bool (JSON gives no subclasses); a finite sum: each finite (and
+    # none so large that the sum overflows, which no angle in radians is)
+    return all(type(p) in _NUMBER for p in positions) and math.isfinite(sum(positions))
+
+
+_NUMBER = (int, float)
 
 
 def _pair(v: Any) -> bool:
@@ -142,7 +152,8 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None,
     messages: list[Message] = []
     metadata: dict[str, dict[str, str]] = {}
     try:
-        for record in scan(path, found):
+        # a tally sees every message; without one, the others are skipped in the scan
+        for record in scan(path, found, wanted if tally is None else None):
             if isinstance(record, RawMessage):
                 topic = channels.get(record.channel_id)
                 if topic is None:
@@ -152,8 +163,8 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None,
                 if wanted is not None and topic not in wanted:
                     continue
                 try:
-                    data = json.loads(record.data)
-                except ValueError:
+                    data = orjson.loads(record.data)
+                except orjson.JSONDecodeError:  # also NaN, which strict JSON has not
                     found.malformed += 1
                     continue
                 check = WELL_FORMED.get(topic)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import mmap
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -107,10 +107,26 @@ def _unpack(mm: mmap.mmap, pos: int, length: int) -> bytes:
     return data
 
 
-def _chunk_records(data: bytes) -> list[Record]:
-    """Every record of an unpacked chunk, or _Bad if any of them is damaged."""
+class _Topics:
+    """Which channels' messages a scan gives out: those of ``topics`` (None: all), by the
+    channel ids learnt from the Channel records on the way (each comes before its
+    messages)."""
+
+    def __init__(self, topics: Collection[str] | None) -> None:
+        self.topics = None if topics is None else frozenset(topics)
+        self.ids: set[int] = set()
+
+    def learn(self, record: Record) -> None:
+        if self.topics is not None and isinstance(record, Channel) and record.topic in self.topics:
+            self.ids.add(record.id)
+
+
+def _chunk_records(data: bytes, wanted: _Topics) -> list[Record]:
+    """Every record of an unpacked chunk (of its messages, only the ``wanted`` ones), or
+    _Bad if any of them is damaged."""
     out: list[Record] = []
     pos, end = 0, len(data)
+    ids = None if wanted.topics is None else wanted.ids
     try:
         while pos < end:
             opcode, length = _HEAD.unpack_from(data, pos)
@@ -119,11 +135,14 @@ def _chunk_records(data: bytes) -> list[Record]:
                 raise _Bad("a record inside a chunk runs past its end")
             if opcode == Opcode.MESSAGE:
                 channel, seq, log_time, publish_time = _MESSAGE.unpack_from(data, body)
-                out.append(RawMessage(channel, seq, log_time, publish_time,
-                                      data[body + _MESSAGE.size : body + length]))
+                if ids is None or channel in ids:  # the others are not even sliced out
+                    out.append(RawMessage(channel, seq, log_time, publish_time,
+                                          data[body + _MESSAGE.size : body + length]))
             elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
                 stream = ReadDataStream(BytesIO(data[body : body + length]))
-                out.append(Schema.read(stream) if opcode == Opcode.SCHEMA else Channel.read(stream))
+                record = Schema.read(stream) if opcode == Opcode.SCHEMA else Channel.read(stream)
+                wanted.learn(record)
+                out.append(record)
             pos = body + length
     except (struct.error, ValueError, UnicodeDecodeError, McapError) as exc:
         raise _Bad(f"a damaged record inside a chunk ({exc or type(exc).__name__})") from None
@@ -146,9 +165,10 @@ def _resync(mm: mmap.mmap, pos: int) -> int | None:
                 pass
 
 
-def scan(path: Path, found: Scan) -> Iterator[Record]:
-    """The data section's schemas, channels, messages and metadata, in file order; what
-    ended the scan, and any damage skipped on the way, go into ``found``."""
+def scan(path: Path, found: Scan, topics: Collection[str] | None = None) -> Iterator[Record]:
+    """The data section's schemas, channels, messages (only those of ``topics``, or all
+    for None) and metadata, in file order; what ended the scan, and any damage skipped on
+    the way, go into ``found``."""
     with path.open("rb") as f:
         if f.read(len(MAGIC)) != MAGIC:
             return
@@ -157,10 +177,10 @@ def scan(path: Path, found: Scan) -> Iterator[Record]:
         except ValueError:  # an empty mapping: the file is only the magic
             return
     with mm:
-        yield from _walk(mm, found)
+        yield from _walk(mm, found, _Topics(topics))
 
 
-def _walk(mm: mmap.mmap, found: Scan) -> Iterator[Record]:
+def _walk(mm: mmap.mmap, found: Scan, wanted: _Topics) -> Iterator[Record]:
     pos, size = len(MAGIC), len(mm)
     while pos + _HEAD.size <= size:
         opcode, length = _HEAD.unpack_from(mm, pos)
@@ -175,17 +195,20 @@ def _walk(mm: mmap.mmap, found: Scan) -> Iterator[Record]:
             continue
         try:
             if opcode == Opcode.CHUNK:
-                records = _chunk_records(_unpack(mm, body, length))
+                records = _chunk_records(_unpack(mm, body, length), wanted)
                 yield from records
             elif opcode == Opcode.METADATA:
                 yield Metadata.read(ReadDataStream(BytesIO(mm[body:nxt])))
             elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
                 stream = ReadDataStream(BytesIO(mm[body:nxt]))
-                yield Schema.read(stream) if opcode == Opcode.SCHEMA else Channel.read(stream)
+                record = Schema.read(stream) if opcode == Opcode.SCHEMA else Channel.read(stream)
+                wanted.learn(record)
+                yield record
             elif opcode == Opcode.MESSAGE:
                 channel, seq, log_time, publish_time = _MESSAGE.unpack_from(mm, body)
-                yield RawMessage(channel, seq, log_time, publish_time,
-                                 mm[body + _MESSAGE.size : nxt])
+                if wanted.topics is None or channel in wanted.ids:
+                    yield RawMessage(channel, seq, log_time, publish_time,
+                                     mm[body + _MESSAGE.size : nxt])
             elif opcode == Opcode.DATA_END:
                 found.complete = True
                 return
