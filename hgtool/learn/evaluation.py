@@ -44,7 +44,7 @@ class Yardsticks:
 
 def ee_path(trial: Trial) -> np.ndarray:
     """End-effector positions (m) along a trial's commanded joint angles, on its arm."""
-    return np.array([end_effector(q[:5], trial.arm)[:3, 3] for q in trial.theta])
+    return trial.arm.link_frames_batch(trial.theta[:, :5])[:, -1, :3, 3]
 
 
 def ee_path_mm(trial: Trial) -> float:
