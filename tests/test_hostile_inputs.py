@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from safetensors.numpy import load_file, save_file
 
 from hgtool.errors import BadInput
-from hgtool.learn.model import Norm
+from hgtool.learn.norm import Norm
 from hgtool.learn.policy import Net, Policy, load_policy, save_policy
 from hgtool.rig import Rig, load_rig, parse_rig
 

@@ -35,3 +35,12 @@ def test_modules_stay_small_and_the_real_rig_needs_no_simulation():
             if path.parent.name in ("learn", "drivers", "guidance", "log") and \
                     isinstance(node, ast.ImportFrom) and node.module:
                 assert not node.module.startswith("hgtool.sim"), (path, node.module)
+
+
+def test_running_a_model_and_training_on_workers_load_no_torch():
+    """A policy steps in numpy, and a training whose fits all run on workers does none
+    here: replaying, reading a model and train's own process never import torch (1.4 s to
+    import, 0.5 s to unload)."""
+    code = ("import sys, hgtool.replay, hgtool.learn.policy, hgtool.learn.train, "
+            "hgtool.sim.teacher, hgtool.cli_learn; assert 'torch' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

@@ -17,7 +17,8 @@ from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import load_trials, settled
 from hgtool.learn.evaluation import ee_path, final_errors
 from hgtool.learn.levels import fit_policy
-from hgtool.learn.model import Norm, fit_net
+from hgtool.learn.model import fit_net
+from hgtool.learn.norm import Norm
 from hgtool.learn.patterns import level_samples
 from hgtool.learn.policy import Net, Policy, load_policy, one_step_level, save_policy
 from hgtool.learn.train import learn, split_trials, train_model
@@ -153,7 +154,7 @@ def test_lower_levels_train_on_the_trained_levels_outputs(sim_trials, monkeypatc
         seen.append(x_tr.copy())
         return real(x_tr, *a, **k)
 
-    monkeypatch.setattr("hgtool.learn.levels.fit_net", spy)
+    monkeypatch.setattr("hgtool.learn.model.fit_net", spy)
     train, val = split_trials(trials, 0.2, 0)
     cfg = TrainConfig(epochs=20, rollout_epochs=5, hidden=8, teacher_forcing=False)
     policy, _ = fit_policy(train, val, cfg)

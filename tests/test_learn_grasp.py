@@ -235,7 +235,7 @@ def _as_version_4(policy):
     them dropped)."""
     from dataclasses import replace
 
-    from hgtool.learn.model import Norm
+    from hgtool.learn.norm import Norm
 
     view = len(policy.view)
     extra = [view, view + 1 + policy.joints + 1]  # after the view; after the pose and the tips

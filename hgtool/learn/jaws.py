@@ -8,7 +8,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from hgtool.learn.dataset import Trial
-from hgtool.learn.model import Norm, fit_hold
+from hgtool.learn.norm import Norm
 from hgtool.learn.patterns import LevelData
 from hgtool.learn.policy import Jaws, Net
 
@@ -31,6 +31,8 @@ def fit_jaws(dtr: LevelData, dva: LevelData, jaws: Jaws, hidden: int, epochs: in
     """The gripper's level as a decision: a logistic net on the level's inputs, trained by
     cross-entropy on whether the jaws are to be closed (:func:`closing`), as a Net whose
     output is the logit."""
+    from hgtool.learn.model import fit_hold  # torch, where the fit runs (see learn.levels)
+
     fit = fit_hold(dtr.x, closing(dtr, jaws), dva.x, closing(dva, jaws), hidden, epochs, seed)
     net = Net(*fit.weights(), np.zeros((1, dtr.x.shape[1])),
               Norm(fit.x_mean, fit.x_std, np.zeros(1), np.ones(1)))

@@ -4,6 +4,7 @@ at once; side by side on workers where the levels do not wait for one another.""
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -11,7 +12,6 @@ from hgtool.errors import BadInput
 from hgtool.learn.config import Progress, TrainConfig
 from hgtool.learn.dataset import Trial, task_of
 from hgtool.learn.jaws import fit_jaws, jaws_of
-from hgtool.learn.model import Sequences, fit_net, fit_rollout, net_weights, warm_up
 from hgtool.learn.patterns import (
     PICK_EXTRAS,
     LevelData,
@@ -22,11 +22,19 @@ from hgtool.learn.patterns import (
 from hgtool.learn.policy import Jaws, Net, Policy, one_step_level
 from hgtool.learn.workers import Workers
 
+if TYPE_CHECKING:
+    from hgtool.learn.model import Sequences
+
+# The fits import torch (hgtool.learn.model) where they run: a process whose fits all run
+# on workers needs none of it (1.4 s to import, 0.5 s to unload).
+
 
 def fit_level(x_tr: np.ndarray, d_tr: np.ndarray, x_va: np.ndarray, d_va: np.ndarray,
               cfg: TrainConfig, seed: int, most: int | None) -> tuple[Net, int, int]:
     """One net fitted one step at a time (:func:`fit_net`), as the policy keeps it: the net,
     the epochs run and the best one (a job for :class:`Workers`)."""
+    from hgtool.learn.model import fit_net, net_weights
+
     r = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed, max_samples=most)
     return Net(**net_weights(r.net), norm=r.norm), r.epochs, r.best_epoch
 
@@ -86,15 +94,24 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     """
     if cfg.history < 0:
         raise BadInput(f"--history: expected 0 or more, got {cfg.history}")
-    warm_up()
+    # no warm_up() here: every fit sets torch's threads itself (model.lbfgs), and where the
+    # fits run on workers, torch's first-optimizer import (1.3 s) would only delay them
     val_set = list(val) if val else list(train)
     total = cfg.epochs + cfg.rollout_epochs
     task, names, view = task_of(train)
     tips = (train[0].arm, train[0].table_z) if task == "grasp" else None
+    jaws = jaws_of(train) if task == "grasp" else None
+    tf = cfg.teacher_forcing
 
     def policy(arch: str, nets: list[Net], jaws: Jaws | None = None) -> Policy:
         return Policy(arch, cfg.history, names, nets, view=view, jaws=jaws, fingertips=tips,
                       extras=PICK_EXTRAS if tips is not None else ())
+
+    if cfg.arch == "hierarchical" and tf and cfg.rollout_epochs == 0:
+        nets, epochs_run = fit_side_by_side(train, val_set, cfg, jaws, progress,
+                                            workers or Workers())
+        return policy("hierarchical", nets, jaws), epochs_run
+    from hgtool.learn.model import Sequences, fit_net, fit_rollout, net_weights
 
     def fit(x_tr, d_tr, x_va, d_va, seq_tr, seq_va, seed: int):
         result = fit_net(x_tr, d_tr, x_va, d_va, cfg.hidden, cfg.epochs, seed,
@@ -122,12 +139,6 @@ def fit_policy(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
                           flat_seqs([train[i] for i in shown_tr]),
                           flat_seqs([val_set[i] for i in shown_va]), cfg.seed)
         return policy("flat", [net]), [epochs]
-    jaws = jaws_of(train) if task == "grasp" else None
-    tf = cfg.teacher_forcing
-    if tf and cfg.rollout_epochs == 0:
-        nets, epochs_run = fit_side_by_side(train, val_set, cfg, jaws, progress,
-                                            workers or Workers())
-        return policy("hierarchical", nets, jaws), epochs_run
     nets = []
     epochs_run = []
     # θ_1..θ_{n−1}(t+1) of each trial as the trained lower levels output them (what level n

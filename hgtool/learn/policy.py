@@ -23,7 +23,7 @@ from hgtool import __version__
 from hgtool.arm_model import ArmKinematics, Vector, fingertip_height
 from hgtool.errors import BadInput
 from hgtool.learn.dataset import CENTER_VIEW, GRASP_VIEW, Trial
-from hgtool.learn.model import Norm
+from hgtool.learn.norm import Norm
 from hgtool.learn.patterns import PICK_EXTRAS, flat_inputs, level_inputs, pick_inputs, seen_inputs
 from hgtool.log import files
 

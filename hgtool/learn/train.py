@@ -37,7 +37,6 @@ from hgtool.learn.dataset import (
 )
 from hgtool.learn.evaluation import TrialError, Yardsticks, final_errors, joint_errors
 from hgtool.learn.levels import fit_policy
-from hgtool.learn.model import fit_hold
 from hgtool.learn.policy import Hold, Policy, save_policy
 from hgtool.learn.report import Dagger, Report
 from hgtool.learn.teacher import Teacher, TeacherFactory
@@ -155,6 +154,8 @@ def hold_data(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
 
 def fit_hold_on(data: HoldData, cfg: TrainConfig) -> Hold:
     """The hold net fitted on :func:`hold_data` (a job for :class:`Workers`)."""
+    from hgtool.learn.model import fit_hold  # torch, where the fit runs (see learn.levels)
+
     fit = fit_hold(*data, cfg.hidden, cfg.epochs, cfg.seed + 100,
                    max_samples=cfg.samples("center"))
     return Hold(*fit.weights(), fit.x_mean, fit.x_std)

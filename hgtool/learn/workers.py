@@ -5,7 +5,8 @@ With teacher forcing, level n of the hierarchy learns from the recorded angles o
 levels below it, so with the person as teacher (no rollouts) its nets and the hold net are
 independent fits; the held-out trials' closed-loop runs are independent simulations.
 :class:`Workers` runs such jobs in spawned processes, started before the recordings are
-read, so that importing torch and the simulation there is done while the disk works. With
+read, so that importing torch and the simulation there is done while the disk works
+(once, in the fork server they are forked from, where the system has one). With
 no workers a job runs in the caller. Every job is seeded and single-threaded: the model
 and its figures are the same bytes whichever way they ran.
 """
@@ -13,6 +14,7 @@ and its figures are the same bytes whichever way they ran.
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.forkserver
 import os
 import signal
 from collections.abc import Callable
@@ -24,6 +26,23 @@ T = TypeVar("T")
 # what is worth a second process: below this many recorded bytes (about 60 trials of the
 # simulated rig) a worker's start (about 2 s of imports) costs more than it saves
 MIN_BYTES = 16 * 1024 * 1024
+
+# what every job needs, imported once in the fork server the workers are forked from:
+# torch, the torch._dynamo its first optimizer imports, and the simulation the held-out
+# runs drive. Spawned, each worker imported them itself, 3.9 s of CPU a worker in the
+# seconds the recordings are read on the same two cores.
+PRELOAD = ["hgtool.learn.model", "torch._dynamo", "hgtool.replay"]
+
+
+def _context() -> multiprocessing.context.BaseContext:
+    """A fork server where there is one (a single-threaded process, started fresh, that
+    forks the workers: this process may run threads, a progress display's, that fork
+    would not copy safely); else spawn."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)  # no effect once this process's server runs
+    return ctx
 
 
 def _start() -> None:
@@ -54,10 +73,15 @@ class Workers:
     def __init__(self, count: int = 0) -> None:
         self._pool: ProcessPoolExecutor | None = None
         if count > 0:
-            self._pool = ProcessPoolExecutor(count, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_start)
-            for _ in range(count):  # start them all now: their imports overlap the reading
-                self._pool.submit(_ready)
+            ctx = _context()
+            self._pool = ProcessPoolExecutor(count, mp_context=ctx, initializer=_start)
+            if ctx.get_start_method() == "forkserver":
+                # the server's imports run beside the reading; the workers are forked from
+                # it as the first jobs come (asking for them now would wait for its imports)
+                multiprocessing.forkserver.ensure_running()
+            else:
+                for _ in range(count):  # start them all now: their imports overlap the reading
+                    self._pool.submit(_ready)
 
     def __enter__(self) -> Workers:
         return self
