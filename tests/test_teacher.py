@@ -48,6 +48,23 @@ def test_in_a_guided_trial_the_answer_carries_the_push_of_the_force():
     assert b < a < 0  # the same way, further: the hand is pushed along with the force
 
 
+def test_the_person_labels_many_states_at_once_as_one_at_a_time_to_the_bit():
+    t = PersonTeacher(RIG)
+    rng = np.random.default_rng(3)
+    settle = RIG.operator.settle_px
+    offsets = np.vstack([rng.uniform(-160, 160, (400, 2)), rng.uniform(-3 * settle, 3 * settle, (400, 2)),
+                         [[0.0, 0.0], [settle, settle], [-settle, 0.0], [settle + 1e-9, 0.0]]])
+    forces = rng.normal(0.0, 0.6, offsets.shape)
+    for felt in (None, forces):
+        one = np.array([[s.x, s.y] for s in (t.stick(o, None if felt is None else felt[k])
+                                             for k, o in enumerate(offsets))])
+        assert np.array_equal(t.sticks(offsets, felt), one)
+        assert np.array_equal(np.signbit(t.sticks(offsets, felt)), np.signbit(one))
+    intents = [t.person.practised_intent((float(u), float(v))) for u, v in offsets]
+    assert list(t.pushing(offsets)) == [bool(x or y) for x, y in intents]
+    assert t.pushing(offsets[:0]).shape == (0,)
+
+
 def test_nearby_copies_stay_on_the_mapping_plane_and_see_the_object_from_there():
     t = PersonTeacher(RIG)
     demo = trial([(40.0, -20.0)] * 4)

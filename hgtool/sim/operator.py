@@ -85,6 +85,22 @@ def delayed(line: deque[tuple[float, T]], t: float) -> T | None:
     return line[0][1]
 
 
+def practised_intents(cfg: OperatorCfg, offsets_px: np.ndarray) -> np.ndarray:
+    """:meth:`SimOperator.practised_intent` for many views at once: offsets (N, 2; px from
+    the image centre, u right, v down) → sticks (N, 2), the same numbers to the bit (the
+    same operations in the same order, the norm by ``math.hypot``). The teacher labels
+    every state of every demonstration with it."""
+    seen = np.column_stack([offsets_px[:, 0], -offsets_px[:, 1]]).astype(float)
+    out = (1.0 * cfg.visual_gain) * seen / 100.0
+    norm = np.fromiter((math.hypot(a, b) for a, b in out), float, len(out))
+    nudge = (norm > 0) & (norm < cfg.min_push)
+    cap = norm > cfg.max_deflection
+    out[nudge] = out[nudge] * cfg.min_push / norm[nudge, None]
+    out[cap] = out[cap] * cfg.max_deflection / norm[cap, None]
+    out[(np.abs(seen[:, 0]) <= cfg.settle_px) & (np.abs(seen[:, 1]) <= cfg.settle_px)] = 0.0
+    return out
+
+
 class SimOperator:
     def __init__(self, cfg: OperatorCfg, rng: np.random.Generator, deadzone: float = 0.06) -> None:
         self.cfg, self.rng, self.deadzone = cfg, rng, deadzone

@@ -52,7 +52,7 @@ from hgtool.pinhole import offsets_in_view
 from hgtool.rig import Rig
 from hgtool.sim.camera import OBJECT_THICKNESS_M
 from hgtool.sim.grasp_teacher import GraspTeacher
-from hgtool.sim.operator import SimOperator
+from hgtool.sim.operator import SimOperator, practised_intents
 
 
 class PersonTeacher:
@@ -91,8 +91,7 @@ class PersonTeacher:
         """:meth:`answer` for every state of a path at once: poses ``theta`` (T, 5), the
         object seen at ``obj`` (T, 2), the forces felt (T, 2, or None); (T, 5)."""
         theta = np.asarray(theta, dtype=float)
-        sticks = np.array([[s.x, s.y] for s in (
-            self.stick(o, None if forces is None else forces[t]) for t, o in enumerate(obj))])
+        sticks = self.sticks(obj, forces)
         if not len(theta):
             return theta.copy()
         held = (sticks[:, 0] == 0.0) & (sticks[:, 1] == 0.0)  # let go: the arm stays
@@ -103,17 +102,28 @@ class PersonTeacher:
                                                              self.dt, self.height)
         return out
 
-    def pushes(self, offset_px: np.ndarray) -> bool:
-        """Whether the person's hand pushes at all, seeing the object there (or has let go)."""
-        ix, iy = self.person.practised_intent((float(offset_px[0]), float(offset_px[1])))
-        return bool(ix or iy)
+    def sticks(self, obj: np.ndarray, forces: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`stick` for many states at once, the same numbers: the object seen at
+        ``obj`` (T, 2, px), the forces felt (T, 2, or None); (T, 2) stick x, y."""
+        obj = np.asarray(obj, dtype=float).reshape(-1, 2)
+        out = practised_intents(self.rig.operator, obj)
+        if forces is not None:
+            pushing = (out[:, 0] != 0.0) | (out[:, 1] != 0.0)
+            out[pushing] = out[pushing] + self.push * np.asarray(forces, dtype=float)[:len(obj)][pushing]
+        return np.clip(out, -1.0, 1.0)
+
+    def pushing(self, obj: np.ndarray) -> np.ndarray:
+        """(T,) whether the person's hand pushes at all, seeing the object at each of
+        ``obj`` (T, 2, px), or has let go there."""
+        out = practised_intents(self.rig.operator, np.asarray(obj, dtype=float).reshape(-1, 2))
+        return (out[:, 0] != 0.0) | (out[:, 1] != 0.0)
 
     def views(self, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """``count`` offsets drawn all over the image (px from its centre) and whether the
         person would push, seeing the object there."""
         w, h = self.intrinsics.width, self.intrinsics.height
         offsets = rng.uniform([-w / 2, -h / 2], [w / 2, h / 2], size=(count, 2))
-        return offsets, np.array([self.pushes(o) for o in offsets], dtype=float)
+        return offsets, self.pushing(offsets).astype(float)
 
     def label(self, trial: Trial) -> Trial:
         """The trial with ``target`` and ``pushing``: the person's next command at each of
@@ -121,7 +131,7 @@ class PersonTeacher:
         felt = trial.force[:trial.steps] if trial.guided and trial.force is not None else None
         out = self.answers(trial.theta[:trial.steps], trial.obj[:trial.steps], felt)
         return replace(trial, target=out,
-                       pushing=np.array([self.pushes(o) for o in trial.obj[:-1]]))
+                       pushing=self.pushing(trial.obj[:-1]))
 
     def label_all(self, trials: Sequence[Trial]) -> list[Trial]:
         return [self.label(t) for t in trials]
@@ -173,7 +183,7 @@ class PersonTeacher:
                 continue
             labels = self.answers(theta_a[:-1], obj[:-1])
             out.append(replace(trial, obj=obj, theta=theta_a, force=None, target=labels,
-                               pushing=np.array([self.pushes(o) for o in obj[:-1]])))
+                               pushing=self.pushing(obj[:-1])))
         return out
 
 
