@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -71,10 +72,17 @@ def task_rig(config: Path | None, task: str) -> Rig:
 
 
 def _timestamped(prefix: str) -> Path:
-    """A default recording name: PREFIX-<date>-<time>.mcap in the current folder."""
+    """A default recording name: PREFIX-<date>-<time>.mcap in the current folder, or
+    PREFIX-<date>-<time>-2.mcap (-3, ...) if a run begun in the same second has that name
+    (a script starting runs one after another would otherwise stop at "already exists")."""
     import datetime
 
-    return Path(datetime.datetime.now().strftime(f"{prefix}-%Y%m%d-%H%M%S.mcap"))
+    stem = datetime.datetime.now().strftime(f"{prefix}-%Y%m%d-%H%M%S")
+    path, k = Path(f"{stem}.mcap"), 1
+    while os.path.lexists(path):  # a link counts too: the recording is never written there
+        k += 1
+        path = Path(f"{stem}-{k}.mcap")
+    return path
 
 
 def _version(value: bool) -> None:
@@ -108,7 +116,7 @@ def record(
     seed: Annotated[int, typer.Option("--seed", min=0, max=MAX_SEED, help="Seed of the simulation.")] = 0,
     out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="MCAP file to write (never overwritten). "
-        "Default: hgtool-<date>-<time>.mcap", dir_okay=False)] = None,
+        "Default: hgtool-<date>-<time>.mcap (-2, -3 ... if taken)", dir_okay=False)] = None,
     realtime: Annotated[bool, typer.Option(
         "--realtime", help="Pace the simulation like hardware (default: as fast as possible).")
     ] = False,

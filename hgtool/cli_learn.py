@@ -195,7 +195,8 @@ def replay(
     seed: Annotated[int, typer.Option(min=0, max=MAX_SEED,
                                       help="Seed of the simulation and of drawn places.")] = 0,
     out: Annotated[Path | None, typer.Option(
-        "--out", "-o", help="MCAP file of the replay. Default: replay-<date>-<time>.mcap",
+        "--out", "-o",
+        help="MCAP file of the replay. Default: replay-<date>-<time>.mcap (-2, -3 ... if taken)",
         dir_okay=False)] = None,
     plot: Annotated[Path | None, typer.Option(
         "--plot", help="PNG: teleoperated and learned end-effector paths side by side.",

@@ -85,6 +85,20 @@ def test_a_link_at_the_output_is_refused(tmp_path, capsys, dangling):
     assert not victim.exists() if dangling else True
 
 
+def test_a_default_name_already_taken_gets_the_next_number(tmp_path, monkeypatch):
+    from hgtool.cli import _timestamped
+
+    monkeypatch.chdir(tmp_path)
+    first = _timestamped("replay")
+    assert first.name.startswith("replay-") and first.suffix == ".mcap" and not first.exists()
+    first.write_bytes(b"a run begun in the same second")
+    second = _timestamped("replay")
+    assert second != first and not second.exists()
+    second.symlink_to(tmp_path / "nowhere")  # a dangling link is taken too
+    third = _timestamped("replay")
+    assert third not in (first, second) and not os.path.lexists(third)
+
+
 def test_recover_never_writes_over_a_file_or_through_a_link(recording, tmp_path, capsys):
     victim = tmp_path / "victim.txt"
     victim.write_text("keep me")
