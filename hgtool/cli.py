@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -69,20 +68,6 @@ def task_rig(config: Path | None, task: str) -> Rig:
                   "the Pioneer Arm cannot square its jaws (docs/grasp.md)", highlight=False,
                   markup=False, soft_wrap=True)
     return load_rig(config, task)
-
-
-def _timestamped(prefix: str) -> Path:
-    """A default recording name: PREFIX-<date>-<time>.mcap in the current folder, or
-    PREFIX-<date>-<time>-2.mcap (-3, ...) if a run begun in the same second has that name
-    (a script starting runs one after another would otherwise stop at "already exists")."""
-    import datetime
-
-    stem = datetime.datetime.now().strftime(f"{prefix}-%Y%m%d-%H%M%S")
-    path, k = Path(f"{stem}.mcap"), 1
-    while os.path.lexists(path):  # a link counts too: the recording is never written there
-        k += 1
-        path = Path(f"{stem}-{k}.mcap")
-    return path
 
 
 def _version(value: bool) -> None:
@@ -180,7 +165,7 @@ def record(
         joystick = "browser"
     rig = task_rig(config, task)
     if out is None:
-        out = _timestamped("hgtool")
+        out = files.timestamped("hgtool")
     opts = RecordOptions(out=out, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
                          seed=seed, realtime=realtime, sim=sim, camera=camera,
                          joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,

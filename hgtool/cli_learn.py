@@ -21,7 +21,6 @@ from hgtool.cli import (
     ViewHostOpt,
     ViewOpt,
     ViewPortOpt,
-    _timestamped,
     app,
     err,
     task_rig,
@@ -256,7 +255,7 @@ def replay(
     if policy is not None and model is not None:
         check_trained_rig(policy, rig, model)
     if out is None:
-        out = _timestamped("replay")
+        out = files.timestamped("replay")
     from hgtool.session import check_out
 
     check_out(out)  # before anything moves, not after

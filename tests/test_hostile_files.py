@@ -86,16 +86,14 @@ def test_a_link_at_the_output_is_refused(tmp_path, capsys, dangling):
 
 
 def test_a_default_name_already_taken_gets_the_next_number(tmp_path, monkeypatch):
-    from hgtool.cli import _timestamped
-
     monkeypatch.chdir(tmp_path)
-    first = _timestamped("replay")
+    first = files.timestamped("replay")
     assert first.name.startswith("replay-") and first.suffix == ".mcap" and not first.exists()
     first.write_bytes(b"a run begun in the same second")
-    second = _timestamped("replay")
+    second = files.timestamped("replay")
     assert second != first and not second.exists()
     second.symlink_to(tmp_path / "nowhere")  # a dangling link is taken too
-    third = _timestamped("replay")
+    third = files.timestamped("replay")
     assert third not in (first, second) and not os.path.lexists(third)
 
 

@@ -23,6 +23,21 @@ from hgtool.errors import BadInput
 RESERVE_SUFFIX = ".hgtool-reserve"
 
 
+def timestamped(prefix: str) -> Path:
+    """A default recording name: PREFIX-<date>-<time>.mcap in the current folder, or
+    PREFIX-<date>-<time>-2.mcap (-3, ...) if a run begun in the same second has that name
+    (a script starting runs one after another would otherwise stop at "already exists").
+    The exclusive open still guards the name against a run that takes it meanwhile."""
+    import datetime
+
+    stem = datetime.datetime.now().strftime(f"{prefix}-%Y%m%d-%H%M%S")
+    path, k = Path(f"{stem}.mcap"), 1
+    while os.path.lexists(path):  # a link counts too: the recording is never written there
+        k += 1
+        path = Path(f"{stem}-{k}.mcap")
+    return path
+
+
 def create_new(path: Path, mode: int = 0o644) -> int:
     """A file descriptor of a new file at ``path``, opened for writing; FileExistsError if
     anything (a file, a link, a dangling link) is already there."""
