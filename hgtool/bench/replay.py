@@ -14,6 +14,7 @@ held-out dry run of a pick.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import tempfile
 from collections.abc import Callable, Sequence
@@ -27,7 +28,8 @@ from hgtool.errors import RunFault
 from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import load_trials
 from hgtool.learn.policy import load_policy
-from hgtool.learn.train import train_on
+from hgtool.learn.train import train_on, worker_count
+from hgtool.learn.workers import Workers
 from hgtool.replay import dry_run
 from hgtool.replay_grasp import grasp_dry_run
 from hgtool.rig import Rig
@@ -68,10 +70,11 @@ def run_pipeline(rig: Rig, record_seeds: Sequence[int], replay_seeds: Sequence[i
                  trials: int = 100, places: int = 20, new_places: int = 20,
                  cfg: TrainConfig | None = None, task: str = "center",
                  on_step: Callable[[str], None] = lambda what: None) -> list[PipelineRun]:
-    cfg = cfg or TrainConfig()
+    cfg = cfg or TrainConfig(workers="auto")
     grasp = task == "grasp"
     runs: list[PipelineRun] = []
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
+        workers: Workers | None = None  # started after the first recording, kept for all
         for s in record_seeds:
             rec = Path(tmp) / f"record-{s}.mcap"
             on_step(f"seed {s}: recording {trials} trials over {places} places")
@@ -81,8 +84,10 @@ def run_pipeline(rig: Rig, record_seeds: Sequence[int], replay_seeds: Sequence[i
                 raise RunFault(result.fault)
             on_step(f"seed {s}: training")
             model = Path(tmp) / f"model-{s}.safetensors"
+            if workers is None:
+                workers = stack.enter_context(Workers(worker_count(cfg, [rec])))
             loaded, sources = load_trials([rec])
-            report = train_on(loaded, sources, cfg, model, ask=simulated_person)
+            report = train_on(loaded, sources, cfg, model, ask=simulated_person, workers=workers)
             policy = load_policy(model)
             held: dict[str, Any] = {}
             if not grasp:

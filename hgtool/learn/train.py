@@ -178,15 +178,21 @@ def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial],
     return ask(rig, task_of(trials)[0])
 
 
+def worker_count(cfg: TrainConfig, paths: Sequence[Path | str]) -> int:
+    """How many worker processes ``cfg.workers`` asks for, for these recordings (auto:
+    :func:`auto_count` of their size)."""
+    if cfg.workers != "auto":
+        return cfg.workers
+    return auto_count(sum(p.stat().st_size for p in find_recordings(paths)))
+
+
 def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
                 progress: Progress = Progress(), ask: TeacherFactory | None = None) -> Report:
     """Load, split, train, evaluate, and (with ``out``) save the model. ``ask``: makes the
     teacher for a simulated recording (see :func:`choose_teacher`)."""
     if out is not None:  # before the work, not after it
         files.check_new(out)
-    count = cfg.workers if cfg.workers != "auto" else \
-        auto_count(sum(p.stat().st_size for p in find_recordings(paths)))
-    with Workers(count) as workers:  # started first: they get ready while the files are read
+    with Workers(worker_count(cfg, paths)) as workers:  # first: ready while the files are read
         trials, sources = load_trials(paths, cfg.include_failed)
         return train_on(trials, sources, cfg, out, progress, ask, workers)
 
