@@ -201,7 +201,7 @@ def test_dagger_keeps_the_iterate_that_picked_best_at_the_training_places(grasps
         def nearby(self, *args):
             return []
 
-        def visited(self, policy, ts, seed):
+        def visited(self, policy, ts, seed, part=(0, 1)):
             lifted = round(rates[int(policy.split()[1])] * 4)
             return [replace(t, outcome="lifted" if i < lifted else "timeout")
                     for i, t in enumerate(trials[:4])]
@@ -209,6 +209,24 @@ def test_dagger_keeps_the_iterate_that_picked_best_at_the_training_places(grasps
     got = train_mod.learn(trials[:5], trials[5:], TrainConfig(dagger_rounds=2), teacher=Teacher())
     assert got.policy == f"policy {kept}"
     assert got.dagger == train_mod.Dagger(list(rates), kept)
+
+
+def test_daggers_drive_is_the_same_side_by_side_and_covers_each_place_once(grasps, model):
+    """A DAgger drive is two sessions, each a share of the training places: run here one
+    after the other or on two workers, it gives the same states and labels."""
+    from hgtool.learn.train import drive
+    from hgtool.learn.workers import Workers
+
+    trials, sources = load_trials([grasps])
+    teacher, policy = GraspTeacher(recorded_rig(trials, sources)), load_policy(model)
+    here = drive(teacher, policy, trials, 5, Workers(0))
+    with Workers(2) as workers:
+        there = drive(teacher, policy, trials, 5, workers)
+    assert sorted(t.object_place for t in here) == sorted({t.object_place for t in trials})
+    assert len(there) == len(here) == 3
+    for a, b in zip(here, there, strict=True):
+        assert a.object_place == b.object_place and a.outcome == b.outcome
+        assert np.array_equal(a.theta, b.theta) and np.array_equal(a.target, b.target)
 
 
 def test_grasp_trials_carry_what_the_hand_feels_of_the_jaws(grasps):

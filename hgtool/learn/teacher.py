@@ -36,9 +36,11 @@ class Teacher(Protocol):
         """The paper's end error of ``trials`` with ``policy`` driving, closed loop."""
         ...
 
-    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int) -> list[Trial]:
+    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int,
+                part: tuple[int, int] = (0, 1)) -> list[Trial]:
         """The states ``policy`` goes to, driving the simulated rig from the starts of
-        ``trials``, labelled (a round of DAgger)."""
+        ``trials`` (``part`` (k, n): the k-th of n shares of them, a session of its own),
+        labelled (a round of DAgger)."""
         ...
 
 

@@ -98,7 +98,7 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     iterates: list[tuple[Policy, list[int], float]] = []
     for r in range(rounds):
         # DAgger: the policy drives, the teacher labels the states it went to
-        seen = teacher.visited(policy, train, cfg.seed + r)  # type: ignore[union-attr]
+        seen = drive(teacher, policy, train, cfg.seed + r, workers)  # type: ignore[arg-type]
         iterates.append((policy, epochs, success_rate(seen)))
         tr = tr + seen
         policy, epochs = fit_policy(tr, va, cfg, progress, workers)
@@ -106,7 +106,7 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     if iterates and not any(math.isnan(s) for *_, s in iterates):
         # the last policy judged alike (its own drive, not learnt from), then the best
         # iterate, as DAgger's guarantee is for the best of its policies, not the last
-        seen = teacher.visited(policy, train, cfg.seed + rounds)  # type: ignore[union-attr]
+        seen = drive(teacher, policy, train, cfg.seed + rounds, workers)  # type: ignore[arg-type]
         iterates.append((policy, epochs, success_rate(seen)))
         rates = [s for *_, s in iterates]
         chosen = max(range(len(rates)), key=lambda i: (rates[i], i))  # a tie: the later
@@ -116,6 +116,27 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
         policy.hold = hold.result() if hold is not None else \
             fit_hold_on(hold_data(tr, va, cfg, teacher), cfg)
     return Learned(policy, epochs, dagger)
+
+
+# DAgger's drives at the training places go in this many sessions, each a share of the
+# places and seeded alike, side by side on the workers (a drive is a third of a pick's
+# training): what they give does not depend on how they ran
+DRIVE_RUNS = 2
+
+
+def visit(teacher: Teacher, policy: Policy, trials: Sequence[Trial], seed: int,
+          part: tuple[int, int]) -> list[Trial]:
+    """One session of a DAgger drive (a job for :class:`Workers`)."""
+    return teacher.visited(policy, trials, seed, part)
+
+
+def drive(teacher: Teacher, policy: Policy, trials: Sequence[Trial], seed: int,
+          workers: Workers) -> list[Trial]:
+    """The states ``policy`` goes to at the places of ``trials``, labelled by the teacher:
+    :data:`DRIVE_RUNS` sessions, their trials in order."""
+    runs = [workers.submit(visit, teacher, policy, list(trials), seed, (k, DRIVE_RUNS))
+            for k in range(DRIVE_RUNS)]
+    return [t for run in runs for t in run.result()]
 
 
 class Learned(NamedTuple):

@@ -179,10 +179,12 @@ class GraspTeacher:
         end error is measured open loop (the paper's way)."""
         return []
 
-    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int) -> list[Trial]:
+    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int,
+                part: tuple[int, int] = (0, 1)) -> list[Trial]:
         """``policy`` picking at the places of ``trials`` (each once, the first
         ``VISIT_PLACES``; :data:`hgtool.replay_grasp.GRASP_SECONDS` each, or till lifted),
-        every state it went to labelled with the routine's answer."""
+        every state it went to labelled with the routine's answer; ``part`` (k, n): only
+        the k-th of n equal shares of those places, in a session of its own."""
         from pathlib import Path
 
         from hgtool.learn.dataset import TOPICS, trials_in
@@ -190,8 +192,10 @@ class GraspTeacher:
         from hgtool.replay_grasp import GRASP_SECONDS, picking_model, picks
         from hgtool.rig import PlaceCfg
 
-        spots = list(dict.fromkeys(t.object_place for t in trials if t.object_place))
-        places = [PlaceCfg(x_m=x, y_m=y, yaw_deg=yaw) for x, y, yaw in spots[:VISIT_PLACES]]
+        spots = list(dict.fromkeys(t.object_place for t in trials if t.object_place))[:VISIT_PLACES]
+        k, n = part
+        places = [PlaceCfg(x_m=x, y_m=y, yaw_deg=yaw)
+                  for x, y, yaw in spots[k * len(spots) // n:(k + 1) * len(spots) // n]]
         if not places:
             return []
         memory = MemoryLog(TOPICS)  # read back here only: kept in memory, not written

@@ -158,7 +158,8 @@ class PersonTeacher:
 
         return closed_loop_errors(policy, self.rig, trials, seed)
 
-    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int) -> list[Trial]:
+    def visited(self, policy: Policy, trials: Sequence[Trial], seed: int,
+                part: tuple[int, int] = (0, 1)) -> list[Trial]:
         """None: rounds of DAgger made the centring policy worse (see the module's docs)."""
         return []
 
