@@ -106,3 +106,16 @@ def test_an_existing_root_is_refused_and_nothing_is_written(recording, tmp_path,
     code, _, err = run_cli(["export", "lerobot", str(recording), "--root", str(root)], capsys)
     assert code == 2 and "already exists" in err and len(err.strip().splitlines()) == 1
     assert [p.name for p in root.iterdir()] == ["keep"]
+
+
+def test_the_encoder_leaves_the_threads_scheduling_as_it_was(recording, tmp_path, capsys):
+    """SVT-AV1, run as root, makes the thread that opened it SCHED_FIFO at priority 99;
+    everything started from it after would inherit that (in the tests: a busy headless
+    browser that took both cores from the rest of the suite)."""
+    import os
+
+    before = (os.sched_getscheduler(0), os.sched_getparam(0))
+    code, _, err = run_cli(["export", "lerobot", str(recording), "--root", str(tmp_path / "ds")],
+                           capsys)
+    assert code == 0, err
+    assert (os.sched_getscheduler(0), os.sched_getparam(0)) == before

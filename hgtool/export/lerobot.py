@@ -24,12 +24,13 @@ from __future__ import annotations
 
 import base64
 import bisect
+import contextlib
 import json
 import math
 import os
 import shutil
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -145,13 +146,30 @@ def _image_stats(frames: Sequence[np.ndarray]) -> dict[str, Any]:
     return {k: ([[[x]] for x in v] if k != "count" else [len(sample)]) for k, v in s.items()}
 
 
+@contextlib.contextmanager
+def _scheduling_kept() -> Iterator[None]:
+    """The calling thread's scheduling policy as it was, whatever the block does to it.
+    SVT-AV1, run as root, leaves the thread that opened it SCHED_FIFO at priority 99, and
+    every thread and process started from it after inherits that: a busy child (a browser,
+    a recording) would then take both cores from everything else."""
+    if not hasattr(os, "sched_getscheduler"):  # not Linux
+        yield
+        return
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        yield
+    finally:
+        if (os.sched_getscheduler(0), os.sched_getparam(0)) != (policy, param):
+            os.sched_setscheduler(0, policy, param)
+
+
 def _write_video(path: Path, frames: Sequence[np.ndarray], fps: int) -> dict[str, Any]:
     os.environ.setdefault("SVT_LOG", "1")  # the encoder's banner is not for the operator
     import av
 
     path.parent.mkdir(parents=True, exist_ok=True)
     h, w = frames[0].shape[:2]
-    with av.open(str(path), "w") as container:
+    with _scheduling_kept(), av.open(str(path), "w") as container:
         stream = container.add_stream("libsvtav1", rate=fps)
         stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
         stream.options = {"crf": "30"}
