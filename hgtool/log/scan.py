@@ -108,16 +108,16 @@ def _unpack(mm: mmap.mmap, pos: int, length: int) -> bytes:
 
 
 class _Topics:
-    """Which channels' messages a scan gives out: those of ``topics`` (None: all), by the
-    channel ids learnt from the Channel records on the way (each comes before its
-    messages)."""
+    """Which channels' messages a scan gives out: those of ``topics``, by the channel ids
+    learnt from the Channel records on the way (each comes before its messages); ``ids``
+    None: every channel's."""
 
     def __init__(self, topics: Collection[str] | None) -> None:
-        self.topics = None if topics is None else frozenset(topics)
-        self.ids: set[int] = set()
+        self.topics = frozenset(topics or ())
+        self.ids: set[int] | None = None if topics is None else set()
 
     def learn(self, record: Record) -> None:
-        if self.topics is not None and isinstance(record, Channel) and record.topic in self.topics:
+        if self.ids is not None and isinstance(record, Channel) and record.topic in self.topics:
             self.ids.add(record.id)
 
 
@@ -126,7 +126,7 @@ def _chunk_records(data: bytes, wanted: _Topics) -> list[Record]:
     _Bad if any of them is damaged."""
     out: list[Record] = []
     pos, end = 0, len(data)
-    ids = None if wanted.topics is None else wanted.ids
+    ids = wanted.ids
     try:
         while pos < end:
             opcode, length = _HEAD.unpack_from(data, pos)
@@ -206,7 +206,7 @@ def _walk(mm: mmap.mmap, found: Scan, wanted: _Topics) -> Iterator[Record]:
                 yield record
             elif opcode == Opcode.MESSAGE:
                 channel, seq, log_time, publish_time = _MESSAGE.unpack_from(mm, body)
-                if wanted.topics is None or channel in wanted.ids:
+                if wanted.ids is None or channel in wanted.ids:
                     yield RawMessage(channel, seq, log_time, publish_time,
                                      mm[body + _MESSAGE.size : nxt])
             elif opcode == Opcode.DATA_END:

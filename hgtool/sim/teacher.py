@@ -105,18 +105,19 @@ class PersonTeacher:
     def sticks(self, obj: np.ndarray, forces: np.ndarray | None = None) -> np.ndarray:
         """:meth:`stick` for many states at once, the same numbers: the object seen at
         ``obj`` (T, 2, px), the forces felt (T, 2, or None); (T, 2) stick x, y."""
-        obj = np.asarray(obj, dtype=float).reshape(-1, 2)
-        out = practised_intents(self.rig.operator, obj)
+        out = self._intents(obj)
         if forces is not None:
-            pushing = (out[:, 0] != 0.0) | (out[:, 1] != 0.0)
-            out[pushing] = out[pushing] + self.push * np.asarray(forces, dtype=float)[:len(obj)][pushing]
+            pushing = _pushes(out)
+            out[pushing] = out[pushing] + self.push * np.asarray(forces, dtype=float)[:len(out)][pushing]
         return np.clip(out, -1.0, 1.0)
 
     def pushing(self, obj: np.ndarray) -> np.ndarray:
         """(T,) whether the person's hand pushes at all, seeing the object at each of
         ``obj`` (T, 2, px), or has let go there."""
-        out = practised_intents(self.rig.operator, np.asarray(obj, dtype=float).reshape(-1, 2))
-        return (out[:, 0] != 0.0) | (out[:, 1] != 0.0)
+        return _pushes(self._intents(obj))
+
+    def _intents(self, obj: np.ndarray) -> np.ndarray:
+        return practised_intents(self.rig.operator, np.asarray(obj, dtype=float).reshape(-1, 2))
 
     def views(self, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """``count`` offsets drawn all over the image (px from its centre) and whether the
@@ -186,6 +187,11 @@ class PersonTeacher:
             out.append(replace(trial, obj=obj, theta=theta_a, force=None, target=labels,
                                pushing=self.pushing(obj[:-1])))
         return out
+
+
+def _pushes(intents: np.ndarray) -> np.ndarray:
+    """(T,) whether each of the person's intents (T, 2) pushes the stick at all."""
+    return (intents[:, 0] != 0.0) | (intents[:, 1] != 0.0)
 
 
 def simulated_person(rig: Rig, task: str = "center") -> PersonTeacher | GraspTeacher:
