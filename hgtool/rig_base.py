@@ -3,6 +3,7 @@ value types its keys share."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -20,7 +21,8 @@ class Section(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True, allow_inf_nan=False)
 
 
-def triple(values: list[int]) -> tuple[int, int, int]:
-    """A colour or HSV bound of the rig file (validated to three values) as a 3-tuple."""
+def triple(values: Sequence[int]) -> tuple[int, int, int]:
+    """A colour or HSV bound (of the rig file: validated to three values) as a 3-tuple of
+    ints."""
     a, b, c = values
-    return (a, b, c)
+    return (int(a), int(b), int(c))

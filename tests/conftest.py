@@ -57,3 +57,24 @@ def wait_for(predicate: Callable[[], bool], timeout: float = 2.0) -> bool:
             return True
         time.sleep(0.005)
     return bool(predicate())
+
+
+def view_from_above(rng: np.random.Generator, over: tuple[float, float] = (0.30, 0.02),
+                    spread_m: float = 0.06, heights_m: tuple[float, float] = (0.03, 0.6),
+                    fingers: float = 0.5) -> tuple[np.ndarray, list[np.ndarray]]:
+    """A random camera pose looking down near ``over`` (base frame; any yaw, a height in
+    ``heights_m``), and, with probability ``fingers``, two fingers in front of its lens (8
+    corners each, base frame): views far, near, cut by the border and empty."""
+    import math
+
+    yaw = rng.uniform(-math.pi, math.pi)
+    c, s = math.cos(yaw), math.sin(yaw)
+    pose = np.eye(4)
+    pose[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = (over[0] + rng.normal(0, spread_m), over[1] + rng.normal(0, spread_m),
+                   rng.uniform(*heights_m))
+    # in the camera's frame, then in the base frame
+    boxes = [np.array([[x, y, z] for x in (fx, fx + 0.01) for y in (0.02, 0.035)
+                       for z in (0.02, 0.05)]) @ pose[:3, :3].T + pose[:3, 3]
+             for fx in (-0.03, 0.02)] if rng.random() < fingers else []
+    return pose, boxes

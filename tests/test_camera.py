@@ -7,7 +7,7 @@ import time
 import cv2
 import numpy as np
 import pytest
-from conftest import wait_for
+from conftest import view_from_above, wait_for
 
 from hgtool.clock import VirtualClock, WallClock
 from hgtool.drivers.camera import LiveCamera, VideoFileCamera, open_camera
@@ -144,7 +144,6 @@ def test_a_view_drawn_on_the_fixed_table_is_the_full_frame_drawing_to_the_bit():
     """With no texture, light drift or shadow the renderer draws only the box the object,
     the distractors and the fingers cover on a table made noisy once: the same image as
     drawing the whole frame, for views from far, near, cut by the border and none."""
-    import math
 
     from hgtool.pinhole import Intrinsics
     from hgtool.sim.camera import Renderer, Scene, SceneObject
@@ -160,16 +159,7 @@ def test_a_view_drawn_on_the_fixed_table_is_the_full_frame_drawing_to_the_bit():
     rng = np.random.default_rng(0)
     empty = drawn = cut = 0
     for _ in range(300):
-        yaw = rng.uniform(-math.pi, math.pi)
-        c, s = math.cos(yaw), math.sin(yaw)
-        pose = np.eye(4)
-        pose[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ np.diag([1.0, -1.0, -1.0])
-        pose[:3, 3] = (0.30 + rng.normal(0, 0.06), 0.02 + rng.normal(0, 0.06),
-                       rng.uniform(0.03, 0.6))
-        # two fingers in front of the lens, in the camera's frame, then in the base frame
-        fingers = [np.array([[x, y, z] for x in (fx, fx + 0.01) for y in (0.02, 0.035)
-                             for z in (0.02, 0.05)]) @ pose[:3, :3].T + pose[:3, 3]
-                   for fx in (-0.03, 0.02)] if rng.random() < 0.5 else []
+        pose, fingers = view_from_above(rng)
         a, b = fast.render(red, pose, 0.0, fingers), full.render(red, pose, 0.0, fingers)
         assert np.array_equal(a, b)
         empty += any(np.array_equal(a, table) for table in fast.noisy_table)

@@ -21,6 +21,7 @@ import cv2
 import numpy as np
 
 from hgtool.geometry import rig_intrinsics
+from hgtool.guidance.colour_mask import ColourMask
 from hgtool.pinhole import Intrinsics, side_px
 from hgtool.rig import Rig, triple
 
@@ -123,32 +124,15 @@ class Detector:
         """``depth_hint``: how far below the camera the object's top lies now (m), if known
         (the arm's pose and the table's height): the size the object must have."""
         self.intrinsics = intrinsics
-        self.low = tuple(int(c) for c in hsv_low)
-        self.high = tuple(int(c) for c in hsv_high)
+        self.low = triple(hsv_low)
+        self.high = triple(hsv_high)
         self.object_area_m2 = object_size_m[0] * object_size_m[1]
         self.aspect = max(object_size_m) / min(object_size_m)
         self.depth_hint = depth_hint
         self._last: tuple[float, float, float] | None = None  # u, v, area of the object
         self._unseen = 0  # frames since
         self.min_area_px = min_area_px
-        self.kernel = (
-            cv2.getStructuringElement(cv2.MORPH_RECT, (open_kernel_px, open_kernel_px))
-            if open_kernel_px > 1
-            else None
-        )
-
-    def mask(self, image_bgr: np.ndarray) -> np.ndarray:
-        hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
-        lo, hi = self.low, self.high
-        if lo[0] <= hi[0]:
-            mask = cv2.inRange(hsv, lo, hi)
-        else:  # the hue range wraps around 180: saturation and value in range, hue not in
-            # the gap between high and low (the same pixels as two ranges, in less time)
-            gap = cv2.inRange(cv2.extractChannel(hsv, 0), hi[0] + 1, lo[0] - 1)
-            mask = cv2.subtract(cv2.inRange(hsv, (0, lo[1], lo[2]), (255, hi[1], hi[2])), gap)
-        if self.kernel is not None:
-            mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self.kernel)
-        return mask
+        self.mask = ColourMask(self.low, self.high, open_kernel_px)  # image → the object's pixels
 
     def detect(self, image_bgr: np.ndarray) -> Target:
         mask = self.mask(image_bgr)
