@@ -53,6 +53,12 @@ def test_the_file_is_the_writer_threads_byte_for_byte(tmp_path):
     assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "process.mcap").read_bytes()
 
 
+@pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="Linux's scheduling classes")
+def test_the_writer_process_is_batch_work_that_does_not_preempt_the_loop(tmp_path):
+    with ProcessLog(tmp_path / "r.mcap", META) as log:  # it answered: it is serving
+        assert os.sched_getscheduler(log._proc.pid) == os.SCHED_BATCH
+
+
 def test_a_message_that_cannot_be_recorded_stops_the_run_as_the_threads_does(tmp_path):
     def broken():
         raise ValueError("no such thing")

@@ -25,6 +25,7 @@ message in half would leave the writer waiting for the rest, and the file withou
 from __future__ import annotations
 
 import logging
+import os
 import pickle
 import signal
 import socket
@@ -70,6 +71,20 @@ class _Raise:
 
     def __call__(self) -> Any:
         raise self.error
+
+
+def _as_batch() -> None:
+    """Tell Linux's scheduler this process is throughput work (``SCHED_BATCH``): woken by
+    the loop's send, it then waits for a free core instead of preempting the loop on its
+    own. Without it the writer was woken onto the loop's core often enough to cost the
+    loop 0.3 s of waiting in its sends over a 260 s run (docs/loop.md). Elsewhere, or
+    where it is refused, the writer runs as it is."""
+    batch = getattr(os, "SCHED_BATCH", None)
+    if batch is not None:
+        try:
+            os.sched_setscheduler(0, batch, os.sched_param(0))
+        except OSError as exc:
+            log.debug("the writer process stays in the normal scheduling class (%s)", exc)
 
 
 def _pickled(message: tuple[Any, ...]) -> bytes:
@@ -289,6 +304,7 @@ class ProcessLog:
 def _serve(conn: Connection) -> None:
     """The writer process: an McapLog, fed what the loop's process sends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the loop's to handle: it closes
+    _as_batch()
     try:
         _, path, metadata, flush_s, disk = conn.recv()
     except (EOFError, OSError):
