@@ -77,3 +77,23 @@ def test_without_an_opening_every_pixel_is_looked_at():
     image = np.full((60, 80, 3), 150, np.uint8)
     image[31, 41] = (40, 70, 225)  # one pixel: no grid would find it
     assert np.count_nonzero(mask(image)) == 1
+
+
+def test_the_detector_finds_the_same_in_the_box_as_in_the_whole_frame(monkeypatch):
+    """The contours sought only in the box the mask can be set in, and one blob's moments
+    read off the mask without its outline drawn: the same targets as the whole frame's,
+    among distractors of a similar hue and on a textured table."""
+    from hgtool.guidance.vision import Detector
+
+    frames = views(HARD, 150, seed=9)
+    boxed = Detector(Intrinsics.from_fov(320, 240, 54.0), *RED, (0.025, 0.03))
+    whole = Detector(Intrinsics.from_fov(320, 240, 54.0), *RED, (0.025, 0.03))
+    monkeypatch.setattr(whole.mask, "boxed",
+                        lambda image: (whole.mask.full(image), (0, 0, 320, 240)))
+    seen = mixed = 0
+    for image in frames:
+        a, b = boxed.detect(image), whole.detect(image)
+        assert repr(a) == repr(b)  # NaN fields alike
+        seen += a.detected
+        mixed += a.detected and a.confidence < 1.0
+    assert seen > 60 and mixed > 10, (seen, mixed)

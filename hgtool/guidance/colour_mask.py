@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 Hsv = tuple[int, int, int]
+Box = tuple[int, int, int, int]  # x0, y0, x1, y1: pixels x0 ≤ x < x1, y0 ≤ y < y1
 DENSE_SHARE = 0.5  # a box over this share of the frame: the whole frame at once is as quick
 
 
@@ -52,14 +53,18 @@ class ColourMask:
         return mask
 
     def __call__(self, image_bgr: np.ndarray) -> np.ndarray:
+        return self.boxed(image_bgr)[0]
+
+    def boxed(self, image_bgr: np.ndarray) -> tuple[np.ndarray, Box]:
+        """The mask, and the box (x0, y0, x1, y1) outside which it is zero."""
         h, w = image_bgr.shape[:2]
         if self.kernel is None or min(w, h) < 4 * self.k:
-            return self.full(image_bgr)
+            return self.full(image_bgr), (0, 0, w, h)
         rows, cols, maps = self._grid(w, h)
         coarse = threshold(cv2.remap(image_bgr, *maps, cv2.INTER_NEAREST), self.low, self.high)
         bx, by, bw, bh = cv2.boundingRect(coarse)
         if bw == 0:  # no sampled pixel has the colour: nothing survives the opening
-            return np.zeros((h, w), np.uint8)
+            return np.zeros((h, w), np.uint8), (0, 0, 0, 0)
         k = self.k
         # the opened mask can be set within k of a sampled pixel that passes; it is as
         # the full frame's where the opening sees k beyond that
@@ -67,12 +72,12 @@ class ColourMask:
         y0, y1 = rows[by] - k, rows[by + bh - 1] + k + 1
         cx0, cy0, cx1, cy1 = max(x0 - k, 0), max(y0 - k, 0), min(x1 + k, w), min(y1 + k, h)
         if (cx1 - cx0) * (cy1 - cy0) > DENSE_SHARE * w * h:
-            return self.full(image_bgr)
+            return self.full(image_bgr), (0, 0, w, h)
         part = self.full(image_bgr[cy0:cy1, cx0:cx1])
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
         mask = np.zeros((h, w), np.uint8)
         mask[y0:y1, x0:x1] = part[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
-        return mask
+        return mask, (x0, y0, x1, y1)
 
     def _grid(self, w: int, h: int) -> tuple[list[int], list[int], tuple[np.ndarray, np.ndarray]]:
         """The grid's rows and columns: every ``k``-th and the last (a square the opening

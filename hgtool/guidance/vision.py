@@ -135,17 +135,22 @@ class Detector:
         self.mask = ColourMask(self.low, self.high, open_kernel_px)  # image → the object's pixels
 
     def detect(self, image_bgr: np.ndarray) -> Target:
-        mask = self.mask(image_bgr)
-        # contours are cheap on a sparse mask (connected components label every pixel)
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        mask, (x0, y0, x1, y1) = self.mask.boxed(image_bgr)
+        if x1 <= x0 or y1 <= y0:
+            return self._lost()
+        # contours are cheap on a sparse mask (connected components label every pixel), and
+        # the same in the box the mask can be set in
+        contours, _ = cv2.findContours(mask[y0:y1, x0:x1], cv2.RETR_EXTERNAL,
+                                       cv2.CHAIN_APPROX_SIMPLE, offset=(x0, y0))
         if not contours:
             return self._lost()
         best, confidence = self._choose(contours) if len(contours) > 1 else (contours[0], 1.0)
         x, y, w, h = cv2.boundingRect(best)
-        # the blob's own pixels: the mask inside its outline (other blobs may share the box)
-        roi = np.zeros((h, w), np.uint8)
-        cv2.drawContours(roi, [best], 0, 255, thickness=cv2.FILLED, offset=(-x, -y))
-        roi &= mask[y : y + h, x : x + w]
+        roi = mask[y : y + h, x : x + w]
+        if len(contours) > 1:  # the blob's own pixels: the mask inside its outline
+            inside = np.zeros((h, w), np.uint8)
+            cv2.drawContours(inside, [best], 0, 255, thickness=cv2.FILLED, offset=(-x, -y))
+            roi = inside & roi
         m = cv2.moments(roi, binaryImage=True)
         area = m["m00"]
         if area < self.min_area_px:
