@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -361,6 +362,9 @@ def main() -> None:
     that came before there was anything to end safely."""
     from hgtool import signals
 
+    # OpenCV's worker pool, unless the user sets it: a frame's operations are too small to
+    # share out, and the cores are the loop's and the writer's (docs/loop.md)
+    os.environ.setdefault("OPENCV_FOR_THREADS_NUM", "1")
     usage_error, click_exception = _click_error("UsageError"), _click_error("ClickException")
     try:
         with signals.installed():

@@ -349,3 +349,16 @@ def test_a_seed_makes_the_same_file_byte_for_byte(tmp_path):
         files.append(out.read_bytes())
     assert len(files[0]) > 500_000 and files[0] == files[1]
     assert read_recording(tmp_path / "a" / "r.mcap").complete
+
+
+def test_the_cli_runs_opencv_on_one_thread_unless_the_user_says_otherwise(monkeypatch, capsys):
+    """OpenCV's worker pool costs the simulation more than it gives a frame (docs/loop.md);
+    the writer process inherits the setting; a user's own setting stands."""
+    import os
+
+    monkeypatch.delenv("OPENCV_FOR_THREADS_NUM", raising=False)
+    assert run_cli(["--version"], capsys)[0] == 0
+    assert os.environ["OPENCV_FOR_THREADS_NUM"] == "1"
+    monkeypatch.setenv("OPENCV_FOR_THREADS_NUM", "4")
+    assert run_cli(["--version"], capsys)[0] == 0
+    assert os.environ["OPENCV_FOR_THREADS_NUM"] == "4"
