@@ -344,3 +344,27 @@ def test_a_held_exchange_hands_its_signal_to_the_handler_before_it():
         done.append("sent whole")
     assert done == ["sent", "ending went on", "sent whole"]
     assert signals.reason() == "interrupted (SIGTERM)"
+
+
+message_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.text(max_size=6)
+    | st.floats(allow_nan=True, allow_infinity=True) | st.builds(np.float64, st.floats()),
+    lambda inner: st.lists(inner, max_size=4)
+    | st.dictionaries(st.text(max_size=4) | st.integers(-5, 5), inner, max_size=4),
+    max_leaves=12)
+
+
+@HYPOTHESIS
+@given(payload=message_values)
+def test_a_messages_json_is_the_json_modules_in_value_and_in_what_it_refuses(payload):
+    """The writer's orjson encoding refuses what ``json.dumps(allow_nan=False)`` refuses
+    (a NaN, an infinity) with the same error, and writes the same values otherwise."""
+    from hgtool.log.writer import to_json
+
+    try:
+        expected = json.loads(json.dumps(payload, allow_nan=False))
+    except (ValueError, TypeError) as exc:
+        with pytest.raises(type(exc)):
+            to_json(payload)
+        return
+    assert json.loads(to_json(payload)) == expected

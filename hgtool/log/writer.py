@@ -27,6 +27,7 @@ from typing import Any, Protocol
 
 import cv2
 import numpy as np
+import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
 
 from hgtool.errors import RunFault
@@ -182,13 +183,26 @@ def encode(t_ns: int, payload: Encodable) -> bytes:
             raise ValueError("JPEG encoding failed")
         # the JSON of {timestamp, frame_id, data, format}, built around the base64 text (which
         # needs no escaping) rather than scanned again by json.dumps: 15 µs a frame
-        head = json.dumps({"timestamp": stamp(t_ns), "frame_id": payload.frame_id},
-                          separators=(",", ":"))
-        return b"".join((head[:-1].encode(), b',"data":"', base64.b64encode(jpeg.tobytes()),
+        head = to_json({"timestamp": stamp(t_ns), "frame_id": payload.frame_id})
+        return b"".join((head[:-1], b',"data":"', base64.b64encode(jpeg.tobytes()),
                          b'","format":"jpeg"}'))
     if callable(payload):
         payload = payload()
-    return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+    return to_json(payload)
+
+
+def to_json(payload: Any) -> bytes:
+    """A message's JSON: orjson's (a tenth of the json module's time), with the json
+    module's rules: a NaN or an infinity is a ValueError, not the null orjson writes for
+    it, and what orjson cannot take (an int over 64 bits, a float subclass) is the json
+    module's to write or refuse."""
+    try:
+        data = orjson.dumps(payload, option=orjson.OPT_NON_STR_KEYS)
+    except orjson.JSONEncodeError:
+        return json.dumps(payload, separators=(",", ":"), allow_nan=False).encode()
+    if b"null" in data:  # a None, or a number json refuses: it says which (ValueError)
+        json.dumps(payload, allow_nan=False)
+    return data
 
 
 class McapLog:
