@@ -276,9 +276,21 @@ def test_json_is_valid_json_with_null_for_non_finite(capsys):
 
 
 def hgtool(*args: str, cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "hgtool", *args], cwd=cwd,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    # with faulthandler: a run that hangs can be made to say where (``ended``)
+    return subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "hgtool", *args],
+                            cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
+
+
+def ended(p: subprocess.Popen, timeout: float = 20) -> str:
+    """The run's stderr once it has ended; if it has not within ``timeout``, the test fails
+    with every thread's stack (SIGABRT makes faulthandler print them)."""
+    try:
+        return p.communicate(timeout=timeout)[1]
+    except subprocess.TimeoutExpired:
+        p.send_signal(signal.SIGABRT)
+        err = p.communicate(timeout=10)[1]
+        pytest.fail(f"still running {timeout:.0f} s after the signal; its threads:\n{err[-6000:]}")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -291,7 +303,7 @@ def test_a_signal_ends_record_safely_with_a_complete_file(tmp_path, sig):
         time.sleep(0.05)
     time.sleep(1.0)  # well into the first trial
     p.send_signal(sig)
-    _, err = p.communicate(timeout=20)
+    err = ended(p)
     assert p.returncode == 1, err
     name = "SIGTERM" if sig == signal.SIGTERM else "Ctrl-C"
     assert err.strip().splitlines()[-1].startswith(f"hgtool: error: interrupted ({name})")
@@ -305,7 +317,7 @@ def test_a_signal_before_anything_started_says_so(tmp_path):
     p = hgtool("record", "--sim", "--realtime", "--trials", "3", "--out", "r.mcap", cwd=tmp_path)
     time.sleep(0.05)  # still importing
     p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=20)
+    err = ended(p)
     assert p.returncode in (1, 130, -signal.SIGTERM), err
     if p.returncode == 130:
         assert err.strip().splitlines()[-1] == "hgtool: interrupted (SIGTERM)"
