@@ -182,7 +182,7 @@ def encode(t_ns: int, payload: Encodable) -> bytes:
         if not ok:
             raise ValueError("JPEG encoding failed")
         # the JSON of {timestamp, frame_id, data, format}, built around the base64 text (which
-        # needs no escaping) rather than scanned again by json.dumps: 15 µs a frame
+        # needs no escaping) rather than scanned again by the JSON encoder
         head = to_json({"timestamp": stamp(t_ns), "frame_id": payload.frame_id})
         return b"".join((head[:-1], b',"data":"', base64.b64encode(jpeg.tobytes()),
                          b'","format":"jpeg"}'))
