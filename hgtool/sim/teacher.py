@@ -78,18 +78,12 @@ class PersonTeacher:
             ix, iy = ix + self.push * float(force[0]), iy + self.push * float(force[1])
         return JoystickState(x=max(-1.0, min(1.0, ix)), y=max(-1.0, min(1.0, iy)))
 
-    def answer(self, q: np.ndarray, offset_px: np.ndarray, force: np.ndarray | None) -> np.ndarray:
-        """The person's next command from pose ``q`` seeing the object at ``offset_px``
-        (px, u right, v down) and feeling ``force``: q moved as the mapping moves it."""
-        stick = self.stick(offset_px, force)
-        if stick.x == 0.0 and stick.y == 0.0:
-            return np.asarray(q, dtype=float)  # let go: the arm stays where it is
-        return q + self.mapping.move(q, stick, self.dt, self.height)
-
     def answers(self, theta: np.ndarray, obj: np.ndarray,
                 forces: np.ndarray | None = None) -> np.ndarray:
-        """:meth:`answer` for every state of a path at once: poses ``theta`` (T, 5), the
-        object seen at ``obj`` (T, 2), the forces felt (T, 2, or None); (T, 5)."""
+        """The person's next command at every state of a path: from poses ``theta`` (T, 5),
+        seeing the object at ``obj`` (T, 2, px, u right, v down) and feeling ``forces``
+        (T, 2, or None), each pose moved as the mapping moves it by :meth:`stick`, or kept
+        where the person lets go; (T, 5)."""
         theta = np.asarray(theta, dtype=float)
         sticks = self.sticks(obj, forces)
         if not len(theta):
