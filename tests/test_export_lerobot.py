@@ -119,3 +119,52 @@ def test_the_encoder_leaves_the_threads_scheduling_as_it_was(recording, tmp_path
                            capsys)
     assert code == 0, err
     assert (os.sched_getscheduler(0), os.sched_getparam(0)) == before
+
+
+def test_the_image_statistics_are_those_of_every_pixel_of_every_frame():
+    """From per-channel histograms: the same min, max, mean and std (RGB, 0..1) as numpy's
+    over all the frames' pixels at once, with no frame left out."""
+    import numpy as np
+
+    from hgtool.export.lerobot import ChannelHistogram
+
+    rng = np.random.default_rng(3)
+    frames = [rng.integers(lo, 256, (24, 32, 3), dtype=np.uint8) for lo in (0, 40, 90, 7, 200)]
+    hist = ChannelHistogram()
+    for f in frames:
+        hist.add(f)
+    stats = hist.stats()
+    rgb = np.stack([f[..., ::-1] for f in frames]).reshape(-1, 3) / 255.0
+    for key, want in (("min", rgb.min(0)), ("max", rgb.max(0)), ("mean", rgb.mean(0)),
+                      ("std", rgb.std(0))):
+        got = np.array(stats[key]).reshape(3)
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-15), key
+    assert stats["count"] == [len(frames)]
+
+
+def test_a_frame_that_is_no_jpeg_is_named_and_nothing_is_left(recording, tmp_path, monkeypatch):
+    from hgtool.errors import BadInput
+    from hgtool.export import lerobot
+
+    monkeypatch.setattr(lerobot, "_jpeg", lambda m, where: b"\xff\xd8 not a jpeg")
+    with pytest.raises(BadInput, match=r"r\.mcap: trial 0: a /camera/image message is not a JPEG"):
+        lerobot.export([recording], tmp_path / "ds")
+    assert list(tmp_path.iterdir()) == []  # neither the dataset nor its private folder
+
+
+def test_frames_of_another_size_are_refused_by_episode():
+    import cv2
+    import numpy as np
+
+    from hgtool.errors import BadInput
+    from hgtool.export.lerobot import ChannelHistogram, Episode, _frames
+
+    def jpeg(w, h):
+        return cv2.imencode(".jpg", np.full((h, w, 3), 128, np.uint8))[1].tobytes()
+
+    small = jpeg(32, 24)
+    episodes = [Episode("a.mcap", 0, [small, small]), Episode("b.mcap", 4, [jpeg(64, 48)])]
+    frames = _frames(episodes, (24, 32, 3), ChannelHistogram())
+    assert [f.shape for f in (next(frames), next(frames))] == [(24, 32, 3)] * 2
+    with pytest.raises(BadInput, match=r"b\.mcap: trial 4: a frame of 64×48 px, the first of 32×24"):
+        next(frames)

@@ -30,7 +30,7 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,6 +47,7 @@ from hgtool.rig_file import rig_in_metadata
 
 CODEBASE_VERSION = "v3.0"
 VIDEO_KEY = "observation.images.wrist"
+GOP, CRF, PRESET = 2, 30, 12  # the video's encoding: LeRobot's defaults for SVT-AV1
 JOINTS = ("j1", "j2", "j3", "j4", "j5", "gripper")
 DEFAULT_TASK = "Centre the coloured object in the wrist camera's view."
 TOPICS = ("/trial", "/camera/image", "/arm/state", "/arm/command", "/guidance/force",
@@ -64,17 +65,22 @@ VECTORS = {  # feature → names of its values
 class Episode:
     source: str
     trial: int
-    frames: list[np.ndarray] = field(default_factory=list)  # BGR
+    # the frames as recorded (JPEG): decoded one at a time as the video is written, so that
+    # an export holds a fortieth of the decoded frames' memory (2.5 GB for 100 trials)
+    jpegs: list[bytes] = field(default_factory=list)
     values: dict[str, list[list[float]]] = field(default_factory=dict)
     filled: int = 0  # dropped frames filled with the previous one
 
+    def where(self) -> str:
+        return f"{self.source}: trial {self.trial}"
 
-def _jpeg(m: Message) -> np.ndarray:
-    image = cv2.imdecode(np.frombuffer(base64.b64decode(m.data["data"]), np.uint8),
-                         cv2.IMREAD_COLOR)
-    if image is None:
-        raise BadInput("a /camera/image message is not a JPEG")
-    return image
+
+def _jpeg(m: Message, where: str) -> bytes:
+    """The JPEG a /camera/image message holds."""
+    try:
+        return base64.b64decode(m.data["data"], validate=True)
+    except (KeyError, TypeError, ValueError):  # binascii.Error is a ValueError
+        raise BadInput(f"{where}: a /camera/image message holds no base64 'data'") from None
 
 
 def _row(at: int, by_time: dict[str, dict[int, Message]]) -> dict[str, list[float]] | None:
@@ -117,17 +123,17 @@ def episodes_of(rec: Recording, include_failed: bool) -> list[Episode]:
             if row is None:
                 continue
             s = seq.get(m.log_time)
-            if last_seq is not None and s is not None and s > last_seq + 1 and ep.frames:
+            if last_seq is not None and s is not None and s > last_seq + 1 and ep.jpegs:
                 for _ in range(s - last_seq - 1):  # dropped: hold the previous frame
-                    ep.frames.append(ep.frames[-1])
+                    ep.jpegs.append(ep.jpegs[-1])
                     for series in ep.values.values():
                         series.append(series[-1])
                     ep.filled += 1
-            ep.frames.append(_jpeg(m))
+            ep.jpegs.append(_jpeg(m, ep.where()))
             for key, value in row.items():
                 ep.values.setdefault(key, []).append(value)
             last_seq = s if s is not None else last_seq
-        if ep.frames:
+        if ep.jpegs:
             out.append(ep)
     return out
 
@@ -138,12 +144,60 @@ def _stats(values: np.ndarray) -> dict[str, list[float]]:
             "count": [len(values)]}
 
 
-def _image_stats(frames: Sequence[np.ndarray]) -> dict[str, Any]:
-    """Per-channel statistics of the RGB frames scaled to 0..1, shaped (3, 1, 1) as LeRobot's."""
-    sample = np.stack([f[..., ::-1] for f in frames[:: max(1, len(frames) // 200)]])
-    px = sample.reshape(-1, 3).astype(np.float64) / 255.0
-    s = _stats(px)
-    return {k: ([[[x]] for x in v] if k != "count" else [len(sample)]) for k, v in s.items()}
+class ChannelHistogram:
+    """Per-channel statistics of frames, from how often each of the 256 levels occurs in
+    each channel: exact, whatever the number of frames, at a few tens of µs a frame
+    (stacking sampled frames as floats took 16 s and 2 GB for 100 trials)."""
+
+    def __init__(self) -> None:
+        self.counts = np.zeros((3, 256), np.int64)  # R, G, B
+        self.frames = 0
+
+    def add(self, bgr: np.ndarray) -> None:
+        for c in range(3):
+            hist = cv2.calcHist([bgr], [2 - c], None, [256], [0, 256])  # exact below 2²⁴ px
+            self.counts[c] += hist.ravel().astype(np.int64)
+        self.frames += 1
+
+    def stats(self) -> dict[str, Any]:
+        """min, max, mean and std (over every pixel, the levels scaled to 0..1) per RGB
+        channel, shaped (3, 1, 1) as LeRobot's, and the frames' count."""
+        levels = np.arange(256) / 255.0
+        n = self.counts.sum(axis=1)
+        mean = self.counts @ levels / n
+        var = (self.counts * (levels[None, :] - mean[:, None]) ** 2).sum(axis=1) / n
+        present = [np.flatnonzero(row) for row in self.counts]
+        per_channel = {"min": [levels[p[0]] for p in present],
+                       "max": [levels[p[-1]] for p in present],
+                       "mean": mean.tolist(), "std": np.sqrt(var).tolist()}
+        return {**{k: [[[float(x)]] for x in v] for k, v in per_channel.items()},
+                "count": [self.frames]}
+
+
+def _decoded(jpeg: bytes, where: str) -> np.ndarray:
+    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise BadInput(f"{where}: a /camera/image message is not a JPEG")
+    return image
+
+
+def _frames(episodes: Sequence[Episode], shape: tuple[int, ...],
+            stats: ChannelHistogram) -> Iterator[np.ndarray]:
+    """Every episode's frames in order, decoded (BGR), each counted into ``stats``."""
+    last: tuple[bytes, np.ndarray] | None = None
+    for ep in episodes:
+        for jpeg in ep.jpegs:
+            if last is not None and last[0] is jpeg:  # a dropped frame filled: the same one
+                image = last[1]
+            else:
+                image = _decoded(jpeg, ep.where())
+                if image.shape != shape:
+                    raise BadInput(f"{ep.where()}: a frame of {image.shape[1]}×"
+                                   f"{image.shape[0]} px, the first of {shape[1]}×{shape[0]}: "
+                                   "one dataset has one frame size")
+                last = (jpeg, image)
+            stats.add(image)
+            yield image
 
 
 @contextlib.contextmanager
@@ -163,26 +217,34 @@ def _scheduling_kept() -> Iterator[None]:
             os.sched_setscheduler(0, policy, param)
 
 
-def _write_video(path: Path, frames: Sequence[np.ndarray], fps: int) -> dict[str, Any]:
+def _write_video(path: Path, frames: Iterable[np.ndarray], size: tuple[int, int],
+                 fps: int) -> dict[str, Any]:
+    """The frames (BGR, ``size`` = (w, h)) as LeRobot's AV1 video; its ``info``."""
     os.environ.setdefault("SVT_LOG", "1")  # the encoder's banner is not for the operator
     import av
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    h, w = frames[0].shape[:2]
+    w, h = size
     with _scheduling_kept(), av.open(str(path), "w") as container:
         stream = container.add_stream("libsvtav1", rate=fps)
         stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
-        stream.options = {"crf": "30"}
-        stream.codec_context.gop_size = 2  # LeRobot's choice: seeking lands near any frame
+        # LeRobot's own defaults (its VideoEncoderConfig): the fastest preset (PyAV's
+        # default, 8, made an export of 100 trials 1.6× as long for a 2.6 % smaller video),
+        # and a key frame every 2 frames, so that a seek lands near any frame
+        stream.options = {"crf": str(CRF), "preset": str(PRESET)}
+        stream.codec_context.gop_size = GOP
         for image in frames:
-            frame = av.VideoFrame.from_ndarray(image[..., ::-1].copy(), format="rgb24")
+            # cvtColor: a 40th of the time of numpy's copy of the reversed channels
+            rgb = np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), dtype=np.uint8)
+            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
             for packet in stream.encode(frame):
                 container.mux(packet)
         for packet in stream.encode():
             container.mux(packet)
     return {"video.height": h, "video.width": w, "video.codec": "av1",
             "video.pix_fmt": "yuv420p", "video.is_depth_map": False, "video.fps": fps,
-            "video.channels": 3, "has_audio": False}
+            "video.channels": 3, "has_audio": False,
+            "video.g": GOP, "video.crf": CRF, "video.preset": PRESET, "video.fast_decode": 0}
 
 
 def _parquet(path: Path, columns: dict[str, Any], schema_metadata: dict[str, str] | None = None) -> None:
@@ -259,9 +321,12 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
            task: str) -> dict[str, Any]:
     import pyarrow as pa
 
-    frames = [f for ep in episodes for f in ep.frames]
-    video = _write_video(root / "videos" / VIDEO_KEY / "chunk-000" / "file-000.mp4", frames, fps)
-    lengths = [len(ep.frames) for ep in episodes]
+    first = _decoded(episodes[0].jpegs[0], episodes[0].where())
+    h, w = first.shape[:2]
+    image_stats = ChannelHistogram()
+    video = _write_video(root / "videos" / VIDEO_KEY / "chunk-000" / "file-000.mp4",
+                         _frames(episodes, first.shape, image_stats), (w, h), fps)
+    lengths = [len(ep.jpegs) for ep in episodes]
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
     n = int(sum(lengths))
     columns: dict[str, Any] = {}
@@ -297,12 +362,11 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
     })
     stats: dict[str, Any] = {key: _stats(np.array([v for ep in episodes for v in ep.values[key]]))
                              for key in VECTORS}
-    stats[VIDEO_KEY] = _image_stats(frames)
+    stats[VIDEO_KEY] = image_stats.stats()
     for key, arr in (("timestamp", frame_index / fps), ("frame_index", frame_index),
                      ("index", np.arange(n))):
         stats[key] = _stats(np.asarray(arr, dtype=float)[:, None])
     (root / "meta" / "stats.json").write_text(json.dumps(stats, indent=2))
-    h, w = frames[0].shape[:2]
     features: dict[str, Any] = {
         VIDEO_KEY: {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channels"],
                     "info": video}}
