@@ -250,13 +250,17 @@ def print_replay(result: ReplayResult) -> None:
         err.print(f"replay (live, grasp): {result.out}: the model {lift_line(j)}",
                   markup=False, highlight=False)
         return
-    t = Table(title=f"replay ({j['mode']}, {j['controller']}): {result.out}", title_justify="left")
-    for col in ("", "held", "time to centre (ms)", "steps", "final error (mm)",
-                "final error (% of path)"):
+    t = Table(title=f"replay ({j['mode']}, {j['controller']})"
+              + (f": {result.out}" if result.out else ""), title_justify="left")
+    # a demonstration's start has an end to compare with; a new place has none
+    ends = any(not math.isnan(r.final_mm) for r in result.trials)
+    for col in ("", "held", "time to centre (ms)", "steps",
+                *(("final error (mm)", "final error (% of path)") if ends else ())):
         t.add_column(col, justify="right")
     for r in result.trials:
         t.add_row(r.label, "yes" if r.centered else ("reached" if r.reached else "no"),
-                  _f(r.time_ms, 0), str(r.steps), _f(r.final_mm), _f(r.final_pct))
+                  _f(r.time_ms, 0), str(r.steps),
+                  *((_f(r.final_mm), _f(r.final_pct)) if ends else ()))
     err.print(t)
     lines = _side_by_side(j, "visual servo", _outcome)
     if "final_error_mm" in j:

@@ -357,3 +357,18 @@ def test_a_model_is_refused_on_an_arm_it_did_not_learn_on(model_and_recording, c
     code, _, err = run_cli(["replay", str(model), "--dry-run", "--config", str(so101),
                             "--places", "1"], capsys)
     assert code == 2 and "arm's geometry" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("taught", [True, False])
+def test_the_table_shows_final_errors_only_where_there_is_an_end_to_compare(taught, capsys):
+    """A recorded trial has the person's end to measure the model's against; a new place
+    has none, and its table has no columns of dashes."""
+    from hgtool import ui
+    from hgtool.replay import ReplayResult, ReplayTrial
+
+    trials = [ReplayTrial("trial 0" if taught else "place 0.300, 0.010", True, 900.0, 40,
+                          *((12.5, 4.2) if taught else ()))]
+    ui.print_replay(ReplayResult("dry-run", None, trials))
+    err = capsys.readouterr().err
+    assert ("final error" in err) == taught and ("12.50 │" in err) == taught
+    assert "None" not in err  # a run kept in memory has no file to name
