@@ -2,7 +2,12 @@
 
 import json
 import logging
+import multiprocessing
+import os
 import pickle
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -462,3 +467,34 @@ def test_bench_learning_measures_what_guidance_teaches(capsys):
     assert set(data["baseline"]) == {"success_rate", "reached_rate", "time_to_center_ms"}
     code, _, err = run_cli(["bench", "learning", "--guidance-effect"], capsys)
     assert code == 2 and "--sim N" in err
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc")
+                    or "forkserver" not in multiprocessing.get_all_start_methods(),
+                    reason="a fork server, seen through /proc")
+def test_the_fork_server_ends_with_the_process_that_started_it():
+    """Left to itself the fork server outlives its owner by the 0.8 s it takes to finalize
+    torch, holding the owner's stdout open: a pipe's reader waited for it."""
+    script = ("from hgtool.learn.workers import Workers\n"
+              "import multiprocessing.forkserver as fs, os\n"
+              "with Workers(1) as w:\n"
+              "    assert w.submit(os.getpid).result() != os.getpid()\n"
+              "print(fs._forkserver._forkserver_pid, flush=True)\n")
+    # the owner's end, not its pipe's: that closes only when the server has let go of it
+    with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                          text=True) as owner:
+        assert owner.stdout is not None
+        pid = int(owner.stdout.readline())
+        assert owner.wait(timeout=120) == 0
+        gone_by = time.monotonic() + 0.4  # well before it would have ended by itself
+
+        def alive() -> bool:
+            try:
+                with open(f"/proc/{pid}/stat") as f:
+                    return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+            except FileNotFoundError:
+                return False
+
+        while alive() and time.monotonic() < gone_by:
+            time.sleep(0.01)
+        assert not alive()

@@ -13,6 +13,7 @@ and its figures are the same bytes whichever way they ran.
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
 import multiprocessing.forkserver
 import os
@@ -59,6 +60,21 @@ def _ready() -> None:
     pass
 
 
+def _end_fork_server(owner: int) -> None:
+    """At this process's exit, end the fork server at once. Left to see the exit on its own,
+    it finalizes an interpreter that holds torch (0.8 s of CPU) with this process's stdout
+    and stderr still open: a pipe's reader (``hgtool train … | tee``) waited for it. It
+    holds nothing to save, and no job runs by then (leaving ``with`` waits for them)."""
+    pid = getattr(multiprocessing.forkserver._forkserver, "_forkserver_pid", None)
+    if pid is None or os.getpid() != owner:  # none, or this is a child forked from its owner
+        return
+    try:
+        if os.waitpid(pid, os.WNOHANG) == (0, 0):  # still this process's running child
+            os.kill(pid, signal.SIGKILL)
+    except OSError:  # gone already (and reaped): its number may be another process's now
+        pass
+
+
 def auto_count(recorded_bytes: int) -> int:
     """How many workers ``--workers auto`` starts for recordings of that size: one per core,
     two at most (the jobs come in pairs), none for small ones or on one core."""
@@ -79,6 +95,8 @@ class Workers:
                 # the server's imports run beside the reading; the workers are forked from
                 # it as the first jobs come (asking for them now would wait for its imports)
                 multiprocessing.forkserver.ensure_running()
+                atexit.unregister(_end_fork_server)  # once, however many pools came
+                atexit.register(_end_fork_server, os.getpid())
             else:
                 for _ in range(count):  # start them all now: their imports overlap the reading
                     self._pool.submit(_ready)
