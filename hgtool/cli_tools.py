@@ -68,9 +68,9 @@ def export_lerobot(
     from hgtool.export.lerobot import DEFAULT_TASK
     from hgtool.export.lerobot import export as to_lerobot
 
-    with err.status("exporting"):
+    with err.status("exporting") as status:
         result = to_lerobot(recordings, root, repo_id=repo_id, task=task or DEFAULT_TASK,
-                            include_failed=include_failed)
+                            include_failed=include_failed, progress=status.update)
     err.print(f"{result['root']}: {result['episodes']} episodes, {result['frames']} frames at "
               f"{result['fps']} fps ({result['filled_frames']} dropped frames filled)")
     if as_json:

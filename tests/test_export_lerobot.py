@@ -88,8 +88,10 @@ def test_dropped_frames_are_filled_so_timestamps_stay_capture_times(tmp_path, mo
     monkeypatch.setattr(SimCamera, "read", stalling)
     rec = tmp_path / "r.mcap"
     Session(Rig(), RecordOptions(out=rec, trials=1, seed=5, command="test", view=False)).run()
-    result = export([rec], tmp_path / "ds")
+    said: list[str] = []
+    result = export([rec], tmp_path / "ds", progress=said.append)
     assert result["filled_frames"] == 5
+    assert said == [f"reading {rec}", f"encoding the video: frame 0 of {result['frames']:,}"]
     from hgtool.log.reader import read_recording
 
     r = read_recording(rec, topics=["/trial", "/loop/timing"])
@@ -126,7 +128,7 @@ def test_the_image_statistics_are_those_of_every_pixel_of_every_frame():
     over all the frames' pixels at once, with no frame left out."""
     import numpy as np
 
-    from hgtool.export.lerobot import ChannelHistogram
+    from hgtool.export.image_stats import ChannelHistogram
 
     rng = np.random.default_rng(3)
     frames = [rng.integers(lo, 256, (24, 32, 3), dtype=np.uint8) for lo in (0, 40, 90, 7, 200)]
@@ -157,7 +159,8 @@ def test_frames_of_another_size_are_refused_by_episode():
     import numpy as np
 
     from hgtool.errors import BadInput
-    from hgtool.export.lerobot import ChannelHistogram, Episode, _frames
+    from hgtool.export.image_stats import ChannelHistogram
+    from hgtool.export.lerobot import Episode, _frames
 
     def jpeg(w, h):
         return cv2.imencode(".jpg", np.full((h, w, 3), 128, np.uint8))[1].tobytes()

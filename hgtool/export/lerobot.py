@@ -30,7 +30,7 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +40,7 @@ import numpy as np
 
 from hgtool import __version__
 from hgtool.errors import BadInput
+from hgtool.export.image_stats import ChannelHistogram
 from hgtool.learn.dataset import find_recordings
 from hgtool.log.reader import Message, Recording, read_recording
 from hgtool.rig import Rig
@@ -144,36 +145,6 @@ def _stats(values: np.ndarray) -> dict[str, list[float]]:
             "count": [len(values)]}
 
 
-class ChannelHistogram:
-    """Per-channel statistics of frames, from how often each of the 256 levels occurs in
-    each channel: exact, whatever the number of frames, at a few tens of µs a frame
-    (stacking sampled frames as floats took 16 s and 2 GB for 100 trials)."""
-
-    def __init__(self) -> None:
-        self.counts = np.zeros((3, 256), np.int64)  # R, G, B
-        self.frames = 0
-
-    def add(self, bgr: np.ndarray) -> None:
-        for c in range(3):
-            hist = cv2.calcHist([bgr], [2 - c], None, [256], [0, 256])  # exact below 2²⁴ px
-            self.counts[c] += hist.ravel().astype(np.int64)
-        self.frames += 1
-
-    def stats(self) -> dict[str, Any]:
-        """min, max, mean and std (over every pixel, the levels scaled to 0..1) per RGB
-        channel, shaped (3, 1, 1) as LeRobot's, and the frames' count."""
-        levels = np.arange(256) / 255.0
-        n = self.counts.sum(axis=1)
-        mean = self.counts @ levels / n
-        var = (self.counts * (levels[None, :] - mean[:, None]) ** 2).sum(axis=1) / n
-        present = [np.flatnonzero(row) for row in self.counts]
-        per_channel = {"min": [levels[p[0]] for p in present],
-                       "max": [levels[p[-1]] for p in present],
-                       "mean": mean.tolist(), "std": np.sqrt(var).tolist()}
-        return {**{k: [[[float(x)]] for x in v] for k, v in per_channel.items()},
-                "count": [self.frames]}
-
-
 def _decoded(jpeg: bytes, where: str) -> np.ndarray:
     image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
@@ -181,11 +152,15 @@ def _decoded(jpeg: bytes, where: str) -> np.ndarray:
     return image
 
 
-def _frames(episodes: Sequence[Episode], shape: tuple[int, ...],
-            stats: ChannelHistogram) -> Iterator[np.ndarray]:
+def _frames(episodes: Sequence[Episode], shape: tuple[int, ...], stats: ChannelHistogram,
+            progress: Callable[[str], None] | None = None) -> Iterator[np.ndarray]:
     """Every episode's frames in order, decoded (BGR), each counted into ``stats``."""
     last: tuple[bytes, np.ndarray] | None = None
+    total, done = sum(len(ep.jpegs) for ep in episodes), 0
     for ep in episodes:
+        if progress is not None:
+            progress(f"encoding the video: frame {done:,} of {total:,}")
+        done += len(ep.jpegs)
         for jpeg in ep.jpegs:
             if last is not None and last[0] is jpeg:  # a dropped frame filled: the same one
                 image = last[1]
@@ -276,9 +251,11 @@ def _tasks_table(root: Path, tasks: list[str]) -> None:
 
 
 def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/demonstrations",
-           task: str = DEFAULT_TASK, include_failed: bool = False) -> dict[str, Any]:
+           task: str = DEFAULT_TASK, include_failed: bool = False,
+           progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Write the recordings' trials as a LeRobotDataset v3.0 at ``root`` (which must not
     exist); returns what was written (episodes, frames, filled frames, the folder).
+    ``progress`` is told what is being done (a line of text) as it goes.
 
     Raises:
         BadInput: ``root`` exists, a recording is unreadable, or no trial qualifies.
@@ -295,6 +272,8 @@ def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/de
     episodes: list[Episode] = []
     fps: int | None = None
     for path in find_recordings(paths):
+        if progress is not None:
+            progress(f"reading {path}")
         rec = read_recording(path, topics=TOPICS)
         rate = _camera_fps(rec)
         if fps is not None and rate != fps:
@@ -309,7 +288,7 @@ def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/de
     # failure halfway leaves nothing, and nothing that appears meanwhile is replaced
     final, root = root, Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
     try:
-        result = _write(root, episodes, fps, repo_id, task)
+        result = _write(root, episodes, fps, repo_id, task, progress)
         os.rename(root, final)
     except BaseException:
         shutil.rmtree(root, ignore_errors=True)
@@ -317,15 +296,15 @@ def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/de
     return {**result, "root": str(final)}
 
 
-def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
-           task: str) -> dict[str, Any]:
+def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str, task: str,
+           progress: Callable[[str], None] | None) -> dict[str, Any]:
     import pyarrow as pa
 
     first = _decoded(episodes[0].jpegs[0], episodes[0].where())
     h, w = first.shape[:2]
     image_stats = ChannelHistogram()
     video = _write_video(root / "videos" / VIDEO_KEY / "chunk-000" / "file-000.mp4",
-                         _frames(episodes, first.shape, image_stats), (w, h), fps)
+                         _frames(episodes, first.shape, image_stats, progress), (w, h), fps)
     lengths = [len(ep.jpegs) for ep in episodes]
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
     n = int(sum(lengths))
