@@ -39,3 +39,15 @@ class JoystickFault(DeviceFault):
 
 class DiskFault(DeviceFault):
     """The recording's disk: full, a file-size limit, a failed write."""
+
+
+def portable(exc: BaseException) -> BaseException:
+    """``exc``, or what it says as a RunFault if it cannot cross to another process
+    (pickled there and back: the writer's and the replay peers' errors reach the caller)."""
+    import pickle
+
+    try:
+        pickle.loads(pickle.dumps(exc))
+        return exc
+    except Exception:
+        return RunFault(f"{type(exc).__name__}: {exc}")

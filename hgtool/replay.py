@@ -12,6 +12,7 @@ plotted and compared like a recording.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import shlex
 import sys
@@ -33,6 +34,7 @@ from hgtool.log.memory import MemoryLog
 from hgtool.log.reader import Recording, read_recording
 from hgtool.log.series import trial_truth
 from hgtool.policy_controller import PolicyController, ReplayPresenter
+from hgtool.replay_peers import PeerRuns, Peers
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import Hooks, RecordOptions, RecordResult, Session
 from hgtool.trials import Judgement, judge, resolve_places
@@ -333,7 +335,13 @@ def dry_run(policy: Policy | None, rig: Rig, out: Path, *, recording: Path | Non
         raise BadInput("replay: the model drives: give a model file")
     drive = policy_controller(policy, rig, obj) if policy is not None and controller == "model" \
         else visual_servo(rig)
-    trials, fault = replay_at(rig, spots, lengths, out, drive, seed, taught)
+    new = recording is None and place is None  # new places (20 unless --places says)
+    # at new places the person and the visual servo run there too, on the other core
+    with Peers(PeerRuns(rig, spots, lengths[0], seed, baseline and controller == "model",
+                        "replay: at the same places")) if new and lengths \
+            else contextlib.nullcontext() as peers:
+        trials, fault = replay_at(rig, spots, lengths, out, drive, seed, taught)
+        compared = peers.result() if peers is not None and fault is None else None
     mode = "open-loop" if open_loop else "dry-run"
     res = ReplayResult(mode, out, trials, controller=controller, fault=fault)
     if taught:  # what the person's own repeats and the arm's step allow
@@ -341,11 +349,8 @@ def dry_run(policy: Policy | None, rig: Rig, out: Path, *, recording: Path | Non
         if steps is None and recording is not None:  # as long as the person's: judged alike
             mine = judged(rig, recording)
             res.operator = Outcomes([mine[t.index] for t in taught if t.index in mine])
-    if recording is None and place is None:  # new places (20 unless --places says)
-        assert lengths is not None
-        command = "replay: at the same places"
-        res.operator = judged_at(rig, spots, lengths[0], seed, None, command)
-        if baseline and controller == "model":
-            res.baseline = judged_at(rig, spots, lengths[0], seed, visual_servo(rig), command)
+    if compared is not None:
+        res.operator, res.baseline = compared
+    if new:
         res.train_places = len(trained_places(policy)) if policy is not None else None
     return res

@@ -372,3 +372,50 @@ def test_the_table_shows_final_errors_only_where_there_is_an_end_to_compare(taug
     err = capsys.readouterr().err
     assert ("final error" in err) == taught and ("12.50 │" in err) == taught
     assert "None" not in err  # a run kept in memory has no file to name
+
+
+def _peer_runs():
+    from hgtool.replay_peers import PeerRuns
+
+    return PeerRuns(Rig(), [PlaceCfg(x_m=0.33, y_m=-0.02), PlaceCfg(x_m=0.3, y_m=0.03)], 45, 3,
+                    True, "test")
+
+
+def test_the_peers_judge_in_their_process_as_they_would_here():
+    from hgtool.replay_peers import Peers
+
+    runs = _peer_runs()
+    with Peers(runs) as peers:
+        there = peers.result()
+    assert there == runs.run()
+    assert len(there[0].judgements) == 2 and there[1] is not None
+
+
+def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
+    """What their runs raise is raised where the result is asked for (as a RunFault if it
+    cannot be pickled back); a process that ends with no answer is a RunFault too."""
+    import io
+    import pickle
+
+    from hgtool.replay_peers import PeerRuns, Peers, main
+
+    class Unpicklable(Exception):
+        def __reduce__(self):
+            raise TypeError("no")
+
+    for raised, expected in ((RunFault("the arm fell off"), "the arm fell off"),
+                             (Unpicklable("odd"), "Unpicklable: odd")):
+        def fail(self, exc=raised):
+            raise exc
+
+        monkeypatch.setattr(PeerRuns, "run", fail)
+        stdin = io.TextIOWrapper(io.BytesIO(pickle.dumps(_peer_runs())))
+        monkeypatch.setattr("sys.stdin", stdin)
+        main()
+        ok, exc = pickle.loads(capsysbinary.readouterr().out)
+        assert not ok and isinstance(exc, RunFault) and str(exc) == expected
+    peers = Peers(_peer_runs())
+    peers._proc.kill()
+    with pytest.raises(RunFault, match="ended with no result"):
+        peers.result()
+    peers.close()

@@ -39,7 +39,7 @@ from pathlib import Path
 from typing import Any
 
 from hgtool import signals
-from hgtool.errors import RunFault
+from hgtool.errors import RunFault, portable
 from hgtool.log.frame_ring import FrameRing, RingReader
 from hgtool.log.writer import Image, Item, McapLog
 
@@ -107,15 +107,6 @@ def _sendable(payload: Any) -> Any:
         return payload
     except Exception as exc:
         return _Raise(TypeError(f"it cannot be handed to the writer process ({exc})"))
-
-
-def _portable(exc: BaseException | None) -> BaseException | None:
-    """``exc``, or what it says as a RunFault if it cannot cross to the other process."""
-    try:
-        pickle.dumps(exc)
-        return exc
-    except Exception:
-        return RunFault(f"{type(exc).__name__}: {exc}")
 
 
 class ProcessLog:
@@ -301,6 +292,12 @@ class ProcessLog:
         self._frames.close()
 
 
+def _state(mcap: McapLog) -> tuple[BaseException | None, int, int]:
+    """What a drain's or the close's answer says: the writer's error, what it wrote."""
+    error = None if mcap.error is None else portable(mcap.error)
+    return error, mcap.written, mcap.bad_messages
+
+
 def _serve(conn: Connection) -> None:
     """The writer process: an McapLog, fed what the loop's process sends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the loop's to handle: it closes
@@ -313,7 +310,7 @@ def _serve(conn: Connection) -> None:
     try:
         mcap = McapLog(Path(path), metadata, blocking=True, flush_s=flush_s, disk=disk)
     except BaseException as exc:
-        conn.send(_portable(exc))
+        conn.send(portable(exc))
         return
     conn.send(True)
     ring: RingReader | None = None
@@ -341,11 +338,10 @@ def _serve(conn: Connection) -> None:
                 ring = RingReader(message[1], message[2])
             elif kind == "drain":
                 mcap.drain()
-                conn.send((_portable(mcap.error), mcap.written, mcap.bad_messages))
+                conn.send(_state(mcap))
             elif kind == "close":
                 mcap.close()
-                conn.send((_portable(mcap.error), mcap.written, mcap.bad_messages,
-                           mcap.encode_us, mcap.write_us))
+                conn.send((*_state(mcap), mcap.encode_us, mcap.write_us))
                 return
     finally:
         mcap.close()
