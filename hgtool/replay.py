@@ -34,7 +34,7 @@ from hgtool.log.memory import MemoryLog
 from hgtool.log.reader import Recording, read_recording
 from hgtool.log.series import trial_truth
 from hgtool.policy_controller import PolicyController, ReplayPresenter
-from hgtool.replay_peers import PeerRuns, Peers
+from hgtool.replay_peers import Peers
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import Hooks, RecordOptions, RecordResult, Session
 from hgtool.trials import Judgement, judge, resolve_places
@@ -227,6 +227,27 @@ def judged_at(rig: Rig, places: list[PlaceCfg], steps: int, seed: int,
     if result.fault:
         raise RunFault(f"{command}: {result.fault}")
     return Outcomes(list(judged(rig, memory.recording()).values()))
+
+
+@dataclass(frozen=True)
+class PeerRuns:
+    """What a replay at new places is compared with (run beside it: :mod:`hgtool.replay_peers`):
+    the simulated person and, with ``baseline``, the visual servo at ``spots``, ``steps``
+    frames each, from ``seed``; ``command`` names them in their faults."""
+
+    rig: Rig
+    spots: list[PlaceCfg]
+    steps: int
+    seed: int
+    baseline: bool
+    command: str
+
+    def run(self) -> tuple[Outcomes, Outcomes | None]:
+        """The person's judged runs, and the visual servo's (None without ``baseline``)."""
+        person = judged_at(self.rig, self.spots, self.steps, self.seed, None, self.command)
+        servo = judged_at(self.rig, self.spots, self.steps, self.seed, visual_servo(self.rig),
+                          self.command) if self.baseline else None
+        return person, servo
 
 
 def replay_at(rig: Rig, spots: list[PlaceCfg], lengths: list[int] | None, out: Path | None,

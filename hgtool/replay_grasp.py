@@ -30,7 +30,8 @@ from hgtool.replay import (
     run_at,
     trained_places,
 )
-from hgtool.rig import Rig
+from hgtool.replay_peers import Peers
+from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import Session
 from hgtool.trial_runner import TrialResult
 
@@ -121,6 +122,27 @@ def picking_model(policy: Policy, rig: Rig) -> ControllerFactory:
     return make
 
 
+@dataclass(frozen=True)
+class PeerPicks:
+    """What a grasp replay is compared with (run beside it: :mod:`hgtool.replay_peers`): the
+    simulated person's picks and, with ``baseline``, the grasp servo's at ``spots``, judged
+    by their results (nothing is kept)."""
+
+    rig: Rig
+    spots: list[PlaceCfg]
+    seconds: float
+    seed: int
+    baseline: bool
+
+    def run(self) -> tuple[Lifts, Lifts | None]:
+        person = picks(self.rig, self.spots, self.seconds, self.seed, None, Path("person.mcap"),
+                       "replay --task grasp: the person at the same places", MemoryLog(()))
+        servo = picks(self.rig, self.spots, self.seconds, self.seed, grasp_servo(self.rig),
+                      Path("baseline.mcap"), "replay --task grasp: the baseline at the same "
+                      "places", MemoryLog(())) if self.baseline else None
+        return person, servo
+
+
 def grasp_dry_run(policy: Policy | None, rig: Rig, out: Path, *, places: int = 20,
                   steps: int | None = None, seed: int = 0, controller: str = "model",
                   baseline: bool = True) -> GraspReplay:
@@ -133,17 +155,12 @@ def grasp_dry_run(policy: Policy | None, rig: Rig, out: Path, *, places: int = 2
     seconds = steps / rig.camera.fps if steps is not None else GRASP_SECONDS
     drive = picking_model(policy, rig) if policy is not None and controller == "model" \
         else grasp_servo(rig)
-    driven = picks(rig, spots, seconds, seed, drive, out, "replay --task grasp")
-    res = GraspReplay(out, controller, [(p.x_m, p.y_m, p.yaw_deg) for p in spots], driven,
-                      train_places=len(taken) if policy is not None else None)
-    # the person's and the baseline's runs are judged by their results: nothing to keep
-    res.operator = picks(rig, spots, seconds, seed, None, Path("person.mcap"),
-                         "replay --task grasp: the person at the same places", MemoryLog(()))
-    if baseline and controller == "model":
-        res.baseline = picks(rig, spots, seconds, seed, grasp_servo(rig), Path("baseline.mcap"),
-                             "replay --task grasp: the baseline at the same places",
-                             MemoryLog(()))
-    return res
+    # the person and the baseline pick at the same places, on the other core
+    with Peers(PeerPicks(rig, spots, seconds, seed, baseline and controller == "model")) as peers:
+        driven = picks(rig, spots, seconds, seed, drive, out, "replay --task grasp")
+        operator, servo = peers.result()
+    return GraspReplay(out, controller, [(p.x_m, p.y_m, p.yaw_deg) for p in spots], driven,
+                       operator, servo, train_places=len(taken) if policy is not None else None)
 
 
 def lift_line(j: dict[str, Any], prefix: str = "") -> str:

@@ -375,20 +375,27 @@ def test_the_table_shows_final_errors_only_where_there_is_an_end_to_compare(taug
 
 
 def _peer_runs():
-    from hgtool.replay_peers import PeerRuns
+    from hgtool.replay import PeerRuns
 
     return PeerRuns(Rig(), [PlaceCfg(x_m=0.33, y_m=-0.02), PlaceCfg(x_m=0.3, y_m=0.03)], 45, 3,
                     True, "test")
 
 
 def test_the_peers_judge_in_their_process_as_they_would_here():
+    from hgtool.replay_grasp import PeerPicks
     from hgtool.replay_peers import Peers
 
     runs = _peer_runs()
-    with Peers(runs) as peers:
-        there = peers.result()
-    assert there == runs.run()
+    from hgtool.rig import load_rig
+    from hgtool.rig_file import RIGS
+
+    so101 = load_rig(RIGS / "so101.toml")
+    picks = PeerPicks(so101, [so101.trials.places[0]], 12.0, 3, True)
+    with Peers(runs) as peers, Peers(picks) as picking:
+        there, picked = peers.result(), picking.result()
+    assert there == runs.run() and repr(picked) == repr(picks.run())  # repr: NaN ≠ NaN
     assert len(there[0].judgements) == 2 and there[1] is not None
+    assert picked[0].lifted == [True] and picked[1] is not None and picked[1].lifted == [True]
 
 
 def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
@@ -397,7 +404,8 @@ def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
     import io
     import pickle
 
-    from hgtool.replay_peers import PeerRuns, Peers, main
+    from hgtool.replay import PeerRuns
+    from hgtool.replay_peers import Peers, main
 
     class Unpicklable(Exception):
         def __reduce__(self):
