@@ -144,14 +144,21 @@ def test_the_image_statistics_are_those_of_every_pixel_of_every_frame():
     assert stats["count"] == [len(frames)]
 
 
-def test_a_frame_that_is_no_jpeg_is_named_and_nothing_is_left(recording, tmp_path, monkeypatch):
+@pytest.mark.parametrize("good", [0, 30])
+def test_a_frame_that_is_no_jpeg_is_named_and_nothing_is_left(recording, tmp_path, monkeypatch,
+                                                              capfd, good):
+    """The first frame, or one while the video is being encoded (which then ends without
+    an error of the encoder's own on stderr)."""
     from hgtool.errors import BadInput
     from hgtool.export import lerobot
 
-    monkeypatch.setattr(lerobot, "_jpeg", lambda m, where: b"\xff\xd8 not a jpeg")
+    real, n = lerobot._jpeg, iter(range(10**6))
+    monkeypatch.setattr(lerobot, "_jpeg", lambda m, where: real(m, where) if next(n) < good
+                        else b"\xff\xd8 not a jpeg")
     with pytest.raises(BadInput, match=r"r\.mcap: trial 0: a /camera/image message is not a JPEG"):
         lerobot.export([recording], tmp_path / "ds")
     assert list(tmp_path.iterdir()) == []  # neither the dataset nor its private folder
+    assert "Svt" not in capfd.readouterr().err
 
 
 def test_frames_of_another_size_are_refused_by_episode():
@@ -171,3 +178,18 @@ def test_frames_of_another_size_are_refused_by_episode():
     assert [f.shape for f in (next(frames), next(frames))] == [(24, 32, 3)] * 2
     with pytest.raises(BadInput, match=r"b\.mcap: trial 4: a frame of 64×48 px, the first of 32×24"):
         next(frames)
+
+
+def test_recordings_of_another_frame_size_are_refused_before_anything_is_written(
+        recording, tmp_path, capsys):
+    from hgtool.rig import CameraCfg
+
+    big = tmp_path / "big.mcap"
+    Session(Rig(camera=CameraCfg(width=640, height=480)),
+            RecordOptions(out=big, trials=1, seed=5, command="test", view=False)).run()
+    root = tmp_path / "ds"
+    code, _, err = run_cli(["export", "lerobot", str(recording), str(big), "--root", str(root)],
+                           capsys)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert "big.mcap: frames of 640×480 px, the others' of 320×240" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["big.mcap"]

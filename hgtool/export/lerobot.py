@@ -208,12 +208,17 @@ def _write_video(path: Path, frames: Iterable[np.ndarray], size: tuple[int, int]
         # and a key frame every 2 frames, so that a seek lands near any frame
         stream.options = {"crf": str(CRF), "preset": str(PRESET)}
         stream.codec_context.gop_size = GOP
-        for image in frames:
-            # cvtColor: a 40th of the time of numpy's copy of the reversed channels
-            rgb = np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), dtype=np.uint8)
-            frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
-            for packet in stream.encode(frame):
-                container.mux(packet)
+        try:
+            for image in frames:
+                # cvtColor: a 40th of the time of numpy's copy of the reversed channels
+                rgb = np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), dtype=np.uint8)
+                frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+                for packet in stream.encode(frame):
+                    container.mux(packet)
+        except BaseException:  # told the end, SVT-AV1 closes without an error of its own
+            with contextlib.suppress(Exception):
+                stream.encode()
+            raise
         for packet in stream.encode():
             container.mux(packet)
     return {"video.height": h, "video.width": w, "video.codec": "av1",
@@ -271,15 +276,19 @@ def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/de
         raise BadInput(f"{root}: folder {root.parent} does not exist")
     episodes: list[Episode] = []
     fps: int | None = None
+    size: tuple[int, int] | None = None
     for path in find_recordings(paths):
         if progress is not None:
             progress(f"reading {path}")
         rec = read_recording(path, topics=TOPICS)
-        rate = _camera_fps(rec)
+        rate, frame = _camera(rec)
         if fps is not None and rate != fps:
             raise BadInput(f"{path}: recorded at {rate} fps, the others at {fps}: one dataset "
                            "has one frame rate")
-        fps = rate
+        if size is not None and frame != size:
+            raise BadInput(f"{path}: frames of {frame[0]}×{frame[1]} px, the others' of "
+                           f"{size[0]}×{size[1]}: one dataset has one frame size")
+        fps, size = rate, frame
         episodes += episodes_of(rec, include_failed)
     if not episodes or fps is None:
         raise BadInput("no trials to export" + ("" if include_failed else
@@ -368,10 +377,11 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str, task: st
             "filled_frames": sum(ep.filled for ep in episodes)}
 
 
-def _camera_fps(rec: Recording) -> int:
-    """The camera's rate, from the rig file in the recording's metadata (the default rig's
-    if it says none)."""
-    fps = (rig_in_metadata(rec.metadata, str(rec.path)) or Rig()).camera.fps
-    if not math.isclose(fps, round(fps)):
-        raise BadInput(f"{rec.path}: the camera ran at {fps} fps; LeRobot takes whole frame rates")
-    return round(fps)
+def _camera(rec: Recording) -> tuple[int, tuple[int, int]]:
+    """The camera's rate and frame size (w, h), from the rig file in the recording's
+    metadata (the default rig's if it says none)."""
+    camera = (rig_in_metadata(rec.metadata, str(rec.path)) or Rig()).camera
+    if not math.isclose(camera.fps, round(camera.fps)):
+        raise BadInput(f"{rec.path}: the camera ran at {camera.fps} fps; LeRobot takes whole "
+                       "frame rates")
+    return round(camera.fps), (camera.width, camera.height)
