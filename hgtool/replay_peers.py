@@ -13,13 +13,15 @@ runs give one after the other (tested).
 
 from __future__ import annotations
 
+import logging
 import pickle
 import subprocess
 import sys
 from typing import IO, Any, Generic, Protocol, TypeVar
 
-from hgtool.errors import RunFault, portable
+from hgtool.errors import portable
 
+log = logging.getLogger(__name__)
 T = TypeVar("T")
 T_co = TypeVar("T_co", covariant=True)
 
@@ -35,6 +37,7 @@ class Peers(Generic[T]):
     it returns. Leaving ``with`` (or :meth:`close`) ends the process if it still runs."""
 
     def __init__(self, runs: Runs[T]) -> None:
+        self._runs = runs
         # a session of its own: a terminal's Ctrl-C is the caller's, which then ends this
         self._proc = subprocess.Popen([sys.executable, "-m", __name__], stdin=subprocess.PIPE,
                                       stdout=subprocess.PIPE, start_new_session=True)
@@ -53,14 +56,18 @@ class Peers(Generic[T]):
         self.close()
 
     def result(self) -> T:
+        """What the runs returned; raised, what they raised. A process that ended with no
+        answer (it could not import hgtool, say, or was killed) leaves the runs to be made
+        here, as a writer process that does not start leaves the file to a thread."""
         assert self._proc.stdout is not None
         data = self._proc.stdout.read()
         code = self._proc.wait()
         try:
             ok, value = pickle.loads(data)
         except Exception:
-            raise RunFault(f"the simulated person's and the visual servo's runs ended with no "
-                           f"result (exit code {code})") from None
+            log.warning("the replay's peers ended with no result (exit code %s): their runs "
+                        "are made here", code)
+            return self._runs.run()
         if not ok:
             raise value
         return value  # type: ignore[no-any-return]

@@ -400,7 +400,7 @@ def test_the_peers_judge_in_their_process_as_they_would_here():
 
 def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
     """What their runs raise is raised where the result is asked for (as a RunFault if it
-    cannot be pickled back); a process that ends with no answer is a RunFault too."""
+    cannot be pickled back); a process that ends with no answer leaves them to the caller."""
     import io
     import pickle
 
@@ -422,8 +422,8 @@ def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
         main()
         ok, exc = pickle.loads(capsysbinary.readouterr().out)
         assert not ok and isinstance(exc, RunFault) and str(exc) == expected
-    peers = Peers(_peer_runs())
-    peers._proc.kill()
-    with pytest.raises(RunFault, match="ended with no result"):
-        peers.result()
-    peers.close()
+    monkeypatch.undo()
+    runs = _peer_runs()
+    with Peers(runs) as peers:  # a process that ends with no answer: the runs are made here
+        peers._proc.kill()
+        assert peers.result() == runs.run()
