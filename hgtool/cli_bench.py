@@ -289,11 +289,11 @@ def bench_replay(
     task: Annotated[str, typer.Option(
         "--task", help="center (the paper's), or grasp: grasp recordings, and picks at the new "
         "places (20 s each; an arm that can pick: without --config, the simulated SO-101; "
-        "about 2¼ min per seed).")] = "center",
+        "2–3 min per seed).")] = "center",
     as_json: JsonOpt = False,
 ) -> None:
     """Record, train and replay on new places, N × M times: success rate and time to centre
-    against the simulated operator's, and the held-out end error (about 50 s per seed)."""
+    against the simulated operator's, and the held-out end error (about 30 s per seed)."""
     if task not in ("center", "grasp"):
         raise BadInput(f"--task: expected center or grasp, got {task!r}")
     from hgtool.bench.replay import run_pipeline, summary
