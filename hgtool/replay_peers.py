@@ -46,7 +46,7 @@ class Peers(Generic[T]):
         try:
             stdin.write(pickle.dumps(runs, protocol=pickle.HIGHEST_PROTOCOL))
             stdin.close()
-        except OSError:  # it ended at once: result() says so
+        except OSError:  # it ended at once: result() makes the runs here
             pass
 
     def __enter__(self) -> Peers[T]:
@@ -82,12 +82,15 @@ class Peers(Generic[T]):
 
 def main() -> None:
     runs: Runs[Any] = pickle.load(sys.stdin.buffer)
+    stdout, sys.stdout = sys.stdout, sys.stderr  # what the runs print cannot mix in
     answer: tuple[bool, Any]
     try:
         answer = (True, runs.run())
     except Exception as exc:  # the caller raises it, as if it had run the runs itself
         answer = (False, portable(exc))
-    sys.stdout.buffer.write(pickle.dumps(answer, protocol=pickle.HIGHEST_PROTOCOL))
+    finally:
+        sys.stdout = stdout
+    stdout.buffer.write(pickle.dumps(answer, protocol=pickle.HIGHEST_PROTOCOL))
 
 
 if __name__ == "__main__":

@@ -400,7 +400,8 @@ def test_the_peers_judge_in_their_process_as_they_would_here():
 
 def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
     """What their runs raise is raised where the result is asked for (as a RunFault if it
-    cannot be pickled back); a process that ends with no answer leaves them to the caller."""
+    cannot be pickled back), what they print does not spoil the answer, and a process that
+    ends with no answer leaves them to the caller."""
     import io
     import pickle
 
@@ -422,6 +423,17 @@ def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
         main()
         ok, exc = pickle.loads(capsysbinary.readouterr().out)
         assert not ok and isinstance(exc, RunFault) and str(exc) == expected
+    from hgtool.replay import Outcomes
+
+    def chatty(self):
+        print("a run that prints")
+        return Outcomes([]), None
+
+    monkeypatch.setattr(PeerRuns, "run", chatty)
+    monkeypatch.setattr("sys.stdin", io.TextIOWrapper(io.BytesIO(pickle.dumps(_peer_runs()))))
+    main()
+    out, err = capsysbinary.readouterr()
+    assert pickle.loads(out) == (True, (Outcomes([]), None)) and b"a run that prints" in err
     monkeypatch.undo()
     runs = _peer_runs()
     with Peers(runs) as peers:  # a process that ends with no answer: the runs are made here
