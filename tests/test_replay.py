@@ -439,3 +439,30 @@ def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
     with Peers(runs) as peers:  # a process that ends with no answer: the runs are made here
         peers._proc.kill()
         assert peers.result() == runs.run()
+
+
+def test_an_interrupted_replay_ends_its_peers_without_waiting_for_them(model_and_recording,
+                                                                       tmp_path, monkeypatch):
+    """The model's run ended on a fault (Ctrl-C, say): the person's and the servo's runs
+    beside it are ended, not waited for, and nothing is reported of them."""
+    import signal
+
+    import hgtool.replay as replay_module
+    from hgtool.learn.policy import load_policy
+    from hgtool.replay_peers import Peers
+
+    started: list[Peers] = []
+    real_init = Peers.__init__
+
+    def spy(self, runs):
+        real_init(self, runs)
+        started.append(self)
+
+    monkeypatch.setattr(Peers, "__init__", spy)
+    monkeypatch.setattr(replay_module, "replay_at", lambda *a, **k: ([], "interrupted (Ctrl-C)"))
+    model, _ = model_and_recording
+    result = dry_run(load_policy(model), Rig(), tmp_path / "i.mcap", places=20)
+    assert result.fault == "interrupted (Ctrl-C)" and result.operator is None
+    assert result.baseline is None
+    # killed, not finished: forty runs of 5 s each take seconds, the fault came at once
+    assert len(started) == 1 and started[0]._proc.returncode == -signal.SIGKILL
