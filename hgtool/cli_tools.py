@@ -56,20 +56,21 @@ def export_lerobot(
                                        "exist).", file_okay=False, show_default=False)],
     repo_id: Annotated[str, typer.Option("--repo-id", help="The dataset's name, as LeRobot "
                                          "and the Hugging Face Hub take it.")] = "hgtool/demonstrations",
-    task: Annotated[str | None, typer.Option("--task", help="The task text of every episode.")
-                    ] = None,
+    task: Annotated[str | None, typer.Option("--task", help="The task text of every episode "
+                                             "(default: each trial's own, centring or picking)."
+                                             )] = None,
     include_failed: Annotated[bool, typer.Option(
-        "--include-failed", help="Also the trials that timed out or were aborted.")] = False,
+        "--include-failed", help="Also the trials that timed out or were aborted (by default "
+        "only centred trials and lifted picks).")] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """A LeRobotDataset v3.0 of the recordings' trials, one episode per trial: the wrist
     camera as AV1 video, the arm's state and commands, the guidance force and the target.
     Needs pip install 'hgtool\\[lerobot]'."""
-    from hgtool.export.lerobot import DEFAULT_TASK
     from hgtool.export.lerobot import export as to_lerobot
 
     with err.status("exporting") as status:
-        result = to_lerobot(recordings, root, repo_id=repo_id, task=task or DEFAULT_TASK,
+        result = to_lerobot(recordings, root, repo_id=repo_id, task=task or None,
                             include_failed=include_failed, progress=status.update)
     err.print(f"{result['root']}: {result['episodes']} episodes, {result['frames']} frames at "
               f"{result['fps']} fps ({result['filled_frames']} dropped frames filled)")

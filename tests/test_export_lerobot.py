@@ -193,3 +193,37 @@ def test_recordings_of_another_frame_size_are_refused_before_anything_is_written
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "big.mcap: frames of 640×480 px, the others' of 320×240" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["big.mcap"]
+
+
+def test_picks_that_lifted_are_episodes_of_their_own_task(recording, tmp_path, capsys):
+    """A grasp trial succeeds when it lifts (not when it centres, on the way), and its
+    task text says it picks; with centring trials beside it, the dataset has both tasks,
+    each frame indexed to its own; --task names one task for every episode."""
+    from hgtool.export.lerobot import DEFAULT_TASK, PICK_TASK
+    from hgtool.rig import load_rig
+    from hgtool.rig_file import RIGS
+
+    picks = tmp_path / "g.mcap"
+    Session(load_rig(RIGS / "so101.toml"), RecordOptions(out=picks, trials=2, seed=3,
+                                                         command="test", view=False,
+                                                         task="grasp")).run()
+    root = tmp_path / "ds"
+    code, out, err = run_cli(["export", "lerobot", str(picks), str(recording), "--root",
+                              str(root), "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(out)["episodes"] == 2 + 3  # the two picks, and the centred trials
+    tasks = pq.read_table(root / "meta" / "tasks.parquet").column("task").to_pylist()
+    assert tasks == [PICK_TASK, DEFAULT_TASK]
+    episodes = pq.read_table(root / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+    data = pq.read_table(root / "data" / "chunk-000" / "file-000.parquet").to_pylist()
+    for ep in episodes.to_pylist():
+        rows = data[ep["dataset_from_index"]:ep["dataset_to_index"]]
+        assert {r["task_index"] for r in rows} == {tasks.index(ep["tasks"][0])}
+    picked = [ep for ep in episodes.to_pylist() if ep["tasks"] == [PICK_TASK]]
+    assert len(picked) == 2 and json.loads((root / "meta" / "info.json").read_text())[
+        "total_tasks"] == 2
+    code, _, err = run_cli(["export", "lerobot", str(picks), "--root", str(tmp_path / "one"),
+                            "--task", "pick it"], capsys)
+    assert code == 0, err
+    assert pq.read_table(tmp_path / "one" / "meta" / "tasks.parquet").column(
+        "task").to_pylist() == ["pick it"]

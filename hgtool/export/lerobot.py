@@ -51,6 +51,10 @@ VIDEO_KEY = "observation.images.wrist"
 GOP, CRF, PRESET = 2, 30, 12  # the video's encoding: LeRobot's defaults for SVT-AV1
 JOINTS = ("j1", "j2", "j3", "j4", "j5", "gripper")
 DEFAULT_TASK = "Centre the coloured object in the wrist camera's view."
+PICK_TASK = ("Pick up the coloured object: centre it in the wrist camera's view, lower the "
+             "open jaws around it, close them and lift it.")
+# a trial's task (as its /trial start event says): its text, and the end that is a success
+TASKS = {"center": (DEFAULT_TASK, "centered"), "grasp": (PICK_TASK, "lifted")}
 TOPICS = ("/trial", "/camera/image", "/arm/state", "/arm/command", "/guidance/force",
           "/vision/target", "/loop/timing")
 VECTORS = {  # feature → names of its values
@@ -71,6 +75,7 @@ class Episode:
     jpegs: list[bytes] = field(default_factory=list)
     values: dict[str, list[list[float]]] = field(default_factory=dict)
     filled: int = 0  # dropped frames filled with the previous one
+    task: str = DEFAULT_TASK  # what the episode does, in words (LeRobot's task)
 
     def where(self) -> str:
         return f"{self.source}: trial {self.trial}"
@@ -106,7 +111,8 @@ def _row(at: int, by_time: dict[str, dict[int, Message]]) -> dict[str, list[floa
 
 
 def episodes_of(rec: Recording, include_failed: bool) -> list[Episode]:
-    """The trials of one recording as episodes (frames from the trial's start to its end)."""
+    """The trials of one recording as episodes (frames from the trial's start to its end):
+    those that succeeded (centred; a pick: lifted), or all of them."""
     by_time = {t: {m.log_time: m for m in rec.topic(t)}
                for t in ("/arm/state", "/arm/command", "/guidance/force", "/vision/target")}
     seq = {m.log_time: int(m.data["frame_seq"]) for m in rec.topic("/loop/timing")}
@@ -114,9 +120,10 @@ def episodes_of(rec: Recording, include_failed: bool) -> list[Episode]:
     times = [m.log_time for m in images]
     out = []
     for start, end in rec.trial_spans():
-        if end is None or (end.data["event"] != "centered" and not include_failed):
+        text, success = TASKS.get(start.data.get("task", "center"), TASKS["center"])
+        if end is None or (end.data["event"] != success and not include_failed):
             continue
-        ep = Episode(str(rec.path), int(start.data["trial"]))
+        ep = Episode(str(rec.path), int(start.data["trial"]), task=text)
         last_seq: int | None = None
         first = bisect.bisect_left(times, start.log_time)
         for m in images[first:bisect.bisect_right(times, end.log_time)]:  # this trial's frames
@@ -256,10 +263,11 @@ def _tasks_table(root: Path, tasks: list[str]) -> None:
 
 
 def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/demonstrations",
-           task: str = DEFAULT_TASK, include_failed: bool = False,
+           task: str | None = None, include_failed: bool = False,
            progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Write the recordings' trials as a LeRobotDataset v3.0 at ``root`` (which must not
     exist); returns what was written (episodes, frames, filled frames, the folder).
+    ``task``: every episode's task text (default: each trial's own, :data:`TASKS`);
     ``progress`` is told what is being done (a line of text) as it goes.
 
     Raises:
@@ -291,13 +299,16 @@ def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/de
         fps, size = rate, frame
         episodes += episodes_of(rec, include_failed)
     if not episodes or fps is None:
-        raise BadInput("no trials to export" + ("" if include_failed else
-                                                " (only centred ones count; see --include-failed)"))
+        raise BadInput("no trials to export" + ("" if include_failed else " (only centred ones, "
+                                                "and picks that lifted, count; see --include-failed)"))
+    if task is not None:
+        for ep in episodes:
+            ep.task = task
     # written into a private folder beside ``root`` and put in place in one rename: a
     # failure halfway leaves nothing, and nothing that appears meanwhile is replaced
     final, root = root, Path(tempfile.mkdtemp(prefix=f".{root.name}.", dir=root.parent))
     try:
-        result = _write(root, episodes, fps, repo_id, task, progress)
+        result = _write(root, episodes, fps, repo_id, progress)
         os.rename(root, final)
     except BaseException:
         shutil.rmtree(root, ignore_errors=True)
@@ -305,7 +316,7 @@ def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/de
     return {**result, "root": str(final)}
 
 
-def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str, task: str,
+def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
            progress: Callable[[str], None] | None) -> dict[str, Any]:
     import pyarrow as pa
 
@@ -328,13 +339,15 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str, task: st
     columns["frame_index"] = pa.array(frame_index, pa.int64())
     columns["episode_index"] = pa.array(np.repeat(np.arange(len(episodes)), lengths), pa.int64())
     columns["index"] = pa.array(np.arange(n), pa.int64())
-    columns["task_index"] = pa.array(np.zeros(n, dtype=np.int64), pa.int64())
+    tasks = list(dict.fromkeys(ep.task for ep in episodes))  # in the order they first come
+    columns["task_index"] = pa.array(np.repeat([tasks.index(ep.task) for ep in episodes],
+                                               lengths), pa.int64())
     _parquet(root / "data" / "chunk-000" / "file-000.parquet", columns)
-    _tasks_table(root, [task])
+    _tasks_table(root, tasks)
     vk = f"videos/{VIDEO_KEY}"
     _parquet(root / "meta" / "episodes" / "chunk-000" / "file-000.parquet", {
         "episode_index": pa.array(range(len(episodes)), pa.int64()),
-        "tasks": pa.array([[task]] * len(episodes), pa.list_(pa.string())),
+        "tasks": pa.array([[ep.task] for ep in episodes], pa.list_(pa.string())),
         "length": pa.array(lengths, pa.int64()),
         "data/chunk_index": pa.array([0] * len(episodes), pa.int64()),
         "data/file_index": pa.array([0] * len(episodes), pa.int64()),
@@ -365,7 +378,7 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str, task: st
         features[key] = {"dtype": "int64", "shape": [1], "names": None}
     info = {
         "codebase_version": CODEBASE_VERSION, "robot_type": "hgtool_5dof_arm",
-        "total_episodes": len(episodes), "total_frames": n, "total_tasks": 1,
+        "total_episodes": len(episodes), "total_frames": n, "total_tasks": len(tasks),
         "chunks_size": 1000, "data_files_size_in_mb": 100, "video_files_size_in_mb": 200,
         "fps": fps, "splits": {"train": f"0:{len(episodes)}"},
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
