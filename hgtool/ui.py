@@ -323,23 +323,29 @@ def print_inspection(found: Inspection) -> None:
     for name, v in j["topics"].items():
         t.add_row(name, v["schema"], str(v["messages"]), _f(v["rate_hz"], 1))
     err.print(t)
+    picks = any(tr.get("task") == "grasp" for tr in j["trials"])  # then lifted, and when
     if len(j["trials"]) > MAX_TRIAL_ROWS:  # a long session: one row per condition
         t = Table(title=f"trials (each of the {len(j['trials'])}: --json)", title_justify="left")
-        for col in ("guidance", "trials", "centred", "median time to centre (ms)"):
+        for col in ("guidance", "trials", "centred", "median time to centre (ms)",
+                    *(("lifted", "median time to lift (ms)") if picks else ())):
             t.add_column(col, justify="right")
         for guided in (True, False):
             mine = [tr for tr in j["trials"] if tr["guidance"] == guided]
-            times = [tr["time_to_center_ms"] for tr in mine if tr["time_to_center_ms"] is not None]
             if mine:
-                t.add_row("on" if guided else "off", str(len(mine)), str(len(times)),
-                          _f(statistics.median(times) if times else None, 0))
+                cells = [str(len(mine))]
+                for key in ("time_to_center_ms", *(("time_to_lift_ms",) if picks else ())):
+                    times = [tr[key] for tr in mine if tr.get(key) is not None]
+                    cells += [str(len(times)), _f(statistics.median(times) if times else None, 0)]
+                t.add_row("on" if guided else "off", *cells)
         err.print(t)
     elif j["trials"]:
         t = Table(title="trials", title_justify="left")
-        for col in ("trial", "place", "guidance", "outcome", "time to centre (ms)"):
+        for col in ("trial", "place", "guidance", "outcome", "time to centre (ms)",
+                    *(("time to lift (ms)",) if picks else ())):
             t.add_column(col, justify="right")
         for tr in j["trials"]:
             # counted from 1, as record's summary shows them (the file counts from 0)
             t.add_row(str(tr["trial"] + 1), str(tr["place"] + 1), "on" if tr["guidance"] else "off",
-                      tr["outcome"], _f(tr["time_to_center_ms"], 0))
+                      tr["outcome"], _f(tr["time_to_center_ms"], 0),
+                      *((_f(tr.get("time_to_lift_ms"), 0),) if picks else ()))
         err.print(t)

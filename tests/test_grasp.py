@@ -164,6 +164,21 @@ def test_grasp_trials_on_a_simulated_so101_are_lifted_as_the_truth_says(tmp_path
     truth = rec.topic("/sim/truth")
     heights = [m.data["object"][2] for m in truth]
     assert max(heights) - min(heights) >= 0.05  # the object truly rose
+    # inspect and plot read a pick's centring on the way, and its lift at the end
+    code, stdout, stderr = run_cli(["inspect", str(out), "--json"], capsys)
+    assert code == 0, stderr
+    seen = json.loads(stdout)["trials"]
+    assert [(t["task"], t["outcome"]) for t in seen] == [("grasp", "lifted")] * 3
+    to_tenths = {"abs": 0.05}  # record's summary rounds to 0.1 ms, the file to 0.001
+    assert [t["time_to_center_ms"] for t in seen] == pytest.approx(
+        [t["time_ms"] for t in trials], **to_tenths)
+    assert [t["time_to_lift_ms"] for t in seen] == pytest.approx(
+        [t["time_to_lift_ms"] for t in trials], **to_tenths)
+    assert "time to lift (ms)" in stderr
+    from hgtool.log.series import trial_series
+
+    assert [s.time_ms for s in trial_series(rec)] == pytest.approx(
+        [t["time_ms"] for t in trials], **to_tenths)
 
 
 def test_a_gripped_block_stalls_the_gripper_servo_where_the_jaws_met_it():

@@ -96,13 +96,19 @@ def inspect(path: Path) -> Inspection:
         raise BadInput(f"{path}: not an hgtool recording (none of its topics: "
                        f"{', '.join(sorted(topics)[:4])}…)")
     trials = []
+    centred = rec.centrings()
     for start, end in rec.trial_spans():
         d = start.data
         outcome = end.data["event"] if end is not None else "cut short"
-        ms = end.data.get("elapsed_ms") if end is not None else None
-        trials.append({"trial": d["trial"], "place": d["place"], "guidance": d["guidance"],
-                       "outcome": outcome,
-                       "time_to_center_ms": ms if outcome == "centered" else None})
+        at = centred.get(start.log_time)
+        trial = {"trial": d["trial"], "place": d["place"], "guidance": d["guidance"],
+                 "outcome": outcome,
+                 "time_to_center_ms": at.data.get("elapsed_ms") if at is not None else None}
+        if d.get("task") == "grasp":  # a pick: centred on the way, then lifted or not
+            trial["task"] = "grasp"
+            trial["time_to_lift_ms"] = end.data.get("elapsed_ms") \
+                if end is not None and outcome == "lifted" else None
+        trials.append(trial)
     dropped = dropped_frames(timing, seen.get("/loop/timing", [0])[0])
     return Inspection(path, complete, topics, rec.metadata, trials, dropped,
                       [str(d) for d in rec.damage], rec.malformed)

@@ -60,6 +60,19 @@ class Recording:
             spans.append((start, None))
         return spans
 
+    def centrings(self) -> dict[int, Message]:
+        """Each trial's ``centered`` event, by its start event's log time: the end of the
+        paper's trial, the event on the way of a pick (a trial that never centred: none)."""
+        out: dict[int, Message] = {}
+        start: Message | None = None
+        for ev in self.topic("/trial"):
+            if ev.data["event"] == "start":
+                start = ev
+            elif start is not None and ev.data["event"] == "centered" \
+                    and ev.data["trial"] == start.data["trial"]:
+                out.setdefault(start.log_time, ev)
+        return out
+
 
 MAGIC = b"\x89MCAP0\r\n"
 GRASP_ENDS = ("lifted", "timeout", "abort")  # how a grasp trial ends

@@ -36,18 +36,19 @@ def trial_series(rec: Recording) -> list[TrialSeries]:
     rig = rig_in_metadata(rec.metadata, str(rec.path))
     arm = PIONEER if rig is None else arm_kinematics(rig.arm)
     out = []
+    centred = rec.centrings()  # a pick's comes on the way, before it ends
     for start, ev in rec.trial_spans():
         if ev is None:
             continue
         d = ev.data
+        at = centred.get(start.log_time)
         lo, hi = np.searchsorted(tgt_t, start.log_time), np.searchsorted(tgt_t, ev.log_time, "right")
         slo, shi = np.searchsorted(st_t, start.log_time), np.searchsorted(st_t, ev.log_time, "right")
         ee = np.array([end_effector([j["position"] for j in m.data["joints"][:5]], arm)[:3, 3][:2]
                        for m in states[slo:shi]]).reshape(-1, 2)
-        centred = d["event"] == "centered"
         out.append(TrialSeries(int(d["trial"]), int(d["place"]), bool(d["guidance"]), d["event"],
                                (tgt_t[lo:hi] - start.log_time) / 1e9, dist[lo:hi], ee,
-                               float(d["elapsed_ms"]) if centred else math.nan))
+                               float(at.data["elapsed_ms"]) if at is not None else math.nan))
     return out
 
 
