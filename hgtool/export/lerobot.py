@@ -41,7 +41,7 @@ import numpy as np
 from hgtool import __version__
 from hgtool.errors import BadInput
 from hgtool.export.image_stats import ChannelHistogram
-from hgtool.learn.dataset import find_recordings
+from hgtool.learn.dataset import SUCCESS, find_recordings
 from hgtool.log.reader import Message, Recording, read_recording
 from hgtool.rig import Rig
 from hgtool.rig_file import rig_in_metadata
@@ -53,8 +53,7 @@ JOINTS = ("j1", "j2", "j3", "j4", "j5", "gripper")
 DEFAULT_TASK = "Centre the coloured object in the wrist camera's view."
 PICK_TASK = ("Pick up the coloured object: centre it in the wrist camera's view, lower the "
              "open jaws around it, close them and lift it.")
-# a trial's task (as its /trial start event says): its text, and the end that is a success
-TASKS = {"center": (DEFAULT_TASK, "centered"), "grasp": (PICK_TASK, "lifted")}
+TASKS = {"center": DEFAULT_TASK, "grasp": PICK_TASK}  # a trial's task, as its start says
 TOPICS = ("/trial", "/camera/image", "/arm/state", "/arm/command", "/guidance/force",
           "/vision/target", "/loop/timing")
 VECTORS = {  # feature → names of its values
@@ -120,10 +119,11 @@ def episodes_of(rec: Recording, include_failed: bool) -> list[Episode]:
     times = [m.log_time for m in images]
     out = []
     for start, end in rec.trial_spans():
-        text, success = TASKS.get(start.data.get("task", "center"), TASKS["center"])
-        if end is None or (end.data["event"] != success and not include_failed):
+        # a success as training counts it: a centring trial ends centred, a pick lifted
+        if end is None or (end.data["event"] not in SUCCESS and not include_failed):
             continue
-        ep = Episode(str(rec.path), int(start.data["trial"]), task=text)
+        ep = Episode(str(rec.path), int(start.data["trial"]),
+                     task=TASKS.get(start.data.get("task", "center"), DEFAULT_TASK))
         last_seq: int | None = None
         first = bisect.bisect_left(times, start.log_time)
         for m in images[first:bisect.bisect_right(times, end.log_time)]:  # this trial's frames
