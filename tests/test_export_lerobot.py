@@ -71,6 +71,28 @@ def test_the_dataset_is_laid_out_as_lerobot_writes_it(recording, tmp_path, capsy
     assert len(first["observation.state"]) == len(first["action"]) == 6
 
 
+# the fields of LeRobot 0.7.1's DatasetInfo: it warns of any other when it opens a dataset
+LEROBOT_INFO = {"codebase_version", "fps", "features", "total_episodes", "total_frames",
+                "total_tasks", "chunks_size", "data_files_size_in_mb", "video_files_size_in_mb",
+                "data_path", "video_path", "storage_format", "robot_type", "splits", "tools"}
+
+
+def test_provenance_goes_to_the_dataset_card_not_into_info(recording, tmp_path, capsys):
+    from hgtool import __version__
+
+    root = tmp_path / "ds"
+    code, _, err = run_cli(["export", "lerobot", str(recording), "--root", str(root),
+                            "--repo-id", "lab/centre_demos"], capsys)
+    assert code == 0, err
+    assert set(json.loads((root / "meta" / "info.json").read_text())) <= LEROBOT_INFO
+    card = (root / "README.md").read_text()
+    front, body = card.split("---\n")[1:3]
+    assert "- LeRobot" in front and "data_files: data/*/*.parquet" in front
+    assert body.startswith("\n# lab/centre_demos\n") and f"hgtool {__version__}" in body
+    assert "3 episodes" in body and "`r.mcap`: 3 episodes" in body
+    assert "`observation.state`: float32 [6], j1, j2, j3, j4, j5, gripper" in body
+
+
 def test_dropped_frames_are_filled_so_timestamps_stay_capture_times(tmp_path, monkeypatch):
     from hgtool.clock import VirtualClock
     from hgtool.export.lerobot import export

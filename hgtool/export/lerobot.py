@@ -17,7 +17,8 @@ loop's ``frame_seq``) is filled with the previous frame and its values, so that 
 row's timestamp is still its capture time. The layout, file names and tables follow
 LeRobot's own writer (``meta/info.json``, ``meta/stats.json``, ``meta/tasks.parquet``,
 ``meta/episodes/chunk-000/file-000.parquet``, ``data/chunk-000/file-000.parquet``,
-``videos/<key>/chunk-000/file-000.mp4``). Needs ``pip install 'hgtool[lerobot]'``.
+``videos/<key>/chunk-000/file-000.mp4``), with a dataset card (``README.md``,
+:mod:`hgtool.export.card`). Needs ``pip install 'hgtool[lerobot]'``.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ import numpy as np
 
 from hgtool import __version__
 from hgtool.errors import BadInput
+from hgtool.export.card import dataset_card
 from hgtool.export.image_stats import ChannelHistogram
 from hgtool.learn.dataset import SUCCESS, find_recordings
 from hgtool.log.reader import Message, Recording, read_recording
@@ -54,8 +56,8 @@ DEFAULT_TASK = "Centre the coloured object in the wrist camera's view."
 PICK_TASK = ("Pick up the coloured object: centre it in the wrist camera's view, lower the "
              "open jaws around it, close them and lift it.")
 TASKS = {"center": DEFAULT_TASK, "grasp": PICK_TASK}  # a trial's task, as its start says
-TOPICS = ("/trial", "/camera/image", "/arm/state", "/arm/command", "/guidance/force",
-          "/vision/target", "/loop/timing")
+SIGNALS = ("/arm/state", "/arm/command", "/guidance/force", "/vision/target")  # a frame's row
+TOPICS = ("/trial", "/camera/image", *SIGNALS, "/loop/timing")
 VECTORS = {  # feature → names of its values
     "observation.state": list(JOINTS),
     "action": list(JOINTS),
@@ -91,10 +93,8 @@ def _jpeg(m: Message, where: str) -> bytes:
 def _row(at: int, by_time: dict[str, dict[int, Message]]) -> dict[str, list[float]] | None:
     """The feature values logged with the frame at log time ``at`` (None if incomplete)."""
     try:
-        state = by_time["/arm/state"][at].data["joints"]
-        command = by_time["/arm/command"][at].data["joints"]
-        force = by_time["/guidance/force"][at].data
-        target = by_time["/vision/target"][at].data
+        state, command, force, target = (by_time[t][at].data for t in SIGNALS)
+        state, command = state["joints"], command["joints"]
     except KeyError:
         return None
     seen = target.get("offset_u") is not None
@@ -112,8 +112,7 @@ def _row(at: int, by_time: dict[str, dict[int, Message]]) -> dict[str, list[floa
 def episodes_of(rec: Recording, include_failed: bool) -> list[Episode]:
     """The trials of one recording as episodes (frames from the trial's start to its end):
     those that succeeded (centred; a pick: lifted), or all of them."""
-    by_time = {t: {m.log_time: m for m in rec.topic(t)}
-               for t in ("/arm/state", "/arm/command", "/guidance/force", "/vision/target")}
+    by_time = {t: {m.log_time: m for m in rec.topic(t)} for t in SIGNALS}
     seq = {m.log_time: int(m.data["frame_seq"]) for m in rec.topic("/loop/timing")}
     images = rec.topic("/camera/image")  # in log-time order, as the reader returns them
     times = [m.log_time for m in images]
@@ -383,9 +382,10 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
         "fps": fps, "splits": {"train": f"0:{len(episodes)}"},
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
         "video_path": "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4",
-        "features": features, "repo_id": repo_id, "hgtool_version": __version__,
-    }
+        "features": features}
     (root / "meta" / "info.json").write_text(json.dumps(info, indent=2))
+    (root / "README.md").write_text(dataset_card(repo_id, __version__, fps, n, tasks, [
+        (ep.source, ep.task) for ep in episodes], features))
     return {"root": str(root), "episodes": len(episodes), "frames": n, "fps": fps,
             "filled_frames": sum(ep.filled for ep in episodes)}
 
