@@ -8,15 +8,19 @@ that do not wait for one another, the last two kept in memory on one core each.
 hgtool.replay_peers``, as the recording's writer process is started: multiprocessing's
 spawn would run a caller's unguarded script again) while the caller runs the model, and
 hands back what they return. Every run is seeded, so the figures are the ones the same
-runs give one after the other (tested).
+runs give one after the other (tested). The process keeps the caller's end of its stdin
+open while it works: when that closes (the caller ended, even by SIGKILL), so does it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import pickle
 import subprocess
 import sys
+import threading
 from typing import IO, Any, Generic, Protocol, TypeVar
 
 from hgtool.errors import portable
@@ -43,9 +47,9 @@ class Peers(Generic[T]):
                                       stdout=subprocess.PIPE, start_new_session=True)
         stdin: IO[bytes] | None = self._proc.stdin
         assert stdin is not None
-        try:
+        try:  # stdin stays open: while it is, the process knows its caller is there
             stdin.write(pickle.dumps(runs, protocol=pickle.HIGHEST_PROTOCOL))
-            stdin.close()
+            stdin.flush()
         except OSError:  # it ended at once: result() makes the runs here
             pass
 
@@ -76,12 +80,23 @@ class Peers(Generic[T]):
         if self._proc.poll() is None:
             self._proc.kill()
         self._proc.wait()
-        if self._proc.stdout is not None:
-            self._proc.stdout.close()
+        for pipe in (self._proc.stdin, self._proc.stdout):
+            if pipe is not None:
+                with contextlib.suppress(OSError):  # a broken pipe: it had ended
+                    pipe.close()
 
 
-def main() -> None:
+def _end_with_caller() -> None:
+    """Wait for the caller's end of stdin to close, then end at once: a caller that is
+    gone (killed, even by SIGKILL, which it cannot pass on) waits for no result."""
+    sys.stdin.buffer.read()
+    os._exit(1)
+
+
+def main(watch_caller: bool = False) -> None:
     runs: Runs[Any] = pickle.load(sys.stdin.buffer)
+    if watch_caller:
+        threading.Thread(target=_end_with_caller, daemon=True).start()
     stdout, sys.stdout = sys.stdout, sys.stderr  # what the runs print cannot mix in
     answer: tuple[bool, Any]
     try:
@@ -94,4 +109,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(watch_caller=True)

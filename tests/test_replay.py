@@ -3,6 +3,7 @@ P2OS arm (asserted on the bytes the arm received)."""
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -439,6 +440,42 @@ def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
     with Peers(runs) as peers:  # a process that ends with no answer: the runs are made here
         peers._proc.kill()
         assert peers.result() == runs.run()
+
+
+def test_a_caller_killed_outright_leaves_no_peers_running(tmp_path):
+    """SIGKILL cannot be passed on: the peers' process sees its stdin close and ends
+    rather than running its runs (seconds of them) for a caller that is gone."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    caller = (
+        "import os, signal, sys\n"
+        "from hgtool.replay import PeerRuns\n"
+        "from hgtool.replay_peers import Peers\n"
+        "from hgtool.rig import PlaceCfg, Rig\n"
+        "places = [PlaceCfg(x_m=0.3, y_m=0.01 * i) for i in range(-5, 5)] * 8\n"
+        "peers = Peers(PeerRuns(Rig(), places, 150, 3, True, 'test'))\n"
+        "print(peers._proc.pid, flush=True)\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n")
+    with open(tmp_path / "err", "w+") as err:  # not a pipe: the peers' stderr is the same
+        proc = subprocess.run([sys.executable, "-c", caller], stdout=subprocess.PIPE,
+                              stderr=err, text=True, timeout=60)
+        err.seek(0)
+        assert proc.returncode == -signal.SIGKILL, err.read()
+    pid = int(proc.stdout)
+
+    def running() -> bool:  # a zombie nobody reaps (PID 1 in a container) has ended
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().split(") ")[1][0] != "Z"
+        except (FileNotFoundError, ProcessLookupError):
+            return False
+
+    deadline = time.monotonic() + 3.0  # its runs would take half a minute
+    while running() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not running()
 
 
 def test_an_interrupted_replay_ends_its_peers_without_waiting_for_them(model_and_recording,
