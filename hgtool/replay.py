@@ -64,6 +64,13 @@ def quantile(values: Sequence[float], p: float) -> float | None:
     return float(np.percentile(ok, p)) if ok else None
 
 
+def ms_quantiles(times: Sequence[float]) -> dict[str, float | None]:
+    """Median and p90 of times in ms, to the µs: a time is a difference of epoch seconds,
+    whose floats step by 238 ns (8566.666603 for 8566.666667), as ``/trial`` rounds it."""
+    out = {"median": quantile(times, 50), "p90": quantile(times, 90)}
+    return {k: None if v is None else round(v, 3) for k, v in out.items()}
+
+
 @dataclass
 class Outcomes:
     """How the trials at a set of places ended (judged by truth): held, reached, how soon."""
@@ -75,7 +82,7 @@ class Outcomes:
         times = [j.time_to_center_ms for j in self.judgements if j.reached]
         return {"success_rate": sum(j.held for j in self.judgements) / n,
                 "reached_rate": sum(j.reached for j in self.judgements) / n,
-                "time_to_center_ms": {"median": quantile(times, 50), "p90": quantile(times, 90)}}
+                "time_to_center_ms": ms_quantiles(times)}
 
 
 @dataclass

@@ -26,7 +26,7 @@ from hgtool.replay import (
     ControllerFactory,
     draw_new_places,
     max_step_rad,
-    quantile,
+    ms_quantiles,
     run_at,
     trained_places,
 )
@@ -53,7 +53,7 @@ class Lifts:
     def to_json(self) -> dict[str, Any]:
         times = [r.time_to_lift_ms for r, ok in zip(self.results, self.lifted, strict=True) if ok]
         return {"success_rate": sum(self.lifted) / max(len(self.results), 1),
-                "time_to_lift_ms": {"median": quantile(times, 50), "p90": quantile(times, 90)}}
+                "time_to_lift_ms": ms_quantiles(times)}
 
 
 @dataclass

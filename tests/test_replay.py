@@ -503,3 +503,12 @@ def test_an_interrupted_replay_ends_its_peers_without_waiting_for_them(model_and
     assert result.baseline is None
     # killed, not finished: forty runs of 5 s each take seconds, the fault came at once
     assert len(started) == 1 and started[0]._proc.returncode == -signal.SIGKILL
+
+
+def test_times_are_reported_to_the_microsecond():
+    """A time is a difference of epoch seconds (their floats step by 238 ns): the JSON gives
+    it to the µs, as /trial does, not 8566.666603088379."""
+    from hgtool.replay import ms_quantiles
+
+    assert ms_quantiles([8566.666603088379]) == {"median": 8566.667, "p90": 8566.667}
+    assert ms_quantiles([math.nan]) == {"median": None, "p90": None}
