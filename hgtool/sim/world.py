@@ -55,6 +55,10 @@ class SimWorld:
         # where the arm's joint angles come from: the simulated servos, or a real driver
         self.arm_source: Callable[[], Sequence[float]] | None = None
         self.grasp: Grasping | None = None  # --task grasp: the jaws and the person's routine
+        # the last view captured: the joint angles, the object, the camera's pose and where
+        # the object's centre projected; /sim/truth of the same state says the same
+        self._view: tuple[tuple[float, ...], SceneObject, np.ndarray,
+                          tuple[float, float] | None] | None = None
 
     def enable_grasp(self) -> Grasping:
         """The grasp task: the jaws act on the object, and the person picks it once centred."""
@@ -101,15 +105,17 @@ class SimWorld:
     def capture(self, t: float) -> np.ndarray:
         """The camera image at time ``t``; the person sees the same view."""
         self.advance_to(t)
-        pose = self.camera_pose()
+        q = self.joints_rad()
+        pose = camera_pose(q[:5], self.mount)
         seen = self.object_offset_px(pose)
+        self._view = (tuple(q.tolist()), self.object, pose, seen)
         self.operator.see(t, seen)
         if self.grasp is not None:
             self.grasp.look(t, pose, seen)
-        jaws = self.grasp.fingers(self.joints_rad()) if self.grasp is not None else ()
+        jaws = self.grasp.fingers(q) if self.grasp is not None else ()
         tip = None
         if self.rig.sim.shadow > 0:  # the arm's shadow falls under the gripper
-            grip = self.mount.arm.link_frames(self.joints_rad()[:5])[-1][:3, 3]
+            grip = self.mount.arm.link_frames(q[:5])[-1][:3, 3]
             tip = (float(grip[0]), float(grip[1]), float(grip[2]))
         return self.renderer.render(self.object, pose, t, jaws, tip)
 
@@ -119,14 +125,21 @@ class SimWorld:
         tick to a writer process); the gripper's pose is taken now (the camera's view has
         just composed it for the same joint angles)."""
         mount = self.mount
-        grip = mount.arm.link_frames(self.joints_rad()[:5])[-1]  # as the camera was just posed
+        q = self.joints_rad()
+        grip = mount.arm.link_frames(q[:5])[-1]  # as the camera was just posed
         placed = self.object  # as it is now: the object may be placed anew before this runs
         obj = [placed.x, placed.y, placed.z]
         yaw = math.degrees(placed.yaw)
+        view = self._view  # the view of this state, if it was just captured: the same figures
+        if view is not None and (view[1] is not placed or view[0] != tuple(q.tolist())):
+            view = None
 
         def message() -> dict[str, float | list[float] | None]:
-            pose = grip @ mount.pose_in_gripper
-            seen = self.object_offset_px(pose, placed)
+            if view is not None:
+                pose, seen = view[2], view[3]
+            else:
+                pose = grip @ mount.pose_in_gripper
+                seen = self.object_offset_px(pose, placed)
             return {"object": obj, "object_yaw_deg": yaw,
                     "end_effector": grip[:3, 3].tolist(), "camera": pose[:3, 3].tolist(),
                     # where the object's centre truly projects: what success is judged by
