@@ -54,15 +54,17 @@ R_GRIPPER_CAMERA = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]]
 
 def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     """Rz(θ) · Tz(d) · Tx(a) · Rx(α)."""
+    return np.array(_dh_rows(theta, d, a, alpha))
+
+
+def _dh_rows(theta: float, d: float, a: float, alpha: float) -> list[list[float]]:
     ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
-    return np.array(
-        [
-            [ct, -st * ca, st * sa, a * ct],
-            [st, ct * ca, -ct * sa, a * st],
-            [0.0, sa, ca, d],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
+    return [
+        [ct, -st * ca, st * sa, a * ct],
+        [st, ct * ca, -ct * sa, a * st],
+        [0.0, sa, ca, d],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
 
 
 def axes_matrix(axes: Sequence[str]) -> np.ndarray:
@@ -130,15 +132,18 @@ def _compose(dh: tuple[tuple[float, float, float, float], ...], q: tuple[float, 
              ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """The DH steps for joint angles ``q`` and the link frames they compose to, read-only
     (every caller of :data:`_chain` shares them)."""
-    steps, frames = [], []
+    # every step's matrix in one array (dh_transform's, entry for entry): one conversion of
+    # nested lists to an array costs about what five do
+    every = np.array([_dh_rows(qi + offset, d, a, alpha) for qi, (offset, d, a, alpha)
+                      in zip(q, dh, strict=True)])
+    every.flags.writeable = False
+    steps, frames = tuple(every), []
     pose = np.eye(4)
-    for qi, (offset, d, a, alpha) in zip(q, dh, strict=True):
-        step = dh_transform(qi + offset, d, a, alpha)
+    for step in steps:
         pose = pose @ step
-        step.flags.writeable = pose.flags.writeable = False
-        steps.append(step)
+        pose.flags.writeable = False
         frames.append(pose)
-    return tuple(steps), tuple(frames)
+    return steps, tuple(frames)
 
 
 # each pose's chain computed once: a tick asks for the same one several times (the camera's
@@ -334,8 +339,14 @@ class JointLimits:
     high: np.ndarray
 
     def contains(self, q: Vector) -> bool:
-        q = np.asarray(q)
-        return bool(np.all(q >= self.low - 1e-9) and np.all(q <= self.high + 1e-9))
+        # in Python floats: numpy's reductions cost more than the comparisons of 5 angles
+        low, high = self._bounds
+        return all(lo <= x <= hi for lo, x, hi in zip(low, np.asarray(q, float).tolist(), high,
+                                                       strict=True))
+
+    @cached_property
+    def _bounds(self) -> tuple[list[float], list[float]]:
+        return (self.low - 1e-9).tolist(), (self.high + 1e-9).tolist()
 
     def clamp(self, q: Vector) -> np.ndarray:
         return np.clip(np.asarray(q, dtype=float), self.low, self.high)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -31,8 +32,13 @@ class Intrinsics:
     def project(self, points_cam: np.ndarray) -> np.ndarray:
         """Pixel coordinates (N×2) of camera-frame points (N×3, z > 0)."""
         z = points_cam[:, 2:3]
-        cx, cy = self.center
-        return points_cam[:, :2] * (self.f / z) + np.array([cx, cy])
+        return points_cam[:, :2] * (self.f / z) + self._center_px
+
+    @cached_property
+    def _center_px(self) -> np.ndarray:
+        center = np.array(self.center)
+        center.flags.writeable = False
+        return center
 
 
 def to_camera(points_base: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:

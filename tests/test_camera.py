@@ -1,6 +1,7 @@
 """The OpenCV camera driver on a generated video file: frames, timestamps, end of file."""
 
 import itertools
+import math
 import threading
 import time
 
@@ -209,3 +210,16 @@ def test_a_failed_read_the_camera_recovers_from_is_forgotten(monkeypatch):
     finally:
         hang.set()
         cam.close()
+
+
+def test_an_outline_too_far_off_the_image_to_draw_is_refused_not_wrapped():
+    """cv2's fixed-point coordinates are int32: a point past them (or NaN) is refused
+    before the cast, which would wrap it onto the image."""
+    from hgtool.sim.camera import _SHIFT, _fixed
+
+    near = _fixed(np.array([[10.25, 20.75], [300.5, 200.0]]))
+    assert near is not None and near.dtype == np.int32
+    assert near.tolist() == [[round(9.75 * (1 << _SHIFT)), round(20.25 * (1 << _SHIFT))],
+                             [300 << _SHIFT, round(199.5 * (1 << _SHIFT))]]
+    assert _fixed(np.array([[10.0, 20.0], [1e12, 5.0]])) is None
+    assert _fixed(np.array([[10.0, math.nan]])) is None

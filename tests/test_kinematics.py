@@ -97,6 +97,10 @@ def test_limits_from_ticks():
     assert limits.contains(home_rad(rig))
     assert not limits.contains([0, 0, 0, 0, math.radians(95)])
     assert limits.clamp([0, 0, 0, 0, 2.0])[4] == pytest.approx(limits.high[4])
+    # the edges (within 1e-9) are inside; NaN is not
+    assert limits.contains(limits.low - 5e-10) and limits.contains(limits.high + 5e-10)
+    assert not limits.contains(limits.high + 2e-9)
+    assert not limits.contains([0, 0, math.nan, 0, 0])
 
 
 def test_tick_conversion_matches_aria():

@@ -155,7 +155,7 @@ class Renderer:
     def _jaw(self, box: np.ndarray, camera_pose: np.ndarray) -> np.ndarray | None:
         """A box's (a finger's) outline as it covers the image, as :meth:`_polygon`'s."""
         cam = to_camera(box, camera_pose)
-        if not np.all(cam[:, 2] > 5e-3):
+        if not (cam[:, 2] > 5e-3).all():
             return None
         return _fixed(cv2.convexHull(self.intrinsics.project(cam).astype(np.float32))
                       .reshape(-1, 2))
@@ -163,7 +163,7 @@ class Renderer:
     def object_pixels(self, obj: SceneObject, camera_pose: np.ndarray) -> np.ndarray | None:
         """The object's corners in pixels (4×2), or None when it is behind the camera."""
         cam = to_camera(obj.corners(), camera_pose)
-        if np.any(cam[:, 2] <= 1e-3):
+        if (cam[:, 2] <= 1e-3).any():
             return None
         return self.intrinsics.project(cam)
 
@@ -182,10 +182,10 @@ class Renderer:
         ring = np.column_stack([tip[0] + radius * np.cos(a), tip[1] + radius * np.sin(a),
                                 np.full(len(a), s.table_z)])
         cam = to_camera(ring, camera_pose)
-        if np.any(cam[:, 2] <= 1e-3):
+        if (cam[:, 2] <= 1e-3).any():
             return image
         pts = self.intrinsics.project(cam)
-        if not np.all(np.abs(pts) < 1e5):
+        if not (np.abs(pts) < 1e5).all():
             return image
         # a soft shadow has no detail to lose: drawn and blurred at a quarter of the size
         h, w = image.shape[:2]
@@ -261,6 +261,6 @@ _FIXED_LIMIT = (1 << 30) >> _SHIFT  # cv2's fixed-point coordinates must not ove
 def _fixed(pixels: np.ndarray) -> np.ndarray | None:
     """Pixel coordinates as cv2.fillConvexPoly takes them: ``_SHIFT`` fractional bits,
     shifted by half a pixel (it samples pixel centres at integer coordinates); None when
-    they are too far off the image to draw."""
-    pts = np.round((pixels - 0.5) * (1 << _SHIFT)).astype(np.int32)
-    return pts if np.all(np.abs(pts) < _FIXED_LIMIT) else None
+    they are too far off the image to draw (checked before the cast, which would wrap)."""
+    pts = np.rint((pixels - 0.5) * (1 << _SHIFT))  # np.round's own rounding, without its wrapper
+    return pts.astype(np.int32) if (np.abs(pts) < _FIXED_LIMIT).all() else None

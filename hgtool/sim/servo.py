@@ -11,6 +11,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from hgtool.arm_model import Vector
 from hgtool.joints import JointParams, deg_to_ticks, ticks_to_deg
 
@@ -71,7 +73,8 @@ class ServoBank:
         servo.target = int(min(max(ticks, servo.joint.min), servo.joint.max))
 
     def set_targets_deg(self, degrees: Vector) -> None:
-        for i, deg in enumerate(degrees):
+        # as Python floats: numpy scalars' arithmetic is slower, and gives the same ticks
+        for i, deg in enumerate(np.asarray(degrees, dtype=float).tolist()):
             self.set_target_ticks(i, deg_to_ticks(deg, self.servos[i].joint))
 
     def set_speed_ms(self, index: int, speed_ms: float) -> None:
