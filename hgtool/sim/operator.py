@@ -216,7 +216,8 @@ class SimOperator:
                     self.vetoed[i] = True
                     continue
                 self.belief[i] += side * self.trust[i] * rate * dt
-        np.clip(self.belief, -_EVIDENCE_MAX, _EVIDENCE_MAX, out=self.belief)
+        np.minimum(np.maximum(self.belief, -_EVIDENCE_MAX, out=self.belief), _EVIDENCE_MAX,
+                   out=self.belief)  # np.clip's arithmetic, without its wrapper's cost
         return seen
 
     def _aim(self, seen: Offset, vigor: np.ndarray | tuple[float, float]) -> tuple[float, float]:
@@ -248,12 +249,18 @@ class SimOperator:
         if seen is None:
             return (0.0, 0.0)
         cfg = self.cfg
-        belief = self.certainty
-        self.decided |= np.abs(belief) >= self.bound(t) - 1e-12
-        side = np.where(belief != 0, np.sign(belief), self.guess)
-        vigor = np.where(self.decided, side * (cfg.tentative + (1.0 - cfg.tentative)
-                                               * np.abs(belief)), 0.0)
-        return self._aim(seen, vigor)
+        bound = self.bound(t) - 1e-12
+        vigor = []
+        # per axis in Python floats (numpy's calls on two numbers cost more than the sums)
+        for i, (b, guess) in enumerate(zip(self.belief.tolist(), self.guess.tolist(),
+                                           strict=True)):
+            b = min(max(b, -1.0), 1.0)  # the certainty
+            if abs(b) >= bound:
+                self.decided[i] = True
+            side = math.copysign(1.0, b) if b != 0 else guess
+            vigor.append(side * (cfg.tentative + (1.0 - cfg.tentative) * abs(b))
+                         if self.decided[i] else 0.0)
+        return self._aim(seen, (vigor[0], vigor[1]))
 
     def advance(self, t0: float, t1: float, force: tuple[float, float]) -> None:
         """Move hand and stick from ``t0`` to ``t1`` under the force (fractions of maximum)."""
