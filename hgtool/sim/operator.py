@@ -101,6 +101,29 @@ def practised_intents(cfg: OperatorCfg, offsets_px: np.ndarray) -> np.ndarray:
     return out
 
 
+def move_hand(state: tuple[float, float, float, float], aim: tuple[float, float],
+              push: tuple[float, float], hand: tuple[float, float, float],
+              dt: float) -> tuple[float, float, float, float]:
+    """Hand and stick over ``dt`` (s) as a mass–spring–damper in stick units: state (x, y,
+    ẋ, ẏ), the hand a spring of stiffness k toward ``aim``, damping c, mass m (``hand``),
+    ``push`` the force's g·f: m·ẍ = k·(aim − x) − c·ẋ + g·f, by semi-implicit Euler in
+    sub-steps of at most ``_SUBSTEP_S``; the stick stops at ±1."""
+    px, py, vx, vy = state
+    (ix, iy), (fx, fy), (k, c, m) = aim, push, hand
+    steps = max(1, math.ceil(dt / _SUBSTEP_S))
+    h = dt / steps
+    for _ in range(steps):
+        vx += h * (k * (ix - px) - c * vx + fx) / m
+        vy += h * (k * (iy - py) - c * vy + fy) / m
+        px += h * vx
+        py += h * vy
+        if abs(px) > 1.0:
+            px, vx = math.copysign(1.0, px), 0.0
+        if abs(py) > 1.0:
+            py, vy = math.copysign(1.0, py), 0.0
+    return px, py, vx, vy
+
+
 class SimOperator:
     def __init__(self, cfg: OperatorCfg, rng: np.random.Generator, deadzone: float = 0.06) -> None:
         self.cfg, self.rng, self.deadzone = cfg, rng, deadzone
@@ -286,19 +309,8 @@ class SimOperator:
             # as the person trusts it: they push back against the rest
             fx, fy = (f if self.decided[i] else f * float(self.trust[i])
                       for i, f in enumerate((fx, fy)))
-        px, py, vx, vy = self.px, self.py, self.vx, self.vy
-        steps = max(1, math.ceil((t1 - t0) / _SUBSTEP_S))
-        h = (t1 - t0) / steps
-        for _ in range(steps):
-            vx += h * (k * (ix - px) - c * vx + g * fx) / m
-            vy += h * (k * (iy - py) - c * vy + g * fy) / m
-            px += h * vx
-            py += h * vy
-            if abs(px) > 1.0:
-                px, vx = math.copysign(1.0, px), 0.0
-            if abs(py) > 1.0:
-                py, vy = math.copysign(1.0, py), 0.0
-        self.px, self.py, self.vx, self.vy = px, py, vx, vy
+        self.px, self.py, self.vx, self.vy = move_hand(
+            (self.px, self.py, self.vx, self.vy), (ix, iy), (g * fx, g * fy), (k, c, m), t1 - t0)
 
     @property
     def certainty(self) -> np.ndarray:
