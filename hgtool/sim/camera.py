@@ -239,10 +239,13 @@ class Renderer:
         if not polygons:
             return image
         h, w = image.shape[:2]
-        every = np.concatenate([pts for pts, _ in polygons]) >> _SHIFT
-        # an anti-aliased edge reaches a pixel past the outline: two of margin
-        x0, y0 = np.maximum(every.min(axis=0) - 2, 0)
-        x1, y1 = np.minimum(every.max(axis=0) + 3, (w, h))
+        # the pixels the outlines touch (in Python ints: a few points, where numpy's calls
+        # cost more than the comparisons); an anti-aliased edge reaches a pixel past the
+        # outline: two of margin
+        xs, ys = zip(*(xy for pts, _ in polygons for xy in (pts >> _SHIFT).tolist()),
+                     strict=True)
+        x0, y0 = max(min(xs) - 2, 0), max(min(ys) - 2, 0)
+        x1, y1 = min(max(xs) + 3, w), min(max(ys) + 3, h)
         if x0 >= x1 or y0 >= y1:
             return image
         patch = self.table[y0:y1, x0:x1].copy()
