@@ -270,7 +270,7 @@ class Loop:
         names = self.arm.joint_names
         joy = self.joystick
         center, half = self.intrinsics.center, self.rig.vision.center_area_px
-        state_q = np.asarray(arm_state.positions)
+        state_q = arm_state.positions
         mount = self.mount
         steps = mount.arm.joint_transforms(state_q[:5])
         # built off the loop's thread where the writer is a thread (where they are encoded),

@@ -164,6 +164,8 @@ def num(x: float) -> float | None:
 
 
 def joint_states(t_ns: int, names: tuple[str, ...], positions: Any) -> dict[str, Any]:
+    if hasattr(positions, "tolist"):  # an array's floats at once, not its scalars one by one
+        positions = positions.tolist()
     return {
         "timestamp": stamp(t_ns),
         "joints": [{"name": n, "position": num(p)} for n, p in zip(names, positions, strict=False)],
