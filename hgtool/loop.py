@@ -225,9 +225,10 @@ class Loop:
         q = self.controller.step(target, self.joystick, dt, frame.t_ns) if self.teleop \
             else self.hold_q
         # a controller that drives the jaws too gives six angles; else they stay as they are
-        command = q if len(q) > 5 else np.append(q, self.gripper_rad)
+        # (np.concatenate: np.append's ravel and checks cost four times as much a tick)
+        command = q if len(q) > 5 else np.concatenate((q, (self.gripper_rad,)))
         if self.disturb is not None and self.teleop:
-            self.arm.command(command + np.append(self.disturb(dt), 0.0))
+            self.arm.command(command + np.concatenate((self.disturb(dt), (0.0,))))
         else:
             self.arm.command(command)
         arm_state = self.arm.state()
