@@ -444,7 +444,7 @@ def test_a_peers_failure_reaches_the_caller(monkeypatch, capsysbinary):
 
 def test_a_caller_killed_outright_leaves_no_peers_running(tmp_path):
     """SIGKILL cannot be passed on: the peers' process sees its stdin close and ends
-    rather than running its runs (seconds of them) for a caller that is gone."""
+    rather than running its runs (half a minute of them) for a caller that is gone."""
     import signal
     import subprocess
     import sys
@@ -472,7 +472,7 @@ def test_a_caller_killed_outright_leaves_no_peers_running(tmp_path):
         except (FileNotFoundError, ProcessLookupError):
             return False
 
-    deadline = time.monotonic() + 3.0  # its runs would take half a minute
+    deadline = time.monotonic() + 10.0  # its runs take half a minute, its start a second
     while running() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not running()
