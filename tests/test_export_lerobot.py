@@ -249,3 +249,15 @@ def test_picks_that_lifted_are_episodes_of_their_own_task(recording, tmp_path, c
     assert code == 0, err
     assert pq.read_table(tmp_path / "one" / "meta" / "tasks.parquet").column(
         "task").to_pylist() == ["pick it"]
+
+
+def test_the_card_names_recordings_by_file_unless_two_share_a_name():
+    from hgtool.export.card import dataset_card
+
+    features = {"action": {"dtype": "float32", "shape": [6], "names": ["j1"]}}
+    card = dataset_card("x/y", "0.1", 30, 10, ["t"], [("/a/r.mcap", "t"), ("/b/s.mcap", "t")],
+                        features)
+    assert "- `r.mcap`: 1 episode\n" in card and "- `s.mcap`: 1 episode\n" in card
+    card = dataset_card("x/y", "0.1", 30, 10, ["t"], [("/a/r.mcap", "t"), ("/b/r.mcap", "t")],
+                        features)
+    assert "- `/a/r.mcap`: 1 episode\n" in card and "- `/b/r.mcap`: 1 episode\n" in card

@@ -22,7 +22,11 @@ def dataset_card(repo_id: str, version: str, fps: int, frames: int,
     """The card's text. ``episodes``: each episode's recording (a path) and task, in order;
     ``features``: info.json's, whose shapes and names are listed."""
     by_task = Counter(task for _, task in episodes)
-    by_source = Counter(Path(source).name for source, _ in episodes)
+    by_source = Counter(source for source, _ in episodes)
+    # each recording by its file's name, unless two of them share one
+    names = {source: Path(source).name for source in by_source}
+    if len(set(names.values())) < len(names):
+        names = {source: source for source in by_source}
     lines = [
         "---",
         "task_categories:", "- robotics",
@@ -33,9 +37,9 @@ def dataset_card(repo_id: str, version: str, fps: int, frames: int,
         f"Demonstrations recorded with hgtool {version} "
         "(haptically guided teleoperation of an arm with an eye-in-hand camera) and "
         "exported as a LeRobotDataset v3.0 by `hgtool export lerobot`: "
-        f"{len(episodes)} episodes, {frames} frames at {fps} fps.", "",
+        f"{_episodes(len(episodes))}, {frames} frames at {fps} fps.", "",
         "## Tasks", "",
-        *(f"- {task} ({by_task[task]} episodes)" for task in tasks), "",
+        *(f"- {task} ({_episodes(by_task[task])})" for task in tasks), "",
         "## Features", "",
         *(f"- `{key}`: {f['dtype']} {f['shape']}" + (f", {', '.join(map(str, f['names']))}"
                                                    if f.get("names") and f["dtype"] != "video"
@@ -43,6 +47,10 @@ def dataset_card(repo_id: str, version: str, fps: int, frames: int,
           for key, f in features.items()), "",
         "## Recordings", "",
         "Each episode's recording and trial are in the episodes table's `source` column.", "",
-        *(f"- `{name}`: {n} episodes" for name, n in by_source.items()), "",
+        *(f"- `{names[source]}`: {_episodes(n)}" for source, n in by_source.items()), "",
     ]
     return "\n".join(lines)
+
+
+def _episodes(n: int) -> str:
+    return f"{n} episode" + ("" if n == 1 else "s")
