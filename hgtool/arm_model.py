@@ -52,12 +52,8 @@ LINKS = ("link1", "link2", "link3", "link4", "gripper")
 R_GRIPPER_CAMERA = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
 
 
-def dh_transform(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
-    """Rz(θ) · Tz(d) · Tx(a) · Rx(α)."""
-    return np.array(_dh_rows(theta, d, a, alpha))
-
-
 def _dh_rows(theta: float, d: float, a: float, alpha: float) -> list[list[float]]:
+    """Rz(θ) · Tz(d) · Tx(a) · Rx(α), as the rows of a 4×4 matrix."""
     ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
     return [
         [ct, -st * ca, st * sa, a * ct],
@@ -132,8 +128,8 @@ def _compose(dh: tuple[tuple[float, float, float, float], ...], q: tuple[float, 
              ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
     """The DH steps for joint angles ``q`` and the link frames they compose to, read-only
     (every caller of :data:`_chain` shares them)."""
-    # every step's matrix in one array (dh_transform's, entry for entry): one conversion of
-    # nested lists to an array costs about what five do
+    # every step's matrix in one array: one conversion of nested lists to an array costs
+    # about what five do
     every = np.array([_dh_rows(qi + offset, d, a, alpha) for qi, (offset, d, a, alpha)
                       in zip(q, dh, strict=True)])
     every.flags.writeable = False
