@@ -189,14 +189,14 @@ def test_frames_of_another_size_are_refused_by_episode():
 
     from hgtool.errors import BadInput
     from hgtool.export.image_stats import ChannelHistogram
-    from hgtool.export.lerobot import Episode, _frames
+    from hgtool.export.lerobot import Episode, _decoded, _frames
 
     def jpeg(w, h):
         return cv2.imencode(".jpg", np.full((h, w, 3), 128, np.uint8))[1].tobytes()
 
     small = jpeg(32, 24)
     episodes = [Episode("a.mcap", 0, [small, small]), Episode("b.mcap", 4, [jpeg(64, 48)])]
-    frames = _frames(episodes, (24, 32, 3), ChannelHistogram())
+    frames = _frames(episodes, _decoded(small, "a.mcap"), ChannelHistogram())
     assert [f.shape for f in (next(frames), next(frames))] == [(24, 32, 3)] * 2
     with pytest.raises(BadInput, match=r"b\.mcap: trial 4: a frame of 64×48 px, the first of 32×24"):
         next(frames)

@@ -158,17 +158,18 @@ def _decoded(jpeg: bytes, where: str) -> np.ndarray:
     return image
 
 
-def _frames(episodes: Sequence[Episode], shape: tuple[int, ...], stats: ChannelHistogram,
+def _frames(episodes: Sequence[Episode], first: np.ndarray, stats: ChannelHistogram,
             progress: Callable[[str], None] | None = None) -> Iterator[np.ndarray]:
-    """Every episode's frames in order, decoded (BGR), each counted into ``stats``."""
-    last: tuple[bytes, np.ndarray] | None = None
+    """Every episode's frames in order, decoded (BGR), each counted into ``stats``; the
+    first is ``first``, decoded already, whose size every frame must have."""
+    shape, last = first.shape, (episodes[0].jpegs[0], first)
     total, done = sum(len(ep.jpegs) for ep in episodes), 0
     for ep in episodes:
         if progress is not None:
             progress(f"encoding the video: frame {done:,} of {total:,}")
         done += len(ep.jpegs)
         for jpeg in ep.jpegs:
-            if last is not None and last[0] is jpeg:  # a dropped frame filled: the same one
+            if last[0] is jpeg:  # the first, or a dropped frame filled: the same one
                 image = last[1]
             else:
                 image = _decoded(jpeg, ep.where())
@@ -321,9 +322,8 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
 
     first = _decoded(episodes[0].jpegs[0], episodes[0].where())
     h, w = first.shape[:2]
-    image_stats = ChannelHistogram()
-    video = _write_video(root / "videos" / VIDEO_KEY / "chunk-000" / "file-000.mp4",
-                         _frames(episodes, first.shape, image_stats, progress), (w, h), fps)
+    video = _write_video(root / "videos" / VIDEO_KEY / "chunk-000" / "file-000.mp4", _frames(
+        episodes, first, image_stats := ChannelHistogram(), progress), (w, h), fps)
     lengths = [len(ep.jpegs) for ep in episodes]
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
     n = int(sum(lengths))
