@@ -163,6 +163,24 @@ def test_guidance_variants_tell_a_force_that_says_nothing_and_one_that_lies():
     assert rows["the rig's guidance"].mean_ms < rows["zero gains"].mean_ms < rows["reversed"].mean_ms
 
 
+def test_people_whose_recordings_nobody_reads_write_none_and_do_the_same(tmp_path, monkeypatch):
+    from hgtool.bench.people import run_people
+
+    monkeypatch.chdir(tmp_path)
+    kept = tmp_path / "kept.mcap"
+    recorded = run_people(Rig(), "on", [3], trials=4, places=2, outs=[kept], jobs=1)
+    assert kept.stat().st_size > 0
+    kept.unlink()
+
+    def no_file(*args, **kwargs):
+        raise AssertionError("a recording nobody reads was opened")
+
+    monkeypatch.setattr("hgtool.session.open_log", no_file)
+    unread = run_people(Rig(), "on", [3], trials=4, places=2, jobs=1)
+    assert list(tmp_path.iterdir()) == []
+    assert [t.time_ms for t in unread[0].trials] == [t.time_ms for t in recorded[0].trials]
+
+
 def test_bench_centering_runs_the_same_study_in_the_hard_scene_too(tmp_path, capsys):
     hard = RIGS / "hard-scene.toml"
     out = tmp_path / "study"

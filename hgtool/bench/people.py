@@ -2,7 +2,8 @@
 
 Each simulated person is one seeded session on the simulated rig; the sessions share
 nothing, so they run in separate processes and give the same results, in the same order,
-whatever the number of processes.
+whatever the number of processes. A session whose recording nobody will read (a study
+that asks only for the trials' times) writes none: encoding it was near half the work.
 """
 
 from __future__ import annotations
@@ -10,19 +11,22 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
-import tempfile
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from hgtool.log.memory import MemoryLog
 from hgtool.rig import Rig
-from hgtool.session import RecordOptions, RecordResult, Session
+from hgtool.session import Hooks, RecordOptions, RecordResult, Session
 from hgtool.trials import GuidanceMode
 
+UNREAD = Hooks(log=lambda name, metadata: MemoryLog(()).opened(name, metadata))
 
-def _one(rig: Rig, opts: RecordOptions) -> RecordResult:
-    return Session(rig, opts).run()
+
+def _one(rig: Rig, opts: RecordOptions, recorded: bool) -> RecordResult:
+    """One person's session; ``recorded``: to its file, else to a log that keeps nothing."""
+    return Session(rig, opts, hooks=Hooks() if recorded else UNREAD).run()
 
 
 def _context() -> multiprocessing.context.BaseContext:
@@ -42,26 +46,26 @@ def run_people(rig: Rig, guidance: GuidanceMode, seeds: Sequence[int], *, trials
                places: int | None = None, outs: Sequence[Path] | None = None,
                command: str = "hgtool bench", jobs: int | None = None,
                done: Callable[[int], None] = lambda k: None) -> list[RecordResult]:
-    """One session per seed, ``trials`` each, recorded to ``outs`` (one path per seed), or
-    to a temporary folder that is removed. ``done(k)`` after the k-th session ends."""
+    """One session per seed, ``trials`` each, recorded to ``outs`` (one path per seed), or,
+    without ``outs``, not recorded at all. ``done(k)`` after the k-th session ends."""
     jobs = default_jobs(len(seeds)) if jobs is None else jobs
-    with tempfile.TemporaryDirectory() as tmp:
-        paths = list(outs) if outs is not None else [Path(tmp) / f"person-{k + 1}.mcap"
-                                                       for k in range(len(seeds))]
-        # side by side the sessions already keep the cores busy: no writer process each
-        opts = [RecordOptions(out=path, trials=trials, places=places, guidance=guidance,
-                              seed=seed, command=command, writer_process=jobs <= 1)
-                for path, seed in zip(paths, seeds, strict=True)]
-        if jobs <= 1:
-            results = []
-            for k, o in enumerate(opts):
-                results.append(_one(rig, o))
-                done(k + 1)
-            return results
-        with ProcessPoolExecutor(jobs, mp_context=_context()) as pool:
-            futures = [pool.submit(_one, rig, o) for o in opts]
-            results = []
-            for k, f in enumerate(futures):
-                results.append(f.result())
-                done(k + 1)
-            return results
+    recorded = outs is not None
+    paths = list(outs) if outs is not None else [Path(f"person-{k + 1}.mcap")  # names only
+                                                   for k in range(len(seeds))]
+    # side by side the sessions already keep the cores busy: no writer process each
+    opts = [RecordOptions(out=path, trials=trials, places=places, guidance=guidance,
+                          seed=seed, command=command, writer_process=jobs <= 1)
+            for path, seed in zip(paths, seeds, strict=True)]
+    if jobs <= 1:
+        results = []
+        for k, o in enumerate(opts):
+            results.append(_one(rig, o, recorded))
+            done(k + 1)
+        return results
+    with ProcessPoolExecutor(jobs, mp_context=_context()) as pool:
+        futures = [pool.submit(_one, rig, o, recorded) for o in opts]
+        results = []
+        for k, f in enumerate(futures):
+            results.append(f.result())
+            done(k + 1)
+        return results
