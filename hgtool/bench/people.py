@@ -21,12 +21,11 @@ from hgtool.rig import Rig
 from hgtool.session import Hooks, RecordOptions, RecordResult, Session
 from hgtool.trials import GuidanceMode
 
-UNREAD = Hooks(log=lambda name, metadata: MemoryLog(()).opened(name, metadata))
-
 
 def _one(rig: Rig, opts: RecordOptions, recorded: bool) -> RecordResult:
     """One person's session; ``recorded``: to its file, else to a log that keeps nothing."""
-    return Session(rig, opts, hooks=Hooks() if recorded else UNREAD).run()
+    return Session(rig, opts, hooks=Hooks() if recorded else
+                   Hooks(log=MemoryLog(()).opened)).run()
 
 
 def _context() -> multiprocessing.context.BaseContext:
