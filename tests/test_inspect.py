@@ -132,3 +132,24 @@ def test_bench_read_compares_inspect_and_recover_with_a_plain_read(recording, ca
     assert set(r["median_s"]) == {"plain read", "inspect", "plain read, cut file",
                                   "recover, cut file"}
     assert r["inspect_over_read"] > 0 and r["recover_over_read"] > 0
+
+
+def test_trials_are_read_from_their_events_whatever_the_task():
+    from pathlib import Path
+
+    from hgtool.log.reader import Message, Recording
+
+    def ev(t, trial, event, task=None):
+        data = {"trial": trial, "event": event, **({"task": task} if task else {})}
+        return Message("/trial", t, data)
+
+    rec = Recording(Path("r.mcap"), [
+        ev(1, 0, "start"), ev(2, 0, "centered"), ev(3, 0, "centered"),  # ends at the first
+        ev(4, 1, "start", "grasp"), ev(5, 1, "centered"), ev(6, 1, "closed"), ev(7, 1, "lifted"),
+        ev(8, 2, "start"), ev(9, 3, "start", "grasp"),  # 2 cut by a new start: left out
+        ev(10, 2, "centered"),  # of no trial under way
+        ev(11, 3, "centered"),  # 3 centred on the way, then cut short
+    ])
+    assert [(s.log_time, None if e is None else e.log_time) for s, e in rec.trial_spans()] == \
+        [(1, 2), (4, 7), (9, None)]
+    assert {k: m.log_time for k, m in rec.centrings().items()} == {1: 2, 4: 5, 9: 11}

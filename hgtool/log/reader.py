@@ -43,35 +43,42 @@ class Recording:
         return [m for m in self.messages if m.topic == name]
 
 
+    def _trials(self) -> list[tuple[Message, list[Message], bool]]:
+        """Each trial's ``/trial`` start event, its events after it (up to and with its
+        end), and whether it ended: the one walk that :meth:`trial_spans` and
+        :meth:`centrings` read."""
+        trials: list[tuple[Message, list[Message], bool]] = []
+        for ev in self.topic("/trial"):
+            if ev.data["event"] == "start":
+                trials.append((ev, [], False))
+                continue
+            if not trials or trials[-1][2] or ev.data["trial"] != trials[-1][0].data["trial"]:
+                continue  # no trial under way that it belongs to
+            start, events, _ = trials[-1]
+            events.append(ev)
+            # a trial ends with its first event after the start; a pick with lifted,
+            # timeout or abort, its other events in between
+            if start.data.get("task") != "grasp" or ev.data["event"] in GRASP_ENDS:
+                trials[-1] = (start, events, True)
+        return trials
+
     def trial_spans(self) -> list[tuple[Message, Message | None]]:
         """Each trial's ``/trial`` start event with its end event (centered, timeout or
         abort; a grasp trial's: lifted, timeout or abort, its other events in between); a
         last trial cut short by a crash has None for its end."""
-        spans: list[tuple[Message, Message | None]] = []
-        start: Message | None = None
-        for ev in self.topic("/trial"):
-            if ev.data["event"] == "start":
-                start = ev
-            elif start is not None and ev.data["trial"] == start.data["trial"] and (
-                    start.data.get("task") != "grasp" or ev.data["event"] in GRASP_ENDS):
-                spans.append((start, ev))
-                start = None
-        if start is not None:
-            spans.append((start, None))
+        trials = self._trials()
+        spans: list[tuple[Message, Message | None]] = [
+            (start, events[-1]) for start, events, ended in trials if ended]
+        if trials and not trials[-1][2]:  # the last, cut short (one a new start cut: left out)
+            spans.append((trials[-1][0], None))
         return spans
 
     def centrings(self) -> dict[int, Message]:
         """Each trial's ``centered`` event, by its start event's log time: the end of the
         paper's trial, the event on the way of a pick (a trial that never centred: none)."""
-        out: dict[int, Message] = {}
-        start: Message | None = None
-        for ev in self.topic("/trial"):
-            if ev.data["event"] == "start":
-                start = ev
-            elif start is not None and ev.data["event"] == "centered" \
-                    and ev.data["trial"] == start.data["trial"]:
-                out.setdefault(start.log_time, ev)
-        return out
+        firsts = ((start, next((ev for ev in events if ev.data["event"] == "centered"), None))
+                  for start, events, _ in self._trials())
+        return {start.log_time: ev for start, ev in firsts if ev is not None}
 
 
 MAGIC = b"\x89MCAP0\r\n"
