@@ -28,7 +28,7 @@ from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.log import files
 from hgtool.log.writer import McapLog, RunLog
-from hgtool.log.writer_process import ProcessLog, WriterDidNotStart
+from hgtool.log.writer_process import ProcessLog, WriterDidNotStart, WriterProcess
 from hgtool.loop import Disturbance, Loop, Teleop, Tick, percentile
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.faults import Faults, SimDisk
@@ -133,20 +133,28 @@ def log_metadata(rig: Rig, opts: RecordOptions,
     return metadata
 
 
+def by_writer_process(opts: RecordOptions, clock: Clock) -> bool:
+    """Whether the recording is written by a process of its own: in virtual time, unless
+    the Foxglove stream reads it as it is written (or the caller said not to)."""
+    return clock.virtual and opts.writer_process and opts.foxglove_port is None
+
+
 def open_log(path: Path, rig: Rig, opts: RecordOptions, clock: Clock,
              disk_full_at: float | None = None,
-             arm_step: Sequence[float] | None = None) -> McapLog | ProcessLog:
-    """The recording, with its metadata (:func:`log_metadata`): in virtual time written by
-    a process of its own (:class:`ProcessLog`), unless the Foxglove stream reads it as it
-    is written; with hardware by a thread that never makes the loop wait (:class:`McapLog`).
-    ``disk_full_at``: a simulated disk that fills that many seconds in (``--fault disk@``)."""
+             arm_step: Sequence[float] | None = None,
+             writer: WriterProcess | None = None) -> McapLog | ProcessLog:
+    """The recording, with its metadata (:func:`log_metadata`): written by a process of its
+    own (:class:`ProcessLog`, through ``writer`` if one was started ahead) where
+    :func:`by_writer_process`; else (with hardware) by a thread that never makes the loop
+    wait (:class:`McapLog`). ``disk_full_at``: a simulated disk that fills that many
+    seconds in (``--fault disk@``)."""
     check_out(path)
     metadata = log_metadata(rig, opts, arm_step)
     try:
-        if clock.virtual and opts.writer_process and opts.foxglove_port is None:
+        if by_writer_process(opts, clock):
             try:  # the simulated disk told the time by the writer, from the messages' log times
                 return ProcessLog(path, metadata, disk=None if disk_full_at is None else
-                                  SimDisk(disk_full_at, t0=clock.now()))
+                                  SimDisk(disk_full_at, t0=clock.now()), process=writer)
             except WriterDidNotStart as exc:
                 log.warning("%s: a writer thread takes its place", exc)
         disk = None if disk_full_at is None else SimDisk(disk_full_at, clock.now)
@@ -221,6 +229,16 @@ class Session:
         wall0 = time.monotonic()
         if self.hooks.log is None:  # a run kept in memory writes no file: out only names it
             check_out(self.opts.out)
+        # the writer's interpreter starts while the world is built (it imports for 0.2 s)
+        writer = WriterProcess() if self.hooks.log is None and \
+            by_writer_process(self.opts, self.clock) else None
+        try:
+            return self._run(wall0, writer)
+        finally:
+            if writer is not None:
+                writer.close()  # the recording's is closed by then; one never used ends here
+
+    def _run(self, wall0: float, writer: WriterProcess | None) -> RecordResult:
         t0 = self._t0 = self.clock.now()
         # the simulated world, only where some device is simulated
         self.world = SimWorld(self.rig, self.opts.seed, t0) \
@@ -253,7 +271,7 @@ class Session:
             log_file: RunLog = self.hooks.log(self.opts.out, log_metadata(self.rig, self.opts, step)) \
                 if self.hooks.log is not None else \
                 open_log(self.opts.out, self.rig, self.opts, self.clock,
-                         self.faults.at.get("disk"), step)
+                         self.faults.at.get("disk"), step, writer)
         except BaseException:
             with signals.deferred(self.opts.say):
                 for device in reversed(opened):

@@ -216,3 +216,54 @@ def test_a_message_that_cannot_reach_the_writer_is_one_that_cannot_be_recorded(t
     log.close()
     rec = read_recording(tmp_path / "r.mcap")
     assert rec.complete and len(rec.topic("/camera/image")) == 3 and len(rec.topic("/log")) == 1
+
+
+def test_a_writer_started_ahead_writes_the_same_file_and_one_never_used_ends(tmp_path):
+    from hgtool.log.writer_process import WriterProcess
+
+    write(McapLog(tmp_path / "thread.mcap", META, blocking=True), ticks(40))
+    ahead = WriterProcess()
+    write(ProcessLog(tmp_path / "ahead.mcap", META, process=ahead), ticks(40))
+    assert ahead.proc.returncode == 0
+    assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "ahead.mcap").read_bytes()
+    unused = WriterProcess()
+    unused.close()  # it sees its socket end before any file was named: nothing is made
+    assert unused.proc.returncode == 0 and sorted(p.name for p in tmp_path.iterdir()) == [
+        "ahead.mcap", "thread.mcap"]
+
+
+@pytest.mark.parametrize("fails", [False, True])
+def test_a_session_starts_its_writer_before_its_world_and_leaves_none_behind(
+        tmp_path, monkeypatch, fails):
+    """The writer's interpreter starts before the simulated world is built (it overlaps the
+    set-up), writes the recording, and ends with the session, even one whose set-up fails."""
+    from hgtool import session
+    from hgtool.log.writer_process import WriterProcess
+    from hgtool.rig import Rig
+
+    started: list[WriterProcess] = []
+
+    class Watched(WriterProcess):
+        def __init__(self) -> None:
+            super().__init__()
+            started.append(self)
+
+    def world(*args, **kwargs):
+        assert len(started) == 1 and started[0].proc.poll() is None  # already starting
+        if fails:
+            raise RuntimeError("a world that cannot be built")
+        return built(*args, **kwargs)
+
+    built = session.SimWorld
+    monkeypatch.setattr(session, "WriterProcess", Watched)
+    monkeypatch.setattr(session, "SimWorld", world)
+    opts = session.RecordOptions(out=tmp_path / "r.mcap", trials=1, seed=1, command="test",
+                                 view=False)
+    if fails:
+        with pytest.raises(RuntimeError, match="cannot be built"):
+            session.Session(Rig(), opts).run()
+        assert not (tmp_path / "r.mcap").exists()
+    else:
+        assert session.Session(Rig(), opts).run().fault is None
+        assert read_recording(tmp_path / "r.mcap").complete
+    assert len(started) == 1 and started[0].proc.returncode == 0

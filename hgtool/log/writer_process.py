@@ -109,17 +109,43 @@ def _sendable(payload: Any) -> Any:
         return _Raise(TypeError(f"it cannot be handed to the writer process ({exc})"))
 
 
+class WriterProcess:
+    """A writer process started ahead of its recording: a fresh interpreter (``python -m``,
+    not multiprocessing's spawn: that would run a caller's unguarded script again), in a
+    session of its own (a terminal's Ctrl-C is the loop's to handle, and the loop then
+    closes the file). It takes about 0.2 s to import what it needs, so a session starts it
+    before it builds its world and opens the file through it after (:class:`ProcessLog`).
+    Closed unused, it ends as its socket does."""
+
+    def __init__(self) -> None:
+        ours, theirs = socket.socketpair()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "hgtool.log.writer_process", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, start_new_session=True)
+        theirs.close()
+        self.conn = Connection(ours.detach())
+
+    def close(self) -> None:
+        self.conn.close()
+        try:
+            self.proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
 class ProcessLog:
     """A recording being written by a writer process (see the module's docs): what a
     session asks of a :class:`~hgtool.log.writer.RunLog`. ``disk``: as McapLog's, sent to
     the writer (so it must pickle); if it has ``advance(t)``, the writer tells it each
-    message's log time (s), the time in the run as it is written.
+    message's log time (s), the time in the run as it is written. ``process``: one started
+    ahead (:class:`WriterProcess`), else one is started now.
 
     Raises: OSError when the file cannot be created (as McapLog's); WriterDidNotStart when
     the writer process ended before it could try."""
 
     def __init__(self, path: Path, metadata: dict[str, str], *, flush_s: float = 1.0,
-                 disk: Any = None) -> None:
+                 disk: Any = None, process: WriterProcess | None = None) -> None:
         self.path = path
         self.dropped = self.written = self.bad_messages = 0
         self.encode_us: list[float] = []
@@ -130,15 +156,8 @@ class ProcessLog:
         self._marks: deque[int] = deque()  # drains not yet answered: the frames before each
         self._pending: list[list[tuple[str, int, Any]]] = []  # batches not yet sent
         self._closed = False
-        # a fresh interpreter (``python -m``, not multiprocessing's spawn: that would run a
-        # caller's unguarded script again), in a session of its own: a terminal's Ctrl-C is
-        # the loop's to handle, and the loop then closes the file
-        ours, theirs = socket.socketpair()
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "hgtool.log.writer_process", str(theirs.fileno())],
-            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, start_new_session=True)
-        theirs.close()
-        self._conn = Connection(ours.detach())
+        self._writer = process or WriterProcess()
+        self._proc, self._conn = self._writer.proc, self._writer.conn
         with signals.held():
             self._send(("open", str(path), metadata, flush_s, disk))
             started = self._reply()
@@ -283,12 +302,7 @@ class ProcessLog:
             log.error("recording: %s", self._error)
 
     def _end(self) -> None:
-        self._conn.close()
-        try:
-            self._proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            self._proc.kill()
-            self._proc.wait()
+        self._writer.close()
         self._frames.close()
 
 
