@@ -163,6 +163,9 @@ class Loop:
         self.stages_us: dict[str, list[float]] = {s: [] for s in STAGES}  # per tick
         self.ticks = 0
         self.publish, self.disturb = publish, disturb
+        # a log that keeps no topic (a study that reads only the trials' times, which the
+        # runner logs as events): the tick's messages are not built for it
+        self._builds = log.topics is None or bool(log.topics)
         # where the guidance leads the object, if not to the image centre: the grasp point
         # once a grasp trial is centred (the target re-expressed from there)
         self.aim: Callable[[Target], Target] | None = None
@@ -235,7 +238,8 @@ class Loop:
         self._q = np.asarray(arm_state.positions, dtype=float)
         t5 = pc()
         t_ns = self.last_t_ns = frame.t_ns
-        items = self._messages(t_ns, frame, target, force, command, arm_state)
+        items = self._messages(t_ns, frame, target, force, command, arm_state) \
+            if self._builds else []
         if self.controller.outbox:
             items.extend(self.controller.outbox)
             self.controller.outbox.clear()
@@ -248,13 +252,15 @@ class Loop:
         if self.publish is not None:
             self.publish(tick)
             stages["view"] = (pc() - t6) / 1e3
-        age_us = max(0.0, (self.clock.now() - frame.t) * 1e6) if not self.clock.virtual else 0.0
-        # the computer's cost of the tick: in the file with hardware; in virtual time only in
-        # memory (the summary, bench loop), so that the file is what the seed makes of it
-        timing: dict[str, Any] = {"frame_seq": frame.seq} if self.clock.virtual else {
-            "stages_us": dict(stages), "work_us": tick.work_us, "frame_age_us": age_us,
-            "frame_seq": frame.seq}
-        items.append(("/loop/timing", t_ns, timing))
+        if self._builds:
+            age_us = max(0.0, (self.clock.now() - frame.t) * 1e6) if not self.clock.virtual \
+                else 0.0
+            # the computer's cost of the tick: in the file with hardware; in virtual time only
+            # in memory (the summary, bench loop), so that the file is what the seed makes of it
+            timing: dict[str, Any] = {"frame_seq": frame.seq} if self.clock.virtual else {
+                "stages_us": dict(stages), "work_us": tick.work_us, "frame_age_us": age_us,
+                "frame_seq": frame.seq}
+            items.append(("/loop/timing", t_ns, timing))
         t7 = pc()
         self.log.put(items)
         # the hand-over is the loop's work too (a queue's put with hardware; in virtual time

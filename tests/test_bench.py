@@ -163,7 +163,7 @@ def test_guidance_variants_tell_a_force_that_says_nothing_and_one_that_lies():
     assert rows["the rig's guidance"].mean_ms < rows["zero gains"].mean_ms < rows["reversed"].mean_ms
 
 
-def test_people_whose_recordings_nobody_reads_write_none_and_do_the_same(tmp_path, monkeypatch):
+def test_people_whose_recordings_nobody_reads_write_and_build_none_and_do_the_same(tmp_path, monkeypatch):
     from hgtool.bench.people import run_people
 
     monkeypatch.chdir(tmp_path)
@@ -175,7 +175,11 @@ def test_people_whose_recordings_nobody_reads_write_none_and_do_the_same(tmp_pat
     def no_file(*args, **kwargs):
         raise AssertionError("a recording nobody reads was opened")
 
+    def no_messages(*args, **kwargs):
+        raise AssertionError("a tick's messages were built for a log that keeps none")
+
     monkeypatch.setattr("hgtool.session.open_log", no_file)
+    monkeypatch.setattr("hgtool.loop.Loop._messages", no_messages)  # nor any message built
     unread = run_people(Rig(), "on", [3], trials=4, places=2, jobs=1)
     assert list(tmp_path.iterdir()) == []
     assert [t.time_ms for t in unread[0].trials] == [t.time_ms for t in recorded[0].trials]

@@ -167,6 +167,11 @@ class RunLog(Protocol):
     mirror: Callable[[str, int, bytes], None] | None
 
     @property
+    def topics(self) -> frozenset[str] | None:
+        """The topics it keeps (None: every one)."""
+        ...
+
+    @property
     def error(self) -> BaseException | None: ...
 
     def put(self, items: Iterable[Item]) -> None: ...
@@ -212,6 +217,8 @@ class McapLog:
 
     Raises: OSError when the file cannot be created (it exists, a link is there, the
     folder is missing or full)."""
+
+    topics: frozenset[str] | None = None  # it keeps every topic
 
     def __init__(self, path: Path, metadata: dict[str, str], *, blocking: bool,
                  flush_s: float = 1.0, max_queue: int = 4096, disk: Any = None) -> None:

@@ -144,6 +144,8 @@ class ProcessLog:
     Raises: OSError when the file cannot be created (as McapLog's); WriterDidNotStart when
     the writer process ended before it could try."""
 
+    topics: frozenset[str] | None = None  # it keeps every topic
+
     def __init__(self, path: Path, metadata: dict[str, str], *, flush_s: float = 1.0,
                  disk: Any = None, process: WriterProcess | None = None) -> None:
         self.path = path
