@@ -8,6 +8,7 @@ holds and then does what the rig file says, and the recording is closed as a val
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -230,8 +231,11 @@ class Session:
         if self.hooks.log is None:  # a run kept in memory writes no file: out only names it
             check_out(self.opts.out)
         # the writer's interpreter starts while the world is built (it imports for 0.2 s)
-        writer = WriterProcess() if self.hooks.log is None and \
-            by_writer_process(self.opts, self.clock) else None
+        writer = None
+        if self.hooks.log is None and by_writer_process(self.opts, self.clock):
+            # one that cannot start: open_log tries again, and says so as a thread takes over
+            with contextlib.suppress(WriterDidNotStart):
+                writer = WriterProcess()
         try:
             return self._run(wall0, writer)
         finally:

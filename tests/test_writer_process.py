@@ -182,15 +182,16 @@ def test_a_ctrl_c_in_the_middle_of_a_hand_over_acts_after_it(tmp_path):
     assert rec.complete and len(rec.topic("/joystick/state")) == SEND_TICKS + 1
 
 
+@pytest.mark.parametrize("interpreter", ["/bin/false", "/nonexistent/python"])
 def test_a_writer_process_that_cannot_start_leaves_a_thread_to_write(tmp_path, monkeypatch,
-                                                                     caplog):
-    """An interpreter that cannot run the writer (here: none at all) creates nothing; the
-    session's recording is then written by a thread, the same file."""
+                                                                     caplog, interpreter):
+    """An interpreter that cannot run the writer (one that exits at once, or none at all)
+    creates nothing; the session's recording is then written by a thread, the same file."""
     from hgtool.log.writer_process import WriterDidNotStart
     from hgtool.rig import Rig
     from hgtool.session import RecordOptions, Session
 
-    monkeypatch.setattr(sys, "executable", "/bin/false")
+    monkeypatch.setattr(sys, "executable", interpreter)
     with pytest.raises(WriterDidNotStart):
         ProcessLog(tmp_path / "p.mcap", META)
     assert not (tmp_path / "p.mcap").exists()

@@ -115,14 +115,22 @@ class WriterProcess:
     session of its own (a terminal's Ctrl-C is the loop's to handle, and the loop then
     closes the file). It takes about 0.2 s to import what it needs, so a session starts it
     before it builds its world and opens the file through it after (:class:`ProcessLog`).
-    Closed unused, it ends as its socket does."""
+    Closed unused, it ends as its socket does.
+
+    Raises: WriterDidNotStart when no interpreter could be started."""
 
     def __init__(self) -> None:
         ours, theirs = socket.socketpair()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "hgtool.log.writer_process", str(theirs.fileno())],
-            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, start_new_session=True)
-        theirs.close()
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", "hgtool.log.writer_process", str(theirs.fileno())],
+                pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, start_new_session=True)
+        except OSError as exc:
+            ours.close()
+            raise WriterDidNotStart(f"the recording's writer process could not be started "
+                                    f"({exc.strerror or exc})") from None
+        finally:
+            theirs.close()
         self.conn = Connection(ours.detach())
 
     def close(self) -> None:
