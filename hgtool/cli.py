@@ -121,7 +121,7 @@ def record(
         "(with --sim: a simulated controller from `hgtool sim-arm`).")] = None,
     arm_protocol: Annotated[str | None, typer.Option(
         "--arm-protocol", help="p2os (Pioneer Arm), ssc32 or feetech (STS3215 servos: an "
-        "SO-101; without torque it falls under gravity, see [arm] torque_at_exit); default: "
+        "SO-101; without torque it falls under gravity, see \\[arm] torque_at_exit); default: "
         "the rig file's.")] = None,
     baud: Annotated[int | None, typer.Option(
         "--baud", help=f"Serial rate ({', '.join(map(str, BAUDS))}); default: the rig file's.")
@@ -310,8 +310,9 @@ def recover(
     force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
     as_json: JsonOpt = False,
 ) -> None:
-    """Rewrite a recording cut short into a complete, indexed MCAP with every message of its
-    complete chunks."""
+    """Rewrite a recording cut short into a complete, indexed MCAP.
+
+    Every message of its complete chunks is kept."""
     from hgtool.log.inspection import recover as rescue
 
     result = rescue(recording, out, force)
@@ -349,6 +350,8 @@ def plot(
 
 # the other commands register themselves on ``app`` when imported
 from hgtool import cli_bench, cli_learn, cli_tools  # noqa: E402, F401
+
+ui.reflow_help(app)  # the commands' paragraphs wrap to the terminal
 
 
 def _click_error(name: str) -> type[Exception]:

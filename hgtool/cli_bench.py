@@ -111,8 +111,9 @@ def bench_loop_cmd(
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """The record loop's cost per stage (p50, p99, max), as fast as it runs and paced at the
-    camera's rate; ticks over the frame budget; the sustainable rate; CPU use."""
+    """The record loop's cost per stage (p50, p99, max), as fast as it runs and paced.
+
+    Also ticks over the frame budget, the sustainable rate, CPU use, rig time / wall time."""
     from hgtool.bench.loop import bench_loop
     from hgtool.rig import load_rig
 
@@ -134,9 +135,9 @@ def bench_calibrate(
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Fit the simulated person to the paper's unguided row (how long they wait with no
-    idea which way to push, how much a trial teaches the next), then predict the guided
-    row with the fitted person: the force reaches them only through what it tells."""
+    """Fit the simulated person to the paper's unguided row, then predict the guided row.
+
+    Fitted: the wait with no idea which way to push, and what a trial teaches the next."""
     from hgtool.bench.calibrate import TARGET, calibrate, measure
     from hgtool.bench.stats import PAPER
     from hgtool.rig import load_rig
@@ -173,8 +174,7 @@ def bench_arm_cmd(
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Command round trip of an arm driver over a simulated controller's pty, and the per-tick
-    cost of the driver against the in-process simulated arm."""
+    """An arm driver's round trip over a simulated controller's pty, and its cost a tick."""
     from hgtool.bench.arm import bench_arm
     from hgtool.rig import load_rig
 
@@ -215,8 +215,9 @@ def bench_learning(
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
 ) -> None:
-    """Compare the learning variants by k-fold cross-validation, beside the hand-written
-    visual servo; or (--guidance-effect) what guided demonstrations teach against unguided."""
+    """Compare the learning variants by k-fold cross-validation, beside a visual servo.
+
+    Or (--guidance-effect) what guided demonstrations teach against unguided ones."""
     import tempfile
 
     from hgtool.bench.learning import (
@@ -292,8 +293,9 @@ def bench_replay(
         "2–3 min per seed).")] = "center",
     as_json: JsonOpt = False,
 ) -> None:
-    """Record, train and replay on new places, N × M times: success rate and time to centre
-    against the simulated operator's, and the held-out end error (about 30 s per seed)."""
+    """Record, train and replay on new places, N × M times (about 30 s per seed).
+
+    Success and time to centre against the simulated person's; the held-out end error."""
     if task not in ("center", "grasp"):
         raise BadInput(f"--task: expected center or grasp, got {task!r}")
     from hgtool.bench.replay import run_pipeline, summary
@@ -345,8 +347,7 @@ def bench_read_cmd(
     repeats: Annotated[int, typer.Option(min=1, max=100, help="Alternated rounds.")] = 5,
     as_json: JsonOpt = False,
 ) -> None:
-    """inspect and recover (of the file cut at 60 %) against a plain streaming read of the
-    same file with mcap's NonSeekingReader, in one process, alternated: medians, ratios."""
+    """inspect and recover (the file cut at 60 %) against mcap's NonSeekingReader, alternated."""
     from hgtool.bench.read import bench_read
     from hgtool.log.reader import check_mcap
 
@@ -372,8 +373,7 @@ def bench_writer_cmd(
                              "median of 11 moves about 5 % from run to run).")] = 11,
     as_json: JsonOpt = False,
 ) -> None:
-    """The CPU the recording's writer costs: the same ticks' messages, already encoded,
-    through McapLog and through foxglove-sdk's MCAP writer, alternated: medians, ratio."""
+    """The recording writer's CPU against foxglove-sdk's MCAP writer's, for the same ticks."""
     import tempfile
 
     from hgtool.bench.writer import bench_writer

@@ -18,13 +18,15 @@ def calibrate_arm(
     out: Annotated[Path, typer.Option("--out", "-o", help="The calibrated rig file to write.",
                                       dir_okay=False, show_default=False)],
     arm_port: Annotated[str | None, typer.Option(
-        "--arm-port", help="The servo bus (default: the rig file's [arm] port).")] = None,
+        "--arm-port", help="The servo bus (default: the rig file's \\[arm] port).")] = None,
     force: ForceOpt = False,
     config: ConfigOpt = None,
 ) -> None:
-    """Measure a Feetech (SO-101) arm's joints by hand: torque goes off (the arm falls if
-    nothing holds it: support it), you move each joint through its range, then put the arm
-    at home; a copy of the rig file with each joint's range and zero is written."""
+    """Measure a Feetech (SO-101) arm's joints by hand; write a rig file with their ranges.
+
+    Torque goes off (the arm falls if nothing holds it: support it), you move each joint
+    through its range, then put the arm at home; a copy of the rig file with each joint's
+    range and zero is written."""
     from hgtool.calibrate_arm import calibrate
     from hgtool.drivers.feetech import FeetechArm
     from hgtool.presenter import enter_pressed
@@ -64,9 +66,10 @@ def export_lerobot(
         "only centred trials and lifted picks).")] = False,
     as_json: JsonOpt = False,
 ) -> None:
-    """A LeRobotDataset v3.0 of the recordings' trials, one episode per trial: the wrist
-    camera as AV1 video, the arm's state and commands, the guidance force and the target.
-    Needs pip install 'hgtool\\[lerobot]'."""
+    """A LeRobotDataset v3.0 of the recordings' trials, one episode per trial.
+
+    The wrist camera as AV1 video, the arm's state and commands, the guidance force and the
+    target. Needs pip install 'hgtool\\[lerobot]'."""
     from hgtool.export.lerobot import export as to_lerobot
 
     with err.status("exporting") as status:
