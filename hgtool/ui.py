@@ -114,10 +114,11 @@ class level_progress:
         self.bars = Progress(TextColumn("{task.description:<22}"), BarColumn(),
                              MofNCompleteColumn(), TextColumn("{task.fields[note]}"),
                              TimeElapsedColumn(), console=err, transient=False)
-        self.bars.__enter__()
         self.task: Any = None
 
         def start(name: str, epochs: int) -> None:
+            if self.task is None:  # shown from the first level: an error before is one line
+                self.bars.start()
             self.task = self.bars.add_task(name, total=epochs, note="")
 
         def epoch(e: int) -> None:
@@ -129,7 +130,8 @@ class level_progress:
         return Callbacks(level_start=start, epoch=epoch, level_end=end)
 
     def __exit__(self, *exc: object) -> None:
-        self.bars.__exit__(None, None, None)
+        if self.task is not None:
+            self.bars.stop()
 
 
 def _f(x: float | None, digits: int = 2) -> str:

@@ -411,6 +411,14 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
     assert code == 2 and "already exists" in err
 
 
+def test_a_recording_that_is_not_there_is_one_line_and_nothing_else(tmp_path, capsys):
+    """The error comes before any level trains: no progress display, not even its blank line."""
+    missing = tmp_path / "none.mcap"
+    code, _, err = run_cli(["train", str(missing), "--out", str(tmp_path / "m.safetensors")],
+                           capsys)
+    assert code == 2 and err == f"hgtool: error: {missing}: no such file or folder\n"
+
+
 @pytest.mark.parametrize(("option", "value", "says"), [
     ("--workers", "abc", "--workers: expected auto or a count from 0 to 8, got 'abc'"),
     ("--workers", "9", "--workers: expected auto or a count from 0 to 8"),
