@@ -283,7 +283,7 @@ class Loop:
         # built off the loop's thread where the writer is a thread (where they are encoded),
         # in the hand-over where it is a process: from what they say now
         items: list[Item] = [
-            ("/camera/image", t_ns, Image(frame.image)),
+            ("/camera/image", t_ns, Image(frame.image, basis=frame.basis)),
             ("/camera/annotations", t_ns, partial(view_annotations, t_ns, center, half, target)),
             ("/vision/target", t_ns, partial(target_message, target, force.category)),
             ("/guidance/force", t_ns, partial(force_message, force, self.haptics.rendering)),

@@ -144,7 +144,8 @@ def test_the_api_example_guides_on_a_video(video):
 def test_a_view_drawn_on_the_fixed_table_is_the_full_frame_drawing_to_the_bit():
     """With no texture, light drift or shadow the renderer draws only the box the object,
     the distractors and the fingers cover on a table made noisy once: the same image as
-    drawing the whole frame, for views from far, near, cut by the border and none."""
+    drawing the whole frame, for views from far, near, cut by the border and none; and
+    it is the bank's noisy table with the box it says drawn over it."""
 
     from hgtool.pinhole import Intrinsics
     from hgtool.sim.camera import Renderer, Scene, SceneObject
@@ -163,6 +164,13 @@ def test_a_view_drawn_on_the_fixed_table_is_the_full_frame_drawing_to_the_bit():
         pose, fingers = view_from_above(rng)
         a, b = fast.render(red, pose, 0.0, fingers), full.render(red, pose, 0.0, fingers)
         assert np.array_equal(a, b)
+        # what it was made of, for a writer in another process: the bank's frame, the box
+        basis = fast.basis(a)
+        assert basis is not None and full.basis(b) is None and not a.flags.writeable
+        x0, y0, x1, y1 = basis.box
+        made = basis.bank[basis.index].copy()
+        made[y0:y1, x0:x1] = a[y0:y1, x0:x1]
+        assert np.array_equal(made, a)
         empty += any(np.array_equal(a, table) for table in fast.noisy_table)
         red_px = a[..., 2] > 180
         drawn += int(red_px.sum() > 20)

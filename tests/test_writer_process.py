@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from hgtool import signals
+from hgtool.drivers.base import FrameBasis
 from hgtool.errors import RunFault
 from hgtool.log.frame_ring import RING
 from hgtool.log.inspection import inspect
@@ -50,6 +51,29 @@ def test_the_file_is_the_writer_threads_byte_for_byte(tmp_path):
     write(ProcessLog(tmp_path / "process.mcap", META),
           [*ticks(200), *ticks(5, 200, (24, 32, 3))], drain_every=150)
     assert RING < 150
+    assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "process.mcap").read_bytes()
+
+
+def drawn_over_a_bank(n: int, size=(48, 64, 3)):
+    """Ticks whose frames are each one of a bank's with a box drawn over it, saying so (as
+    the simulated camera's do): boxes inside, at the borders, empty and the whole frame."""
+    rng = np.random.default_rng(7)
+    bank = rng.integers(0, 256, (4, *size), dtype=np.uint8)
+    h, w = size[:2]
+    for i, batch in enumerate(ticks(n)):
+        k = i % len(bank)
+        x0, y0 = int(rng.integers(0, w)), int(rng.integers(0, h))
+        box = [(x0, y0, int(rng.integers(x0, w + 1)), int(rng.integers(y0, h + 1))),
+               (0, 0, 0, 0), (0, 0, w, h), (0, y0, w, h)][i % 4]
+        frame = bank[k].copy()
+        frame[box[1]:box[3], box[0]:box[2]] = batch[0][2].bgr[box[1]:box[3], box[0]:box[2]]
+        yield [("/camera/image", batch[0][1], Image(frame, basis=FrameBasis(bank, k, box))),
+               *batch[1:]]
+
+
+def test_frames_handed_over_by_the_box_drawn_over_a_bank_are_the_same_file(tmp_path):
+    write(McapLog(tmp_path / "thread.mcap", META, blocking=True), drawn_over_a_bank(150))
+    write(ProcessLog(tmp_path / "process.mcap", META), drawn_over_a_bank(150))
     assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "process.mcap").read_bytes()
 
 

@@ -50,10 +50,22 @@ class Device:
 
 
 @dataclass(frozen=True)
+class FrameBasis:
+    """How a frame was made: frame ``index`` of ``bank`` with the box ``x0, y0, x1, y1``
+    drawn over it (the simulated camera's, whose table looks the same from every pose).
+    A writer in another process given the bank once is handed only the box's pixels."""
+
+    bank: np.ndarray  # N×H×W×3, uint8; not to be changed
+    index: int
+    box: tuple[int, int, int, int]  # x0, y0, x1, y1: pixels x0 ≤ x < x1, y0 ≤ y < y1
+
+
+@dataclass(frozen=True)
 class Frame:
     image: np.ndarray  # BGR, H×W×3, uint8
     t_ns: int  # capture time, ns since the Unix epoch (the recording's log time)
     seq: int  # the camera's frame number: gaps are dropped frames
+    basis: FrameBasis | None = None  # what it was made from, where a camera knows (read-only)
 
     @property
     def t(self) -> float:

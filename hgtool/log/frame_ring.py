@@ -1,8 +1,10 @@
 """Camera frames handed from one process to another through a ring of shared-memory
 slots: the loop's process places each frame in the next slot (:class:`FrameRing`), the
 writer's reads it from there (:class:`RingReader`), and only the slot's number crosses the
-socket. Whoever places the frames says when the reader has read up to where
-(:attr:`FrameRing.read`), so that no slot is written again before it is read.
+socket. A frame drawn over one of a bank of frames the writer holds (the simulated
+camera's) is placed by the box drawn, all that changes from frame to frame. Whoever places
+the frames says when the reader has read up to where (:attr:`FrameRing.read`), so that no
+slot is written again before it is read.
 """
 
 from __future__ import annotations
@@ -34,8 +36,9 @@ class FrameRing:
         self.read = 0  # of which the writer has read
         self._off = False  # no shared memory to be had: frames go through the socket
 
-    def place(self, bgr: np.ndarray) -> int | None:
-        """The slot ``bgr`` is now in, or None if it is not a frame for the ring."""
+    def place(self, bgr: np.ndarray, box: tuple[int, int, int, int] | None = None) -> int | None:
+        """The slot ``bgr`` is now in, or None if it is not a frame for the ring; with
+        ``box`` (x0, y0, x1, y1) only that part of it (the reader has the rest)."""
         if bgr.ndim != 3 or bgr.dtype != np.uint8 or self._off:
             return None
         if self._ring is None or self._ring.shape[1:] != bgr.shape:
@@ -49,7 +52,11 @@ class FrameRing:
             self._sync()
         assert self._ring is not None
         k = self.placed % RING
-        self._ring[k] = bgr
+        if box is None:
+            self._ring[k] = bgr
+        else:
+            x0, y0, x1, y1 = box
+            self._ring[k, y0:y1, x0:x1] = bgr[y0:y1, x0:x1]
         self.placed += 1
         return k
 
@@ -80,10 +87,17 @@ class RingReader:
         resource_tracker.unregister(self._shm._name, "shared_memory")  # type: ignore[attr-defined]
         self._ring: np.ndarray | None = np.ndarray((RING, *shape), np.uint8, buffer=self._shm.buf)
 
-    def frame(self, slot: int) -> np.ndarray:
-        """A copy of the frame in ``slot`` (the slot is written again later)."""
+    def frame(self, slot: int, base: np.ndarray | None = None,
+              box: tuple[int, int, int, int] = (0, 0, 0, 0)) -> np.ndarray:
+        """A copy of the frame in ``slot`` (the slot is written again later); or, for a
+        frame placed by its ``box``, ``base`` with that part of the slot over it."""
         assert self._ring is not None
-        return self._ring[slot].copy()
+        if base is None:
+            return self._ring[slot].copy()
+        x0, y0, x1, y1 = box
+        frame = base.copy()
+        frame[y0:y1, x0:x1] = self._ring[slot, y0:y1, x0:x1]
+        return frame
 
     def close(self) -> None:
         self._ring = None  # no view of the memory may outlive it

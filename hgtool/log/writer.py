@@ -30,6 +30,7 @@ import numpy as np
 import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
 
+from hgtool.drivers.base import FrameBasis
 from hgtool.errors import RunFault
 from hgtool.log import files
 from hgtool.log.schemas import SCHEMAS, TOPICS, log_message, stamp
@@ -42,10 +43,13 @@ JPEG_QUALITY = 85
 
 @dataclass(frozen=True)
 class Image:
-    """A frame to be logged as JPEG on ``/camera/image`` (encoded on the writer thread)."""
+    """A frame to be logged as JPEG on ``/camera/image`` (encoded on the writer thread);
+    ``basis``: what it was made from, if its camera says (a writer process is then handed
+    only the pixels drawn over the bank's frame)."""
 
     bgr: np.ndarray
     frame_id: str = "camera"
+    basis: FrameBasis | None = None
 
 
 RESERVE_BYTES = 4 * 1024 * 1024

@@ -56,10 +56,11 @@ class WriterDidNotStart(RuntimeError):
 
 @dataclass(frozen=True)
 class _Slot:
-    """A frame in slot ``index`` of the ring."""
+    """A frame in slot ``index`` of the ring; ``basis``: (bank, its frame, the box placed)."""
 
     index: int
     frame_id: str
+    basis: tuple[int, int, tuple[int, int, int, int]] | None = None
 
 
 @dataclass(frozen=True)
@@ -163,6 +164,7 @@ class ProcessLog:
         self.mirror_us: list[float] = []
         self._error: BaseException | None = None
         self._frames = FrameRing(self._sync, self._announce)
+        self._banks: dict[int, tuple[int, Any]] = {}  # id → the number the writer knows it by
         self._marks: deque[int] = deque()  # drains not yet answered: the frames before each
         self._pending: list[list[tuple[str, int, Any]]] = []  # batches not yet sent
         self._closed = False
@@ -229,8 +231,21 @@ class ProcessLog:
             self._send_bytes(data)
 
     def _into_ring(self, image: Image) -> Image | _Slot:
-        k = self._frames.place(image.bgr)
-        return image if k is None else _Slot(k, image.frame_id)  # else through the socket
+        b = image.basis
+        if b is None or b.bank.shape[1:] != image.bgr.shape or b.bank.dtype != image.bgr.dtype:
+            k = self._frames.place(image.bgr)
+            return image if k is None else _Slot(k, image.frame_id)  # else through the socket
+        # only the box drawn over the bank's frame: 30 µs a tick less (docs/loop.md)
+        k = self._frames.place(image.bgr, b.box)
+        return image if k is None else _Slot(k, image.frame_id, (self._bank(b.bank), b.index, b.box))
+
+    def _bank(self, bank: Any) -> int:
+        """The number the writer knows ``bank`` by (sent once; held, so its id stays its own)."""
+        if id(bank) not in self._banks:
+            self._banks[id(bank)] = (len(self._banks), bank)
+            with signals.held():
+                self._send(("bank", len(self._banks) - 1, bank))
+        return self._banks[id(bank)][0]
 
     def _announce(self, name: str, shape: tuple[int, ...]) -> None:
         with signals.held():
@@ -338,6 +353,7 @@ def _serve(conn: Connection) -> None:
         return
     conn.send(True)
     ring: RingReader | None = None
+    banks: dict[int, Any] = {}
     try:
         while True:
             try:
@@ -351,11 +367,15 @@ def _serve(conn: Connection) -> None:
                     for topic, t_ns, payload in sent:
                         if isinstance(payload, _Slot):
                             assert ring is not None
-                            payload = Image(ring.frame(payload.index), payload.frame_id)
+                            over = () if payload.basis is None else \
+                                (banks[payload.basis[0]][payload.basis[1]], payload.basis[2])
+                            payload = Image(ring.frame(payload.index, *over), payload.frame_id)
                         batch.append((topic, t_ns, payload))
                     if advance is not None and batch:
                         advance(batch[-1][1] / 1e9)
                     mcap.put(batch)
+            elif kind == "bank":
+                banks[message[1]] = message[2]
             elif kind == "ring":
                 if ring is not None:
                     ring.close()

@@ -15,6 +15,7 @@ from functools import cached_property
 import cv2
 import numpy as np
 
+from hgtool.drivers.base import FrameBasis
 from hgtool.pinhole import Intrinsics, to_camera
 
 OBJECT_THICKNESS_M = 0.01  # the simulated object's height: a 1 cm thick block
@@ -118,7 +119,9 @@ class Renderer:
             for k in range(_NOISE_BANK):
                 cv2.add(bank[k], self.noise_pos[k], dst=bank[k])
                 cv2.subtract(bank[k], self.noise_neg[k], dst=bank[k])
+            bank.flags.writeable = False
             self.noisy_table = bank
+        self._basis: tuple[np.ndarray, FrameBasis] | None = None  # the last frame's
 
     def _table(self, camera_pose: np.ndarray) -> np.ndarray:
         """The table as the camera sees it: its texture through the plane's homography."""
@@ -230,14 +233,27 @@ class Renderer:
             cv2.subtract(image, self.noise_neg[k], dst=image)
         return image
 
+    def basis(self, image: np.ndarray) -> FrameBasis | None:
+        """What ``image``, the last frame rendered, was made from, if it was drawn on the
+        fixed table (it is then read-only: a change would make its basis untrue)."""
+        return self._basis[1] if self._basis is not None and self._basis[0] is image else None
+
     def _render_on_fixed_table(self, polygons: list[Polygon], k: int) -> np.ndarray:
         """What :meth:`render` draws, to the bit, when the table looks the same from every
         pose (no texture, light or shadow): the table with noise bank ``k``'s noise is made
         once, and only the box the polygons cover is drawn and given its noise."""
+        image, box = self._on_fixed_table(polygons, k)
+        assert self.noisy_table is not None
+        image.flags.writeable = False
+        self._basis = (image, FrameBasis(self.noisy_table, k, box))
+        return image
+
+    def _on_fixed_table(self, polygons: list[Polygon], k: int
+                        ) -> tuple[np.ndarray, tuple[int, int, int, int]]:
         assert self.noisy_table is not None
         image = self.noisy_table[k].copy()
         if not polygons:
-            return image
+            return image, (0, 0, 0, 0)
         h, w = image.shape[:2]
         # the pixels the outlines touch (in Python ints: a few points, where numpy's calls
         # cost more than the comparisons); an anti-aliased edge reaches a pixel past the
@@ -247,7 +263,7 @@ class Renderer:
         x0, y0 = max(min(xs) - 2, 0), max(min(ys) - 2, 0)
         x1, y1 = min(max(xs) + 3, w), min(max(ys) + 3, h)
         if x0 >= x1 or y0 >= y1:
-            return image
+            return image, (0, 0, 0, 0)
         patch = self.table[y0:y1, x0:x1].copy()
         origin = np.array([x0, y0], np.int32) << _SHIFT
         for pts, bgr in polygons:
@@ -255,7 +271,7 @@ class Renderer:
         cv2.add(patch, self.noise_pos[k][y0:y1, x0:x1], dst=patch)
         cv2.subtract(patch, self.noise_neg[k][y0:y1, x0:x1], dst=patch)
         image[y0:y1, x0:x1] = patch
-        return image
+        return image, (x0, y0, x1, y1)
 
 
 _FIXED_LIMIT = (1 << 30) >> _SHIFT  # cv2's fixed-point coordinates must not overflow

@@ -44,7 +44,8 @@ class SimCamera:
         t_ns = self._t_ns(seq)
         self.clock.sleep_until(t_ns / 1e9)
         self.seq = seq
-        return Frame(self.world.capture(t_ns / 1e9), t_ns, seq)
+        image = self.world.capture(t_ns / 1e9)
+        return Frame(image, t_ns, seq, self.world.renderer.basis(image))
 
     def _t_ns(self, seq: int) -> int:
         """Frame ``seq``'s capture time: exact integer ns from the first frame."""
