@@ -17,7 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hgtool.arm_model import CameraMount, JointLimits, camera_pose, rotation_to_quaternion
+from hgtool.arm_model import CameraMount, JointLimits, camera_pose, quaternion_of_rows
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickState
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
@@ -64,20 +64,21 @@ def tf_message(t_ns: int, steps: Sequence[np.ndarray], links: Sequence[str],
     angles (``mount.arm.joint_transforms(q)``: each link in the one before, no inverse
     needed; taken in the tick, where the detector's depth hint has just made them)."""
     ts = stamp(t_ns)
+    # every pose's numbers in one conversion: numpy's calls on a 4×4 cost more than the sums
+    poses = np.array([*steps, camera_in_gripper]).tolist()
     transforms = []
     parent = "base"
-    for name, rel in zip(links, steps, strict=True):
-        transforms.append(_transform(ts, parent, name, rel))
-        parent = name
-    transforms.append(_transform(ts, parent, "camera", camera_in_gripper))
+    for child, pose in zip((*links, "camera"), poses, strict=True):
+        transforms.append(_transform(ts, parent, child, pose))
+        parent = child
     return {"transforms": transforms}
 
 
-def _transform(ts: dict[str, int], parent: str, child: str, pose: np.ndarray) -> dict[str, Any]:
-    x, y, z, w = rotation_to_quaternion(pose)
-    tx, ty, tz = pose[:3, 3].tolist()
+def _transform(ts: dict[str, int], parent: str, child: str, pose: list[list[float]]
+               ) -> dict[str, Any]:
+    x, y, z, w = quaternion_of_rows(pose)
     return {"timestamp": ts, "parent_frame_id": parent, "child_frame_id": child,
-            "translation": {"x": tx, "y": ty, "z": tz},
+            "translation": {"x": pose[0][3], "y": pose[1][3], "z": pose[2][3]},
             "rotation": {"x": x, "y": y, "z": z, "w": w}}
 
 
