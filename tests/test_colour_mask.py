@@ -42,6 +42,9 @@ def test_the_sparse_mask_of_rendered_views_is_the_full_frames(scene):
     for image in frames:
         full = mask.full(image)
         assert np.array_equal(mask(image), full)
+        part, (x0, y0, x1, y1) = mask.part(image)  # the box holds every pixel set
+        assert np.array_equal(part, full[y0:y1, x0:x1])
+        assert np.count_nonzero(part) == np.count_nonzero(full)
         seen += int(np.count_nonzero(full) > 20)
         cut += bool(full[0].any() or full[-1].any() or full[:, 0].any() or full[:, -1].any())
     assert seen > 60 and cut > 10, (seen, cut)
@@ -88,7 +91,7 @@ def test_the_detector_finds_the_same_in_the_box_as_in_the_whole_frame(monkeypatc
     frames = views(HARD, 150, seed=9)
     boxed = Detector(Intrinsics.from_fov(320, 240, 54.0), *RED, (0.025, 0.03))
     whole = Detector(Intrinsics.from_fov(320, 240, 54.0), *RED, (0.025, 0.03))
-    monkeypatch.setattr(whole.mask, "boxed",
+    monkeypatch.setattr(whole.mask, "part",
                         lambda image: (whole.mask.full(image), (0, 0, 320, 240)))
     seen = mixed = 0
     for image in frames:

@@ -53,10 +53,17 @@ class ColourMask:
         return mask
 
     def __call__(self, image_bgr: np.ndarray) -> np.ndarray:
-        return self.boxed(image_bgr)[0]
+        part, (x0, y0, x1, y1) = self.part(image_bgr)
+        h, w = image_bgr.shape[:2]
+        if (x0, y0, x1, y1) == (0, 0, w, h):
+            return part
+        mask = np.zeros((h, w), np.uint8)
+        mask[y0:y1, x0:x1] = part
+        return mask
 
-    def boxed(self, image_bgr: np.ndarray) -> tuple[np.ndarray, Box]:
-        """The mask, and the box (x0, y0, x1, y1) outside which it is zero."""
+    def part(self, image_bgr: np.ndarray) -> tuple[np.ndarray, Box]:
+        """The mask in the box (x0, y0, x1, y1) outside which it is zero, and the box: all a
+        detector needs to read, without a frame of zeros around it."""
         h, w = image_bgr.shape[:2]
         if self.kernel is None or min(w, h) < 4 * self.k:
             return self.full(image_bgr), (0, 0, w, h)
@@ -64,7 +71,7 @@ class ColourMask:
         coarse = threshold(cv2.remap(image_bgr, *maps, cv2.INTER_NEAREST), self.low, self.high)
         bx, by, bw, bh = cv2.boundingRect(coarse)
         if bw == 0:  # no sampled pixel has the colour: nothing survives the opening
-            return np.zeros((h, w), np.uint8), (0, 0, 0, 0)
+            return np.zeros((0, 0), np.uint8), (0, 0, 0, 0)
         k = self.k
         # the opened mask can be set within k of a sampled pixel that passes; it is as
         # the full frame's where the opening sees k beyond that
@@ -75,9 +82,7 @@ class ColourMask:
             return self.full(image_bgr), (0, 0, w, h)
         part = self.full(image_bgr[cy0:cy1, cx0:cx1])
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
-        mask = np.zeros((h, w), np.uint8)
-        mask[y0:y1, x0:x1] = part[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
-        return mask, (x0, y0, x1, y1)
+        return part[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0], (x0, y0, x1, y1)
 
     def _grid(self, w: int, h: int) -> tuple[list[int], list[int], tuple[np.ndarray, np.ndarray]]:
         """The grid's rows and columns: every ``k``-th and the last (a square the opening

@@ -135,18 +135,18 @@ class Detector:
         self.mask = ColourMask(self.low, self.high, open_kernel_px)  # image → the object's pixels
 
     def detect(self, image_bgr: np.ndarray) -> Target:
-        mask, (x0, y0, x1, y1) = self.mask.boxed(image_bgr)
+        part, (x0, y0, x1, y1) = self.mask.part(image_bgr)
         if x1 <= x0 or y1 <= y0:
             return self._lost()
         # contours are cheap on a sparse mask (connected components label every pixel), and
         # the same in the box the mask can be set in
-        contours, _ = cv2.findContours(mask[y0:y1, x0:x1], cv2.RETR_EXTERNAL,
-                                       cv2.CHAIN_APPROX_SIMPLE, offset=(x0, y0))
+        contours, _ = cv2.findContours(part, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE,
+                                       offset=(x0, y0))
         if not contours:
             return self._lost()
         best, confidence = self._choose(contours) if len(contours) > 1 else (contours[0], 1.0)
         x, y, w, h = cv2.boundingRect(best)
-        roi = mask[y : y + h, x : x + w]
+        roi = part[y - y0 : y - y0 + h, x - x0 : x - x0 + w]
         if len(contours) > 1:  # the blob's own pixels: the mask inside its outline
             inside = np.zeros((h, w), np.uint8)
             cv2.drawContours(inside, [best], 0, 255, thickness=cv2.FILLED, offset=(-x, -y))
@@ -155,7 +155,7 @@ class Detector:
         area = m["m00"]
         if area < self.min_area_px:
             return self._lost()
-        img_h, img_w = mask.shape
+        img_h, img_w = image_bgr.shape[:2]
         clipped = x == 0 or y == 0 or x + w == img_w or y + h == img_h
         # pixel centres are at +0.5 in the image's continuous coordinates
         u, v = x + m["m10"] / area + 0.5, y + m["m01"] / area + 0.5
