@@ -168,7 +168,7 @@ def test_a_view_drawn_on_the_fixed_table_is_the_full_frame_drawing_to_the_bit():
         basis = fast.basis(a)
         assert basis is not None and full.basis(b) is None and not a.flags.writeable
         x0, y0, x1, y1 = basis.box
-        made = basis.bank[basis.index].copy()
+        made = basis.bank[basis.which].copy()
         made[y0:y1, x0:x1] = a[y0:y1, x0:x1]
         assert np.array_equal(made, a)
         empty += any(np.array_equal(a, table) for table in fast.noisy_table)

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Protocol, TypeVar, runtime_checkable
+from typing import NamedTuple, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -49,14 +49,14 @@ class Device:
         self.close()
 
 
-@dataclass(frozen=True)
-class FrameBasis:
-    """How a frame was made: frame ``index`` of ``bank`` with the box ``x0, y0, x1, y1``
+class FrameBasis(NamedTuple):
+    """How a frame was made: frame ``which`` of ``bank`` with the box ``x0, y0, x1, y1``
     drawn over it (the simulated camera's, whose table looks the same from every pose).
-    A writer in another process given the bank once is handed only the box's pixels."""
+    A writer in another process given the bank once is handed only the box's pixels.
+    (A named tuple: one is made every frame, in a quarter of a frozen dataclass's time.)"""
 
     bank: np.ndarray  # N×H×W×3, uint8; not to be changed
-    index: int
+    which: int
     box: tuple[int, int, int, int]  # x0, y0, x1, y1: pixels x0 ≤ x < x1, y0 ≤ y < y1
 
 

@@ -237,7 +237,7 @@ class ProcessLog:
             return image if k is None else _Slot(k, image.frame_id)  # else through the socket
         # only the box drawn over the bank's frame: 30 µs a tick less (docs/loop.md)
         k = self._frames.place(image.bgr, b.box)
-        return image if k is None else _Slot(k, image.frame_id, (self._bank(b.bank), b.index, b.box))
+        return image if k is None else _Slot(k, image.frame_id, (self._bank(b.bank), b.which, b.box))
 
     def _bank(self, bank: Any) -> int:
         """The number the writer knows ``bank`` by (sent once; held, so its id stays its own)."""
