@@ -235,7 +235,7 @@ class ProcessLog:
         if b is None or b.bank.shape[1:] != image.bgr.shape or b.bank.dtype != image.bgr.dtype:
             k = self._frames.place(image.bgr)
             return image if k is None else _Slot(k, image.frame_id)  # else through the socket
-        # only the box drawn over the bank's frame: 30 µs a tick less (docs/loop.md)
+        # only the box drawn over the bank's frame: 12–15 µs a tick less (docs/loop.md)
         k = self._frames.place(image.bgr, b.box)
         return image if k is None else _Slot(k, image.frame_id, (self._bank(b.bank), b.which, b.box))
 
