@@ -23,18 +23,20 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import cv2
 import numpy as np
 import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
 
-from hgtool.drivers.base import FrameBasis
 from hgtool.errors import RunFault
 from hgtool.log import files
 from hgtool.log.schemas import SCHEMAS, TOPICS, log_message, stamp
 from hgtool.log.sink import McapSink
+
+if TYPE_CHECKING:  # the writer process imports this module: not the devices' too
+    from hgtool.drivers.base import FrameBasis
 
 log = logging.getLogger(__name__)
 
