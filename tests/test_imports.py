@@ -44,3 +44,13 @@ def test_running_a_model_and_training_on_workers_load_no_torch():
     code = ("import sys, hgtool.replay, hgtool.learn.policy, hgtool.learn.train, "
             "hgtool.sim.teacher, hgtool.cli_learn; assert 'torch' not in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_the_writer_process_imports_only_what_writing_needs():
+    """A session waits for its writer's interpreter to start (docs/loop.md): it loads the
+    writer, not the devices, the simulation, the arm's model or torch."""
+    code = ("import sys, hgtool.log.writer_process; "
+            "extra = sorted(m for m in sys.modules if m.startswith(('hgtool.drivers', "
+            "'hgtool.sim', 'hgtool.arm_model', 'hgtool.session', 'torch'))); "
+            "assert not extra, extra")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
