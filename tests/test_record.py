@@ -76,10 +76,11 @@ def test_an_image_message_is_the_json_a_foxglove_compressed_image_is():
 
     import cv2
 
+    from hgtool.log.jpeg import JpegEncoder
     from hgtool.log.writer import Image, encode
 
     frame = np.random.default_rng(0).integers(0, 256, (240, 320, 3), dtype=np.uint8)
-    data = encode(1_234_567_890_123, Image(frame))
+    data = encode(1_234_567_890_123, Image(frame), JpegEncoder())
     msg = json.loads(data)
     assert set(msg) == {"timestamp", "frame_id", "data", "format"}
     assert msg["timestamp"] == {"sec": 1234, "nsec": 567_890_123} and msg["format"] == "jpeg"

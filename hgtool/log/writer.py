@@ -23,35 +23,30 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
-import cv2
 import numpy as np
 import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
 
 from hgtool.errors import RunFault
 from hgtool.log import files
+from hgtool.log.jpeg import Basis, JpegEncoder
 from hgtool.log.schemas import SCHEMAS, TOPICS, log_message, stamp
 from hgtool.log.sink import McapSink
 
-if TYPE_CHECKING:  # the writer process imports this module: not the devices' too
-    from hgtool.drivers.base import FrameBasis
-
 log = logging.getLogger(__name__)
-
-JPEG_QUALITY = 85
 
 
 @dataclass(frozen=True)
 class Image:
     """A frame to be logged as JPEG on ``/camera/image`` (encoded on the writer thread);
-    ``basis``: what it was made from, if its camera says (a writer process is then handed
-    only the pixels drawn over the bank's frame)."""
+    ``basis``: what it was made from, if its camera says (a ``FrameBasis``: a writer process
+    is then handed only the pixels drawn over the bank's frame, and the JPEG is spliced)."""
 
     bgr: np.ndarray
     frame_id: str = "camera"
-    basis: FrameBasis | None = None
+    basis: Basis | None = None
 
 
 RESERVE_BYTES = 4 * 1024 * 1024
@@ -187,15 +182,13 @@ class RunLog(Protocol):
     def close(self) -> None: ...
 
 
-def encode(t_ns: int, payload: Encodable) -> bytes:
+def encode(t_ns: int, payload: Encodable, jpeg: JpegEncoder) -> bytes:
     if isinstance(payload, Image):
-        ok, jpeg = cv2.imencode(".jpg", payload.bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        if not ok:
-            raise ValueError("JPEG encoding failed")
+        data = jpeg.encode(payload.bgr, payload.basis)
         # the JSON of {timestamp, frame_id, data, format}, built around the base64 text (which
         # needs no escaping) rather than scanned again by the JSON encoder
         head = to_json({"timestamp": stamp(t_ns), "frame_id": payload.frame_id})
-        return b"".join((head[:-1], b',"data":"', base64.b64encode(jpeg.tobytes()),
+        return b"".join((head[:-1], b',"data":"', base64.b64encode(data),
                          b'","format":"jpeg"}'))
     if callable(payload):
         payload = payload()
@@ -250,6 +243,7 @@ class McapLog:
         self.dropped = 0
         self.written = 0
         self.bad_messages = 0  # left out because they could not be encoded
+        self._jpeg = JpegEncoder()  # on the writer thread only
         # per batch (one tick's messages), on the writer thread: encoding, then writing (µs)
         self.encode_us: list[float] = []
         self.write_us: list[float] = []
@@ -354,12 +348,12 @@ class McapLog:
                 out.append((topic, t_ns, payload))
                 continue
             try:
-                out.append((topic, t_ns, encode(t_ns, payload)))
+                out.append((topic, t_ns, encode(t_ns, payload, self._jpeg)))
             except (ValueError, TypeError, OverflowError) as exc:
                 self.bad_messages += 1
                 why = f"a {topic} message could not be recorded ({exc}); the session stops"
                 log.error("recording: %s", why)
-                out.append(("/log", t_ns, encode(t_ns, log_message(t_ns, "error", why))))
+                out.append(("/log", t_ns, encode(t_ns, log_message(t_ns, "error", why), self._jpeg)))
                 if self._error is None:
                     self._error = RunFault(f"recording: {why}")
         return out

@@ -1,13 +1,12 @@
 """The recording written by a process of its own, for runs in virtual time.
 
-In virtual time the loop runs as fast as it can, and the writer's work (each message's
-JSON, the JPEG, compression) is about as large as the loop's own. On a thread, the part
-of it that holds the interpreter lock is serialised with the loop all the same
-(docs/loop.md). :class:`ProcessLog` hosts an :class:`~hgtool.log.writer.McapLog` in a
-process of its own instead (``python -m hgtool.log.writer_process``): each frame goes
-through a ring of shared-memory slots (:mod:`hgtool.log.frame_ring`), the rest of a
-tick's messages (those built lazily, built here, in the tick's order) through a socket, a
-few ticks at a time.
+In virtual time the loop runs as fast as it can, and the writer's work (JSON, JPEG,
+compression) is about as large as the loop's; on a thread, what of it holds the
+interpreter lock is serialised with the loop (docs/loop.md). :class:`ProcessLog` hosts an
+:class:`~hgtool.log.writer.McapLog` in a process of its own (``python -m
+hgtool.log.writer_process``): each frame through a ring of shared-memory slots
+(:mod:`hgtool.log.frame_ring`; a frame drawn over a bank's, by its box), the rest of a
+tick's messages (the lazily built ones built here) through a socket, a few ticks at a time.
 
 The file is the one McapLog writes, byte for byte, with its guarantees: created new and
 locked, the disk reserve, chunks closed every ``flush_s`` of log time, a complete file at
@@ -16,10 +15,9 @@ had done by the drain before (waiting only if it is not there yet): the writer w
 a drain behind the loop instead of the loop waiting for its last few ticks at every drain,
 and what the loop is told (``error``) is still the same at the same tick for a seed. If
 the loop's process dies, the writer finishes the file with what it was given; if the
-writer dies, one of the next two drains says so and the session stops.
-
-Each exchange with the writer is :func:`~hgtool.signals.held` whole: a Ctrl-C that cut a
-message in half would leave the writer waiting for the rest, and the file without its end.
+writer dies, one of the next two drains says so and the session stops. Each exchange with
+the writer is :func:`~hgtool.signals.held` whole: a Ctrl-C cutting a message in half would
+leave the writer waiting for its rest, and the file without an end.
 """
 
 from __future__ import annotations
@@ -232,12 +230,13 @@ class ProcessLog:
 
     def _into_ring(self, image: Image) -> Image | _Slot:
         b = image.basis
-        if b is None or b.bank.shape[1:] != image.bgr.shape or b.bank.dtype != image.bgr.dtype:
+        if b is None or b[0].shape[1:] != image.bgr.shape or b[0].dtype != image.bgr.dtype:
             k = self._frames.place(image.bgr)
             return image if k is None else _Slot(k, image.frame_id)  # else through the socket
         # only the box drawn over the bank's frame: 12–15 µs a tick less (docs/loop.md)
-        k = self._frames.place(image.bgr, b.box)
-        return image if k is None else _Slot(k, image.frame_id, (self._bank(b.bank), b.which, b.box))
+        bank, which, box = b
+        k = self._frames.place(image.bgr, box)
+        return image if k is None else _Slot(k, image.frame_id, (self._bank(bank), which, box))
 
     def _bank(self, bank: Any) -> int:
         """The number the writer knows ``bank`` by (sent once; held, so its id stays its own)."""
@@ -367,9 +366,10 @@ def _serve(conn: Connection) -> None:
                     for topic, t_ns, payload in sent:
                         if isinstance(payload, _Slot):
                             assert ring is not None
-                            over = () if payload.basis is None else \
-                                (banks[payload.basis[0]][payload.basis[1]], payload.basis[2])
-                            payload = Image(ring.frame(payload.index, *over), payload.frame_id)
+                            basis = None if payload.basis is None else \
+                                (banks[payload.basis[0]], *payload.basis[1:])  # kept: the JPEG
+                            over = () if basis is None else (basis[0][basis[1]], basis[2])
+                            payload = Image(ring.frame(payload.index, *over), payload.frame_id, basis)
                         batch.append((topic, t_ns, payload))
                     if advance is not None and batch:
                         advance(batch[-1][1] / 1e9)
