@@ -100,3 +100,32 @@ def test_the_detector_finds_the_same_in_the_box_as_in_the_whole_frame(monkeypatc
         seen += a.detected
         mixed += a.detected and a.confidence < 1.0
     assert seen > 60 and mixed > 10, (seen, mixed)
+
+
+EVERY_COLOUR = np.arange(1 << 24, dtype=np.uint32)
+
+
+@pytest.mark.parametrize("low, high", [
+    RED, GREEN, ((100, 50, 50), (130, 255, 255)),  # the shipped red, a green, a blue
+    ((0, 1, 0), (29, 255, 255)), ((151, 255, 0), (29, 255, 255)),  # R's sector, its edges
+    ((31, 30, 0), (89, 255, 255)), ((91, 200, 250), (149, 255, 255)),  # G's and B's whole
+])
+def test_the_grids_sieve_passes_every_colour_the_threshold_does(low, high):
+    """All 2²⁴ colours: none that the threshold passes is left out by the sieve (so the box
+    it gives holds the mask), and it leaves out most others."""
+    from hgtool.guidance.colour_mask import sieve, threshold
+
+    image = np.stack([EVERY_COLOUR >> 16, EVERY_COLOUR >> 8, EVERY_COLOUR], -1).astype(np.uint8)
+    image = image.reshape(4096, 4096, 3)
+    passes = threshold(image, low, high) > 0
+    sieved = cv2.transform(image, sieve(low, high)) > 0
+    assert not (passes & ~sieved).any()
+    assert sieved.sum() < 0.6 * passes.size
+
+
+def test_no_sieve_for_a_hue_range_across_two_sectors():
+    from hgtool.guidance.colour_mask import sieve
+
+    assert sieve((20, 100, 50), (40, 255, 255)) is None  # orange to yellow: R's and G's
+    assert sieve((0, 100, 50), (179, 255, 255)) is None  # every hue
+    assert sieve((80, 100, 50), (100, 255, 255)) is None

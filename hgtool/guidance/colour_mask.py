@@ -10,6 +10,12 @@ that box (with k more around it, for the opening to see what the whole frame's s
 is zero elsewhere: the same mask, to the bit, as thresholding and opening the whole frame
 (``tests/test_colour_mask.py``), in half the time for an object a sixth of the frame
 across at 320×240.
+
+The grid need not be thresholded exactly: any superset of its passing pixels bounds the
+mask as well (the box is then only larger). Where the hue range lies inside one sector of
+OpenCV's hue circle, the pixels that pass have that sector's channel c as their value V,
+and their saturation bounds the other two: a·c − (o₁ + o₂)/2 ≥ 0 (:func:`sieve`), one
+``cv2.transform`` in half the exact threshold's time, checked on all 2²⁴ colours.
 """
 
 from __future__ import annotations
@@ -34,6 +40,28 @@ def threshold(image_bgr: np.ndarray, low: Hsv, high: Hsv) -> np.ndarray:
     return cv2.subtract(cv2.inRange(hsv, (0, low[1], low[2]), (255, high[1], high[2])), gap)
 
 
+# OpenCV's 8-bit hue (0..179) by which channel is V, the largest (ties go to R, then G):
+# R's runs from 150 through 0 to 30, G's from 30 to 90, B's from 90 to 150
+_SECTORS = ((2, lambda h: h <= 29 or h >= 151), (1, lambda h: 31 <= h <= 89),
+            (0, lambda h: 91 <= h <= 149))
+
+
+def sieve(low: Hsv, high: Hsv) -> np.ndarray | None:
+    """A ``cv2.transform`` matrix (1×4, on BGR) giving a nonzero value for every pixel the
+    threshold ``low``..``high`` passes, and for some more; None where the hue range does
+    not lie inside one sector. A pixel that passes has V = c, the sector's channel, and
+    saturation S ≥ S_low, so its smallest channel is at most c·(1 − (S_low − ½)/255) (S is
+    rounded) and the other two sum to at most c·(2 − (S_low − ½)/255)."""
+    hues = range(low[0], high[0] + 1) if low[0] <= high[0] else [*range(low[0], 180),
+                                                                   *range(high[0] + 1)]
+    for channel, inside in _SECTORS:
+        if all(inside(h) for h in hues):
+            m = np.array([[-0.5, -0.5, -0.5, 1.0]], np.float32)  # +1: a pixel on the bound is 1
+            m[0, channel] = 1.0 - (low[1] - 0.5) / 510 + 0.005  # a margin for the rounding
+            return m
+    return None
+
+
 class ColourMask:
     """``mask(image)``: the pixels of the colour ``low``..``high`` after an opening with a
     ``kernel_px`` square (none for 1), computed where the sampled grid says they can be."""
@@ -42,6 +70,7 @@ class ColourMask:
         self.low, self.high, self.k = low, high, kernel_px
         self.kernel = (cv2.getStructuringElement(cv2.MORPH_RECT, (kernel_px, kernel_px))
                        if kernel_px > 1 else None)
+        self._sieve = sieve(low, high)  # for the grid: a superset of what passes, sooner
         self._grids: dict[tuple[int, int], tuple[list[int], list[int],
                                                  tuple[np.ndarray, np.ndarray]]] = {}
 
@@ -68,7 +97,9 @@ class ColourMask:
         if self.kernel is None or min(w, h) < 4 * self.k:
             return self.full(image_bgr), (0, 0, w, h)
         rows, cols, maps = self._grid(w, h)
-        coarse = threshold(cv2.remap(image_bgr, *maps, cv2.INTER_NEAREST), self.low, self.high)
+        grid = cv2.remap(image_bgr, *maps, cv2.INTER_NEAREST)
+        coarse = threshold(grid, self.low, self.high) if self._sieve is None or grid.ndim != 3 \
+            else cv2.transform(grid, self._sieve)
         bx, by, bw, bh = cv2.boundingRect(coarse)
         if bw == 0:  # no sampled pixel has the colour: nothing survives the opening
             return np.zeros((0, 0), np.uint8), (0, 0, 0, 0)
