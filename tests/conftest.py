@@ -48,6 +48,17 @@ def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, s
     return code, out, err
 
 
+def one_line_exit_2(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
+    """Run ``hgtool ARGS``, which must fail as bad input does: exit code 2 and one line on
+    stderr, hgtool's, without a traceback. The line."""
+    code, _, err = run_cli(args, capsys)
+    assert code == 2, (args, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hgtool") and "Traceback" not in err, \
+        (args, err)
+    return lines[0]
+
+
 def wait_for(predicate: Callable[[], bool], timeout: float = 2.0) -> bool:
     """Poll PREDICATE until true or TIMEOUT s pass: for what another thread (a simulated
     device on a pty) does in its own time, instead of a fixed sleep that races it."""

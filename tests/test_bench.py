@@ -5,7 +5,7 @@ import json
 import math
 
 import pytest
-from conftest import run_cli
+from conftest import one_line_exit_2, run_cli
 
 from hgtool.bench import calibrate as cal
 from hgtool.bench.stats import compare, faster_pct, spread, table_one, table_row
@@ -103,8 +103,8 @@ def test_bench_centering_short_run(tmp_path, capsys):
     assert rows[0] == "condition,person,trial,place,guidance,centered,time_ms" and len(rows) == 17
     assert "| First 2 trials |" in (out / "table1.md").read_text()
     # never overwrites an earlier study
-    code, _, err = run_cli(["bench", "centering", "--trials", "4", "--out", str(out)], capsys)
-    assert code == 2 and "already holds" in err
+    err = one_line_exit_2(["bench", "centering", "--trials", "4", "--out", str(out)], capsys)
+    assert "already holds" in err
 
 
 def test_bench_loop_short_run(capsys):
@@ -196,9 +196,9 @@ def test_bench_centering_runs_the_same_study_in_the_hard_scene_too(tmp_path, cap
     assert data["hard_scene"]["config"] == str(hard) and data["hard_scene"]["trials"] == 4
     assert set(data["hard_scene"]["conditions"]) == {"guided", "unguided"}
     assert (out / "hard-scene" / "table1.md").exists() and (out / "table1.md").exists()
-    code, _, err = run_cli(["bench", "centering", "--out", str(tmp_path / "x"), "--hard-scene",
-                            str(tmp_path / "missing.toml")], capsys)
-    assert code == 2 and "missing.toml" in err and not (tmp_path / "x").exists()
+    err = one_line_exit_2(["bench", "centering", "--out", str(tmp_path / "x"), "--hard-scene",
+                           str(tmp_path / "missing.toml")], capsys)
+    assert "missing.toml" in err and not (tmp_path / "x").exists()
 
 
 def test_bench_writer_writes_the_same_ticks_both_ways_and_gives_their_ratio(tmp_path, capsys):

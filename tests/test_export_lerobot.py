@@ -4,7 +4,7 @@ LeRobot documents it (parquet schemas, the video's frame count, the meta files).
 import json
 
 import pytest
-from conftest import run_cli
+from conftest import one_line_exit_2, run_cli
 
 pa = pytest.importorskip("pyarrow")
 av = pytest.importorskip("av")
@@ -127,8 +127,8 @@ def test_an_existing_root_is_refused_and_nothing_is_written(recording, tmp_path,
     root = tmp_path / "ds"
     root.mkdir()
     (root / "keep").write_text("x")
-    code, _, err = run_cli(["export", "lerobot", str(recording), "--root", str(root)], capsys)
-    assert code == 2 and "already exists" in err and len(err.strip().splitlines()) == 1
+    assert "already exists" in one_line_exit_2(["export", "lerobot", str(recording), "--root",
+                                                str(root)], capsys)
     assert [p.name for p in root.iterdir()] == ["keep"]
 
 
@@ -210,9 +210,8 @@ def test_recordings_of_another_frame_size_are_refused_before_anything_is_written
     Session(Rig(camera=CameraCfg(width=640, height=480)),
             RecordOptions(out=big, trials=1, seed=5, command="test", view=False)).run()
     root = tmp_path / "ds"
-    code, _, err = run_cli(["export", "lerobot", str(recording), str(big), "--root", str(root)],
-                           capsys)
-    assert code == 2 and len(err.strip().splitlines()) == 1
+    err = one_line_exit_2(["export", "lerobot", str(recording), str(big), "--root", str(root)],
+                          capsys)
     assert "big.mcap: frames of 640×480 px, the others' of 320×240" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["big.mcap"]
 

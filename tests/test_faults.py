@@ -4,7 +4,7 @@ a complete recording with an abort event and a /log entry, one clear line, exit 
 import time
 
 import pytest
-from conftest import run_cli
+from conftest import one_line_exit_2, run_cli
 from test_p2os import fast_rig
 
 from hgtool.drivers import p2os_protocol as p2
@@ -98,9 +98,9 @@ def test_cli_fault_exits_1_with_one_line(tmp_path, capsys):
 
 
 def test_bad_fault_spec(tmp_path, capsys):
-    code, _, err = run_cli(["record", "--sim", "--fault", "toaster@1s", "--out",
-                            str(tmp_path / "r.mcap")], capsys)
-    assert code == 2 and "DEVICE@SECONDS" in err
+    err = one_line_exit_2(["record", "--sim", "--fault", "toaster@1s", "--out",
+                           str(tmp_path / "r.mcap")], capsys)
+    assert "DEVICE@SECONDS" in err
 
 
 def test_fault_parsing():

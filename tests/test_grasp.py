@@ -132,12 +132,11 @@ def test_the_stick_lowers_turns_and_grips_within_limits():
 
 
 def test_an_arm_that_cannot_turn_its_jaws_is_one_clear_line(tmp_path, capsys):
-    from conftest import run_cli
+    from conftest import one_line_exit_2
 
-    code, _, err = run_cli(["record", "--sim", "--task", "grasp", "--config", "pioneer-sidewinder",
-                            "--trials", "1", "--out", str(tmp_path / "r.mcap")], capsys)
-    assert code == 2 and "roll joint" in err and "--config so101" in err
-    assert len(err.strip().splitlines()) == 1
+    err = one_line_exit_2(["record", "--sim", "--task", "grasp", "--config", "pioneer-sidewinder",
+                           "--trials", "1", "--out", str(tmp_path / "r.mcap")], capsys)
+    assert "roll joint" in err and "--config so101" in err
     assert not (tmp_path / "r.mcap").exists()
     assert Rig().arm.kinematics.roll_joint == 4  # the Pioneer Arm's rolls its forearm
 
@@ -203,7 +202,7 @@ def test_a_gripped_block_stalls_the_gripper_servo_where_the_jaws_met_it():
 def test_the_baseline_picks_at_new_places_on_the_detectors_output_beside_the_person(tmp_path, capsys):
     """The hand-written pick (a state machine on the detector's target and the arm's
     reported joints) and the simulated person at the same new places, judged by truth."""
-    from conftest import run_cli
+    from conftest import one_line_exit_2, run_cli
 
     out = tmp_path / "r.mcap"
     code, stdout, stderr = run_cli(
@@ -217,10 +216,10 @@ def test_the_baseline_picks_at_new_places_on_the_detectors_output_beside_the_per
     assert j["success_rate"] == 1.0 and j["operator_success_rate"] == 1.0
     # the baseline knows no reaction time: it is quicker than the person
     assert j["time_to_lift_ms"]["median"] < j["operator_time_to_lift_ms"]["median"]
-    code, _, stderr = run_cli(["replay", "--dry-run", "--task", "grasp", "--config",
-                               str(RIGS / "so101.toml"),
-                               "--out", str(tmp_path / "r2.mcap")], capsys)
-    assert code == 2 and "give a model file" in stderr
+    stderr = one_line_exit_2(["replay", "--dry-run", "--task", "grasp", "--config",
+                              str(RIGS / "so101.toml"), "--out", str(tmp_path / "r2.mcap")],
+                             capsys)
+    assert "give a model file" in stderr
 
 
 def test_a_grasp_trial_tells_its_presenter_each_phase(tmp_path):

@@ -8,7 +8,7 @@ import struct
 from pathlib import Path
 
 import pytest
-from conftest import run_cli
+from conftest import one_line_exit_2, run_cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -47,14 +47,6 @@ def chunks(data: bytes) -> list[tuple[int, int]]:
 def count_in(path: Path) -> int:
     found = Scan()
     return sum(1 for r in scan(path, found) if type(r).__name__ == "RawMessage")
-
-
-def one_line_exit_2(args, capsys) -> str:
-    code, _, err = run_cli(args, capsys)
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert lines and lines[-1].startswith("hgtool") and "Traceback" not in err, err
-    return lines[-1]
 
 
 # -- links and files in the way ------------------------------------------------------------

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import one_line_exit_2
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from safetensors.numpy import load_file, save_file
@@ -25,14 +25,6 @@ from hgtool.rig import Rig, load_rig, parse_rig
 
 HYPOTHESIS = settings(max_examples=60, deadline=None, derandomize=True,
                       suppress_health_check=[HealthCheck.function_scoped_fixture])
-
-
-def one_line_exit_2(args, capsys) -> str:
-    code, _, err = run_cli(args, capsys)
-    assert code == 2, (args, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, (args, err)
-    return lines[0]
 
 
 # -- rig files ---------------------------------------------------------------------------

@@ -9,7 +9,7 @@ import sys
 import time
 
 import pytest
-from conftest import run_cli
+from conftest import one_line_exit_2, run_cli
 from mcap.reader import make_reader
 
 from hgtool.log.inspection import inspect, recover
@@ -52,10 +52,10 @@ def test_recover_a_recording_cut_short(recording, tmp_path, capsys):
     assert inspect(out).complete
     assert inspect(out).metadata["hgtool"]["seed"] == "2"
     # nothing overwritten: not the input, not an existing output without --force
-    code, _, err = run_cli(["recover", str(cut), "-o", str(cut)], capsys)
-    assert code == 2 and "never writes over" in err
-    code, _, err = run_cli(["recover", str(cut), "-o", str(out)], capsys)
-    assert code == 2 and "already exists" in err
+    err = one_line_exit_2(["recover", str(cut), "-o", str(cut)], capsys)
+    assert "never writes over" in err
+    err = one_line_exit_2(["recover", str(cut), "-o", str(out)], capsys)
+    assert "already exists" in err
 
 
 def test_a_recording_killed_with_kill_9_loses_about_a_second_at_most(tmp_path):
@@ -87,11 +87,11 @@ def test_plot(recording, tmp_path, capsys):
     code, _, err = run_cli(["plot", str(recording), "--trial", "1", "-o", str(out)], capsys)
     assert code == 0, err
     assert out.read_bytes()[:4] == b"\x89PNG"
-    code, _, err = run_cli(["plot", str(recording), "--trial", "9", "-o", str(out)], capsys)
-    assert code == 2 and "already exists" in err  # not replaced without --force
-    code, _, err = run_cli(["plot", str(recording), "--trial", "9", "-o", str(out), "--force"],
-                           capsys)
-    assert code == 2 and "no trial 9" in err
+    err = one_line_exit_2(["plot", str(recording), "--trial", "9", "-o", str(out)], capsys)
+    assert "already exists" in err  # not replaced without --force
+    err = one_line_exit_2(["plot", str(recording), "--trial", "9", "-o", str(out), "--force"],
+                          capsys)
+    assert "no trial 9" in err
 
 
 @pytest.mark.parametrize(("content", "message"), [
@@ -102,11 +102,8 @@ def test_plot(recording, tmp_path, capsys):
 def test_bad_input_is_one_line(tmp_path, capsys, content, message):
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(content)
-    for cmd in (["inspect", str(bad)], ["plot", str(bad), "-o", str(tmp_path / "x.png")]):
-        code, _, err = run_cli(cmd, capsys)
-        assert code == 2 and err.count("\n") == 1, (cmd, err)
-    code, _, err = run_cli(["inspect", str(bad)], capsys)
-    assert message in err
+    assert message in one_line_exit_2(["inspect", str(bad)], capsys)
+    one_line_exit_2(["plot", str(bad), "-o", str(tmp_path / "x.png")], capsys)
 
 
 def test_not_hgtools_topics(tmp_path, capsys):
@@ -119,8 +116,7 @@ def test_not_hgtools_topics(tmp_path, capsys):
         ch = w.register_channel("/chatter", "json", w.register_schema("x", "jsonschema", b"{}"))
         w.add_message(ch, 1, b"{}", 1)
         w.finish()
-    code, _, err = run_cli(["inspect", str(path)], capsys)
-    assert code == 2 and "not an hgtool recording" in err
+    assert "not an hgtool recording" in one_line_exit_2(["inspect", str(path)], capsys)
 
 
 def test_bench_read_compares_inspect_and_recover_with_a_plain_read(recording, capsys):

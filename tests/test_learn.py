@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import one_line_exit_2, run_cli
 from safetensors.numpy import save_file
 
 from hgtool.bench.learning import ONE_SEQUENCE, one_sequence
@@ -363,16 +363,16 @@ class TestRefusals:
     def test_cli_says_so_in_one_line(self, tmp_path, capsys):
         evil = tmp_path / "m.safetensors"
         evil.write_bytes(b"\x80\x04not a model")
-        code, _, err = run_cli(["bench", "inference", str(evil)], capsys)
-        assert code == 2 and err.count("\n") == 1 and "not an hgtool model" in err
+        err = one_line_exit_2(["bench", "inference", str(evil)], capsys)
+        assert "not an hgtool model" in err
 
     def test_recordings_that_are_not(self, tmp_path, capsys):
         junk = tmp_path / "junk.mcap"
         junk.write_text("hello")
-        code, _, err = run_cli(["train", str(junk), "--out", str(tmp_path / "m.safetensors")], capsys)
-        assert code == 2 and "not an MCAP file" in err
-        code, _, err = run_cli(["train", str(tmp_path / "none"), "--out", str(tmp_path / "m")], capsys)
-        assert code == 2 and "no such file or folder" in err
+        err = one_line_exit_2(["train", str(junk), "--out", str(tmp_path / "m.safetensors")], capsys)
+        assert "not an MCAP file" in err
+        err = one_line_exit_2(["train", str(tmp_path / "none"), "--out", str(tmp_path / "m")], capsys)
+        assert "no such file or folder" in err
 
 
 def test_truncated_recording_is_read_up_to_its_last_chunk(sim_trials, tmp_path, caplog):
@@ -407,16 +407,16 @@ def test_cli_train_json(sim_trials, tmp_path, capsys):
     assert "the mean end of those" in err and "one servo step at the end" in err
     assert "rounded to the servo step" in err
     assert data["servo_step_pct"]["median"] > 0
-    code, _, err = run_cli(["train", str(path), "--out", str(out)], capsys)
-    assert code == 2 and "already exists" in err
+    err = one_line_exit_2(["train", str(path), "--out", str(out)], capsys)
+    assert "already exists" in err
 
 
 def test_a_recording_that_is_not_there_is_one_line_and_nothing_else(tmp_path, capsys):
     """The error comes before any level trains: no progress display, not even its blank line."""
     missing = tmp_path / "none.mcap"
-    code, _, err = run_cli(["train", str(missing), "--out", str(tmp_path / "m.safetensors")],
-                           capsys)
-    assert code == 2 and err == f"hgtool: error: {missing}: no such file or folder\n"
+    err = one_line_exit_2(["train", str(missing), "--out", str(tmp_path / "m.safetensors")],
+                          capsys)
+    assert err == f"hgtool: error: {missing}: no such file or folder"
 
 
 @pytest.mark.parametrize(("option", "value", "says"), [
@@ -427,9 +427,9 @@ def test_a_recording_that_is_not_there_is_one_line_and_nothing_else(tmp_path, ca
 def test_bad_worker_and_sample_counts_are_one_line(sim_trials, tmp_path, capsys, option, value,
                                                    says):
     path, _ = sim_trials
-    code, _, err = run_cli(["train", str(path), "--out", str(tmp_path / "m.safetensors"),
-                            option, value], capsys)
-    assert code == 2 and says in err and len(err.strip().splitlines()) == 1
+    err = one_line_exit_2(["train", str(path), "--out", str(tmp_path / "m.safetensors"),
+                           option, value], capsys)
+    assert says in err
     assert not (tmp_path / "m.safetensors").exists()
 
 
@@ -473,8 +473,8 @@ def test_bench_learning_measures_what_guidance_teaches(capsys):
     for r in data["rows"]:
         assert {"success_rate", "reached_rate", "time_to_center_ms", "final_error_pct"} <= set(r)
     assert set(data["baseline"]) == {"success_rate", "reached_rate", "time_to_center_ms"}
-    code, _, err = run_cli(["bench", "learning", "--guidance-effect"], capsys)
-    assert code == 2 and "--sim N" in err
+    err = one_line_exit_2(["bench", "learning", "--guidance-effect"], capsys)
+    assert "--sim N" in err
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import one_line_exit_2, run_cli
 
 from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import GRASP_JOINTS, GRASP_VIEW, load_trials, recorded_rig
@@ -140,10 +140,9 @@ def test_a_learned_pick_replays_beside_the_person_and_the_baseline(model, tmp_pa
 
 
 def test_a_picking_model_is_refused_for_the_centring_task(model, tmp_path, capsys):
-    code, _, stderr = run_cli(["replay", str(model), "--dry-run", "--places", "2",
-                               "--config", str(SO101), "--out", str(tmp_path / "r.mcap")],
-                              capsys)
-    assert code == 2 and "--task grasp" in stderr
+    stderr = one_line_exit_2(["replay", str(model), "--dry-run", "--places", "2",
+                              "--config", str(SO101), "--out", str(tmp_path / "r.mcap")], capsys)
+    assert "--task grasp" in stderr
 
 
 def test_a_live_pick_on_the_simulated_rig_keeps_the_gates(model, tmp_path, capsys):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import tomllib
-from conftest import run_cli
+from conftest import one_line_exit_2, run_cli
 from mcap.reader import make_reader
 
 from hgtool.log.reader import read_recording
@@ -172,8 +172,8 @@ def test_cli_json(tmp_path, capsys):
 def test_never_overwrites_a_recording(tmp_path, capsys):
     out = tmp_path / "r.mcap"
     out.write_bytes(b"precious")
-    code, _, err = run_cli(["record", "--sim", "--trials", "1", "--out", str(out)], capsys)
-    assert code == 2 and "already exists" in err
+    err = one_line_exit_2(["record", "--sim", "--trials", "1", "--out", str(out)], capsys)
+    assert "already exists" in err
     assert out.read_bytes() == b"precious"
 
 
@@ -258,9 +258,9 @@ def test_a_busy_view_port_leaves_no_file(tmp_path, capsys):
         sock.listen()
         port = sock.getsockname()[1]
         out = tmp_path / "r.mcap"
-        code, _, err = run_cli(["record", "--sim", "--view", "--view-port", str(port),
-                                "--trials", "1", "--out", str(out)], capsys)
-    assert code == 2 and "cannot serve the live view" in err
+        err = one_line_exit_2(["record", "--sim", "--view", "--view-port", str(port),
+                               "--trials", "1", "--out", str(out)], capsys)
+    assert "cannot serve the live view" in err
     assert not out.exists()
 
 

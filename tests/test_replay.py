@@ -310,11 +310,11 @@ class TestLiveThroughTheSimulatedArm:
 
 
 def test_a_dry_run_is_not_streamed_but_recorded(model_and_recording, capsys):
-    from conftest import run_cli
+    from conftest import one_line_exit_2
 
     model, _ = model_and_recording
-    code, _, err = run_cli(["replay", str(model), "--dry-run", "--foxglove"], capsys)
-    assert code == 2 and "--foxglove watches a live replay" in err and "Traceback" not in err
+    err = one_line_exit_2(["replay", str(model), "--dry-run", "--foxglove"], capsys)
+    assert "--foxglove watches a live replay" in err
 
 
 def test_a_live_replay_serves_the_view_where_asked(model_and_recording, capsys, tmp_path):
@@ -347,7 +347,7 @@ def test_a_live_replay_tells_the_person_where_the_object_goes_and_what_to_hold()
 
 
 def test_a_model_is_refused_on_an_arm_it_did_not_learn_on(model_and_recording, capsys):
-    from conftest import run_cli
+    from conftest import one_line_exit_2
 
     from hgtool.learn.policy import load_policy
 
@@ -355,9 +355,9 @@ def test_a_model_is_refused_on_an_arm_it_did_not_learn_on(model_and_recording, c
     policy = load_policy(model)
     assert policy.header["camera"]["kinematics"]["dh"] == Rig().arm.kinematics.dh
     so101 = RIGS / "so101.toml"
-    code, _, err = run_cli(["replay", str(model), "--dry-run", "--config", str(so101),
-                            "--places", "1"], capsys)
-    assert code == 2 and "arm's geometry" in err and len(err.strip().splitlines()) == 1
+    err = one_line_exit_2(["replay", str(model), "--dry-run", "--config", str(so101),
+                           "--places", "1"], capsys)
+    assert "arm's geometry" in err
 
 
 @pytest.mark.parametrize("taught", [True, False])

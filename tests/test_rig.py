@@ -2,7 +2,7 @@
 
 
 import pytest
-from conftest import run_cli
+from conftest import one_line_exit_2, run_cli
 
 from hgtool.errors import BadInput
 from hgtool.rig import Rig, load_rig
@@ -93,9 +93,8 @@ def test_missing_file():
 def test_cli_exits_2_with_one_line_and_no_traceback(tmp_path, capsys):
     path = tmp_path / "rig.toml"
     path.write_text("[guidance]\nsigma = 2\n")
-    code, _out, err = run_cli(["record", "--sim", "--config", str(path),
-                              "--out", str(tmp_path / "r.mcap")], capsys)
-    assert code == 2
+    err = one_line_exit_2(["record", "--sim", "--config", str(path),
+                           "--out", str(tmp_path / "r.mcap")], capsys)
     assert err.strip() == f"hgtool: error: {path}: guidance.sigma: expected less than 1, got 2"
     assert "Traceback" not in err
     assert not (tmp_path / "r.mcap").exists()
