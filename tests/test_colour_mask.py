@@ -129,3 +129,14 @@ def test_no_sieve_for_a_hue_range_across_two_sectors():
     assert sieve((20, 100, 50), (40, 255, 255)) is None  # orange to yellow: R's and G's
     assert sieve((0, 100, 50), (179, 255, 255)) is None  # every hue
     assert sieve((80, 100, 50), (100, 255, 255)) is None
+
+
+def test_a_scene_the_sieve_lets_through_is_bounded_by_the_exact_grid():
+    """A wood-coloured table (hue 17: near red's range, not in it) passes the red sieve
+    everywhere; the box is then the one the colour itself spans on the grid, not the frame."""
+    mask = ColourMask(*RED, kernel_px=3)
+    image = np.full((240, 320, 3), (30, 110, 170), np.uint8)
+    image[100:130, 200:240] = (40, 40, 220)
+    assert mask.full(image[:1, :1]).max() == 0  # the table is not red
+    assert mask.part(image)[1] == (198, 99, 241, 133)
+    assert np.array_equal(mask(image), mask.full(image))

@@ -98,9 +98,11 @@ class ColourMask:
             return self.full(image_bgr), (0, 0, w, h)
         rows, cols, maps = self._grid(w, h)
         grid = cv2.remap(image_bgr, *maps, cv2.INTER_NEAREST)
-        coarse = threshold(grid, self.low, self.high) if self._sieve is None or grid.ndim != 3 \
-            else cv2.transform(grid, self._sieve)
+        rule = self._sieve if grid.ndim == 3 else None
+        coarse = threshold(grid, self.low, self.high) if rule is None else cv2.transform(grid, rule)
         bx, by, bw, bh = cv2.boundingRect(coarse)
+        if rule is not None and bw * bh > DENSE_SHARE * coarse.size:  # much let through (a
+            bx, by, bw, bh = cv2.boundingRect(threshold(grid, self.low, self.high))  # warm table)
         if bw == 0:  # no sampled pixel has the colour: nothing survives the opening
             return np.zeros((0, 0), np.uint8), (0, 0, 0, 0)
         k = self.k
