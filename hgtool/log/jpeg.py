@@ -29,6 +29,11 @@ _EOI = b"\xff\xd9"
 _BANKS_KEPT = 4
 
 
+def fits(bank: np.ndarray, bgr: np.ndarray) -> bool:
+    """Whether ``bgr`` can be one of ``bank``'s frames: their size and type."""
+    return bank.shape[1:] == bgr.shape and bank.dtype == bgr.dtype
+
+
 def params(width: int, quality: int = QUALITY) -> list[int]:
     """cv2.imencode's parameters: 4:2:0, and a restart marker after each row of MCUs."""
     return [cv2.IMWRITE_JPEG_QUALITY, quality,
@@ -52,6 +57,12 @@ def scan_start(jpeg: bytes) -> tuple[int, int]:
     raise ValueError("no start of scan in the JPEG")
 
 
+def _ended(segments: list[bytes], first: int, last: int) -> list[bytes]:
+    """MCU rows ``first``… as the frame holds them: each segment with the restart marker
+    that follows it, but for row ``last``, the frame's last."""
+    return [s + marker(r) if r < last else s for r, s in enumerate(segments, first)]
+
+
 class _Rows:
     """One frame's JPEG cut at its restart markers: the header, each MCU row's segment, and
     the segments with the marker that follows each (none after the last)."""
@@ -60,8 +71,7 @@ class _Rows:
         self.sos, self.start = scan_start(jpeg)
         self.head = jpeg[: self.start]
         self.segments = _RESTART.split(jpeg[self.start : -len(_EOI)])
-        last = len(self.segments) - 1
-        self.rows = [s + marker(i) if i < last else s for i, s in enumerate(self.segments)]
+        self.rows = _ended(self.segments, 0, len(self.segments) - 1)
 
 
 class JpegEncoder:
@@ -88,7 +98,7 @@ class JpegEncoder:
 
     def _spliced(self, bgr: np.ndarray, bank: np.ndarray, which: int,
                  box: tuple[int, int, int, int]) -> bytes | None:
-        if bank.shape[1:] != bgr.shape or bank.dtype != bgr.dtype or bgr.ndim != 3:
+        if not fits(bank, bgr) or bgr.ndim != 3:
             return None
         base = self._rows(bank, which)
         if base is None:
@@ -101,8 +111,7 @@ class JpegEncoder:
         segments = _RESTART.split(band[base.start : -len(_EOI)])
         if len(segments) != r1 - r0 or band[base.sos : base.sos + 2] != b"\xff\xda":
             return None  # not cut as the bank's frame was: encode it whole
-        last = len(base.rows) - 1
-        drawn = [s + marker(r) if r < last else s for r, s in enumerate(segments, r0)]
+        drawn = _ended(segments, r0, len(base.rows) - 1)
         return b"".join((base.head, *base.rows[:r0], *drawn, *base.rows[r1:], _EOI))
 
     def _rows(self, bank: np.ndarray, which: int) -> _Rows | None:

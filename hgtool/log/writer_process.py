@@ -39,6 +39,7 @@ from typing import Any
 from hgtool import signals
 from hgtool.errors import RunFault, portable
 from hgtool.log.frame_ring import FrameRing, RingReader
+from hgtool.log.jpeg import fits
 from hgtool.log.writer import Image, Item, McapLog
 
 log = logging.getLogger(__name__)
@@ -229,12 +230,11 @@ class ProcessLog:
             self._send_bytes(data)
 
     def _into_ring(self, image: Image) -> Image | _Slot:
-        b = image.basis
-        if b is None or b[0].shape[1:] != image.bgr.shape or b[0].dtype != image.bgr.dtype:
+        if image.basis is None or not fits(image.basis[0], image.bgr):
             k = self._frames.place(image.bgr)
             return image if k is None else _Slot(k, image.frame_id)  # else through the socket
         # only the box drawn over the bank's frame: 12–15 µs a tick less (docs/loop.md)
-        bank, which, box = b
+        bank, which, box = image.basis
         k = self._frames.place(image.bgr, box)
         return image if k is None else _Slot(k, image.frame_id, (self._bank(bank), which, box))
 
