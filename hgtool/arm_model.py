@@ -348,14 +348,9 @@ class JointLimits:
         return np.clip(np.asarray(q, dtype=float), self.low, self.high)
 
 
-def rotation_to_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:
-    """A rotation matrix as a unit quaternion (x, y, z, w)."""
-    return quaternion_of_rows(np.asarray(rotation)[:3, :3].tolist())
-
-
 def quaternion_of_rows(r: Sequence[Sequence[float]]) -> tuple[float, float, float, float]:
-    """:func:`rotation_to_quaternion` of a rotation given as rows of plain floats (or of a
-    pose: its first three rows and columns are the rotation); /tf makes six a tick."""
+    """A rotation, given as rows of plain floats (or a pose: its first three rows and
+    columns are the rotation), as a unit quaternion (x, y, z, w); /tf makes six a tick."""
     trace = r[0][0] + r[1][1] + r[2][2]
     if trace > 0:
         s = 2.0 * math.sqrt(trace + 1.0)

@@ -21,7 +21,7 @@ from hgtool.arm_model import (
     fingertip_heights,
     planar_ik,
     planar_pose,
-    rotation_to_quaternion,
+    quaternion_of_rows,
 )
 from hgtool.geometry import home_rad, rig_limits, rig_mount
 from hgtool.joints import deg_to_ticks, limits_deg, tick_rad, ticks_to_deg
@@ -114,12 +114,12 @@ def test_tick_conversion_matches_aria():
 
 
 def test_quaternion_of_known_rotations():
-    assert rotation_to_quaternion(np.eye(3)) == pytest.approx((0, 0, 0, 1))
+    assert quaternion_of_rows(np.eye(3).tolist()) == pytest.approx((0, 0, 0, 1))
     rz = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
     s = math.sqrt(0.5)
-    assert rotation_to_quaternion(rz) == pytest.approx((0, 0, s, s))
+    assert quaternion_of_rows(rz.tolist()) == pytest.approx((0, 0, s, s))
     flip = np.diag([1.0, -1, -1])
-    assert rotation_to_quaternion(flip) == pytest.approx((1, 0, 0, 0))
+    assert quaternion_of_rows(flip.tolist()) == pytest.approx((1, 0, 0, 0))
 
 
 class TestServos:
