@@ -13,6 +13,7 @@ import typer
 from hgtool import __version__, ui
 from hgtool.errors import BadInput, HgtoolError, RunFault
 from hgtool.log import files
+from hgtool.log.writer_start import started_ahead
 
 if TYPE_CHECKING:
     from hgtool.rig import Rig
@@ -150,8 +151,6 @@ def record(
     devices: before each trial you are told where to put the object; the start button (or
     Enter) begins the trial, the abort button ends it, the end button ends the session.
     """
-    from hgtool.session import RecordOptions, Session
-
     if guidance not in ("on", "off", "alternate"):
         raise BadInput(f"--guidance: expected on, off or alternate, got {guidance!r}")
     if baud is not None and baud not in BAUDS:
@@ -164,19 +163,22 @@ def record(
         if joystick is not None:
             raise BadInput("--operator browser and --joystick cannot be used together")
         joystick = "browser"
-    rig = task_rig(config, task)
-    if out is None:
-        out = files.timestamped("hgtool")
-    opts = RecordOptions(out=out, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
-                         seed=seed, realtime=realtime, sim=sim, camera=camera,
-                         joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
-                         baud=baud, faults=tuple(fault or ()), view=view, view_port=view_port,
-                         command_noise_deg=command_noise, task=task,
-                         view_host=view_host, foxglove_host=foxglove_host,
-                         foxglove_port=foxglove_port if foxglove else None,
-                         say=ui.say)
-    with ui.status_line() as status:
-        result = Session(rig, opts, status=status).run()
+    # a simulated run's writer process imports (0.2–0.3 s) while this one does
+    with started_ahead(sim and not realtime and not foxglove) as writer:
+        from hgtool.session import RecordOptions, Session
+
+        rig = task_rig(config, task)
+        if out is None:
+            out = files.timestamped("hgtool")
+        opts = RecordOptions(out=out, trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
+                             seed=seed, realtime=realtime, sim=sim, camera=camera,
+                             joystick=joystick, arm_port=arm_port, arm_protocol=arm_protocol,
+                             baud=baud, faults=tuple(fault or ()), view=view,
+                             view_port=view_port, command_noise_deg=command_noise, task=task,
+                             view_host=view_host, foxglove_host=foxglove_host,
+                             foxglove_port=foxglove_port if foxglove else None, say=ui.say)
+        with ui.status_line() as status:
+            result = Session(rig, opts, status=status, writer=writer).run()
     ui.print_record_summary(result)
     if as_json:
         ui.print_json(result.to_json())

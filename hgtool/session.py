@@ -29,7 +29,8 @@ from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.log import files
 from hgtool.log.writer import McapLog, RunLog
-from hgtool.log.writer_process import ProcessLog, WriterDidNotStart, WriterProcess
+from hgtool.log.writer_process import ProcessLog
+from hgtool.log.writer_start import WriterDidNotStart, WriterProcess
 from hgtool.loop import Disturbance, Loop, Teleop, Tick, percentile
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.faults import Faults, SimDisk
@@ -184,11 +185,14 @@ class NotConfirmed(Exception):
 
 
 class Session:
-    """A recording session on the simulated rig, optionally with a real arm driver."""
+    """A recording session on the simulated rig, optionally with a real arm driver.
+    ``writer``: a writer process started ahead (``hgtool record`` starts one before it
+    imports this module), the caller's to close; used if the recording is written by one."""
 
     def __init__(self, rig: Rig, opts: RecordOptions, status: StatusFn | None = None,
-                 hooks: Hooks = Hooks()) -> None:
+                 hooks: Hooks = Hooks(), writer: WriterProcess | None = None) -> None:
         self.rig, self.opts, self.status, self.hooks = rig, opts, status, hooks
+        self.writer = writer
         self.faults = Faults.parse(opts.faults)
         self.sources = devices.device_sources(rig, opts)
         real = sorted(d for d in self.faults.at if d != "disk" and self.sources.get(d) != "sim")
@@ -233,13 +237,16 @@ class Session:
         # the writer's interpreter starts while the world is built (it imports for 0.2 s)
         writer = None
         if self.hooks.log is None and by_writer_process(self.opts, self.clock):
-            # one that cannot start: open_log tries again, and says so as a thread takes over
-            with contextlib.suppress(WriterDidNotStart):
-                writer = WriterProcess()
+            writer = self.writer
+            if writer is None:  # one that cannot start: open_log tries again, and says so
+                with contextlib.suppress(WriterDidNotStart):  # as a thread takes over
+                    writer = WriterProcess()
+        elif self.writer is not None:  # started ahead for a run that writes on a thread
+            self.writer.close()
         try:
             return self._run(wall0, writer)
         finally:
-            if writer is not None:
+            if writer is not None and writer is not self.writer:
                 writer.close()  # the recording's is closed by then; one never used ends here
 
     def _run(self, wall0: float, writer: WriterProcess | None) -> RecordResult:

@@ -244,7 +244,7 @@ def test_a_message_that_cannot_reach_the_writer_is_one_that_cannot_be_recorded(t
 
 
 def test_a_writer_started_ahead_writes_the_same_file_and_one_never_used_ends(tmp_path):
-    from hgtool.log.writer_process import WriterProcess
+    from hgtool.log.writer_start import WriterProcess
 
     write(McapLog(tmp_path / "thread.mcap", META, blocking=True), ticks(40))
     ahead = WriterProcess()
@@ -263,7 +263,7 @@ def test_a_session_starts_its_writer_before_its_world_and_leaves_none_behind(
     """The writer's interpreter starts before the simulated world is built (it overlaps the
     set-up), writes the recording, and ends with the session, even one whose set-up fails."""
     from hgtool import session
-    from hgtool.log.writer_process import WriterProcess
+    from hgtool.log.writer_start import WriterProcess
     from hgtool.rig import Rig
 
     started: list[WriterProcess] = []
@@ -292,3 +292,61 @@ def test_a_session_starts_its_writer_before_its_world_and_leaves_none_behind(
         assert session.Session(Rig(), opts).run().fault is None
         assert read_recording(tmp_path / "r.mcap").complete
     assert len(started) == 1 and started[0].proc.returncode == 0
+
+
+def test_record_starts_its_writer_before_it_imports_the_session_and_writes_through_it(tmp_path):
+    """``hgtool record --sim`` starts the writer's interpreter before it imports the
+    session's modules (the two import side by side), the session writes through that one
+    and starts none of its own, and it has ended when the command returns."""
+    code = """if True:
+        import sys
+        from hgtool.log import writer_start
+        made = []
+        class Watched(writer_start.WriterProcess):
+            def __init__(self):
+                made.append(("hgtool.session" in sys.modules, "numpy" in sys.modules))
+                super().__init__()
+                made.append(self)
+        writer_start.WriterProcess = Watched
+        from hgtool import cli
+        sys.argv = ["hgtool", "record", "--sim", "--trials", "1", "--out", sys.argv[1]]
+        try:
+            cli.main()
+        except SystemExit as exc:
+            assert not exc.code, exc.code
+        assert made[0] == (False, False) and len(made) == 2, made
+        assert made[1].proc.returncode == 0
+        print("ok")
+    """
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "r.mcap")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.stdout.strip().endswith("ok"), out.stderr
+    assert read_recording(tmp_path / "r.mcap").complete
+
+
+def test_a_writer_started_ahead_for_a_run_written_on_a_thread_is_closed_at_once(tmp_path):
+    from hgtool import session
+    from hgtool.log.writer_start import WriterProcess
+    from hgtool.rig import Rig
+
+    opts = session.RecordOptions(out=tmp_path / "r.mcap", trials=1, seed=1, command="test",
+                                 view=False, writer_process=False)
+    with WriterProcess() as ahead:
+        run = session.Session(Rig(), opts, writer=ahead)
+        assert run.run().fault is None
+        assert ahead.proc.returncode == 0  # ended before the session did, unused
+    assert read_recording(tmp_path / "r.mcap").complete
+
+
+def test_started_ahead_is_none_when_not_wanted_or_when_no_interpreter_starts(monkeypatch):
+    from hgtool.log import writer_start
+
+    with writer_start.started_ahead(False) as writer:
+        assert writer is None
+
+    def refuse(*args, **kwargs):
+        raise OSError(2, "No such file or directory")
+
+    monkeypatch.setattr(writer_start.subprocess, "Popen", refuse)
+    with writer_start.started_ahead(True) as writer:
+        assert writer is None

@@ -26,8 +26,6 @@ import logging
 import os
 import pickle
 import signal
-import socket
-import subprocess
 import sys
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -41,16 +39,12 @@ from hgtool.errors import RunFault, portable
 from hgtool.log.frame_ring import FrameRing, RingReader
 from hgtool.log.jpeg import fits
 from hgtool.log.writer import Image, Item, McapLog
+from hgtool.log.writer_start import WriterDidNotStart, WriterProcess
 
 log = logging.getLogger(__name__)
 
 SEND_TICKS = 6  # ticks handed over at a time: each send wakes the writer, a cost of its own
 CLOSE_TIMEOUT_S = 120.0  # to write what is queued, the summary and the footer
-
-
-class WriterDidNotStart(RuntimeError):
-    """The writer process ended before it opened the file (an interpreter that cannot
-    import hgtool, say): nothing was created, and a writer thread can take its place."""
 
 
 @dataclass(frozen=True)
@@ -107,39 +101,6 @@ def _sendable(payload: Any) -> Any:
         return payload
     except Exception as exc:
         return _Raise(TypeError(f"it cannot be handed to the writer process ({exc})"))
-
-
-class WriterProcess:
-    """A writer process started ahead of its recording: a fresh interpreter (``python -m``,
-    not multiprocessing's spawn: that would run a caller's unguarded script again), in a
-    session of its own (a terminal's Ctrl-C is the loop's to handle, and the loop then
-    closes the file). It takes about 0.2 s to import what it needs, so a session starts it
-    before it builds its world and opens the file through it after (:class:`ProcessLog`).
-    Closed unused, it ends as its socket does.
-
-    Raises: WriterDidNotStart when no interpreter could be started."""
-
-    def __init__(self) -> None:
-        ours, theirs = socket.socketpair()
-        try:
-            self.proc = subprocess.Popen(
-                [sys.executable, "-m", "hgtool.log.writer_process", str(theirs.fileno())],
-                pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, start_new_session=True)
-        except OSError as exc:
-            ours.close()
-            raise WriterDidNotStart(f"the recording's writer process could not be started "
-                                    f"({exc.strerror or exc})") from None
-        finally:
-            theirs.close()
-        self.conn = Connection(ours.detach())
-
-    def close(self) -> None:
-        self.conn.close()
-        try:
-            self.proc.wait(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
 
 
 class ProcessLog:
