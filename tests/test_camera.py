@@ -178,6 +178,23 @@ def test_a_view_drawn_on_the_fixed_table_is_the_full_frame_drawing_to_the_bit():
     assert drawn > 100 and cut > 20 and empty > 10, (drawn, cut, empty)
 
 
+@pytest.mark.parametrize("std", [3.0, 300.0])
+def test_the_noise_banks_are_the_draws_of_one_call_split_into_their_signs(std):
+    """The renderer draws its noise a frame at a time: the same numbers as one call for
+    the whole bank, each part clipped to a byte as it was, and the same draws left after
+    (the table's texture and the frames' choice of bank come from the same generator)."""
+    from hgtool.pinhole import Intrinsics
+    from hgtool.sim.camera import _NOISE_BANK, Renderer
+
+    intr = Intrinsics.from_fov(64, 48, 54.0)
+    renderer = Renderer(intr, (120, 120, 120), (30, 30, 220), std, seed=9)
+    rng = np.random.default_rng(9)
+    noise = rng.normal(0.0, std, size=(_NOISE_BANK, 48, 64, 3))
+    assert np.array_equal(renderer.noise_pos, np.clip(noise, 0, 255).astype(np.uint8))
+    assert np.array_equal(renderer.noise_neg, np.clip(-noise, 0, 255).astype(np.uint8))
+    assert renderer.rng.integers(1 << 30) == rng.integers(1 << 30)
+
+
 def test_a_failed_read_the_camera_recovers_from_is_forgotten(monkeypatch):
     """One failed read, then frames again, then silence: the fault is the silence."""
     frames = iter([(True, np.zeros((240, 320, 3), np.uint8)), (False, None)] +
