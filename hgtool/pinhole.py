@@ -12,6 +12,8 @@ from functools import cached_property
 
 import numpy as np
 
+Box = tuple[int, int, int, int]  # a region of an image: pixels x0 ≤ x < x1, y0 ≤ y < y1
+
 
 @dataclass(frozen=True)
 class Intrinsics:

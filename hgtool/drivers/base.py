@@ -18,6 +18,7 @@ from typing import NamedTuple, Protocol, TypeVar, runtime_checkable
 import numpy as np
 
 from hgtool.arm_model import JointLimits, Vector
+from hgtool.pinhole import Box
 
 
 def deadzone(value: float, width: float) -> float:
@@ -57,7 +58,7 @@ class FrameBasis(NamedTuple):
 
     bank: np.ndarray  # N×H×W×3, uint8; not to be changed
     which: int
-    box: tuple[int, int, int, int]  # x0, y0, x1, y1: pixels x0 ≤ x < x1, y0 ≤ y < y1
+    box: Box  # the region drawn over the bank's frame
 
 
 @dataclass(frozen=True)

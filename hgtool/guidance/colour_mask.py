@@ -23,8 +23,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from hgtool.pinhole import Box
+
 Hsv = tuple[int, int, int]
-Box = tuple[int, int, int, int]  # x0, y0, x1, y1: pixels x0 ≤ x < x1, y0 ≤ y < y1
 DENSE_SHARE = 0.5  # a box over this share of the frame: the whole frame at once is as quick
 
 

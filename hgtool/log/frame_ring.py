@@ -16,6 +16,8 @@ from multiprocessing.shared_memory import SharedMemory
 
 import numpy as np
 
+from hgtool.pinhole import Box
+
 log = logging.getLogger(__name__)
 
 RING = 64  # frame slots; the loop learns what was read far more often (every DRAIN_TICKS)
@@ -36,7 +38,7 @@ class FrameRing:
         self.read = 0  # of which the writer has read
         self._off = False  # no shared memory to be had: frames go through the socket
 
-    def place(self, bgr: np.ndarray, box: tuple[int, int, int, int] | None = None) -> int | None:
+    def place(self, bgr: np.ndarray, box: Box | None = None) -> int | None:
         """The slot ``bgr`` is now in, or None if it is not a frame for the ring; with
         ``box`` (x0, y0, x1, y1) only that part of it (the reader has the rest)."""
         if bgr.ndim != 3 or bgr.dtype != np.uint8 or self._off:
@@ -88,7 +90,7 @@ class RingReader:
         self._ring: np.ndarray | None = np.ndarray((RING, *shape), np.uint8, buffer=self._shm.buf)
 
     def frame(self, slot: int, base: np.ndarray | None = None,
-              box: tuple[int, int, int, int] = (0, 0, 0, 0)) -> np.ndarray:
+              box: Box = (0, 0, 0, 0)) -> np.ndarray:
         """A copy of the frame in ``slot`` (the slot is written again later); or, for a
         frame placed by its ``box``, ``base`` with that part of the slot over it."""
         assert self._ring is not None

@@ -20,10 +20,12 @@ import re
 import cv2
 import numpy as np
 
+from hgtool.pinhole import Box
+
 QUALITY = 85
 MCU_PX = 16  # an MCU's size at 4:2:0 (the luma's 2×2 blocks over one of each chroma)
 # the bank, which of its frames, the box drawn over it (x0, y0, x1, y1): a FrameBasis
-Basis = tuple[np.ndarray, int, tuple[int, int, int, int]]
+Basis = tuple[np.ndarray, int, Box]
 _RESTART = re.compile(rb"\xff[\xd0-\xd7]")  # in entropy-coded data a 0xFF is stuffed or a marker
 _EOI = b"\xff\xd9"
 _BANKS_KEPT = 4
@@ -97,7 +99,7 @@ class JpegEncoder:
         return jpeg.tobytes()
 
     def _spliced(self, bgr: np.ndarray, bank: np.ndarray, which: int,
-                 box: tuple[int, int, int, int]) -> bytes | None:
+                 box: Box) -> bytes | None:
         if not fits(bank, bgr) or bgr.ndim != 3:
             return None
         base = self._rows(bank, which)

@@ -40,6 +40,7 @@ from hgtool.log.frame_ring import FrameRing, RingReader
 from hgtool.log.jpeg import fits
 from hgtool.log.writer import Image, Item, McapLog
 from hgtool.log.writer_start import WriterDidNotStart, WriterProcess
+from hgtool.pinhole import Box
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +54,7 @@ class _Slot:
 
     index: int
     frame_id: str
-    basis: tuple[int, int, tuple[int, int, int, int]] | None = None
+    basis: tuple[int, int, Box] | None = None
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from hgtool.drivers.base import FrameBasis
-from hgtool.pinhole import Intrinsics, to_camera
+from hgtool.pinhole import Box, Intrinsics, to_camera
 
 OBJECT_THICKNESS_M = 0.01  # the simulated object's height: a 1 cm thick block
 _SHIFT = 4  # sub-pixel bits for cv2.fillConvexPoly
@@ -255,7 +255,7 @@ class Renderer:
         return image
 
     def _on_fixed_table(self, polygons: list[Polygon], k: int
-                        ) -> tuple[np.ndarray, tuple[int, int, int, int]]:
+                        ) -> tuple[np.ndarray, Box]:
         assert self.noisy_table is not None
         image = self.noisy_table[k].copy()
         if not polygons:
