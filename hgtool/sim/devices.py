@@ -121,7 +121,8 @@ class SimArm:
         self._check()
         self.world.advance_to(self.clock.now())
         servos = self.world.servos
-        return ArmState(tuple(math.radians(d) for d in servos.degrees), tuple(servos.moving))
+        # math.radians is numpy's: the same product with the same constant (π/180)
+        return ArmState(tuple(servos.radians().tolist()), tuple(servos.moving))
 
     def hold(self) -> None:
         self.world.advance_to(self.clock.now())

@@ -92,7 +92,7 @@ class SimWorld:
     def joints_rad(self) -> np.ndarray:
         if self.arm_source is not None:
             return np.asarray(self.arm_source(), dtype=float)
-        return np.radians(self.servos.degrees)
+        return self.servos.radians()
 
     def camera_pose(self) -> np.ndarray:
         return camera_pose(self.joints_rad()[:5], self.mount)
