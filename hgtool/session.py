@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from hgtool import __version__, devices, signals
+from hgtool.affinity import cores_apart
 from hgtool.clock import SIM_EPOCH, Clock, VirtualClock, WallClock
 from hgtool.drivers.base import HasLimits, HasServoStep, Powered
 from hgtool.errors import BadInput, HgtoolError
@@ -244,7 +245,8 @@ class Session:
         elif self.writer is not None:  # started ahead for a run that writes on a thread
             self.writer.close()
         try:
-            return self._run(wall0, writer)
+            with cores_apart(writer.proc.pid) if writer is not None else contextlib.nullcontext():
+                return self._run(wall0, writer)
         finally:
             if writer is not None and writer is not self.writer:
                 writer.close()  # the recording's is closed by then; one never used ends here
