@@ -3,10 +3,11 @@
 In virtual time the loop's thread and the writer process are each busy for the whole run.
 Left to the scheduler they move between the cores and wake on each other's, and each move
 leaves a core's caches to the other's data: on the 2-core machine the loop's thread took
-8–14 % less CPU a tick with the two kept apart, and the run was as much faster
-(docs/loop.md). :class:`cores_apart` keeps the loop's thread on the core it is on and the
-writer on the others, for a run, and gives the thread its cores back after. Two runs side
-by side still share out: each thread keeps the core the scheduler had put it on.
+less CPU a tick with the two kept apart in each of five alternated pairs (up to 14 %
+less), and the runs were faster (docs/loop.md). :class:`cores_apart` keeps the loop's
+thread on the core it is on and the writer on the others, for a run, and gives the thread
+its cores back after. Two runs side by side still share out: each thread keeps the core
+the scheduler had put it on.
 """
 
 from __future__ import annotations
