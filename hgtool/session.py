@@ -188,7 +188,8 @@ class NotConfirmed(Exception):
 class Session:
     """A recording session on the simulated rig, optionally with a real arm driver.
     ``writer``: a writer process started ahead (``hgtool record`` starts one before it
-    imports this module), the caller's to close; used if the recording is written by one."""
+    imports this module), the caller's to close; the run writes through it, or closes it
+    at once if it writes on a thread."""
 
     def __init__(self, rig: Rig, opts: RecordOptions, status: StatusFn | None = None,
                  hooks: Hooks = Hooks(), writer: WriterProcess | None = None) -> None:
