@@ -236,7 +236,7 @@ class Session:
         wall0 = time.monotonic()
         if self.hooks.log is None:  # a run kept in memory writes no file: out only names it
             check_out(self.opts.out)
-        # the writer's interpreter starts while the world is built (it imports for 0.2 s)
+        # a writer's interpreter (0.2–0.3 s of imports) starts before the world, if not ahead
         writer = None
         if self.hooks.log is None and by_writer_process(self.opts, self.clock):
             writer = self.writer
