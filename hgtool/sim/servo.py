@@ -61,7 +61,7 @@ class ServoBank:
         self.t = t0
         # the angles of the positions last asked for: a tick asks for them several times
         # (the camera's pose, the arm's state, the truth) and the servos step far less often
-        self._angles: tuple[tuple[int, ...], list[float], np.ndarray] | None = None
+        self._radians: tuple[tuple[int, ...], np.ndarray] | None = None
 
     def advance(self, t: float) -> None:
         """Step every servo up to time ``t`` (s)."""
@@ -100,20 +100,16 @@ class ServoBank:
 
     @property
     def degrees(self) -> list[float]:
-        return list(self._angles_now()[1])
+        return [ticks_to_deg(s.position, s.joint) for s in self.servos]
 
     def radians(self) -> np.ndarray:
         """The joints' angles in radians (read-only: shared until a servo steps)."""
-        return self._angles_now()[2]
-
-    def _angles_now(self) -> tuple[tuple[int, ...], list[float], np.ndarray]:
         ticks = tuple(s.position for s in self.servos)
-        if self._angles is None or self._angles[0] != ticks:
-            degrees = [ticks_to_deg(s.position, s.joint) for s in self.servos]
-            rad = np.radians(degrees)
+        if self._radians is None or self._radians[0] != ticks:
+            rad = np.radians(self.degrees)
             rad.flags.writeable = False
-            self._angles = (ticks, degrees, rad)
-        return self._angles
+            self._radians = (ticks, rad)
+        return self._radians[1]
 
     @property
     def moving(self) -> list[bool]:
