@@ -10,26 +10,26 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
 from typing import Any, Protocol
 
 import numpy as np
 
-from hgtool.arm_model import CameraMount, JointLimits, camera_pose, quaternion_of_rows
+from hgtool.arm_model import CameraMount, JointLimits, camera_pose
 from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickState
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
 from hgtool.guidance.grasp_mapping import GraspMapping
 from hgtool.guidance.mapping import JointMapping, PlanarMapping, make_mapping
-from hgtool.guidance.vision import Detector, Target
+from hgtool.guidance.vision import Detector, Target, paper_marks
 from hgtool.log.schemas import (
     force_arrow,
     joint_states,
     log_message,
     num,
-    stamp,
+    tf_message,
     view_annotations,
 )
 from hgtool.log.writer import Image, Item, RunLog
@@ -56,30 +56,6 @@ class Tick:
     @property
     def work_us(self) -> float:
         return sum(self.stages_us[s] for s in WORK_STAGES)
-
-
-def tf_message(t_ns: int, steps: Sequence[np.ndarray], links: Sequence[str],
-               camera_in_gripper: np.ndarray) -> dict[str, Any]:
-    """/tf: base → ``links`` … → camera, from the DH steps of the arm's reported joint
-    angles (``mount.arm.joint_transforms(q)``: each link in the one before, no inverse
-    needed; taken in the tick, where the detector's depth hint has just made them)."""
-    ts = stamp(t_ns)
-    # every pose's numbers in one conversion: numpy's calls on a 4×4 cost more than the sums
-    poses = np.array([*steps, camera_in_gripper]).tolist()
-    transforms = []
-    parent = "base"
-    for child, pose in zip((*links, "camera"), poses, strict=True):
-        transforms.append(_transform(ts, parent, child, pose))
-        parent = child
-    return {"transforms": transforms}
-
-
-def _transform(ts: dict[str, int], parent: str, child: str, pose: list[list[float]]
-               ) -> dict[str, Any]:
-    x, y, z, w = quaternion_of_rows(pose)
-    return {"timestamp": ts, "parent_frame_id": parent, "child_frame_id": child,
-            "translation": {"x": pose[0][3], "y": pose[1][3], "z": pose[2][3]},
-            "rotation": {"x": x, "y": y, "z": z, "w": w}}
 
 
 def target_message(target: Target, category: str) -> dict[str, Any]:
@@ -281,11 +257,13 @@ class Loop:
         state_q = arm_state.positions
         mount = self.mount
         steps = mount.arm.joint_transforms(state_q[:5])
-        # built off the loop's thread where the writer is a thread (where they are encoded),
-        # in the hand-over where it is a process: from what they say now
+        # built where they are encoded (the writer's thread, or its process from the
+        # arguments, for those whose arguments cross for less than they do: writer_process),
+        # from what they say now: nothing here changes them after the tick
         items: list[Item] = [
             ("/camera/image", t_ns, Image(frame.image, basis=frame.basis)),
-            ("/camera/annotations", t_ns, partial(view_annotations, t_ns, center, half, target)),
+            ("/camera/annotations", t_ns, partial(view_annotations, t_ns,
+                                                  *paper_marks(center, half, target))),
             ("/vision/target", t_ns, partial(target_message, target, force.category)),
             ("/guidance/force", t_ns, partial(force_message, force, self.haptics.rendering)),
             ("/joystick/state", t_ns, {"x": joy.x, "y": joy.y, "twist": joy.twist,

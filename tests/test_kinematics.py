@@ -21,12 +21,12 @@ from hgtool.arm_model import (
     fingertip_heights,
     planar_ik,
     planar_pose,
-    quaternion_of_rows,
 )
 from hgtool.geometry import home_rad, rig_limits, rig_mount
 from hgtool.joints import deg_to_ticks, limits_deg, tick_rad, ticks_to_deg
 from hgtool.rig import JointCfg, Rig, load_rig
 from hgtool.rig_file import RIGS
+from hgtool.rotation import quaternion_of_rows
 from hgtool.sim.servo import ServoBank
 
 MOUNT = CameraMount()

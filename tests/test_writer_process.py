@@ -7,16 +7,19 @@ import signal
 import subprocess
 import sys
 import time
+from functools import partial
 
 import numpy as np
 import pytest
 
 from hgtool import signals
+from hgtool.arm_model import CameraMount
 from hgtool.drivers.base import FrameBasis
 from hgtool.errors import RunFault
 from hgtool.log.frame_ring import RING
 from hgtool.log.inspection import inspect
 from hgtool.log.reader import read_recording
+from hgtool.log.schemas import joint_states, tf_message, view_annotations
 from hgtool.log.writer import Image, McapLog
 from hgtool.log.writer_process import SEND_TICKS, ProcessLog
 
@@ -241,6 +244,36 @@ def test_a_message_that_cannot_reach_the_writer_is_one_that_cannot_be_recorded(t
     log.close()
     rec = read_recording(tmp_path / "r.mcap")
     assert rec.complete and len(rec.topic("/camera/image")) == 3 and len(rec.topic("/log")) == 1
+
+
+def with_built_there(n: int):
+    """Ticks with messages the writer process builds from their arguments (BUILT_THERE):
+    /arm/state and /tf, one /tf of which cannot be encoded (a NaN pose), and the marks."""
+    mount = CameraMount()
+    names = ("j1", "j2", "j3", "j4", "j5", "gripper")
+    for i, batch in enumerate(ticks(n)):
+        t = batch[0][1]
+        q = np.array([0.02 * i, 0.5, -0.7, 0.0, 0.3, 0.4])
+        steps = mount.arm.joint_transforms(q[:5])
+        pose = np.full((4, 4), np.nan) if i == 7 else mount.pose_in_gripper
+        yield [*batch, ("/arm/state", t, partial(joint_states, t, names, q)),
+               ("/tf", t, partial(tf_message, t, steps, mount.arm.links, pose)),
+               ("/camera/annotations", t, partial(view_annotations, t, [(0.0, 0.0)] * 4, []))]
+
+
+def test_builders_the_writer_builds_cross_unbuilt_and_make_the_threads_file(tmp_path):
+    """Built in the writer process, the same bytes as the thread's, and a message that
+    cannot be encoded there is one the thread's encoder would refuse: left out, said."""
+    log = ProcessLog(tmp_path / "process.mcap", META)
+    first = next(with_built_there(1))
+    log.put(first)
+    assert [p for _, _, p in log._pending[0][-3:]] == [p for _, _, p in first[-3:]]  # unbuilt
+    log.close()
+    thread = McapLog(tmp_path / "thread.mcap", META, blocking=True)
+    write(thread, with_built_there(40))
+    write(process := ProcessLog(tmp_path / "process2.mcap", META), with_built_there(40))
+    assert thread.bad_messages == process.bad_messages == 1
+    assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "process2.mcap").read_bytes()
 
 
 def test_a_writer_started_ahead_writes_the_same_file_and_one_never_used_ends(tmp_path):

@@ -6,7 +6,8 @@ interpreter lock is serialised with the loop (docs/loop.md). :class:`ProcessLog`
 :class:`~hgtool.log.writer.McapLog` in a process of its own (``python -m
 hgtool.log.writer_process``): each frame through a ring of shared-memory slots
 (:mod:`hgtool.log.frame_ring`; a frame drawn over a bank's, by its box), the rest of a
-tick's messages (the lazily built ones built here) through a socket, a few ticks at a time.
+tick's messages through a socket, a few ticks at a time (the lazily built ones built here,
+but for those whose arguments cross for less than their messages: :data:`BUILT_THERE`).
 
 The file is the one McapLog writes, byte for byte, with its guarantees: created new and
 locked, the disk reserve, chunks closed every ``flush_s`` of log time, a complete file at
@@ -30,6 +31,7 @@ import sys
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from functools import partial
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -38,12 +40,19 @@ from hgtool import signals
 from hgtool.errors import RunFault, portable
 from hgtool.log.frame_ring import FrameRing, RingReader
 from hgtool.log.jpeg import fits
+from hgtool.log.schemas import force_arrow, joint_states, tf_message, view_annotations
 from hgtool.log.writer import Image, Item, McapLog
 from hgtool.log.writer_start import WriterDidNotStart, WriterProcess
 from hgtool.pinhole import Box
 
 log = logging.getLogger(__name__)
 
+# the lazily built messages the writer process builds (McapLog's thread there, as it
+# encodes them): their arguments cross the socket for less than their messages, and
+# unpickle with nothing the writer does not import. A tick's others are built in the loop
+# (their arguments are the detector's and the guidance's dataclasses). Built there, the
+# loop's tick is 5–15 % lighter (docs/loop.md).
+BUILT_THERE = frozenset({joint_states, force_arrow, tf_message, view_annotations})
 SEND_TICKS = 6  # ticks handed over at a time: each send wakes the writer, a cost of its own
 CLOSE_TIMEOUT_S = 120.0  # to write what is queued, the summary and the footer
 
@@ -96,11 +105,14 @@ def _built(lazy: Callable[[], Any]) -> Any:
 
 
 def _sendable(payload: Any) -> Any:
-    """``payload``, or, if it cannot be pickled, a message that fails to encode, saying why."""
+    """``payload``, or, if it cannot be pickled, the message it builds (a lazily built one),
+    else a message that fails to encode, saying why."""
     try:
         pickle.dumps(payload)
         return payload
     except Exception as exc:
+        if callable(payload) and not isinstance(payload, _Raise):
+            return _sendable(_built(payload))
         return _Raise(TypeError(f"it cannot be handed to the writer process ({exc})"))
 
 
@@ -162,7 +174,8 @@ class ProcessLog:
         self.close()
 
     def put(self, items: Iterable[Item]) -> None:
-        """Hand one tick's messages over: lazy ones built now, a frame into the ring."""
+        """Hand one tick's messages over: a frame into the ring, lazy ones built now or, for
+        :data:`BUILT_THERE`'s builders, by the writer."""
         if self._closed:
             return
         batch: list[tuple[str, int, Any]] = []
@@ -171,9 +184,8 @@ class ProcessLog:
             if isinstance(payload, Image):
                 sent = self._into_ring(payload)
             elif callable(payload):
-                # built here: built in the writer process from pickled arguments, the run
-                # was no faster and the writer fell behind at times (docs/loop.md)
-                sent = _built(payload)
+                sent = payload if isinstance(payload, partial) and payload.func in BUILT_THERE \
+                    else _built(payload)
             batch.append((topic, t_ns, sent))
         self._pending.append(batch)
         if len(self._pending) >= SEND_TICKS:
