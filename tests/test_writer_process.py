@@ -24,6 +24,7 @@ from hgtool.log.writer import Image, McapLog
 from hgtool.log.writer_process import SEND_TICKS, ProcessLog
 
 META = {"hgtool": "test"}
+NAMES = ("j1", "j2", "j3", "j4", "j5", "gripper")
 T0 = 1_700_000_000 * 10**9
 
 
@@ -250,13 +251,12 @@ def with_built_there(n: int):
     """Ticks with messages the writer process builds from their arguments (BUILT_THERE):
     /arm/state and /tf, one /tf of which cannot be encoded (a NaN pose), and the marks."""
     mount = CameraMount()
-    names = ("j1", "j2", "j3", "j4", "j5", "gripper")
     for i, batch in enumerate(ticks(n)):
         t = batch[0][1]
         q = np.array([0.02 * i, 0.5, -0.7, 0.0, 0.3, 0.4])
         steps = mount.arm.joint_transforms(q[:5])
         pose = np.full((4, 4), np.nan) if i == 7 else mount.pose_in_gripper
-        yield [*batch, ("/arm/state", t, partial(joint_states, t, names, q)),
+        yield [*batch, ("/arm/state", t, partial(joint_states, t, NAMES, q)),
                ("/tf", t, partial(tf_message, t, steps, mount.arm.links, pose)),
                ("/camera/annotations", t, partial(view_annotations, t, [(0.0, 0.0)] * 4, []))]
 
@@ -274,6 +274,19 @@ def test_builders_the_writer_builds_cross_unbuilt_and_make_the_threads_file(tmp_
     write(process := ProcessLog(tmp_path / "process2.mcap", META), with_built_there(40))
     assert thread.bad_messages == process.bad_messages == 1
     assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "process2.mcap").read_bytes()
+
+
+def test_a_builder_for_the_writer_whose_arguments_cannot_cross_is_built_in_the_loop(tmp_path):
+    class Local:  # a class of a function's own: pickle cannot name it
+        def tolist(self):
+            return [0.25, 0.5, 0.0, 0.0, 0.0, 0.1]
+
+    log = ProcessLog(tmp_path / "r.mcap", META)
+    log.put([("/arm/state", T0, partial(joint_states, T0, NAMES, Local()))])
+    log.close()
+    assert log.bad_messages == 0 and log.error is None
+    (state,) = read_recording(tmp_path / "r.mcap").topic("/arm/state")
+    assert [j["position"] for j in state.data["joints"]] == [0.25, 0.5, 0.0, 0.0, 0.0, 0.1]
 
 
 def test_a_writer_started_ahead_writes_the_same_file_and_one_never_used_ends(tmp_path):
