@@ -29,9 +29,9 @@ from hgtool.log.schemas import (
     joint_states,
     log_message,
     num,
-    tf_message,
     view_annotations,
 )
+from hgtool.log.transforms import tf_message
 from hgtool.log.writer import Image, Item, RunLog
 from hgtool.pinhole import Intrinsics
 from hgtool.rig import Rig

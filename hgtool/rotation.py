@@ -1,7 +1,7 @@
 """A rotation matrix as the unit quaternion a transform message carries.
 
 Plain floats and the standard library only: the recording's writer process builds /tf
-with it (:func:`hgtool.log.schemas.tf_message`), and imports nothing of the arm's model.
+with it (:func:`hgtool.log.transforms.tf_message`), and imports nothing of the arm's model.
 """
 
 from __future__ import annotations

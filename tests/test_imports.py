@@ -54,3 +54,12 @@ def test_the_writer_process_imports_only_what_writing_needs():
             "'hgtool.sim', 'hgtool.arm_model', 'hgtool.session', 'torch'))); "
             "assert not extra, extra")
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_reading_a_recording_imports_no_numpy():
+    """inspect and recover read the file alone: numpy's import (about 0.1 s) is no part of
+    what they take, so the message builders they share with the writer stay without it."""
+    code = ("import sys, hgtool.cli, hgtool.cli_tools, hgtool.log.inspection, "
+            "hgtool.log.reader, hgtool.log.scan, hgtool.log.schemas; "
+            "assert 'numpy' not in sys.modules, 'numpy'")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

@@ -19,7 +19,8 @@ from hgtool.errors import RunFault
 from hgtool.log.frame_ring import RING
 from hgtool.log.inspection import inspect
 from hgtool.log.reader import read_recording
-from hgtool.log.schemas import joint_states, tf_message, view_annotations
+from hgtool.log.schemas import joint_states, view_annotations
+from hgtool.log.transforms import tf_message
 from hgtool.log.writer import Image, McapLog
 from hgtool.log.writer_process import SEND_TICKS, ProcessLog
 

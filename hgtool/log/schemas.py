@@ -11,10 +11,6 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
-from hgtool.rotation import quaternion_of_rows
-
 _TIME = {
     "type": "object",
     "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
@@ -205,30 +201,6 @@ def view_annotations(t_ns: int, box: Sequence[tuple[float, float]],
                        "outline_colors": [], "fill_color": _color(0, 0, 0, 0),
                        "thickness": 2.0})
     return {"circles": [], "points": points, "texts": []}
-
-
-def tf_message(t_ns: int, steps: Sequence[np.ndarray], links: Sequence[str],
-               camera_in_gripper: np.ndarray) -> dict[str, Any]:
-    """/tf: base → ``links`` … → camera, from the DH steps of the arm's reported joint
-    angles (``mount.arm.joint_transforms(q)``: each link in the one before, no inverse
-    needed) and the camera's pose in the last link."""
-    ts = stamp(t_ns)
-    # every pose's numbers in one conversion: numpy's calls on a 4×4 cost more than the sums
-    poses = np.array([*steps, camera_in_gripper]).tolist()
-    transforms = []
-    parent = "base"
-    for child, pose in zip((*links, "camera"), poses, strict=True):
-        transforms.append(_transform(ts, parent, child, pose))
-        parent = child
-    return {"transforms": transforms}
-
-
-def _transform(ts: dict[str, int], parent: str, child: str, pose: list[list[float]]
-               ) -> dict[str, Any]:
-    x, y, z, w = quaternion_of_rows(pose)
-    return {"timestamp": ts, "parent_frame_id": parent, "child_frame_id": child,
-            "translation": {"x": pose[0][3], "y": pose[1][3], "z": pose[2][3]},
-            "rotation": {"x": x, "y": y, "z": z, "w": w}}
 
 
 def force_arrow(t_ns: int, fx: float, fy: float) -> dict[str, Any]:

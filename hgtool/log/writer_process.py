@@ -40,7 +40,8 @@ from hgtool import signals
 from hgtool.errors import RunFault, portable
 from hgtool.log.frame_ring import FrameRing, RingReader
 from hgtool.log.jpeg import fits
-from hgtool.log.schemas import force_arrow, joint_states, tf_message, view_annotations
+from hgtool.log.schemas import force_arrow, joint_states, view_annotations
+from hgtool.log.transforms import tf_message
 from hgtool.log.writer import Image, Item, McapLog
 from hgtool.log.writer_start import WriterDidNotStart, WriterProcess
 from hgtool.pinhole import Box
@@ -51,7 +52,7 @@ log = logging.getLogger(__name__)
 # encodes them): their arguments cross the socket for less than their messages, and
 # unpickle with nothing the writer does not import. A tick's others are built in the loop
 # (their arguments are the detector's and the guidance's dataclasses). Built there, the
-# loop's tick is 5–15 % lighter (docs/loop.md).
+# loop's tick is about 4 % lighter (docs/loop.md).
 BUILT_THERE = frozenset({joint_states, force_arrow, tf_message, view_annotations})
 SEND_TICKS = 6  # ticks handed over at a time: each send wakes the writer, a cost of its own
 CLOSE_TIMEOUT_S = 120.0  # to write what is queued, the summary and the footer
