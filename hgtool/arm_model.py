@@ -52,15 +52,18 @@ LINKS = ("link1", "link2", "link3", "link4", "gripper")
 R_GRIPPER_CAMERA = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
 
 
-def _dh_rows(theta: float, d: float, a: float, alpha: float) -> list[list[float]]:
+Rows = tuple[tuple[float, ...], ...]  # a 4×4 pose as plain floats, row by row
+
+
+def _dh_rows(theta: float, d: float, a: float, alpha: float) -> Rows:
     """Rz(θ) · Tz(d) · Tx(a) · Rx(α), as the rows of a 4×4 matrix."""
     ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
-    return [
-        [ct, -st * ca, st * sa, a * ct],
-        [st, ct * ca, -ct * sa, a * st],
-        [0.0, sa, ca, d],
-        [0.0, 0.0, 0.0, 1.0],
-    ]
+    return (
+        (ct, -st * ca, st * sa, a * ct),
+        (st, ct * ca, -ct * sa, a * st),
+        (0.0, sa, ca, d),
+        (0.0, 0.0, 0.0, 1.0),
+    )
 
 
 def axes_matrix(axes: Sequence[str]) -> np.ndarray:
@@ -91,10 +94,11 @@ class ArmKinematics:
     roll_joint: int = 3
     camera_axes: tuple[str, str, str] = ("z", "-y", "x")
 
-    def joint_transforms(self, q: Vector) -> list[np.ndarray]:
-        """Each frame's pose in the one before it (4×4, read-only), for joint angles ``q``
-        (rad)."""
-        return list(_chain(self.dh, tuple(map(float, q)))[0])
+    def joint_transforms(self, q: Vector) -> tuple[Rows, ...]:
+        """Each frame's pose in the one before it, for joint angles ``q`` (rad), as plain
+        floats (what /tf is made of: a writer process takes them for a tenth of what it
+        costs to pickle arrays)."""
+        return _chain(self.dh, tuple(map(float, q)))[0]
 
     def link_frames(self, q: Vector) -> list[np.ndarray]:
         """Poses (4×4, base frame, read-only) of frames 1..n for joint angles ``q`` (rad)."""
@@ -125,21 +129,19 @@ PIONEER = ArmKinematics()
 
 
 def _compose(dh: tuple[tuple[float, float, float, float], ...], q: tuple[float, ...]
-             ) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
-    """The DH steps for joint angles ``q`` and the link frames they compose to, read-only
-    (every caller of :data:`_chain` shares them)."""
+             ) -> tuple[tuple[Rows, ...], tuple[np.ndarray, ...]]:
+    """The DH steps for joint angles ``q`` (rows) and the link frames they compose to,
+    read-only (every caller of :data:`_chain` shares them)."""
+    rows = tuple(_dh_rows(qi + offset, d, a, alpha) for qi, (offset, d, a, alpha)
+                 in zip(q, dh, strict=True))
     # every step's matrix in one array: one conversion of nested lists to an array costs
     # about what five do
-    every = np.array([_dh_rows(qi + offset, d, a, alpha) for qi, (offset, d, a, alpha)
-                      in zip(q, dh, strict=True)])
-    every.flags.writeable = False
-    steps, frames = tuple(every), []
-    pose = np.eye(4)
-    for step in steps:
+    frames, pose = [], np.eye(4)
+    for step in np.array(rows):
         pose = pose @ step
         pose.flags.writeable = False
         frames.append(pose)
-    return steps, tuple(frames)
+    return rows, tuple(frames)
 
 
 # each pose's chain computed once: a tick asks for the same one several times (the camera's
@@ -232,6 +234,11 @@ class CameraMount:
         pose[:3, :3] = self.arm.r_gripper_camera
         pose[:3, 3] = self.offset
         return pose
+
+    @cached_property
+    def rows_in_gripper(self) -> Rows:
+        """:attr:`pose_in_gripper` as plain floats (what /tf takes)."""
+        return tuple(map(tuple, self.pose_in_gripper.tolist()))
 
     @cached_property
     def planar(self) -> PlanarChain:

@@ -268,10 +268,10 @@ class Loop:
             ("/guidance/force", t_ns, partial(force_message, force, self.haptics.rendering)),
             ("/joystick/state", t_ns, {"x": joy.x, "y": joy.y, "twist": joy.twist,
                                        "throttle": joy.throttle, "buttons": list(joy.buttons)}),
-            ("/arm/command", t_ns, partial(joint_states, t_ns, names, command)),
+            ("/arm/command", t_ns, partial(joint_states, t_ns, names, command.tolist())),
             ("/arm/state", t_ns, partial(joint_states, t_ns, names, state_q)),
             ("/tf", t_ns, partial(tf_message, t_ns, steps, mount.arm.links,
-                                  mount.pose_in_gripper)),
+                                  mount.rows_in_gripper)),
             ("/scene", t_ns, partial(force_arrow, t_ns, force.fx, force.fy)),
         ]
         if self.truth is not None:

@@ -2,6 +2,7 @@
 writer thread's, and every way it can end: the writer killed, the loop's process killed,
 Ctrl-C to both, a file that cannot be made."""
 
+import math
 import os
 import signal
 import subprocess
@@ -256,7 +257,7 @@ def with_built_there(n: int):
         t = batch[0][1]
         q = np.array([0.02 * i, 0.5, -0.7, 0.0, 0.3, 0.4])
         steps = mount.arm.joint_transforms(q[:5])
-        pose = np.full((4, 4), np.nan) if i == 7 else mount.pose_in_gripper
+        pose = ((math.nan,) * 4,) * 4 if i == 7 else mount.rows_in_gripper
         yield [*batch, ("/arm/state", t, partial(joint_states, t, NAMES, q)),
                ("/tf", t, partial(tf_message, t, steps, mount.arm.links, pose)),
                ("/camera/annotations", t, partial(view_annotations, t, [(0.0, 0.0)] * 4, []))]

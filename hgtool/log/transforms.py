@@ -1,8 +1,8 @@
 """The /tf message: the arm's link frames and the camera, each in the one before.
 
-Apart from :mod:`hgtool.log.schemas` because it needs numpy, which reading a recording
-(``hgtool inspect``, ``recover``) does not import; the writer process builds it
-(:data:`hgtool.log.writer_process.BUILT_THERE`), so it imports nothing of the arm's model.
+From poses given as plain floats, row by row: the writer process builds it
+(:data:`hgtool.log.writer_process.BUILT_THERE`) from what the loop hands over, so it
+imports nothing of the arm's model, and floats cross to it for a tenth of what arrays cost.
 """
 
 from __future__ import annotations
@@ -10,20 +10,19 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
 from hgtool.log.schemas import stamp
 from hgtool.rotation import quaternion_of_rows
 
+Pose = Sequence[Sequence[float]]  # a 4×4 pose's rows
 
-def tf_message(t_ns: int, steps: Sequence[np.ndarray], links: Sequence[str],
-               camera_in_gripper: np.ndarray) -> dict[str, Any]:
+
+def tf_message(t_ns: int, steps: Sequence[Pose], links: Sequence[str],
+               camera_in_gripper: Pose) -> dict[str, Any]:
     """/tf: base → ``links`` … → camera, from the DH steps of the arm's reported joint
     angles (``mount.arm.joint_transforms(q)``: each link in the one before, no inverse
-    needed) and the camera's pose in the last link."""
+    needed) and the camera's pose in the last link (``mount.rows_in_gripper``)."""
     ts = stamp(t_ns)
-    # every pose's numbers in one conversion: numpy's calls on a 4×4 cost more than the sums
-    poses = np.array([*steps, camera_in_gripper]).tolist()
+    poses = (*steps, camera_in_gripper)
     transforms = []
     parent = "base"
     for child, pose in zip((*links, "camera"), poses, strict=True):
@@ -32,8 +31,7 @@ def tf_message(t_ns: int, steps: Sequence[np.ndarray], links: Sequence[str],
     return {"transforms": transforms}
 
 
-def _transform(ts: dict[str, int], parent: str, child: str, pose: list[list[float]]
-               ) -> dict[str, Any]:
+def _transform(ts: dict[str, int], parent: str, child: str, pose: Pose) -> dict[str, Any]:
     x, y, z, w = quaternion_of_rows(pose)
     return {"timestamp": ts, "parent_frame_id": parent, "child_frame_id": child,
             "translation": {"x": pose[0][3], "y": pose[1][3], "z": pose[2][3]},
