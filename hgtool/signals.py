@@ -19,6 +19,8 @@ from types import FrameType
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 last_signal: str | None = None  # the name of the signal that interrupted the run, if any
+_ours = 0  # how many of this module's handlers are in place, nested (main thread)
+_noted: list[int] | None = None  # while a held block runs under one of them: its signals
 
 
 def _interrupt(signum: int, frame: FrameType | None) -> None:
@@ -31,13 +33,23 @@ def _interrupt(signum: int, frame: FrameType | None) -> None:
 def _handling(handler: Callable[[int, FrameType | None], None]) -> Iterator[None]:
     """``handler`` for SIGINT and SIGTERM while the block runs (main thread only: signals
     reach no other), the handlers before restored after it."""
+    global _ours
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    before = {sig: signal.signal(sig, handler) for sig in HANDLED}
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        if _noted is not None:  # a held block runs: it raises the signal again after it
+            _noted.append(signum)
+        else:
+            handler(signum, frame)
+
+    before = {sig: signal.signal(sig, on_signal) for sig in HANDLED}
+    _ours += 1
     try:
         yield
     finally:
+        _ours -= 1
         for sig, old in before.items():
             signal.signal(sig, old)
 
@@ -84,6 +96,21 @@ def held() -> Iterator[None]:
     """Let the block finish before SIGINT or SIGTERM act: one that arrives meanwhile is
     raised again after it, to the handler that was there before (so inside
     :func:`deferred` it is only noted, outside it ends the run as usual)."""
+    global _noted
+    if threading.current_thread() is not threading.main_thread() or _noted is not None:
+        yield  # signals reach only the main thread; an outer held block raises them after
+        return
+    if _ours:
+        # this module's handler is in place: it notes the signal instead of swapping the
+        # handlers (four calls of signal.signal, 35 us: a writer's hand-over holds each send)
+        _noted = []
+        try:
+            yield
+        finally:
+            noted, _noted = _noted, None
+            for signum in dict.fromkeys(noted):
+                signal.raise_signal(signum)
+        return
     got: list[int] = []
 
     def note(signum: int, frame: FrameType | None) -> None:

@@ -350,6 +350,27 @@ def test_a_held_exchange_hands_its_signal_to_the_handler_before_it():
     assert signals.reason() == "interrupted (SIGTERM)"
 
 
+def test_a_held_block_holds_under_any_handler_and_nested():
+    """Under a handler of its own a held block notes the signal (not swapping handlers);
+    under another (Python's own Ctrl-C) it swaps them; nested, the outer block raises it."""
+    from hgtool import signals
+
+    done = []
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with pytest.raises(KeyboardInterrupt), signals.held():
+        with signals.held():
+            os.kill(os.getpid(), signal.SIGINT)
+            done.append("inner whole")
+        done.append("outer whole")
+    with signals.installed(), pytest.raises(KeyboardInterrupt), signals.held():
+        with signals.held():
+            os.kill(os.getpid(), signal.SIGINT)
+            done.append("inner whole")
+        done.append("outer whole")
+    assert done == ["inner whole", "outer whole"] * 2
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 message_values = st.recursive(
     st.none() | st.booleans() | st.integers(-(2**70), 2**70) | st.text(max_size=6)
     | st.floats(allow_nan=True, allow_infinity=True) | st.builds(np.float64, st.floats()),
