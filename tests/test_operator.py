@@ -86,8 +86,8 @@ def test_a_force_that_points_the_way_decides_sooner():
     guided = person(**QUIET)
     closed_loop(unguided, seconds=0.8)
     closed_loop(guided, seconds=0.8, force=toward())
-    assert not unguided.decided.any()
-    assert guided.decided.all() and (guided.certainty > 0.5).all()
+    assert not any(unguided.decided)
+    assert all(guided.decided) and min(guided.certainty) > 0.5
 
 
 def test_a_zero_force_tells_nothing():
@@ -124,4 +124,4 @@ def test_practice_moves_the_prior_and_the_trust():
     liar = person(**QUIET, practice_rate=0.25)
     closed_loop(liar, seconds=6.0, force=toward(wrong=-1.0))
     liar.end_trial()
-    assert (liar.trust < 0.5).all()
+    assert max(liar.trust) < 0.5

@@ -136,21 +136,22 @@ class SimOperator:
         self.active = False
         self.buttons: tuple[str, ...] = ()  # the buttons the hand holds down
         self.override: Callable[[], tuple[float, float]] | None = None  # the grasp's aim
-        # what the person carries from trial to trial
-        self.prior = np.full(2, cfg.prior_belief)
-        self.trust = np.full(2, cfg.force_trust)
+        # what the person carries from trial to trial; per axis in Python floats throughout
+        # (numpy's calls on two numbers cost more than the sums: a tenth of a tick)
+        self.prior = [cfg.prior_belief] * 2
+        self.trust = [cfg.force_trust] * 2
         self._trial_state(0.0)
 
     def _trial_state(self, t: float) -> None:
         self.t_start = t
-        self.belief = self.prior.copy()
-        self.decided = np.zeros(2, dtype=bool)
-        self.eyes = np.zeros(2)  # this trial's evidence from the eyes (+: supports +1)
-        self.touch = np.zeros((2, 2))  # force evidence felt for (+1, -1), per axis
-        self.vetoed = np.zeros(2, dtype=bool)  # the eyes overruled the force on this axis
+        self.belief = list(self.prior)
+        self.decided = [False, False]
+        self.eyes = [0.0, 0.0]  # this trial's evidence from the eyes (+: supports +1)
+        self.touch = [[0.0, 0.0], [0.0, 0.0]]  # force evidence felt for (+1, -1), per axis
+        self.vetoed = [False, False]  # the eyes overruled the force on this axis
         self.last_seen: tuple[float, Offset] | None = None
         self.decision_s = self.cfg.decision_s
-        self.guess = np.ones(2)
+        self.guess = [1.0, 1.0]
 
     def start_trial(self, t: float) -> None:
         cfg = self.cfg
@@ -158,9 +159,9 @@ class SimOperator:
         self._trial_state(t)
         jitter = max(0.05, 1.0 + cfg.decision_jitter * float(self.rng.standard_normal()))
         self.decision_s = cfg.decision_s * jitter
-        coin = self.rng.random(2) < 0.5
-        self.guess = np.where(self.prior > 0, 1.0, np.where(self.prior < 0, -1.0,
-                                                             np.where(coin, 1.0, -1.0)))
+        coin = self.rng.random(2).tolist()
+        self.guess = [1.0 if p > 0 else -1.0 if p < 0 else 1.0 if c < 0.5 else -1.0
+                      for p, c in zip(self.prior, coin, strict=True)]
         self.percepts.clear()
         self.felt.clear()
         self.sticks.clear()
@@ -169,13 +170,13 @@ class SimOperator:
         """The trial is over: the person lets go of the stick, and learns from it."""
         if self.active:
             rate = self.cfg.practice_rate
-            self.prior += rate * (self.certainty - self.prior)
-            felt = self.touch.sum(axis=1)
-            side = np.where(self.certainty >= 0, 0, 1)  # which way the person concluded
-            agreed = self.touch[np.arange(2), side]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                agreement = np.where(felt > 0, agreed / np.where(felt > 0, felt, 1.0), self.trust)
-            self.trust += rate * (agreement - self.trust)
+            certainty = self.certainty
+            self.prior = [p + rate * (c - p) for p, c in zip(self.prior, certainty, strict=True)]
+            for i, (c, (plus, minus)) in enumerate(zip(certainty, self.touch, strict=True)):
+                felt = plus + minus
+                agreed = plus if c >= 0 else minus  # the side the person concluded
+                agreement = agreed / felt if felt > 0 else self.trust[i]
+                self.trust[i] += rate * (agreement - self.trust[i])
         self.active = False
         self.trials_done += 1
 
@@ -183,8 +184,9 @@ class SimOperator:
         """What the camera view shows at ``t``: the object's offset from the image centre
         (px, u right, v down), or None if it is out of view."""
         if offset_px is not None and self.cfg.perception_noise_px > 0:
-            n = self.rng.standard_normal(2) * self.cfg.perception_noise_px
-            offset_px = (offset_px[0] + float(n[0]), offset_px[1] + float(n[1]))
+            nu, nv = self.rng.standard_normal(2).tolist()
+            noise = self.cfg.perception_noise_px
+            offset_px = (offset_px[0] + nu * noise, offset_px[1] + nv * noise)
         self.percepts.append((t, offset_px))
 
     def _seen(self, t: float) -> Offset | None:
@@ -232,24 +234,24 @@ class SimOperator:
                     continue
                 side = 1.0 if (f > 0) == (seen[i] > 0) else -1.0  # the force says push along o?
                 rate = min(1.0, abs(f) / cfg.force_direction) / cfg.force_decision_s
-                self.touch[i, 0 if side > 0 else 1] += rate * dt
+                self.touch[i][0 if side > 0 else 1] += rate * dt
                 if self.vetoed[i]:
                     continue
                 if self.eyes[i] * side <= -1.0:  # the eyes have seen it point the wrong way
                     self.vetoed[i] = True
                     continue
                 self.belief[i] += side * self.trust[i] * rate * dt
-        np.minimum(np.maximum(self.belief, -_EVIDENCE_MAX, out=self.belief), _EVIDENCE_MAX,
-                   out=self.belief)  # np.clip's arithmetic, without its wrapper's cost
+        self.belief = [min(max(b, -_EVIDENCE_MAX), _EVIDENCE_MAX) for b in self.belief]
         return seen
 
-    def _aim(self, seen: Offset, vigor: np.ndarray | tuple[float, float]) -> tuple[float, float]:
+    def _aim(self, seen: Offset, vigor: tuple[float, float]) -> tuple[float, float]:
         """The stick for a seen offset (stick frame), ``vigor`` per axis signed by the
         belief: proportional, capped at ``max_deflection``; nothing within ``settle_px``."""
         cfg = self.cfg
         if abs(seen[0]) <= cfg.settle_px and abs(seen[1]) <= cfg.settle_px:
             return (0.0, 0.0)
-        ix, iy = (float(vigor[i]) * cfg.visual_gain * seen[i] / 100.0 for i in range(2))
+        ix = vigor[0] * cfg.visual_gain * seen[0] / 100.0
+        iy = vigor[1] * cfg.visual_gain * seen[1] / 100.0
         norm = math.hypot(ix, iy)
         if 0 < norm < cfg.min_push:  # a nudge: at least past the deadzone, or nothing moves
             ix, iy = ix * cfg.min_push / norm, iy * cfg.min_push / norm
@@ -274,9 +276,7 @@ class SimOperator:
         cfg = self.cfg
         bound = self.bound(t) - 1e-12
         vigor = []
-        # per axis in Python floats (numpy's calls on two numbers cost more than the sums)
-        for i, (b, guess) in enumerate(zip(self.belief.tolist(), self.guess.tolist(),
-                                           strict=True)):
+        for i, (b, guess) in enumerate(zip(self.belief, self.guess, strict=True)):
             b = min(max(b, -1.0), 1.0)  # the certainty
             if abs(b) >= bound:
                 self.decided[i] = True
@@ -297,25 +297,27 @@ class SimOperator:
         ix, iy = self.override() if self.override is not None else self.intent(t0, t1 - t0)
         if self.active and cfg.motor_noise > 0:
             a = math.exp(-(t1 - t0) / _TREMOR_TAU_S)
-            n = self.rng.standard_normal(2) * cfg.motor_noise * math.sqrt(1 - a * a)
-            self.nx, self.ny = a * self.nx + float(n[0]), a * self.ny + float(n[1])
+            nx, ny = self.rng.standard_normal(2).tolist()
+            scale = math.sqrt(1 - a * a)
+            self.nx = a * self.nx + nx * cfg.motor_noise * scale
+            self.ny = a * self.ny + ny * cfg.motor_noise * scale
             if ix or iy:
                 ix, iy = ix + self.nx, iy + self.ny
         k, c, m, g = cfg.hand_stiffness, cfg.damping, cfg.mass, cfg.force_gain
         if not self.active:
             k = k * 0.5  # the stick returns to rest on its own, more slowly
-        elif not self.decided.all():
+        elif not (self.decided[0] and self.decided[1]):
             # an axis not yet decided is held at rest, and given to the force only as far
             # as the person trusts it: they push back against the rest
-            fx, fy = (f if self.decided[i] else f * float(self.trust[i])
-                      for i, f in enumerate((fx, fy)))
+            fx = fx if self.decided[0] else fx * self.trust[0]
+            fy = fy if self.decided[1] else fy * self.trust[1]
         self.px, self.py, self.vx, self.vy = move_hand(
             (self.px, self.py, self.vx, self.vy), (ix, iy), (g * fx, g * fy), (k, c, m), t1 - t0)
 
     @property
-    def certainty(self) -> np.ndarray:
+    def certainty(self) -> list[float]:
         """The belief per axis in [-1, 1] (the evidence, clipped)."""
-        return np.clip(self.belief, -1.0, 1.0)
+        return [min(max(b, -1.0), 1.0) for b in self.belief]
 
     @property
     def stick(self) -> tuple[float, float]:
