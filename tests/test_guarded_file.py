@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hgtool.log import files
-from hgtool.log.writer import BUFFER_BYTES, GuardedFile
+from hgtool.log.guarded_file import BUFFER_BYTES, GuardedFile
 
 blob = st.integers(0, BUFFER_BYTES + 5000).map(lambda n: bytes([n % 251]) * n)
 small = st.binary(max_size=600)

@@ -168,7 +168,7 @@ def test_a_disk_too_small_for_the_reserve_leaves_no_reserve(tmp_path, monkeypatc
         name = os.readlink(f"/proc/self/fd/{fd}")
         return Full(f) if name.endswith(files.RESERVE_SUFFIX) else f
 
-    monkeypatch.setattr("hgtool.log.writer.os.fdopen", fdopen)
+    monkeypatch.setattr("hgtool.log.guarded_file.os.fdopen", fdopen)
     out = tmp_path / "r.mcap"
     McapLog(out, {"a": "b"}, blocking=True).close()
     assert files.reserves_of(out) == [] and read_recording(out).complete

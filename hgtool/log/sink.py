@@ -1,7 +1,7 @@
 """The MCAP file's records, written by foxglove-sdk's MCAP writer: the MCAP authors' own,
 in Rust, about 0.6× the CPU of the pure-Python ``mcap`` writer for the same bytes
 (``hgtool bench writer``). hgtool hands it a file it opened itself (created new, locked,
-with its disk reserve: :class:`hgtool.log.writer.GuardedFile`), so every guarantee of the
+with its disk reserve: :class:`hgtool.log.guarded_file.GuardedFile`), so every guarantee of the
 recording stays hgtool's; this module only turns records into bytes.
 
 Chunks are zstd-compressed by one thread (``compression_threads=0``): the writer's own,
