@@ -98,11 +98,11 @@ class ArmKinematics:
         """Each frame's pose in the one before it, for joint angles ``q`` (rad), as plain
         floats (what /tf is made of: a writer process takes them for a tenth of what it
         costs to pickle arrays)."""
-        return _chain(self.dh, tuple(map(float, q)))[0]
+        return _chain(self.dh, _angles(q))[0]
 
     def link_frames(self, q: Vector) -> list[np.ndarray]:
         """Poses (4×4, base frame, read-only) of frames 1..n for joint angles ``q`` (rad)."""
-        return list(_chain(self.dh, tuple(map(float, q)))[1])
+        return list(_chain(self.dh, _angles(q))[1])
 
     def link_frames_batch(self, q: np.ndarray) -> np.ndarray:
         """:meth:`link_frames` for many poses at once: ``q`` (T, n) → (T, n, 4, 4)."""
@@ -144,6 +144,12 @@ def _compose(dh: tuple[tuple[float, float, float, float], ...], q: tuple[float, 
     return rows, tuple(frames)
 
 
+def _angles(q: Vector) -> tuple[float, ...]:
+    """Joint angles as :data:`_chain` keys them: plain floats (an array's in one call, not
+    element by element: half the cost, and the same numbers)."""
+    return tuple(map(float, q.tolist() if isinstance(q, np.ndarray) else q))
+
+
 # each pose's chain computed once: a tick asks for the same one several times (the camera's
 # view, the detector's depth, /tf, /sim/truth)
 _chain = lru_cache(maxsize=8)(_compose)
@@ -170,7 +176,7 @@ def fingertip_heights(q: np.ndarray, arm: ArmKinematics, table_z: float) -> np.n
 def fingertip_height(q: Vector, arm: ArmKinematics, table_z: float) -> float:
     """:func:`fingertip_heights` at one pose, to the bit (the same products, checked on
     200,000 poses), at a third of its cost: the floor gate bisects with it every step."""
-    return float(_compose(arm.dh, tuple(map(float, q[: len(arm.dh)])))[1][-1][2, 3]) - table_z
+    return float(_compose(arm.dh, _angles(q[: len(arm.dh)]))[1][-1][2, 3]) - table_z
 
 
 @dataclass(frozen=True)
