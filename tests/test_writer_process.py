@@ -60,6 +60,19 @@ def test_the_file_is_the_writer_threads_byte_for_byte(tmp_path):
     assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "process.mcap").read_bytes()
 
 
+def test_an_inline_writer_writes_the_threads_file_and_only_in_virtual_time(tmp_path):
+    """The writer process's McapLog writes each tick as it is put, with no thread: the
+    same file; one that would make a real-time loop wait is refused."""
+    write(McapLog(tmp_path / "thread.mcap", META, blocking=True), ticks(70))
+    write(inline := McapLog(tmp_path / "inline.mcap", META, blocking=True, inline=True),
+          ticks(70))
+    assert inline._thread is None and inline.written == 70 * 3
+    assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "inline.mcap").read_bytes()
+    with pytest.raises(ValueError, match="virtual time only"):
+        McapLog(tmp_path / "never.mcap", META, blocking=False, inline=True)
+    assert not (tmp_path / "never.mcap").exists()
+
+
 def drawn_over_a_bank(n: int, size=(48, 64, 3)):
     """Ticks whose frames are each one of a bank's with a box drawn over it, saying so (as
     the simulated camera's do): boxes inside, at the borders, empty and the whole frame."""

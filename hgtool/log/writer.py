@@ -6,7 +6,8 @@ the queue never blocks the loop (what does not fit is counted as dropped); in vi
 time, where nothing is real-time, the loop waits for the writer instead, and no message
 is lost. Chunks are zstd-compressed and flushed at least every ``flush_s`` seconds, so a
 crash loses at most about that much. (Sessions in virtual time host this in a process of
-its own: :mod:`hgtool.log.writer_process`.)
+its own, :mod:`hgtool.log.writer_process`, which has it write each tick as it is handed
+over, with no thread.)
 """
 
 from __future__ import annotations
@@ -110,7 +111,10 @@ def to_json(payload: Any) -> bytes:
 class McapLog:
     """A recording being written. It owns its file (created new, locked, with a disk
     reserve beside it) and its writer thread; :meth:`close` (or leaving ``with``) writes
-    what is queued, the summary and the footer, and releases both.
+    what is queued, the summary and the footer, and releases both. ``inline`` (in virtual
+    time only): no thread, each tick written as it is put, by the caller (a writer process,
+    whose thread has nothing else to do: a hand-over between two threads of one process
+    costs more than it overlaps).
 
     Raises: OSError when the file cannot be created (it exists, a link is there, the
     folder is missing or full)."""
@@ -118,7 +122,10 @@ class McapLog:
     topics: frozenset[str] | None = None  # it keeps every topic
 
     def __init__(self, path: Path, metadata: dict[str, str], *, blocking: bool,
-                 flush_s: float = 1.0, max_queue: int = 4096, disk: Any = None) -> None:
+                 flush_s: float = 1.0, max_queue: int = 4096, disk: Any = None,
+                 inline: bool = False) -> None:
+        if inline and not blocking:
+            raise ValueError("an inline writer makes its caller wait: virtual time only")
         self.path = path
         self._file = GuardedFile(path, disk)
         try:
@@ -153,8 +160,14 @@ class McapLog:
         self._told: BaseException | None = None  # what `error` says in virtual time
         self._broken = False  # nothing more can be written
         self._closed = False
-        self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
-        self._thread.start()
+        # chunks close every flush_s: of wall time with hardware (a crash loses no more);
+        # in virtual time of log time, so that where they close is the seed's alone
+        self._last_flush = time.monotonic()
+        self._last_log: int | None = None
+        self._thread: threading.Thread | None = None
+        if not inline:
+            self._thread = threading.Thread(target=self._run, name="mcap-writer", daemon=True)
+            self._thread.start()
 
     def __enter__(self) -> McapLog:
         return self
@@ -165,6 +178,10 @@ class McapLog:
     def put(self, items: Iterable[Item]) -> None:
         """Queue one tick's messages (never blocks with hardware; see the module docs)."""
         batch = list(items)
+        if self._thread is None:
+            if not self._closed:
+                self._write(batch)
+            return
         if self._blocking:
             self._queue.put(batch)
             return
@@ -187,14 +204,11 @@ class McapLog:
         loop (on the other core) but never falls more than those ticks behind, so memory
         stays bounded, and a writer's error reaches the loop at a tick the seed decides.
         """
-        self._queue.join()
+        if self._thread is not None:
+            self._queue.join()
         self._told = self._error
 
     def _run(self) -> None:
-        # chunks close every flush_s: of wall time with hardware (a crash loses no more);
-        # in virtual time of log time, so that where they close is the seed's alone
-        last_flush = time.monotonic()
-        last_log: int | None = None
         while True:
             try:
                 batch = self._queue.get(timeout=self._flush_s / 2)
@@ -204,37 +218,43 @@ class McapLog:
                 self._queue.task_done()
                 return
             try:
-                if self._broken:
-                    continue  # keep draining so that the loop never blocks on a dead writer
-                if batch is not None:
-                    t0 = time.perf_counter_ns()
-                    encoded = self._encode(batch)
-                    t1 = time.perf_counter_ns()
-                    log_to = self._loggers
-                    for topic, t_ns, data in encoded:
-                        log_to[topic](data, t_ns)
-                    self.written += len(encoded)
-                    self.encode_us.append((t1 - t0) / 1e3)
-                    self.write_us.append((time.perf_counter_ns() - t1) / 1e3)
-                    self._mirror(encoded)
-                if self._blocking:
-                    if batch:
-                        t_log = batch[0][1]
-                        last_log = t_log if last_log is None else last_log
-                        if t_log - last_log >= self._flush_s * 1e9:
-                            self._writer.flush()
-                            last_log = t_log
-                elif time.monotonic() - last_flush >= self._flush_s:
-                    self._writer.flush()
-                    last_flush = time.monotonic()
-                if self._file.full is not None and self._error is None:
-                    self._error = self._file.full  # written so far, but the disk is full: stop
-            except BaseException as exc:  # the disk, or a bad message: the loop decides
-                self._error, self._broken = exc, True
-                log.error("recording failed: %s", exc)
+                self._write(batch)
             finally:
                 if batch is not None:
                     self._queue.task_done()
+
+    def _write(self, batch: list[Item] | None) -> None:
+        """One tick's messages into the file (None: none came for half a flush period),
+        and the chunk closed when it is time."""
+        if self._broken:
+            return  # the thread keeps draining, so that the loop never blocks on a dead writer
+        try:
+            if batch is not None:
+                t0 = time.perf_counter_ns()
+                encoded = self._encode(batch)
+                t1 = time.perf_counter_ns()
+                log_to = self._loggers
+                for topic, t_ns, data in encoded:
+                    log_to[topic](data, t_ns)
+                self.written += len(encoded)
+                self.encode_us.append((t1 - t0) / 1e3)
+                self.write_us.append((time.perf_counter_ns() - t1) / 1e3)
+                self._mirror(encoded)
+            if self._blocking:
+                if batch:
+                    t_log = batch[0][1]
+                    self._last_log = t_log if self._last_log is None else self._last_log
+                    if t_log - self._last_log >= self._flush_s * 1e9:
+                        self._writer.flush()
+                        self._last_log = t_log
+            elif time.monotonic() - self._last_flush >= self._flush_s:
+                self._writer.flush()
+                self._last_flush = time.monotonic()
+            if self._file.full is not None and self._error is None:
+                self._error = self._file.full  # written so far, but the disk is full: stop
+        except BaseException as exc:  # the disk, or a bad message: the loop decides
+            self._error, self._broken = exc, True
+            log.error("recording failed: %s", exc)
 
     def _encode(self, batch: list[Item]) -> list[tuple[str, int, bytes]]:
         """The batch's messages as bytes. One that cannot be encoded (a NaN from a bad
@@ -274,8 +294,9 @@ class McapLog:
         if self._closed:
             return
         self._closed = True
-        self._queue.put(_STOP)
-        self._thread.join()
+        if self._thread is not None:
+            self._queue.put(_STOP)
+            self._thread.join()
         try:
             self._writer.close()
         except BaseException as exc:

@@ -321,7 +321,8 @@ def _serve(conn: Connection) -> None:
         return
     advance = getattr(disk, "advance", None)
     try:
-        mcap = McapLog(Path(path), metadata, blocking=True, flush_s=flush_s, disk=disk)
+        mcap = McapLog(Path(path), metadata, blocking=True, flush_s=flush_s, disk=disk,
+                       inline=True)
     except BaseException as exc:
         conn.send(portable(exc))
         return
