@@ -115,7 +115,10 @@ class SimArm:
     def command(self, positions: Vector) -> None:
         self._check()
         self.world.advance_to(self.clock.now())
-        self.world.servos.set_targets_deg(np.degrees(np.asarray(positions, dtype=float)))
+        # math.degrees is numpy's product with numpy's constant: the same ticks, a tick's
+        # numpy calls fewer
+        self.world.servos.set_targets_deg(
+            [math.degrees(p) for p in np.asarray(positions, dtype=float).tolist()])
 
     def state(self) -> ArmState:
         self._check()

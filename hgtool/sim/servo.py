@@ -77,7 +77,8 @@ class ServoBank:
 
     def set_targets_deg(self, degrees: Vector) -> None:
         # as Python floats: numpy scalars' arithmetic is slower, and gives the same ticks
-        for i, deg in enumerate(np.asarray(degrees, dtype=float).tolist()):
+        floats = degrees if isinstance(degrees, list) else np.asarray(degrees, dtype=float).tolist()
+        for i, deg in enumerate(floats):
             self.set_target_ticks(i, deg_to_ticks(deg, self.servos[i].joint))
 
     def set_speed_ms(self, index: int, speed_ms: float) -> None:
