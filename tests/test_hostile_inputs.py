@@ -356,19 +356,22 @@ def test_a_held_block_holds_under_any_handler_and_nested():
     from hgtool import signals
 
     done = []
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    with pytest.raises(KeyboardInterrupt), signals.held():
-        with signals.held():
-            os.kill(os.getpid(), signal.SIGINT)
-            done.append("inner whole")
-        done.append("outer whole")
-    with signals.installed(), pytest.raises(KeyboardInterrupt), signals.held():
-        with signals.held():
-            os.kill(os.getpid(), signal.SIGINT)
-            done.append("inner whole")
-        done.append("outer whole")
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # nohup ignores it
+    try:
+        with pytest.raises(KeyboardInterrupt), signals.held():
+            with signals.held():
+                os.kill(os.getpid(), signal.SIGINT)
+                done.append("inner whole")
+            done.append("outer whole")
+        with signals.installed(), pytest.raises(KeyboardInterrupt), signals.held():
+            with signals.held():
+                os.kill(os.getpid(), signal.SIGINT)
+                done.append("inner whole")
+            done.append("outer whole")
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, before)
     assert done == ["inner whole", "outer whole"] * 2
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 message_values = st.recursive(
