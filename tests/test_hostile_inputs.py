@@ -2,6 +2,7 @@
 and signals at awkward moments. Each bad input is exit 2 with one line naming what is
 wrong; nothing hangs, nothing is a traceback, and a damaged model never moves an arm."""
 
+import contextlib
 import json
 import math
 import os
@@ -358,16 +359,12 @@ def test_a_held_block_holds_under_any_handler_and_nested():
     done = []
     before = signal.signal(signal.SIGINT, signal.default_int_handler)  # nohup ignores it
     try:
-        with pytest.raises(KeyboardInterrupt), signals.held():
-            with signals.held():
-                os.kill(os.getpid(), signal.SIGINT)
-                done.append("inner whole")
-            done.append("outer whole")
-        with signals.installed(), pytest.raises(KeyboardInterrupt), signals.held():
-            with signals.held():
-                os.kill(os.getpid(), signal.SIGINT)
-                done.append("inner whole")
-            done.append("outer whole")
+        for handler in (contextlib.nullcontext(), signals.installed()):
+            with handler, pytest.raises(KeyboardInterrupt), signals.held():
+                with signals.held():
+                    os.kill(os.getpid(), signal.SIGINT)
+                    done.append("inner whole")
+                done.append("outer whole")
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGINT, before)

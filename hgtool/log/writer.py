@@ -176,7 +176,8 @@ class McapLog:
         self.close()
 
     def put(self, items: Iterable[Item]) -> None:
-        """Queue one tick's messages (never blocks with hardware; see the module docs)."""
+        """Queue one tick's messages (never blocks with hardware; see the module docs), or
+        write them now if the writer is inline."""
         batch = list(items)
         if self._thread is None:
             if not self._closed:

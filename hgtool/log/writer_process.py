@@ -48,8 +48,8 @@ from hgtool.pinhole import Box
 
 log = logging.getLogger(__name__)
 
-# the lazily built messages the writer process builds (McapLog's thread there, as it
-# encodes them): their arguments cross the socket for less than their messages, and
+# the lazily built messages the writer process builds (its McapLog, as it encodes
+# them): their arguments cross the socket for less than their messages, and
 # unpickle with nothing the writer does not import. A tick's others are built in the loop
 # (their arguments are the detector's and the guidance's dataclasses). Built there, the
 # loop's tick is about 4 % lighter (docs/loop.md).
