@@ -66,8 +66,9 @@ def offset_in_view(point_base: np.ndarray, intrinsics: Intrinsics,
 def offsets_in_view(point_base: np.ndarray, intrinsics: Intrinsics,
                     camera_poses: np.ndarray) -> np.ndarray:
     """:func:`offset_in_view` from many camera poses (T×4×4) at once, with the same
-    arithmetic: (T, 2) px, a row of NaN where the point is behind the camera or outside."""
-    cam = ((point_base[0] - camera_poses[:, :3, 3])[:, None, :] @ camera_poses[:, :3, :3])[:, 0]
+    arithmetic: (T, 2) px, a row of NaN where the point is behind the camera or outside.
+    ``point_base``: one point (1×3) for all the poses, or one for each (T×3)."""
+    cam = ((point_base - camera_poses[:, :3, 3])[:, None, :] @ camera_poses[:, :3, :3])[:, 0]
     return view_offsets(cam, intrinsics)
 
 

@@ -68,7 +68,7 @@ def test_the_person_labels_many_states_at_once_as_one_at_a_time_to_the_bit():
 def test_nearby_copies_stay_on_the_mapping_plane_and_see_the_object_from_there():
     t = PersonTeacher(RIG)
     demo = trial([(40.0, -20.0)] * 4)
-    (copy,) = t.nearby(demo, 1, math.radians(2.0), np.random.default_rng(0))
+    (copy,) = t.nearby([demo], 1, math.radians(2.0), np.random.default_rng(0))
     for q, seen in zip(copy.theta, copy.obj, strict=True):
         p = planar_pose(q, MOUNT)
         assert math.degrees(q[1] + q[2] + q[4]) == pytest.approx(-90.0, abs=1e-6)  # looking down
@@ -76,6 +76,25 @@ def test_nearby_copies_stay_on_the_mapping_plane_and_see_the_object_from_there()
         assert np.allclose(seen, t.seen_from(q, demo.object_place))
     assert not np.allclose(copy.theta, demo.theta)  # moved
     assert copy.target is not None and copy.pushing is not None
+
+
+def test_trials_labelled_and_copied_in_one_batch_are_as_one_at_a_time_to_the_bit():
+    t = PersonTeacher(RIG)
+    rng = np.random.default_rng(4)
+    demos = [trial(rng.uniform(-120, 120, (n, 2)).tolist(), guided=g,
+                   force=rng.normal(0.0, 0.5, (n, 2)).tolist() if g else None)
+             for n, g in ((6, True), (3, False), (9, True), (2, False))]
+    demos[1] = replace(demos[1], object_place=None)  # no place: no copies of it
+    for one, batch in zip((t.label_all([d])[0] for d in demos), t.label_all(demos), strict=True):
+        assert np.array_equal(one.target, batch.target)
+        assert np.array_equal(one.pushing, batch.pushing)
+    r1, r2 = np.random.default_rng(9), np.random.default_rng(9)
+    singly = [c for d in demos for c in t.nearby([d], 3, math.radians(3.0), r1)]
+    together = t.nearby(demos, 3, math.radians(3.0), r2)
+    assert len(singly) == len(together) == 9 and r1.random() == r2.random()  # the same draws
+    for a, b in zip(singly, together, strict=True):
+        for name in ("obj", "theta", "target", "pushing"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 
 def test_views_all_over_the_image_are_judged_like_the_person_would():

@@ -22,9 +22,9 @@ class Teacher(Protocol):
         """The trials with each step's command replaced by the teacher's answer."""
         ...
 
-    def nearby(self, trial: Trial, copies: int, sigma_rad: float,
+    def nearby(self, trials: Sequence[Trial], copies: int, sigma_rad: float,
                rng: np.random.Generator) -> list[Trial]:
-        """Copies of a trial a little off its poses, labelled."""
+        """Copies of each of ``trials`` a little off its poses, labelled."""
         ...
 
     def views(self, count: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:

@@ -82,7 +82,7 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     tr, va = [prepared(t, cfg) for t in train], [prepared(t, cfg) for t in val]
     if teacher is not None:
         rng = np.random.default_rng([cfg.seed, 0xA11])
-        near = [n for t in tr for n in teacher.nearby(t, cfg.nearby, math.radians(cfg.nearby_deg), rng)]
+        near = teacher.nearby(tr, cfg.nearby, math.radians(cfg.nearby_deg), rng)
         tr, va = teacher.label_all(tr) + near, teacher.label_all(va)
         cfg = replace(cfg, rollout_epochs=0)
     task = task_of(tr)[0]

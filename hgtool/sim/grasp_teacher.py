@@ -163,7 +163,7 @@ class GraspTeacher:
     def label_all(self, trials: Sequence[Trial]) -> list[Trial]:
         return [self.label(t) for t in trials]
 
-    def nearby(self, trial: Trial, copies: int, sigma_rad: float,
+    def nearby(self, trials: Sequence[Trial], copies: int, sigma_rad: float,
                rng: np.random.Generator) -> list[Trial]:
         """No copies off the demonstrated paths: the object moves with the jaws, so the
         view from another pose is not the recording's geometry alone."""

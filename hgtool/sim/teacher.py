@@ -84,8 +84,11 @@ class PersonTeacher:
         seeing the object at ``obj`` (T, 2, px, u right, v down) and feeling ``forces``
         (T, 2, or None), each pose moved as the mapping moves it by :meth:`stick`, or kept
         where the person lets go; (T, 5)."""
-        theta = np.asarray(theta, dtype=float)
-        sticks = self.sticks(obj, forces)
+        return self._moved(np.asarray(theta, dtype=float), self.sticks(obj, forces))
+
+    def _moved(self, theta: np.ndarray, sticks: np.ndarray) -> np.ndarray:
+        """Poses ``theta`` (T, 5) moved as the mapping moves them by ``sticks`` (T, 2), or
+        kept where the stick is let go."""
         if not len(theta):
             return theta.copy()
         held = (sticks[:, 0] == 0.0) & (sticks[:, 1] == 0.0)  # let go: the arm stays
@@ -99,9 +102,15 @@ class PersonTeacher:
     def sticks(self, obj: np.ndarray, forces: np.ndarray | None = None) -> np.ndarray:
         """:meth:`stick` for many states at once, the same numbers: the object seen at
         ``obj`` (T, 2, px), the forces felt (T, 2, or None); (T, 2) stick x, y."""
-        out = self._intents(obj)
+        return self._pushed(self._intents(obj), forces)
+
+    def _pushed(self, intents: np.ndarray, forces: np.ndarray | None,
+                felt: np.ndarray | None = None) -> np.ndarray:
+        """The sticks held for ``intents`` (T, 2), pushed by ``forces`` (T, 2) where the
+        hand pushes at all (and, given ``felt`` (T,), where it is True)."""
+        out = intents.copy()
         if forces is not None:
-            pushing = _pushes(out)
+            pushing = _pushes(out) if felt is None else _pushes(out) & felt
             out[pushing] = out[pushing] + self.push * np.asarray(forces, dtype=float)[:len(out)][pushing]
         return np.clip(out, -1.0, 1.0)
 
@@ -123,13 +132,26 @@ class PersonTeacher:
     def label(self, trial: Trial) -> Trial:
         """The trial with ``target`` and ``pushing``: the person's next command at each of
         its states, and whether their hand pushes there."""
-        felt = trial.force[:trial.steps] if trial.guided and trial.force is not None else None
-        out = self.answers(trial.theta[:trial.steps], trial.obj[:trial.steps], felt)
-        return replace(trial, target=out,
-                       pushing=self.pushing(trial.obj[:-1]))
+        (out,) = self.label_all([trial])
+        return out
 
     def label_all(self, trials: Sequence[Trial]) -> list[Trial]:
-        return [self.label(t) for t in trials]
+        """:meth:`label` for every trial, their states in one batch (the arithmetic is row
+        by row: the same numbers as one trial at a time, in a fraction of the time)."""
+        if not trials:
+            return []
+        steps = [t.steps for t in trials]
+        theta = np.vstack([t.theta[:n] for t, n in zip(trials, steps, strict=True)])
+        intents = self._intents(np.vstack([t.obj[:n] for t, n in zip(trials, steps, strict=True)]))
+        felt = [t.force[:n] if t.guided and t.force is not None else None
+                for t, n in zip(trials, steps, strict=True)]
+        forces = np.vstack([np.zeros((n, 2)) if f is None else f
+                            for f, n in zip(felt, steps, strict=True)])
+        mask = np.concatenate([np.full(n, f is not None) for f, n in zip(felt, steps, strict=True)])
+        target = self._moved(theta, self._pushed(intents, forces, mask))
+        cuts = np.cumsum(steps)[:-1]
+        return [replace(t, target=out, pushing=push) for t, out, push in
+                zip(trials, np.split(target, cuts), np.split(_pushes(intents), cuts), strict=True)]
 
     def seen_from(self, q: np.ndarray, place: tuple[float, float, float]) -> np.ndarray | None:
         """Where the object at ``place`` (x, y m, yaw deg) appears from pose ``q``: offset
@@ -158,29 +180,48 @@ class PersonTeacher:
         """None: rounds of DAgger made the centring policy worse (see the module's docs)."""
         return []
 
-    def nearby(self, trial: Trial, copies: int, sigma_rad: float,
+    def nearby(self, trials: Sequence[Trial], copies: int, sigma_rad: float,
                rng: np.random.Generator) -> list[Trial]:
-        """``copies`` of the trial with its path moved a little within the mapping's plane
+        """``copies`` of each trial with its path moved a little within the mapping's plane
         (the base yaw by one random offset of ``sigma_rad`` per copy, the reach by as
         much at the camera's height, the camera still looking down), where the object is
         seen from there (the geometry the recording holds: where the object lay, the
         camera on the arm), labelled by the person: states a little off every path shown,
-        and what a person does there."""
-        if trial.object_place is None:
+        and what a person does there. A copy from which the object leaves the view is left
+        out. All copies are computed in one batch, row by row (the same numbers as one
+        copy at a time)."""
+        placed = [t for t in trials if t.object_place is not None]
+        if not placed or copies < 1:
             return []
-        out = []
-        yaw, reach, height = planar_poses(trial.theta, self.mount)
-        for _ in range(copies):
-            dyaw, dreach = rng.normal(0.0, sigma_rad), rng.normal(0.0, sigma_rad) * self.height_scale
-            moved = planar_ik_batch(yaw + dyaw, reach + dreach, height, self.mount)
-            theta_a = np.where(np.isnan(moved).any(axis=1)[:, None], trial.theta, moved)
-            obj = self.seen_along(theta_a, trial.object_place)
-            if obj is None:
-                continue
-            labels = self.answers(theta_a[:-1], obj[:-1])
-            out.append(replace(trial, obj=obj, theta=theta_a, force=None, target=labels,
-                               pushing=self.pushing(obj[:-1])))
-        return out
+        paths = np.vstack([t.theta for t in placed])
+        yaw, reach, height = planar_poses(paths, self.mount)
+        starts = np.cumsum([0] + [len(t.theta) for t in placed])
+        # the draws in the order of one copy at a time: (trial, copy) → rows and offsets
+        copy_of = [(i, rng.normal(0.0, sigma_rad), rng.normal(0.0, sigma_rad) * self.height_scale)
+                   for i in range(len(placed)) for _ in range(copies)]
+        rows = np.concatenate([np.arange(starts[i], starts[i + 1]) for i, _, _ in copy_of])
+        sizes = [len(placed[i].theta) for i, _, _ in copy_of]
+        dyaw = np.repeat([d for _, d, _ in copy_of], sizes)
+        dreach = np.repeat([d for _, _, d in copy_of], sizes)
+        theta = paths[rows]
+        moved = planar_ik_batch(yaw[rows] + dyaw, reach[rows] + dreach, height[rows], self.mount)
+        theta_a = np.where(np.isnan(moved).any(axis=1)[:, None], theta, moved)
+        z = self.rig.sim.table_z_m + OBJECT_THICKNESS_M
+        points = np.repeat([[*placed[i].object_place[:2], z] for i, _, _ in copy_of],  # type: ignore[index]
+                           sizes, axis=0)
+        obj = offsets_in_view(points, self.intrinsics, camera_poses(theta_a, self.mount))
+        cuts = np.cumsum(sizes)[:-1]
+        kept = [(placed[i], q, seen) for (i, _, _), q, seen in
+                zip(copy_of, np.split(theta_a, cuts), np.split(obj, cuts), strict=True)
+                if not np.isnan(seen).any()]
+        if not kept:
+            return []
+        intents = self._intents(np.vstack([seen[:-1] for _, _, seen in kept]))
+        labels = self._moved(np.vstack([q[:-1] for _, q, _ in kept]), self._pushed(intents, None))
+        at = np.cumsum([len(q) - 1 for _, q, _ in kept])[:-1]
+        return [replace(t, obj=seen, theta=q, force=None, target=label, pushing=push)
+                for (t, q, seen), label, push in
+                zip(kept, np.split(labels, at), np.split(_pushes(intents), at), strict=True)]
 
 
 def _pushes(intents: np.ndarray) -> np.ndarray:
