@@ -149,3 +149,26 @@ def test_trials_are_read_from_their_events_whatever_the_task():
     assert [(s.log_time, None if e is None else e.log_time) for s, e in rec.trial_spans()] == \
         [(1, 2), (4, 7), (9, None)]
     assert {k: m.log_time for k, m in rec.centrings().items()} == {1: 2, 4: 5, 9: 11}
+
+
+def test_reading_pauses_the_cycle_collector_and_leaves_it_as_it_was(recording):
+    import gc
+
+    from hgtool.log.reader import gc_paused, read_recording
+
+    seen = []
+    tally = lambda *_: seen.append(gc.isenabled())  # noqa: E731
+    assert gc.isenabled()
+    rec = read_recording(recording, topics=["/trial"], tally=tally)
+    assert rec.complete and seen and not any(seen)  # off while the messages pile up
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        with pytest.raises(KeyError), gc_paused():
+            raise KeyError("a reader's error")
+        assert not gc.isenabled()  # it was off: it stays off, even after an error
+    finally:
+        gc.enable()
+    with pytest.raises(KeyError), gc_paused():
+        raise KeyError("a reader's error")
+    assert gc.isenabled()

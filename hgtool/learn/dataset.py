@@ -25,7 +25,7 @@ from hgtool import rig_file
 from hgtool.arm_model import PIONEER, ArmKinematics
 from hgtool.errors import BadInput
 from hgtool.geometry import arm_kinematics, rig_intrinsics
-from hgtool.log.reader import Recording, read_recording
+from hgtool.log.reader import Recording, gc_paused, read_recording
 from hgtool.pinhole import side_px
 from hgtool.rig import Rig
 
@@ -292,14 +292,17 @@ def load_trials(paths: Sequence[Path | str],
     trials: list[Trial] = []
     sources: list[Source] = []
     for path in find_recordings(paths):
-        rec = read_recording(path, topics=TOPICS)
-        if not rec.complete:
-            span = (rec.messages[-1].log_time - rec.messages[0].log_time) / 1e9 if rec.messages else 0
-            log.warning("%s was cut short: using its %d complete messages (%.1f s)", path,
-                        len(rec.messages), span)
-        got, rig = trials_in(rec, include_failed)
+        with gc_paused():  # until the recording's messages are gone again (see gc_paused)
+            rec = read_recording(path, topics=TOPICS)
+            if not rec.complete:
+                span = (rec.messages[-1].log_time - rec.messages[0].log_time) / 1e9 if rec.messages else 0
+                log.warning("%s was cut short: using its %d complete messages (%.1f s)", path,
+                            len(rec.messages), span)
+            got, rig = trials_in(rec, include_failed)
+            complete = rec.complete
+            del rec
         trials.extend(got)
-        sources.append(Source(str(path), sha256(path), len(got), rec.complete, rig))
+        sources.append(Source(str(path), sha256(path), len(got), complete, rig))
     if not trials:
         raise BadInput("no usable trials in " + ", ".join(map(str, paths)) +
                        ("" if include_failed else " (only centred or lifted ones count; see "

@@ -6,12 +6,14 @@ is complete, cut short by a crash, or damaged; the result says which.
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import orjson
 from mcap.records import Channel, Metadata, Schema
@@ -22,8 +24,7 @@ from hgtool.log.scan import Damage, RawMessage, Scan, scan
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class Message:
+class Message(NamedTuple):  # a tuple: a recording holds some hundred thousand
     topic: str
     log_time: int  # ns since the Unix epoch
     data: dict[str, Any]
@@ -147,6 +148,21 @@ def check_mcap(path: Path) -> None:
         raise BadInput(f"{path}: not an MCAP file")
 
 
+@contextmanager
+def gc_paused() -> Iterator[None]:
+    """Python's cycle collector off for the block, as it was after. A recording's messages
+    are some ten containers each, none in a cycle: while they pile up, every collection
+    walks all of them again for garbage they cannot be (a third of the time to read 300
+    trials' topics). Reference counting still frees everything at once."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def read_recording(path: Path | str, topics: Iterable[str] | None = None,
                    tally: Callable[[str, int, bytes], None] | None = None) -> Recording:
     """Every message (JSON-decoded, in log-time order) and the metadata of a recording, in
@@ -172,33 +188,34 @@ def read_recording(path: Path | str, topics: Iterable[str] | None = None,
     messages: list[Message] = []
     metadata: dict[str, dict[str, str]] = {}
     try:
-        # a tally sees every message; without one, the others are skipped in the scan
-        for record in scan(path, found, wanted if tally is None else None):
-            if isinstance(record, RawMessage):
-                topic = channels.get(record.channel_id)
-                if topic is None:
-                    continue
-                if tally is not None:
-                    tally(topic, record.log_time, record.data)
-                if wanted is not None and topic not in wanted:
-                    continue
-                try:
-                    data = orjson.loads(record.data)
-                except orjson.JSONDecodeError:  # also NaN, which strict JSON has not
-                    found.malformed += 1
-                    continue
-                check = WELL_FORMED.get(topic)
-                if not isinstance(data, dict) or (check is not None and not check(data)):
-                    found.malformed += 1
-                    continue
-                messages.append(Message(topic, record.log_time, data))
-            elif isinstance(record, Channel):
-                channels[record.id] = record.topic
-                schemas.setdefault(record.topic, schema_names.get(record.schema_id, ""))
-            elif isinstance(record, Schema):
-                schema_names[record.id] = record.name
-            elif isinstance(record, Metadata):
-                metadata[record.name] = dict(record.metadata)
+        with gc_paused():
+            # a tally sees every message; without one, the others are skipped in the scan
+            for record in scan(path, found, wanted if tally is None else None):
+                if isinstance(record, RawMessage):
+                    topic = channels.get(record.channel_id)
+                    if topic is None:
+                        continue
+                    if tally is not None:
+                        tally(topic, record.log_time, record.data)
+                    if wanted is not None and topic not in wanted:
+                        continue
+                    try:
+                        data = orjson.loads(record.data)
+                    except orjson.JSONDecodeError:  # also NaN, which strict JSON has not
+                        found.malformed += 1
+                        continue
+                    check = WELL_FORMED.get(topic)
+                    if not isinstance(data, dict) or (check is not None and not check(data)):
+                        found.malformed += 1
+                        continue
+                    messages.append(Message(topic, record.log_time, data))
+                elif isinstance(record, Channel):
+                    channels[record.id] = record.topic
+                    schemas.setdefault(record.topic, schema_names.get(record.schema_id, ""))
+                elif isinstance(record, Schema):
+                    schema_names[record.id] = record.name
+                elif isinstance(record, Metadata):
+                    metadata[record.name] = dict(record.metadata)
     except OSError as exc:
         raise BadInput(f"{path}: cannot read the recording: {exc.strerror}") from None
     for damage in found.damage:
