@@ -89,8 +89,7 @@ def train(
     object's size and angle and the arm's pose (replay it with --task grasp).
     """
     from hgtool.learn.config import TrainConfig
-    from hgtool.learn.train import train_model
-    from hgtool.sim.teacher import simulated_person
+    from hgtool.learn.workers import Workers, worker_count
 
     if arch not in ("hierarchical", "flat"):
         raise BadInput(f"--arch: expected hierarchical or flat, got {arch!r}")
@@ -102,8 +101,14 @@ def train(
                       settle_steps=settle_steps, teacher=teacher, cut_idle=cut_idle,  # type: ignore[arg-type]
                       hold=hold, dagger_rounds=dagger_rounds, max_samples=samples_count(max_samples),
                       workers=count_or_auto(workers, "--workers", 8))
-    with ui.level_progress() as progress:
-        report = train_model(recordings, cfg, out, progress, ask=simulated_person)
+    # the workers first, before this process's own imports: theirs (torch) take longest
+    with Workers(worker_count(cfg.workers, recordings)) as pool:
+        from hgtool.learn.train import train_model
+        from hgtool.sim.teacher import simulated_person
+
+        with ui.level_progress() as progress:
+            report = train_model(recordings, cfg, out, progress, ask=simulated_person,
+                                 workers=pool)
     ui.print_train_report(report)
     if as_json:
         ui.print_json(report.to_json())

@@ -28,8 +28,8 @@ from hgtool.errors import RunFault
 from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import load_trials
 from hgtool.learn.policy import load_policy
-from hgtool.learn.train import train_on, worker_count
-from hgtool.learn.workers import Workers
+from hgtool.learn.train import train_on
+from hgtool.learn.workers import Workers, worker_count
 from hgtool.replay import dry_run
 from hgtool.replay_grasp import grasp_dry_run
 from hgtool.rig import Rig
@@ -85,7 +85,7 @@ def run_pipeline(rig: Rig, record_seeds: Sequence[int], replay_seeds: Sequence[i
             on_step(f"seed {s}: training")
             model = Path(tmp) / f"model-{s}.safetensors"
             if workers is None:
-                workers = stack.enter_context(Workers(worker_count(cfg, [rec])))
+                workers = stack.enter_context(Workers(worker_count(cfg.workers, [rec])))
             loaded, sources = load_trials([rec])
             report = train_on(loaded, sources, cfg, model, ask=simulated_person, workers=workers)
             policy = load_policy(model)

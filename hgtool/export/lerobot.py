@@ -43,8 +43,8 @@ from hgtool import __version__
 from hgtool.errors import BadInput
 from hgtool.export.card import dataset_card
 from hgtool.export.image_stats import ChannelHistogram
-from hgtool.learn.dataset import SUCCESS, find_recordings
-from hgtool.log.reader import Message, Recording, read_recording
+from hgtool.learn.dataset import SUCCESS
+from hgtool.log.reader import Message, Recording, find_recordings, read_recording
 from hgtool.rig import Rig
 from hgtool.rig_file import rig_in_metadata
 

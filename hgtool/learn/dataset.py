@@ -14,7 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -25,7 +25,7 @@ from hgtool import rig_file
 from hgtool.arm_model import PIONEER, ArmKinematics
 from hgtool.errors import BadInput
 from hgtool.geometry import arm_kinematics, rig_intrinsics
-from hgtool.log.reader import Recording, gc_paused, read_recording
+from hgtool.log.reader import Recording, find_recordings, gc_paused, read_recording
 from hgtool.pinhole import side_px
 from hgtool.rig import Rig
 
@@ -104,21 +104,6 @@ class Source:
     trials: int
     complete: bool
     rig: Rig | None = field(default=None, compare=False, repr=False)  # it was made on
-
-
-def find_recordings(paths: Iterable[Path | str]) -> list[Path]:
-    """MCAP files named directly, or found in folders (sorted, so the order is stable)."""
-    found: list[Path] = []
-    for p in map(Path, paths):
-        if p.is_dir():
-            found.extend(sorted(p.rglob("*.mcap")))
-        elif p.exists():
-            found.append(p)
-        else:
-            raise BadInput(f"{p}: no such file or folder")
-    if not found:
-        raise BadInput("no recordings (*.mcap) found in " + ", ".join(map(str, paths)))
-    return found
 
 
 def sha256(path: Path) -> str:

@@ -28,7 +28,6 @@ from hgtool.learn.dataset import (
     Source,
     Trial,
     camera_geometry,
-    find_recordings,
     load_trials,
     recorded_rig,
     settled,
@@ -40,7 +39,7 @@ from hgtool.learn.levels import fit_policy
 from hgtool.learn.policy import Hold, Policy, save_policy
 from hgtool.learn.report import Dagger, Report
 from hgtool.learn.teacher import Teacher, TeacherFactory
-from hgtool.learn.workers import Workers, auto_count
+from hgtool.learn.workers import Workers, worker_count
 from hgtool.log import files
 from hgtool.rig import Rig
 
@@ -199,23 +198,19 @@ def choose_teacher(cfg: TrainConfig, rig: Rig | None, trials: Sequence[Trial],
     return ask(rig, task_of(trials)[0])
 
 
-def worker_count(cfg: TrainConfig, paths: Sequence[Path | str]) -> int:
-    """How many worker processes ``cfg.workers`` asks for, for these recordings (auto:
-    :func:`auto_count` of their size)."""
-    if cfg.workers != "auto":
-        return cfg.workers
-    return auto_count(sum(p.stat().st_size for p in find_recordings(paths)))
-
-
 def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
-                progress: Progress = Progress(), ask: TeacherFactory | None = None) -> Report:
+                progress: Progress = Progress(), ask: TeacherFactory | None = None,
+                workers: Workers | None = None) -> Report:
     """Load, split, train, evaluate, and (with ``out``) save the model. ``ask``: makes the
-    teacher for a simulated recording (see :func:`choose_teacher`)."""
+    teacher for a simulated recording (see :func:`choose_teacher`); ``workers``: the
+    processes to fit on (None: as many as ``cfg.workers`` asks for, started now)."""
     if out is not None:  # before the work, not after it
         files.check_new(out)
-    with Workers(worker_count(cfg, paths)) as workers:  # first: ready while the files are read
-        trials, sources = load_trials(paths, cfg.include_failed)
-        return train_on(trials, sources, cfg, out, progress, ask, workers)
+    if workers is None:
+        with Workers(worker_count(cfg.workers, paths)) as started:  # ready while the files are read
+            return train_model(paths, cfg, out, progress, ask, started)
+    trials, sources = load_trials(paths, cfg.include_failed)
+    return train_on(trials, sources, cfg, out, progress, ask, workers)
 
 
 @dataclass

@@ -18,9 +18,10 @@ import multiprocessing
 import multiprocessing.forkserver
 import os
 import signal
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
-from typing import Any, TypeVar
+from pathlib import Path
+from typing import Any, Literal, TypeVar
 
 T = TypeVar("T")
 
@@ -73,6 +74,16 @@ def _end_fork_server(owner: int) -> None:
             os.kill(pid, signal.SIGKILL)
     except OSError:  # gone already (and reaped): its number may be another process's now
         pass
+
+
+def worker_count(asked: int | Literal["auto"], paths: Sequence[Path | str]) -> int:
+    """How many worker processes ``--workers`` (``asked``) starts for these recordings
+    (auto: :func:`auto_count` of their size)."""
+    if asked != "auto":
+        return asked
+    from hgtool.log.reader import find_recordings
+
+    return auto_count(sum(p.stat().st_size for p in find_recordings(paths)))
 
 
 def auto_count(recorded_bytes: int) -> int:

@@ -10,13 +10,14 @@ reader sees the same lists and numbers), and nothing else.
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable, Collection, Iterable
 from pathlib import Path
 
+import orjson
+
 from hgtool.errors import RunFault
 from hgtool.log.reader import Message, Recording
-from hgtool.log.writer import Image, Item
+from hgtool.log.writer import Image, Item, to_json
 
 
 class MemoryLog:
@@ -54,12 +55,10 @@ class MemoryLog:
             if topic not in keep or isinstance(payload, Image):
                 continue
             try:
-                if isinstance(payload, bytes):
-                    data = json.loads(payload)
-                else:
-                    made = payload() if callable(payload) else payload
-                    # as a reader of the file would see it: lists, not tuples; plain numbers
-                    data = json.loads(json.dumps(made, allow_nan=False))
+                # as a reader of the file would see it: the writer's JSON (lists, not
+                # tuples; plain numbers; no NaN), decoded as the reader decodes it
+                data = orjson.loads(payload if isinstance(payload, bytes) else
+                                    to_json(payload() if callable(payload) else payload))
             except (ValueError, TypeError, OverflowError) as exc:  # as McapLog: the run stops
                 self.bad_messages += 1
                 self.error = self.error or RunFault(f"a {topic} message could not be kept ({exc})")

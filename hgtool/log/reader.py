@@ -135,6 +135,21 @@ WELL_FORMED: dict[str, Callable[[dict[str, Any]], bool]] = {
 }
 
 
+def find_recordings(paths: Iterable[Path | str]) -> list[Path]:
+    """MCAP files named directly, or found in folders (sorted, so the order is stable)."""
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found.extend(sorted(p.rglob("*.mcap")))
+        elif p.exists():
+            found.append(p)
+        else:
+            raise BadInput(f"{p}: no such file or folder")
+    if not found:
+        raise BadInput("no recordings (*.mcap) found in " + ", ".join(map(str, paths)))
+    return found
+
+
 def check_mcap(path: Path) -> None:
     """BadInput, one line, unless ``path`` is readable and begins as an MCAP file does."""
     try:
