@@ -5,6 +5,7 @@ import logging
 import multiprocessing
 import os
 import pickle
+import signal
 import subprocess
 import sys
 import time
@@ -475,6 +476,32 @@ def test_bench_learning_measures_what_guidance_teaches(capsys):
     assert set(data["baseline"]) == {"success_rate", "reached_rate", "time_to_center_ms"}
     err = one_line_exit_2(["bench", "learning", "--guidance-effect"], capsys)
     assert "--sim N" in err
+
+
+@pytest.mark.skipif("forkserver" not in multiprocessing.get_all_start_methods(),
+                    reason="a fork server")
+def test_a_ctrl_c_while_the_fork_server_imports_ends_quietly():
+    """A terminal's Ctrl-C goes to the whole foreground group, the fork server too, which
+    imports torch for seconds before it ignores SIGINT itself: it must not die there with a
+    traceback. The owner gets its KeyboardInterrupt as before."""
+    script = ("from hgtool.learn.workers import Workers\n"
+              "import multiprocessing.forkserver as fs, os, time\n"
+              "try:\n"
+              "    with Workers(1):\n"
+              "        print('started', flush=True)\n"
+              "        time.sleep(30)\n"
+              "except KeyboardInterrupt:\n"
+              "    time.sleep(1.0)  # time for a server that took it to die of it\n"
+              "    server = fs._forkserver._forkserver_pid\n"
+              "    print('interrupted', os.waitpid(server, os.WNOHANG) == (0, 0), flush=True)\n")
+    with subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE, text=True, start_new_session=True) as owner:
+        assert owner.stdout is not None and owner.stdout.readline() == "started\n"
+        time.sleep(1.0)  # the server is importing torch (2.5 s and more here)
+        os.killpg(owner.pid, signal.SIGINT)
+        out, err = owner.communicate(timeout=60)
+    assert out == "interrupted True\n" and owner.returncode == 0  # the server lives on
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc")

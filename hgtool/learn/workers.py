@@ -14,11 +14,12 @@ and its figures are the same bytes whichever way they ran.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import multiprocessing
 import multiprocessing.forkserver
 import os
 import signal
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Literal, TypeVar
@@ -86,6 +87,22 @@ def worker_count(asked: int | Literal["auto"], paths: Sequence[Path | str]) -> i
     return auto_count(sum(p.stat().st_size for p in find_recordings(paths)))
 
 
+@contextlib.contextmanager
+def _ctrl_c_kept_from_children() -> Iterator[None]:
+    """SIGINT blocked in this thread while it starts processes, which inherit the mask: a
+    terminal's Ctrl-C goes to the whole foreground group, and would otherwise end the fork
+    server (or a spawned worker) in the middle of its imports with a traceback, before it
+    ignores SIGINT itself. Here a Ctrl-C meanwhile waits, and arrives as the block ends."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 def auto_count(recorded_bytes: int) -> int:
     """How many workers ``--workers auto`` starts for recordings of that size: one per core,
     two at most (the jobs come in pairs), none for small ones or on one core."""
@@ -102,15 +119,16 @@ class Workers:
         if count > 0:
             ctx = _context()
             self._pool = ProcessPoolExecutor(count, mp_context=ctx, initializer=_start)
-            if ctx.get_start_method() == "forkserver":
-                # the server's imports run beside the reading; the workers are forked from
-                # it as the first jobs come (asking for them now would wait for its imports)
-                multiprocessing.forkserver.ensure_running()
-                atexit.unregister(_end_fork_server)  # once, however many pools came
-                atexit.register(_end_fork_server, os.getpid())
-            else:
-                for _ in range(count):  # start them all now: their imports overlap the reading
-                    self._pool.submit(_ready)
+            with _ctrl_c_kept_from_children():
+                if ctx.get_start_method() == "forkserver":
+                    # the server's imports run beside the reading; the workers are forked
+                    # from it as the first jobs come (asking now would wait for its imports)
+                    multiprocessing.forkserver.ensure_running()
+                    atexit.unregister(_end_fork_server)  # once, however many pools came
+                    atexit.register(_end_fork_server, os.getpid())
+                else:
+                    for _ in range(count):  # start them all now: their imports overlap the reading
+                        self._pool.submit(_ready)
 
     def __enter__(self) -> Workers:
         return self
