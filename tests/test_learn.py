@@ -485,7 +485,9 @@ def test_a_ctrl_c_while_the_fork_server_imports_ends_quietly():
     imports torch for seconds before it ignores SIGINT itself: it must not die there with a
     traceback. The owner gets its KeyboardInterrupt as before."""
     script = ("from hgtool.learn.workers import Workers\n"
-              "import multiprocessing.forkserver as fs, os, time\n"
+              "import multiprocessing.forkserver as fs, os, signal, time\n"
+              # Python's own handler, whatever this test inherited (nohup ignores SIGINT)
+              "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
               "try:\n"
               "    with Workers(1):\n"
               "        print('started', flush=True)\n"
