@@ -70,6 +70,7 @@ class PersonTeacher:
         home = planar_pose(home_rad(rig), rig_mount(rig))
         self.height = home.height
         self.height_scale = home.reach  # a yaw of one radian moves the camera this far
+        self.object_z = rig.sim.table_z_m + OBJECT_THICKNESS_M  # the object's top (base frame)
 
     def stick(self, offset_px: np.ndarray, force: np.ndarray | None) -> JoystickState:
         """What the person would hold: their decision, plus the push of the force felt."""
@@ -163,7 +164,7 @@ class PersonTeacher:
                    place: tuple[float, float, float]) -> np.ndarray | None:
         """Where the object at ``place`` appears from each pose of ``theta``: offsets from
         the image centre (T, 2, px), or None if it is out of view from any of them."""
-        obj = np.array([[place[0], place[1], self.rig.sim.table_z_m + OBJECT_THICKNESS_M]])
+        obj = np.array([[place[0], place[1], self.object_z]])
         seen = offsets_in_view(obj, self.intrinsics, camera_poses(theta, self.mount))
         return None if np.isnan(seen).any() else seen
 
@@ -206,8 +207,8 @@ class PersonTeacher:
         theta = paths[rows]
         moved = planar_ik_batch(yaw[rows] + dyaw, reach[rows] + dreach, height[rows], self.mount)
         theta_a = np.where(np.isnan(moved).any(axis=1)[:, None], theta, moved)
-        z = self.rig.sim.table_z_m + OBJECT_THICKNESS_M
-        points = np.repeat([[*placed[i].object_place[:2], z] for i, _, _ in copy_of],  # type: ignore[index]
+        points = np.repeat([[*placed[i].object_place[:2], self.object_z]  # type: ignore[index]
+                            for i, _, _ in copy_of],
                            sizes, axis=0)
         obj = offsets_in_view(points, self.intrinsics, camera_poses(theta_a, self.mount))
         cuts = np.cumsum(sizes)[:-1]
