@@ -96,6 +96,44 @@ def test_frames_handed_over_by_the_box_drawn_over_a_bank_are_the_same_file(tmp_p
     assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "process.mcap").read_bytes()
 
 
+
+
+SCRIPT = """
+import os, sys
+sys.path.insert(0, {tests!r})
+from test_writer_process import META, ticks
+from hgtool.log.writer_process import ProcessLog
+log = ProcessLog(__import__("pathlib").Path({out!r}), META)
+for batch in ticks({n}):
+    log.put(batch)
+log.drain()
+{then}
+"""
+NO_TRACKER = """
+from multiprocessing import resource_tracker
+log.drain()  # answered: the writer has mapped the ring and read from it
+assert log._frames.placed == 10
+def parent(pid):
+    with open(f"/proc/{pid}/stat") as f:
+        return int(f.read().rsplit(")", 1)[1].split()[1])
+children = [p for p in os.listdir("/proc") if p.isdigit() and parent(p) == log._proc.pid]
+log.close()
+assert children == [], children
+assert resource_tracker._resource_tracker._pid is None
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux's /proc")
+def test_the_frames_memory_has_no_name_and_needs_no_resource_tracker(tmp_path):
+    """The ring's memory crosses the socket as a file descriptor: nothing for either
+    process to unlink, or to leave behind if both are killed, and no resource tracker (the
+    interpreter multiprocessing's SharedMemory starts in each process) in either."""
+    script = SCRIPT.format(tests=os.path.dirname(__file__), out=str(tmp_path / "r.mcap"), n=10,
+                           then=NO_TRACKER)
+    subprocess.run([sys.executable, "-c", script], check=True, timeout=60)
+    assert read_recording(tmp_path / "r.mcap").complete
+
+
 @pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="Linux's scheduling classes")
 def test_the_writer_process_is_batch_work_that_does_not_preempt_the_loop(tmp_path):
     with ProcessLog(tmp_path / "r.mcap", META) as log:  # it answered: it is serving
@@ -139,22 +177,10 @@ def test_a_writer_that_dies_is_an_error_within_two_drains_and_nothing_hangs(tmp_
     assert not inspect(out).complete  # cut where it died: recover reads it
 
 
-SCRIPT = """
-import os, sys
-sys.path.insert(0, {tests!r})
-from test_writer_process import META, ticks
-from hgtool.log.writer_process import ProcessLog
-log = ProcessLog(__import__("pathlib").Path({out!r}), META)
-for batch in ticks(100):
-    log.put(batch)
-log.drain()
-os.kill(os.getpid(), 9)
-"""
-
-
 def test_when_the_loops_process_is_killed_the_writer_finishes_the_file(tmp_path):
     out = tmp_path / "r.mcap"
-    script = SCRIPT.format(tests=os.path.dirname(__file__), out=str(out))
+    script = SCRIPT.format(tests=os.path.dirname(__file__), out=str(out), n=100,
+                           then="os.kill(os.getpid(), 9)")
     p = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=60)
     assert p.returncode == -signal.SIGKILL, p.stderr
     deadline = time.monotonic() + 20

@@ -5,14 +5,22 @@ socket. A frame drawn over one of a bank of frames the writer holds (the simulat
 camera's) is placed by the box drawn, all that changes from frame to frame. Whoever places
 the frames says when the reader has read up to where (:attr:`FrameRing.read`), so that no
 slot is written again before it is read.
+
+The memory has no name: a file descriptor of an anonymous file (``memfd_create``; an
+unlinked temporary file where there is none) crosses the socket itself, so nothing is left
+behind however the two processes end, and neither needs multiprocessing's resource
+tracker, a Python interpreter of its own that ``SharedMemory`` starts in each process.
 """
 
 from __future__ import annotations
 
 import logging
+import mmap
+import os
+import socket
+import tempfile
 from collections.abc import Callable
-from multiprocessing import resource_tracker
-from multiprocessing.shared_memory import SharedMemory
+from multiprocessing.connection import Connection
 
 import numpy as np
 
@@ -23,16 +31,48 @@ log = logging.getLogger(__name__)
 RING = 64  # frame slots; the loop learns what was read far more often (every DRAIN_TICKS)
 
 
+def anonymous_memory(size: int) -> tuple[int, mmap.mmap]:
+    """A file descriptor of ``size`` bytes of memory no other process can find by name,
+    and this process's map of it. Raises OSError (a file-size limit counts here too)."""
+    if hasattr(os, "memfd_create"):
+        fd = os.memfd_create("hgtool-frames", os.MFD_CLOEXEC)
+    else:  # macOS: a file nobody can open again, its pages in the page cache
+        fd, name = tempfile.mkstemp(prefix="hgtool-frames-")
+        os.unlink(name)
+    try:
+        os.ftruncate(fd, size)
+        return fd, mmap.mmap(fd, size)
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def send_fd(conn: Connection, fd: int) -> None:
+    """Hand a file descriptor to the process at the other end of ``conn`` (a Unix socket),
+    after a message that tells it to :func:`receive_fd`."""
+    with socket.fromfd(conn.fileno(), socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        socket.send_fds(s, [b"f"], [fd])
+
+
+def receive_fd(conn: Connection) -> int:
+    """The file descriptor :func:`send_fd` sent. Raises EOFError if none came."""
+    with socket.fromfd(conn.fileno(), socket.AF_UNIX, socket.SOCK_STREAM) as s:
+        _, fds, _, _ = socket.recv_fds(s, 1, 1)
+    if not fds:
+        raise EOFError("no file descriptor came")
+    return fds[0]
+
+
 class FrameRing:
     """Camera frames handed to the writer through ``RING`` slots of shared memory, made
     when the first frame (or one of another size) comes. ``sync``: wait until the writer
-    has read every frame placed (it sets :attr:`read`); ``announce``: tell the writer of a
-    new ring (its name, the frames' shape)."""
+    has read every frame placed (it sets :attr:`read`); ``announce``: hand the writer a
+    new ring (its memory's file descriptor, the frames' shape)."""
 
     def __init__(self, sync: Callable[[], None],
-                 announce: Callable[[str, tuple[int, ...]], None]) -> None:
+                 announce: Callable[[int, tuple[int, ...]], None]) -> None:
         self._sync, self._announce = sync, announce
-        self._shm: SharedMemory | None = None
+        self._map: mmap.mmap | None = None
         self._ring: np.ndarray | None = None
         self.placed = 0  # frames placed so far
         self.read = 0  # of which the writer has read
@@ -63,31 +103,33 @@ class FrameRing:
         return k
 
     def _new(self, shape: tuple[int, ...]) -> None:
-        if self._shm is not None:
+        if self._map is not None:
             self._sync()  # the writer has read every slot of the old ring: it can go
             self.close()
-        self._shm = SharedMemory(create=True, size=RING * int(np.prod(shape)))
-        self._ring = np.ndarray((RING, *shape), np.uint8, buffer=self._shm.buf)
-        self._announce(self._shm.name, shape)
+        fd, self._map = anonymous_memory(RING * int(np.prod(shape)))
+        try:
+            self._ring = np.ndarray((RING, *shape), np.uint8, buffer=self._map)
+            self._announce(fd, shape)
+        finally:
+            os.close(fd)  # the map holds the memory; the writer has its own descriptor
 
     def close(self) -> None:
-        if self._shm is not None:
-            self._ring = None
-            self._shm.close()
-            self._shm.unlink()
-            self._shm = None
+        if self._map is not None:
+            self._ring = None  # no view of the memory may outlive its map
+            self._map.close()
+            self._map = None
 
 
 class RingReader:
-    """The other end: the ring called ``name`` (made by a :class:`FrameRing`) of frames of
-    ``shape``."""
+    """The other end: the ring in the memory of file descriptor ``fd`` (a
+    :class:`FrameRing`'s, which this closes) of frames of ``shape``."""
 
-    def __init__(self, name: str, shape: tuple[int, ...]) -> None:
-        self._shm = SharedMemory(name=name)
-        # the placing process made it and unlinks it; this one's resource tracker would
-        # unlink it too when this process ends (and warn of a "leak")
-        resource_tracker.unregister(self._shm._name, "shared_memory")  # type: ignore[attr-defined]
-        self._ring: np.ndarray | None = np.ndarray((RING, *shape), np.uint8, buffer=self._shm.buf)
+    def __init__(self, fd: int, shape: tuple[int, ...]) -> None:
+        try:
+            self._map = mmap.mmap(fd, RING * int(np.prod(shape)))
+        finally:
+            os.close(fd)
+        self._ring: np.ndarray | None = np.ndarray((RING, *shape), np.uint8, buffer=self._map)
 
     def frame(self, slot: int, base: np.ndarray | None = None,
               box: Box = (0, 0, 0, 0)) -> np.ndarray:
@@ -103,4 +145,4 @@ class RingReader:
 
     def close(self) -> None:
         self._ring = None  # no view of the memory may outlive it
-        self._shm.close()
+        self._map.close()

@@ -38,7 +38,7 @@ from typing import Any
 
 from hgtool import signals
 from hgtool.errors import RunFault, portable
-from hgtool.log.frame_ring import FrameRing, RingReader
+from hgtool.log.frame_ring import FrameRing, RingReader, receive_fd, send_fd
 from hgtool.log.jpeg import fits
 from hgtool.log.schemas import force_arrow, joint_states, view_annotations
 from hgtool.log.transforms import tf_message
@@ -221,9 +221,13 @@ class ProcessLog:
                 self._send(("bank", len(self._banks) - 1, bank))
         return self._banks[id(bank)][0]
 
-    def _announce(self, name: str, shape: tuple[int, ...]) -> None:
+    def _announce(self, fd: int, shape: tuple[int, ...]) -> None:
         with signals.held():
-            self._send(("ring", name, shape))
+            self._send(("ring", shape))
+            try:
+                send_fd(self._conn, fd)
+            except OSError as exc:
+                self._lost(exc)
 
     def drain(self) -> None:
         """Mark this point; learn what the writer had done by the drain before (its error,
@@ -355,7 +359,11 @@ def _serve(conn: Connection) -> None:
             elif kind == "ring":
                 if ring is not None:
                     ring.close()
-                ring = RingReader(message[1], message[2])
+                    ring = None
+                try:
+                    ring = RingReader(receive_fd(conn), message[1])
+                except (EOFError, OSError):
+                    break  # the loop's process is gone: finish the file with what there is
             elif kind == "drain":
                 mcap.drain()
                 conn.send(_state(mcap))
