@@ -22,6 +22,7 @@ from hgtool.log.inspection import inspect
 from hgtool.log.reader import read_recording
 from hgtool.log.schemas import joint_states, view_annotations
 from hgtool.log.transforms import tf_message
+from hgtool.log.wire import unwired
 from hgtool.log.writer import Image, McapLog
 from hgtool.log.writer_process import SEND_TICKS, ProcessLog
 
@@ -308,7 +309,9 @@ def test_builders_the_writer_builds_cross_unbuilt_and_make_the_threads_file(tmp_
     log = ProcessLog(tmp_path / "process.mcap", META)
     first = next(with_built_there(1))
     log.put(first)
-    assert [p for _, _, p in log._pending[0][-3:]] == [p for _, _, p in first[-3:]]  # unbuilt
+    sent = [p for _, _, p in log._pending[0][-3:]]
+    assert [(unwired(p).func, unwired(p).args) for p in sent] == \
+        [(p.func, p.args) for _, _, p in first[-3:]]  # unbuilt: a builder and its arguments
     log.close()
     thread = McapLog(tmp_path / "thread.mcap", META, blocking=True)
     write(thread, with_built_there(40))

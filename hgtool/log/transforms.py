@@ -1,7 +1,7 @@
 """The /tf message: the arm's link frames and the camera, each in the one before.
 
 From poses given as plain floats, row by row: the writer process builds it
-(:data:`hgtool.log.writer_process.BUILT_THERE`) from what the loop hands over, so it
+(:data:`hgtool.log.wire.BUILT_THERE`) from what the loop hands over, so it
 imports nothing of the arm's model, and floats cross to it for a tenth of what arrays cost.
 """
 

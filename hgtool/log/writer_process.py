@@ -7,7 +7,8 @@ interpreter lock is serialised with the loop (docs/loop.md). :class:`ProcessLog`
 hgtool.log.writer_process``): each frame through a ring of shared-memory slots
 (:mod:`hgtool.log.frame_ring`; a frame drawn over a bank's, by its box), the rest of a
 tick's messages through a socket, a few ticks at a time (the lazily built ones built here,
-but for those whose arguments cross for less than their messages: :data:`BUILT_THERE`).
+but for those whose arguments cross for less than their messages), as :mod:`hgtool.log.wire`
+says.
 
 The file is the one McapLog writes, byte for byte, with its guarantees: created new and
 locked, the disk reserve, chunks closed every ``flush_s`` of log time, a complete file at
@@ -31,7 +32,6 @@ import sys
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from functools import partial
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
@@ -40,31 +40,14 @@ from hgtool import signals
 from hgtool.errors import RunFault, portable
 from hgtool.log.frame_ring import FrameRing, RingReader, receive_fd, send_fd
 from hgtool.log.jpeg import fits
-from hgtool.log.schemas import force_arrow, joint_states, view_annotations
-from hgtool.log.transforms import tf_message
+from hgtool.log.wire import SLOT, pickled, unwired, wired
 from hgtool.log.writer import Image, Item, McapLog
 from hgtool.log.writer_start import WriterDidNotStart, WriterProcess
-from hgtool.pinhole import Box
 
 log = logging.getLogger(__name__)
 
-# the lazily built messages the writer process builds (its McapLog, as it encodes
-# them): their arguments cross the socket for less than their messages, and
-# unpickle with nothing the writer does not import. A tick's others are built in the loop
-# (their arguments are the detector's and the guidance's dataclasses). Built there, the
-# loop's tick is about 4 % lighter (docs/loop.md).
-BUILT_THERE = frozenset({joint_states, force_arrow, tf_message, view_annotations})
 SEND_TICKS = 6  # ticks handed over at a time: each send wakes the writer, a cost of its own
 CLOSE_TIMEOUT_S = 120.0  # to write what is queued, the summary and the footer
-
-
-@dataclass(frozen=True)
-class _Slot:
-    """A frame in slot ``index`` of the ring; ``basis``: (bank, its frame, the box placed)."""
-
-    index: int
-    frame_id: str
-    basis: tuple[int, int, Box] | None = None
 
 
 @dataclass(frozen=True)
@@ -90,11 +73,6 @@ def _as_batch() -> None:
             os.sched_setscheduler(0, batch, os.sched_param(0))
         except OSError as exc:
             log.debug("the writer process stays in the normal scheduling class (%s)", exc)
-
-
-def _pickled(message: tuple[Any, ...]) -> bytes:
-    """A message to the writer as its socket carries it (``Connection.recv`` unpickles it)."""
-    return pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def _built(lazy: Callable[[], Any]) -> Any:
@@ -176,7 +154,7 @@ class ProcessLog:
 
     def put(self, items: Iterable[Item]) -> None:
         """Hand one tick's messages over: a frame into the ring, lazy ones built now or, for
-        :data:`BUILT_THERE`'s builders, by the writer."""
+        :data:`~hgtool.log.wire.BUILT_THERE`'s builders, by the writer."""
         if self._closed:
             return
         batch: list[tuple[str, int, Any]] = []
@@ -185,8 +163,9 @@ class ProcessLog:
             if isinstance(payload, Image):
                 sent = self._into_ring(payload)
             elif callable(payload):
-                sent = payload if isinstance(payload, partial) and payload.func in BUILT_THERE \
-                    else _built(payload)
+                sent = wired(payload)
+                if sent is None:
+                    sent = _built(payload)
             batch.append((topic, t_ns, sent))
         self._pending.append(batch)
         if len(self._pending) >= SEND_TICKS:
@@ -198,20 +177,22 @@ class ProcessLog:
         with signals.held():  # a Ctrl-C must neither lose these ticks nor cut a message in half
             pending, self._pending = self._pending, []
             try:
-                data = _pickled(("put", pending))
+                data = pickled(("put", pending))
             except Exception:  # one that cannot cross: recorded as one that cannot be encoded
-                data = _pickled(("put", [[(topic, t_ns, _sendable(payload))
-                                          for topic, t_ns, payload in batch] for batch in pending]))
+                data = pickled(("put", [[(topic, t_ns, _sendable(unwired(payload)))
+                                         for topic, t_ns, payload in batch] for batch in pending]))
             self._send_bytes(data)
 
-    def _into_ring(self, image: Image) -> Image | _Slot:
+    def _into_ring(self, image: Image) -> Any:
+        """``image`` as it crosses: its slot in the ring (:data:`~hgtool.log.wire.SLOT`), or
+        itself, through the socket, if the ring cannot take it."""
         if image.basis is None or not fits(image.basis[0], image.bgr):
             k = self._frames.place(image.bgr)
-            return image if k is None else _Slot(k, image.frame_id)  # else through the socket
+            return image if k is None else (SLOT, (k, image.frame_id, None))
         # only the box drawn over the bank's frame: 12–15 µs a tick less (docs/loop.md)
         bank, which, box = image.basis
         k = self._frames.place(image.bgr, box)
-        return image if k is None else _Slot(k, image.frame_id, (self._bank(bank), which, box))
+        return image if k is None else (SLOT, (k, image.frame_id, (self._bank(bank), which, box)))
 
     def _bank(self, bank: Any) -> int:
         """The number the writer knows ``bank`` by (sent once; held, so its id stays its own)."""
@@ -273,7 +254,7 @@ class ProcessLog:
         self._end()
 
     def _send(self, message: tuple[Any, ...]) -> None:
-        self._send_bytes(_pickled(message))
+        self._send_bytes(pickled(message))
 
     def _send_bytes(self, data: bytes) -> None:
         try:
@@ -315,6 +296,19 @@ def _state(mcap: McapLog) -> tuple[BaseException | None, int, int]:
     return error, mcap.written, mcap.bad_messages
 
 
+def _unwired(payload: tuple[int, tuple[Any, ...]], ring: RingReader | None,
+             banks: dict[int, Any]) -> Any:
+    """What ``payload`` (see :mod:`hgtool.log.wire`) stands for: the frame in its slot of the
+    ring, or the builder of its message."""
+    if payload[0] != SLOT:
+        return unwired(payload)
+    assert ring is not None
+    slot, frame_id, placed = payload[1]
+    basis = None if placed is None else (banks[placed[0]], *placed[1:])  # kept: the JPEG
+    over = () if basis is None else (basis[0][basis[1]], basis[2])
+    return Image(ring.frame(slot, *over), frame_id, basis)
+
+
 def _serve(conn: Connection) -> None:
     """The writer process: an McapLog, fed what the loop's process sends."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the loop's to handle: it closes
@@ -344,12 +338,8 @@ def _serve(conn: Connection) -> None:
                 for sent in message[1]:
                     batch = []
                     for topic, t_ns, payload in sent:
-                        if isinstance(payload, _Slot):
-                            assert ring is not None
-                            basis = None if payload.basis is None else \
-                                (banks[payload.basis[0]], *payload.basis[1:])  # kept: the JPEG
-                            over = () if basis is None else (basis[0][basis[1]], basis[2])
-                            payload = Image(ring.frame(payload.index, *over), payload.frame_id, basis)
+                        if type(payload) is tuple:  # a frame in the ring, or a builder's arguments
+                            payload = _unwired(payload, ring, banks)
                         batch.append((topic, t_ns, payload))
                     if advance is not None and batch:
                         advance(batch[-1][1] / 1e9)
