@@ -7,7 +7,7 @@ basis))``; everything else as it is (a message's payload is never a tuple). Plai
 are pickle's quickest: a batch of six of the simulated rig's ticks took 56–65 µs to pickle
 and 61–64 to unpickle with each builder a ``functools.partial`` (pickled by reduction,
 its function by name), 31–36 and 42–46 this way; in the loop, where the batch is not in
-the cache, 136–161 µs against 56–78.
+the cache, 136–161 µs to pickle against 65–75.
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ def pickled(message: Any) -> bytes:
 
 
 def wired(payload: Any) -> Any:
-    """``payload`` as it crosses: ``(code, args)`` for a builder of :data:`BUILT_THERE`'s
-    (None for any other payload: its caller decides)."""
+    """``payload`` as it crosses if it is one of :data:`BUILT_THERE`'s builders (without
+    keywords): ``(code, args)``; None for any other payload (its caller decides)."""
     if isinstance(payload, partial) and not payload.keywords:
         code = CODES.get(payload.func)
         if code is not None:
