@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from functools import partial
 
@@ -133,6 +134,22 @@ def test_the_frames_memory_has_no_name_and_needs_no_resource_tracker(tmp_path):
                            then=NO_TRACKER)
     subprocess.run([sys.executable, "-c", script], check=True, timeout=60)
     assert read_recording(tmp_path / "r.mcap").complete
+
+
+def test_without_memfd_the_ring_is_an_unlinked_file_and_the_same_recording(tmp_path,
+                                                                           monkeypatch):
+    """Where there is no memfd_create (macOS), or a sandbox refuses it."""
+    def refused(*args):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "memfd_create", refused, raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    write(McapLog(tmp_path / "thread.mcap", META, blocking=True), ticks(80))
+    write(log := ProcessLog(tmp_path / "process.mcap", META), ticks(80))
+    assert log._frames.placed == 80  # through the ring, not the socket
+    assert list((tmp_path / "tmp").iterdir()) == []  # unlinked as soon as it was made
+    assert (tmp_path / "thread.mcap").read_bytes() == (tmp_path / "process.mcap").read_bytes()
 
 
 @pytest.mark.skipif(not hasattr(os, "SCHED_BATCH"), reason="Linux's scheduling classes")

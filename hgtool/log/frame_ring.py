@@ -34,11 +34,11 @@ RING = 64  # frame slots; the loop learns what was read far more often (every DR
 def anonymous_memory(size: int) -> tuple[int, mmap.mmap]:
     """A file descriptor of ``size`` bytes of memory no other process can find by name,
     and this process's map of it. Raises OSError (a file-size limit counts here too)."""
-    if hasattr(os, "memfd_create"):
+    try:
         fd = os.memfd_create("hgtool-frames", os.MFD_CLOEXEC)
-    else:  # macOS: a file nobody can open again, its pages in the page cache
-        fd, name = tempfile.mkstemp(prefix="hgtool-frames-")
-        os.unlink(name)
+    except (AttributeError, OSError):  # none (macOS), or refused (a sandbox's seccomp):
+        fd, name = tempfile.mkstemp(prefix="hgtool-frames-")  # a file nobody can open
+        os.unlink(name)  # again, its pages in the page cache
     try:
         os.ftruncate(fd, size)
         return fd, mmap.mmap(fd, size)
