@@ -12,6 +12,7 @@ recorded object positions (open loop, as the paper extracted it from its network
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Sequence
@@ -206,11 +207,11 @@ def train_model(paths: Sequence[Path | str], cfg: TrainConfig, out: Path | None,
     processes to fit on (None: as many as ``cfg.workers`` asks for, started now)."""
     if out is not None:  # before the work, not after it
         files.check_new(out)
-    if workers is None:
-        with Workers(worker_count(cfg.workers, paths)) as started:  # ready while the files are read
-            return train_model(paths, cfg, out, progress, ask, started)
-    trials, sources = load_trials(paths, cfg.include_failed)
-    return train_on(trials, sources, cfg, out, progress, ask, workers)
+    # workers of its own start first: ready while the files are read
+    with Workers(worker_count(cfg.workers, paths)) if workers is None else \
+            contextlib.nullcontext(workers) as pool:
+        trials, sources = load_trials(paths, cfg.include_failed)
+        return train_on(trials, sources, cfg, out, progress, ask, pool)
 
 
 @dataclass
