@@ -79,17 +79,10 @@ class PersonTeacher:
             ix, iy = ix + self.push * float(force[0]), iy + self.push * float(force[1])
         return JoystickState(x=max(-1.0, min(1.0, ix)), y=max(-1.0, min(1.0, iy)))
 
-    def answers(self, theta: np.ndarray, obj: np.ndarray,
-                forces: np.ndarray | None = None) -> np.ndarray:
-        """The person's next command at every state of a path: from poses ``theta`` (T, 5),
-        seeing the object at ``obj`` (T, 2, px, u right, v down) and feeling ``forces``
-        (T, 2, or None), each pose moved as the mapping moves it by :meth:`stick`, or kept
-        where the person lets go; (T, 5)."""
-        return self._moved(np.asarray(theta, dtype=float), self.sticks(obj, forces))
-
     def _moved(self, theta: np.ndarray, sticks: np.ndarray) -> np.ndarray:
-        """Poses ``theta`` (T, 5) moved as the mapping moves them by ``sticks`` (T, 2), or
-        kept where the stick is let go."""
+        """The person's next command at every state: poses ``theta`` (T, 5) moved as the
+        mapping moves them by ``sticks`` (T, 2, as :meth:`sticks` holds them), or kept
+        where the stick is let go; (T, 5)."""
         if not len(theta):
             return theta.copy()
         held = (sticks[:, 0] == 0.0) & (sticks[:, 1] == 0.0)  # let go: the arm stays
