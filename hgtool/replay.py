@@ -37,7 +37,7 @@ from hgtool.policy_controller import PolicyController, ReplayPresenter
 from hgtool.replay_peers import Peers
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import Hooks, RecordOptions, RecordResult, Session
-from hgtool.trials import Judgement, judge, resolve_places
+from hgtool.trials import Judgement, judge, resolve_places, warn_if_impossible
 from hgtool.visual_servo import VisualServo
 
 JUDGED_TOPICS = ("/trial", "/sim/truth")  # what judging a run by truth reads
@@ -353,6 +353,8 @@ def dry_run(policy: Policy | None, rig: Rig, out: Path, *, recording: Path | Non
         raise BadInput("--open-loop replays a recorded trial: give --recording and --trial")
     elif place is not None:
         spots, lengths = [PlaceCfg(x_m=place[0], y_m=place[1])], None
+        warn_if_impossible(spots[0], "--place", rig, rig_intrinsics(rig), rig_mount(rig),
+                           rig_limits(rig))
     else:
         spots = draw_new_places(rig, trained_places(policy), places or 20, seed)
         lengths = [round(PLACES_SECONDS * rig.camera.fps)] * len(spots)

@@ -8,6 +8,7 @@ from the first frame to the start of that final stay.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,8 +19,10 @@ import numpy as np
 from hgtool.arm_model import CameraMount, JointLimits, PlanarPose, camera_pose, planar_ik
 from hgtool.errors import BadInput
 from hgtool.guidance.vision import Target
-from hgtool.pinhole import Intrinsics, backproject_to_plane, to_camera
+from hgtool.pinhole import Intrinsics, backproject_to_plane, offset_in_view, to_camera
 from hgtool.rig import PlaceCfg, Rig
+
+log = logging.getLogger(__name__)
 
 GuidanceMode = Literal["on", "off", "alternate"]
 
@@ -49,6 +52,8 @@ def resolve_places(rig: Rig, count: int | None, seed: int, intrinsics: Intrinsic
     the whole of it; otherwise they are independent uniform draws (for testing).
     """
     places = list(rig.trials.places)
+    for i, place in enumerate(places[:count]):  # the rig file's own: drawn ones are fine
+        warn_if_impossible(place, f"[trials] places[{i}]", rig, intrinsics, mount, limits)
     if count is None:
         return places
     if count < 1:
@@ -113,13 +118,44 @@ def _farthest_first(candidates: list[tuple[float, float, PlaceCfg]],
 def _reachable(p: np.ndarray, rig: Rig, height: float, mount: CameraMount,
                limits: JointLimits) -> bool:
     """Can the camera get straight over ``p`` at ``height`` (the home pose's)?"""
+    return _unreachable(p, rig, height, mount, limits) is None
+
+
+def _unreachable(p: np.ndarray, rig: Rig, height: float, mount: CameraMount,
+                 limits: JointLimits) -> str | None:
+    """Why the camera cannot get straight over ``p`` at ``height``, or None if it can."""
     lateral = mount.offset[2]
     reach = math.sqrt(max(p[0] ** 2 + p[1] ** 2 - lateral**2, 0.0))
-    if not rig.mapping.reach_min_m <= reach <= rig.mapping.reach_max_m:
-        return False
+    lo, hi = rig.mapping.reach_min_m, rig.mapping.reach_max_m
+    if not lo <= reach <= hi:
+        return f"{reach:.3f} m out, beyond the mapping's reach ({lo}–{hi} m, [mapping])"
     yaw = math.atan2(p[1], p[0]) + math.atan2(lateral, reach)
     q = planar_ik(PlanarPose(yaw, reach, height), mount)
-    return q is not None and limits.contains(q)
+    if q is None or not limits.contains(q):
+        return "the arm cannot bring the camera over it within its joint limits"
+    return None
+
+
+def warn_if_impossible(place: PlaceCfg, what: str, rig: Rig, intrinsics: Intrinsics,
+                       mount: CameraMount, limits: JointLimits) -> None:
+    """Say so (a warning) where :func:`place_problem` finds the place impossible: its
+    trials can only time out."""
+    problem = place_problem(place, rig, intrinsics, mount, limits)
+    if problem is not None:
+        log.warning("%s (%.3f, %.3f m): %s; nobody can centre the object there", what,
+                    place.x_m, place.y_m, problem)
+
+
+def place_problem(place: PlaceCfg, rig: Rig, intrinsics: Intrinsics, mount: CameraMount,
+                  limits: JointLimits) -> str | None:
+    """Why nobody could centre the object at ``place`` on the simulated rig, or None: the
+    object's centre out of the home view (the person and the models start there, and look
+    for nothing they cannot see), or where the camera cannot get over it."""
+    pose = camera_pose(np.radians(rig.arm.home_deg), mount)
+    p = np.array([[place.x_m, place.y_m, rig.sim.table_z_m]])
+    if offset_in_view(p, intrinsics, pose) is None:
+        return "not in the camera's view at the home pose"
+    return _unreachable(p[0], rig, float(pose[2, 3]), mount, limits)
 
 
 Outcome = Literal["centered", "timeout"]

@@ -115,3 +115,32 @@ def test_fewer_places_than_the_rig_has():
     assert places == list(rig.trials.places[:2])
     with pytest.raises(BadInput):
         resolve_places(rig, 0, 0, rig_intrinsics(rig), rig_mount(rig), rig_limits(rig))
+
+
+def test_a_place_nobody_can_centre_is_named_and_warned_of(caplog):
+    from hgtool.rig import PlaceCfg
+    from hgtool.trials import place_problem
+
+    rig = Rig()
+    geo = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
+    assert all(place_problem(p, rig, *geo) is None for p in resolve_places(rig, 20, 3, *geo))
+    assert "view" in place_problem(PlaceCfg(x_m=5.0, y_m=5.0), rig, *geo)
+    assert "reach" in place_problem(PlaceCfg(x_m=0.4, y_m=-0.06), rig, *geo)  # in view
+    bad = rig.model_copy(update={"trials": rig.trials.model_copy(
+        update={"places": [rig.trials.places[0], PlaceCfg(x_m=0.2, y_m=0.0)]})})
+    with caplog.at_level("WARNING", logger="hgtool.trials"):
+        resolve_places(bad, None, 0, *geo)
+    [record] = caplog.records
+    assert record.getMessage().startswith("[trials] places[1] (0.200, 0.000 m): not in the "
+                                          "camera's view")
+
+
+@pytest.mark.parametrize("xy, held", [((0.4, -0.06), False), ((0.38, -0.05), True)])
+def test_the_warning_is_true_the_visual_servo_fails_only_there(xy, held, tmp_path, caplog):
+    from hgtool.replay import dry_run
+
+    with caplog.at_level("WARNING", logger="hgtool.trials"):
+        res = dry_run(None, Rig(), tmp_path / "r.mcap", place=xy, steps=120,
+                      controller="visual-servo")
+    assert res.trials[0].centered is held
+    assert bool(caplog.records) is not held
