@@ -110,3 +110,10 @@ def main(watch_caller: bool = False) -> None:
 
 if __name__ == "__main__":
     main(watch_caller=True)
+    # the watcher still holds stdin's lock inside its read (the caller keeps its end open
+    # until it has the answer): the interpreter's shutdown would wait for that lock and
+    # abort ("could not acquire lock for <stdin> at interpreter shutdown"); with the
+    # answer written there is nothing left to finalize
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)

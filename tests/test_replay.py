@@ -395,6 +395,8 @@ def test_the_peers_judge_in_their_process_as_they_would_here():
     with Peers(runs) as peers, Peers(picks) as picking:
         there, picked = peers.result(), picking.result()
     assert there == runs.run() and repr(picked) == repr(picks.run())  # repr: NaN ≠ NaN
+    # ended by itself, cleanly: not aborted at shutdown by its watcher's read of stdin
+    assert peers._proc.returncode == 0 and picking._proc.returncode == 0
     assert len(there[0].judgements) == 2 and there[1] is not None
     assert picked[0].lifted == [True] and picked[1] is not None and picked[1].lifted == [True]
 
