@@ -11,6 +11,22 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from hgtool import __version__, ui
+from hgtool.cli_options import (
+    BAUDS,
+    MAX_PLACES,
+    MAX_SEED,
+    MAX_TRIALS,
+    ConfigOpt,
+    ForceOpt,
+    FoxgloveHostOpt,
+    FoxgloveOpt,
+    FoxglovePortOpt,
+    JsonOpt,
+    TaskOpt,
+    ViewHostOpt,
+    ViewOpt,
+    ViewPortOpt,
+)
 from hgtool.errors import BadInput, HgtoolError, RunFault
 from hgtool.log import files
 from hgtool.log.writer_start import started_ahead
@@ -26,36 +42,6 @@ app = typer.Typer(
     no_args_is_help=True,
 )
 err = ui.err
-# Bounds of counts a person might mistype: a run of more would take days, not finish
-MAX_TRIALS, MAX_PLACES, MAX_STEPS, MAX_SEED = 10_000, 1_000, 1_000_000, 2**32 - 1
-BAUDS = (9600, 19200, 38400, 57600, 115200, 1000000)  # the rig file's [arm] baud choices
-
-ConfigOpt = Annotated[
-    Path | None,
-    typer.Option("--config", "-c", help="Rig file (TOML), or a shipped rig's name (so101, "
-                 "so101-hard, hard-scene, pioneer-sidewinder, ssc32, sim); without it, the "
-                 "simulated rig (for --task grasp, the simulated SO-101).", dir_okay=False),
-]
-JsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
-ForceOpt = Annotated[bool, typer.Option(
-    "--force", help="Replace the output file if it exists (never a recording).")]
-ViewOpt = Annotated[bool | None, typer.Option(
-    "--view/--no-view", help="Serve the live view in the browser (default: on with any real "
-    "device).")]
-# the port and host options of the live view and the Foxglove stream share their help
-_PORT_HELP, _HOST_HELP = "Its port (0: any free one).", "Its address: loopback unless you say otherwise."
-ViewPortOpt = Annotated[int, typer.Option("--view-port", min=0, max=65535, help=_PORT_HELP)]
-ViewHostOpt = Annotated[str, typer.Option("--view-host", help=_HOST_HELP)]
-FoxgloveOpt = Annotated[bool, typer.Option(
-    "--foxglove", help="Also stream every topic live to the Foxglove app (WebSocket, "
-    "through foxglove-sdk's server).")]
-TaskOpt = Annotated[str, typer.Option(
-    "--task", help="center: the paper's task, the object centred in the view; grasp: then "
-    "descend (throttle), square the jaws to it (twist), close them (the grip button) and "
-    "lift it 5 cm for 1 s (an arm whose last joint rolls the jaws: without --config, the "
-    "simulated SO-101).")]
-FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535, help=_PORT_HELP)]
-FoxgloveHostOpt = Annotated[str, typer.Option("--foxglove-host", help=_HOST_HELP)]
 
 
 def task_rig(config: Path | None, task: str) -> Rig:
@@ -350,8 +336,11 @@ def plot(
     err.print(f"{out}: {len(series)} trial(s)")
 
 
-# the other commands register themselves on ``app`` when imported
-from hgtool import cli_bench, cli_learn, cli_tools  # noqa: E402, F401
+# the other commands register themselves on ``app`` (or ``bench``) when imported
+bench = typer.Typer(help="Measure: the centring study, the loop, arm drivers, learning.",
+                    no_args_is_help=True)
+app.add_typer(bench, name="bench")
+from hgtool import cli_bench, cli_bench_speed, cli_learn, cli_tools  # noqa: E402, F401
 
 ui.reflow_help(app)  # the commands' paragraphs wrap to the terminal
 

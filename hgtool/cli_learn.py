@@ -9,21 +9,23 @@ from typing import Annotated, Literal
 import typer
 
 from hgtool import ui
-from hgtool.cli import (
+from hgtool.cli import app, err, task_rig
+from hgtool.cli_options import (
     MAX_PLACES,
     MAX_SEED,
     MAX_STEPS,
     ConfigOpt,
+    EpochsOpt,
     FoxgloveHostOpt,
     FoxgloveOpt,
     FoxglovePortOpt,
+    HiddenOpt,
+    HistoryOpt,
     JsonOpt,
+    RolloutEpochsOpt,
     ViewHostOpt,
     ViewOpt,
     ViewPortOpt,
-    app,
-    err,
-    task_rig,
 )
 from hgtool.errors import BadInput, RunFault
 from hgtool.log import files
@@ -36,12 +38,10 @@ def train(
     out: Annotated[Path, typer.Option("--out", "-o", help="Model file to write (safetensors).",
                                       dir_okay=False)],
     arch: Annotated[str, typer.Option(help="hierarchical (the paper's) or flat.")] = "hierarchical",
-    history: Annotated[int, typer.Option(min=0, max=100, help="Past angles H per joint in the input.")] = 3,
-    hidden: Annotated[int, typer.Option(min=1, max=1024, help="Hidden units of each net.")] = 32,
-    epochs: Annotated[int, typer.Option(
-        min=1, max=100_000, help="Most one-step iterations per net (full-batch L-BFGS).")] = 300,
-    rollout_epochs: Annotated[int, typer.Option(
-        min=0, max=100_000, help="Most epochs fine-tuning each net on its own rollouts (0: none).")] = 150,
+    history: HistoryOpt = 3,
+    hidden: HiddenOpt = 32,
+    epochs: EpochsOpt = 300,
+    rollout_epochs: RolloutEpochsOpt = 150,
     val_fraction: Annotated[float, typer.Option(
         min=0.0, max=0.9, help="Share of trials held out (early stopping, figures).")] = 0.2,
     seed: Annotated[int, typer.Option(min=0, max=MAX_SEED, help="Seed of the split and the weights.")] = 0,

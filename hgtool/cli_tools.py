@@ -8,7 +8,8 @@ from typing import Annotated
 import typer
 
 from hgtool import ui
-from hgtool.cli import ConfigOpt, ForceOpt, JsonOpt, app, err
+from hgtool.cli import app, err
+from hgtool.cli_options import ConfigOpt, ForceOpt, JsonOpt
 from hgtool.errors import BadInput
 from hgtool.log import files
 
