@@ -3,8 +3,10 @@ the coloured object is and the force divided force guidance would put on the sti
 
     python examples/guidance_on_video.py VIDEO [RIG.toml]
 
-(A video of your own object; or make one: `hgtool record --sim --trials 1 --out r.mcap`
-and export /camera/image from Foxglove.) The stick is taken to rest at the centre.
+(A video of your own object; or the simulated camera's: `hgtool record --sim --trials 1
+--out r.mcap && hgtool export lerobot r.mcap --root ds` writes it to
+ds/videos/observation.images.wrist/chunk-000/file-000.mp4.) The stick is taken to rest at
+the centre.
 """
 
 import sys
