@@ -293,8 +293,9 @@ def inspect(
 def recover(
     recording: Annotated[Path, typer.Argument(help="A recording cut short by a crash.",
                                               show_default=False)],
-    out: Annotated[Path, typer.Option("--out", "-o", help="The complete file to write.",
-                                      dir_okay=False)],
+    out: Annotated[Path | None, typer.Option(
+        "--out", "-o", help="The complete file to write. Default: NAME-recovered.mcap beside it.",
+        dir_okay=False)] = None,
     force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
     as_json: JsonOpt = False,
 ) -> None:
@@ -303,6 +304,7 @@ def recover(
     Every message of its complete chunks is kept."""
     from hgtool.log.inspection import recover as rescue
 
+    out = out or recording.with_name(f"{recording.stem}-recovered.mcap")
     result = rescue(recording, out, force)
     j = result.to_json()
     err.print(f"{out}: {j['messages']} messages recovered, {j['duration_s']:.1f} s of recording")

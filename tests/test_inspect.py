@@ -56,6 +56,11 @@ def test_recover_a_recording_cut_short(recording, tmp_path, capsys):
     assert "never writes over" in err
     err = one_line_exit_2(["recover", str(cut), "-o", str(out)], capsys)
     assert "already exists" in err
+    # without -o: beside it, by its name, and never over a file there either
+    code, _, err = run_cli(["recover", str(cut)], capsys)
+    assert code == 0 and "cut-recovered.mcap" in err.replace("\n", "")
+    assert inspect(tmp_path / "cut-recovered.mcap").complete
+    assert "already exists" in one_line_exit_2(["recover", str(cut)], capsys)
 
 
 def test_a_recording_killed_with_kill_9_loses_about_a_second_at_most(tmp_path):
