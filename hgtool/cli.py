@@ -315,7 +315,9 @@ def recover(
 @app.command()
 def plot(
     recording: Annotated[Path, typer.Argument(help="An MCAP recording.", show_default=False)],
-    out: Annotated[Path, typer.Option("--out", "-o", help="PNG to write.", dir_okay=False)],
+    out: Annotated[Path | None, typer.Option(
+        "--out", "-o", help="PNG to write. Default: NAME.png (NAME-trialN.png) beside it.",
+        dir_okay=False)] = None,
     trial: Annotated[int | None, typer.Option("--trial", min=0, help="Only this trial.")] = None,
     force: ForceOpt = False,
 ) -> None:
@@ -325,6 +327,8 @@ def plot(
     from hgtool.log.series import trial_series
 
     check_mcap(recording)
+    out = out or recording.with_name(recording.stem + ("" if trial is None else f"-trial{trial}")
+                                     + ".png")
     files.check_new(out, force)
     series = trial_series(read_recording(recording, topics=["/trial", "/vision/target",
                                                             "/arm/state"]))

@@ -97,6 +97,11 @@ def test_plot(recording, tmp_path, capsys):
     err = one_line_exit_2(["plot", str(recording), "--trial", "9", "-o", str(out), "--force"],
                           capsys)
     assert "no trial 9" in err
+    mine = tmp_path / "demo.mcap"  # without -o: beside it, by its name
+    mine.write_bytes(recording.read_bytes())
+    code, _, err = run_cli(["plot", str(mine), "--trial", "1"], capsys)
+    assert code == 0 and (tmp_path / "demo-trial1.png").read_bytes()[:4] == b"\x89PNG"
+    assert run_cli(["plot", str(mine)], capsys)[0] == 0 and (tmp_path / "demo.png").exists()
 
 
 @pytest.mark.parametrize(("content", "message"), [
