@@ -128,7 +128,7 @@ def _unreachable(p: np.ndarray, rig: Rig, height: float, mount: CameraMount,
     reach = math.sqrt(max(p[0] ** 2 + p[1] ** 2 - lateral**2, 0.0))
     lo, hi = rig.mapping.reach_min_m, rig.mapping.reach_max_m
     if not lo <= reach <= hi:
-        return f"{reach:.3f} m out, beyond the mapping's reach ({lo}–{hi} m, [mapping])"
+        return f"{reach:.3f} m out, outside the mapping's reach ({lo}–{hi} m, [mapping])"
     yaw = math.atan2(p[1], p[0]) + math.atan2(lateral, reach)
     q = planar_ik(PlanarPose(yaw, reach, height), mount)
     if q is None or not limits.contains(q):
@@ -141,9 +141,13 @@ def warn_if_impossible(place: PlaceCfg, what: str, rig: Rig, intrinsics: Intrins
     """Say so (a warning) where :func:`place_problem` finds the place impossible: its
     trials can only time out."""
     problem = place_problem(place, rig, intrinsics, mount, limits)
-    if problem is not None:
-        log.warning("%s (%.3f, %.3f m): %s; nobody can centre the object there", what,
-                    place.x_m, place.y_m, problem)
+    said = f"{what} ({place.x_m:.3f}, {place.y_m:.3f} m): {problem}"
+    if problem is not None and said not in _WARNED:  # once: a study runs many sessions
+        _WARNED.add(said)
+        log.warning("%s; nobody can centre the object there", said)
+
+
+_WARNED: set[str] = set()
 
 
 def place_problem(place: PlaceCfg, rig: Rig, intrinsics: Intrinsics, mount: CameraMount,

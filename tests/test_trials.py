@@ -117,9 +117,12 @@ def test_fewer_places_than_the_rig_has():
         resolve_places(rig, 0, 0, rig_intrinsics(rig), rig_mount(rig), rig_limits(rig))
 
 
-def test_a_place_nobody_can_centre_is_named_and_warned_of(caplog):
+def test_a_place_nobody_can_centre_is_named_and_warned_of(caplog, monkeypatch):
+    from hgtool import trials
     from hgtool.rig import PlaceCfg
     from hgtool.trials import place_problem
+
+    monkeypatch.setattr(trials, "_WARNED", set())
 
     rig = Rig()
     geo = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
@@ -130,14 +133,19 @@ def test_a_place_nobody_can_centre_is_named_and_warned_of(caplog):
         update={"places": [rig.trials.places[0], PlaceCfg(x_m=0.2, y_m=0.0)]})})
     with caplog.at_level("WARNING", logger="hgtool.trials"):
         resolve_places(bad, None, 0, *geo)
+        resolve_places(bad, None, 1, *geo)  # a study's next session: said once is enough
     [record] = caplog.records
     assert record.getMessage().startswith("[trials] places[1] (0.200, 0.000 m): not in the "
                                           "camera's view")
 
 
 @pytest.mark.parametrize("xy, held", [((0.4, -0.06), False), ((0.38, -0.05), True)])
-def test_the_warning_is_true_the_visual_servo_fails_only_there(xy, held, tmp_path, caplog):
+def test_the_warning_is_true_the_visual_servo_fails_only_there(xy, held, tmp_path, caplog,
+                                                               monkeypatch):
+    from hgtool import trials
     from hgtool.replay import dry_run
+
+    monkeypatch.setattr(trials, "_WARNED", set())
 
     with caplog.at_level("WARNING", logger="hgtool.trials"):
         res = dry_run(None, Rig(), tmp_path / "r.mcap", place=xy, steps=120,
