@@ -52,8 +52,7 @@ def resolve_places(rig: Rig, count: int | None, seed: int, intrinsics: Intrinsic
     the whole of it; otherwise they are independent uniform draws (for testing).
     """
     places = list(rig.trials.places)
-    for i, place in enumerate(places[:count]):  # the rig file's own: drawn ones are fine
-        warn_if_impossible(place, f"[trials] places[{i}]", rig, intrinsics, mount, limits)
+    warn_of_rig_places(rig, count, intrinsics, mount, limits)
     if count is None:
         return places
     if count < 1:
@@ -134,6 +133,14 @@ def _unreachable(p: np.ndarray, rig: Rig, height: float, mount: CameraMount,
     if q is None or not limits.contains(q):
         return "the arm cannot bring the camera over it within its joint limits"
     return None
+
+
+def warn_of_rig_places(rig: Rig, count: int | None, intrinsics: Intrinsics, mount: CameraMount,
+                       limits: JointLimits) -> None:
+    """:func:`warn_if_impossible` for the rig file's first ``count`` places (all for None):
+    the places drawn beyond them are possible by construction."""
+    for i, place in enumerate(rig.trials.places[:count]):
+        warn_if_impossible(place, f"[trials] places[{i}]", rig, intrinsics, mount, limits)
 
 
 def warn_if_impossible(place: PlaceCfg, what: str, rig: Rig, intrinsics: Intrinsics,
