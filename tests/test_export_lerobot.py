@@ -224,12 +224,18 @@ def test_picks_that_lifted_are_episodes_of_their_own_task(recording, tmp_path, c
     from hgtool.rig import load_rig
     from hgtool.rig_file import RIGS
 
-    picks = tmp_path / "g.mcap"
-    Session(load_rig(RIGS / "so101.toml"), RecordOptions(out=picks, trials=2, seed=3,
-                                                         command="test", view=False,
-                                                         task="grasp")).run()
+    picks, centred = tmp_path / "g.mcap", tmp_path / "c.mcap"
+    so101 = load_rig(RIGS / "so101.toml")
+    Session(so101, RecordOptions(out=picks, trials=2, seed=3, command="test", view=False,
+                                 task="grasp")).run()
+    Session(so101, RecordOptions(out=centred, trials=3, seed=5, command="test", view=False)).run()
+    # one dataset is one robot's: the Pioneer Arm's centring beside the SO-101's picks is not
+    err = one_line_exit_2(["export", "lerobot", str(picks), str(recording), "--root",
+                           str(tmp_path / "two")], capsys)
+    assert "r.mcap: recorded on another arm than the others" in err
+    assert not (tmp_path / "two").exists()
     root = tmp_path / "ds"
-    code, out, err = run_cli(["export", "lerobot", str(picks), str(recording), "--root",
+    code, out, err = run_cli(["export", "lerobot", str(picks), str(centred), "--root",
                               str(root), "--json"], capsys)
     assert code == 0, err
     assert json.loads(out)["episodes"] == 2 + 3  # the two picks, and the centred trials

@@ -25,13 +25,12 @@ from __future__ import annotations
 
 import base64
 import bisect
-import contextlib
 import json
 import math
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,14 +42,15 @@ from hgtool import __version__
 from hgtool.errors import BadInput
 from hgtool.export.card import dataset_card
 from hgtool.export.image_stats import ChannelHistogram
+from hgtool.export.video import write_video
 from hgtool.learn.dataset import SUCCESS
 from hgtool.log.reader import Message, Recording, find_recordings, read_recording
 from hgtool.rig import Rig
+from hgtool.rig_arm import KinematicsCfg
 from hgtool.rig_file import rig_in_metadata
 
 CODEBASE_VERSION = "v3.0"
 VIDEO_KEY = "observation.images.wrist"
-GOP, CRF, PRESET = 2, 30, 12  # the video's encoding: LeRobot's defaults for SVT-AV1
 JOINTS = ("j1", "j2", "j3", "j4", "j5", "gripper")
 DEFAULT_TASK = "Centre the coloured object in the wrist camera's view."
 PICK_TASK = ("Pick up the coloured object: centre it in the wrist camera's view, lower the "
@@ -182,58 +182,6 @@ def _frames(episodes: Sequence[Episode], first: np.ndarray, stats: ChannelHistog
             yield image
 
 
-@contextlib.contextmanager
-def _scheduling_kept() -> Iterator[None]:
-    """The calling thread's scheduling policy as it was, whatever the block does to it.
-    SVT-AV1, run as root, leaves the thread that opened it SCHED_FIFO at priority 99, and
-    every thread and process started from it after inherits that: a busy child (a browser,
-    a recording) would then take both cores from everything else."""
-    if not hasattr(os, "sched_getscheduler"):  # not Linux
-        yield
-        return
-    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
-    try:
-        yield
-    finally:
-        if (os.sched_getscheduler(0), os.sched_getparam(0)) != (policy, param):
-            os.sched_setscheduler(0, policy, param)
-
-
-def _write_video(path: Path, frames: Iterable[np.ndarray], size: tuple[int, int],
-                 fps: int) -> dict[str, Any]:
-    """The frames (BGR, ``size`` = (w, h)) as LeRobot's AV1 video; its ``info``."""
-    os.environ.setdefault("SVT_LOG", "1")  # the encoder's banner is not for the operator
-    import av
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    w, h = size
-    with _scheduling_kept(), av.open(str(path), "w") as container:
-        stream = container.add_stream("libsvtav1", rate=fps)
-        stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
-        # LeRobot's own defaults (its VideoEncoderConfig): the fastest preset (PyAV's
-        # default, 8, made an export of 100 trials 1.6× as long for a 2.6 % smaller video),
-        # and a key frame every 2 frames, so that a seek lands near any frame
-        stream.options = {"crf": str(CRF), "preset": str(PRESET)}
-        stream.codec_context.gop_size = GOP
-        try:
-            for image in frames:
-                # cvtColor: a 40th of the time of numpy's copy of the reversed channels
-                rgb = np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), dtype=np.uint8)
-                frame = av.VideoFrame.from_ndarray(rgb, format="rgb24")
-                for packet in stream.encode(frame):
-                    container.mux(packet)
-        except BaseException:  # told the end, SVT-AV1 closes without an error of its own
-            with contextlib.suppress(Exception):
-                stream.encode()
-            raise
-        for packet in stream.encode():
-            container.mux(packet)
-    return {"video.height": h, "video.width": w, "video.codec": "av1",
-            "video.pix_fmt": "yuv420p", "video.is_depth_map": False, "video.fps": fps,
-            "video.channels": 3, "has_audio": False,
-            "video.g": GOP, "video.crf": CRF, "video.preset": PRESET, "video.fast_decode": 0}
-
-
 def _parquet(path: Path, columns: dict[str, Any], schema_metadata: dict[str, str] | None = None) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -285,18 +233,22 @@ def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/de
     episodes: list[Episode] = []
     fps: int | None = None
     size: tuple[int, int] | None = None
+    arm: KinematicsCfg | None = None
     for path in find_recordings(paths):
         if progress is not None:
             progress(f"reading {path}")
         rec = read_recording(path, topics=TOPICS)
-        rate, frame = _camera(rec)
+        rate, frame, its_arm = _made_on(rec)
         if fps is not None and rate != fps:
             raise BadInput(f"{path}: recorded at {rate} fps, the others at {fps}: one dataset "
                            "has one frame rate")
         if size is not None and frame != size:
             raise BadInput(f"{path}: frames of {frame[0]}×{frame[1]} px, the others' of "
                            f"{size[0]}×{size[1]}: one dataset has one frame size")
-        fps, size = rate, frame
+        if arm is not None and its_arm != arm:  # the same joint names, other joints
+            raise BadInput(f"{path}: recorded on another arm than the others (its rig's "
+                           "[arm.kinematics]): one dataset is one robot's")
+        fps, size, arm = rate, frame, its_arm
         episodes += episodes_of(rec, include_failed)
     if not episodes or fps is None:
         raise BadInput("no trials to export" + ("" if include_failed else " (only centred ones, "
@@ -322,7 +274,7 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
 
     first = _decoded(episodes[0].jpegs[0], episodes[0].where())
     h, w = first.shape[:2]
-    video = _write_video(root / "videos" / VIDEO_KEY / "chunk-000" / "file-000.mp4", _frames(
+    video = write_video(root / "videos" / VIDEO_KEY / "chunk-000" / "file-000.mp4", _frames(
         episodes, first, image_stats := ChannelHistogram(), progress), (w, h), fps)
     lengths = [len(ep.jpegs) for ep in episodes]
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
@@ -390,11 +342,11 @@ def _write(root: Path, episodes: list[Episode], fps: int, repo_id: str,
             "filled_frames": sum(ep.filled for ep in episodes)}
 
 
-def _camera(rec: Recording) -> tuple[int, tuple[int, int]]:
-    """The camera's rate and frame size (w, h), from the rig file in the recording's
-    metadata (the default rig's if it says none)."""
-    camera = (rig_in_metadata(rec.metadata, str(rec.path)) or Rig()).camera
+def _made_on(rec: Recording) -> tuple[int, tuple[int, int], KinematicsCfg]:
+    """The camera's rate and frame size (w, h) and the arm's geometry, from the recording's rig."""
+    rig = rig_in_metadata(rec.metadata, str(rec.path)) or Rig()  # the default if it says none
+    camera = rig.camera
     if not math.isclose(camera.fps, round(camera.fps)):
         raise BadInput(f"{rec.path}: the camera ran at {camera.fps} fps; LeRobot takes whole "
                        "frame rates")
-    return round(camera.fps), (camera.width, camera.height)
+    return round(camera.fps), (camera.width, camera.height), rig.arm.kinematics
