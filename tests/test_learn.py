@@ -420,6 +420,26 @@ def test_a_recording_that_is_not_there_is_one_line_and_nothing_else(tmp_path, ca
     assert err == f"hgtool: error: {missing}: no such file or folder"
 
 
+def test_recordings_of_two_arms_or_two_tasks_are_one_line_before_any_training(sim_trials,
+                                                                                tmp_path, capsys):
+    """Every arm's joints are named j1..j5 and gripper: a Pioneer Arm's and an SO-101's
+    angles must not be learnt as one arm's (nor a pick beside a centring)."""
+    from hgtool.rig import load_rig
+    from hgtool.rig_file import RIGS
+
+    pioneer = sim_trials[0]
+    so101 = load_rig(RIGS / "so101.toml")
+    other, pick = tmp_path / "so101.mcap", tmp_path / "pick.mcap"
+    Session(so101, RecordOptions(out=other, trials=2, seed=1, command="test")).run()
+    Session(so101, RecordOptions(out=pick, trials=1, seed=1, command="test", task="grasp")).run()
+    out = str(tmp_path / "m.safetensors")
+    err = one_line_exit_2(["train", str(pioneer), str(other), "--out", out], capsys)
+    assert f"{other}: recorded on another arm than {pioneer}" in err
+    err = one_line_exit_2(["train", str(other), str(pick), "--out", out], capsys)
+    assert "two tasks (center and grasp)" in err
+    assert not (tmp_path / "m.safetensors").exists()
+
+
 @pytest.mark.parametrize(("option", "value", "says"), [
     ("--workers", "abc", "--workers: expected auto or a count from 0 to 8, got 'abc'"),
     ("--workers", "9", "--workers: expected auto or a count from 0 to 8"),

@@ -296,6 +296,10 @@ def load_trials(paths: Sequence[Path | str],
     if len(tasks) > 1:
         raise BadInput("the recordings hold trials of two tasks (" + " and ".join(tasks) +
                        "): a model learns one; train on each task's recordings apart")
+    other = next((t for t in trials if t.arm != trials[0].arm), None)
+    if other is not None:  # every arm's joints are j1..j5: their angles would be mixed
+        raise BadInput(f"{other.source}: recorded on another arm than {trials[0].source} (their "
+                       "rigs' [arm.kinematics]): a model drives one; train on each arm's apart")
     return trials, sources
 
 
