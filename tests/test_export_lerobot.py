@@ -132,6 +132,15 @@ def test_an_existing_root_is_refused_and_nothing_is_written(recording, tmp_path,
     assert [p.name for p in root.iterdir()] == ["keep"]
 
 
+@pytest.mark.parametrize("repo_id", ["bad id/x", "a/b/c", "me/x--y", "me/..x", "me/", ""])
+def test_a_repo_id_the_hub_would_refuse_is_one_line_and_nothing_is_written(repo_id, recording,
+                                                                          tmp_path, capsys):
+    err = one_line_exit_2(["export", "lerobot", str(recording), "--root", str(tmp_path / "ds"),
+                           "--repo-id", repo_id], capsys)
+    assert err.startswith("hgtool: error: --repo-id: expected [NAMESPACE/]NAME")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_the_encoder_leaves_the_threads_scheduling_as_it_was(recording, tmp_path, capsys):
     """SVT-AV1, run as root, makes the thread that opened it SCHED_FIFO at priority 99;
     everything started from it after would inherit that (in the tests: a busy headless

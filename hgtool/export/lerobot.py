@@ -28,6 +28,7 @@ import bisect
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
@@ -50,6 +51,7 @@ from hgtool.rig_arm import KinematicsCfg
 from hgtool.rig_file import rig_in_metadata
 
 CODEBASE_VERSION = "v3.0"
+REPO_ID = re.compile(r"(\b[\w.-]+\b/)?\b[\w.-]{1,96}\b")  # huggingface_hub's validate_repo_id
 VIDEO_KEY = "observation.images.wrist"
 JOINTS = ("j1", "j2", "j3", "j4", "j5", "gripper")
 DEFAULT_TASK = "Centre the coloured object in the wrist camera's view."
@@ -226,6 +228,9 @@ def export(paths: Sequence[Path | str], root: Path, *, repo_id: str = "hgtool/de
         import pyarrow  # noqa: F401
     except ImportError:
         raise BadInput("export lerobot needs pip install 'hgtool[lerobot]' (pyarrow, av)") from None
+    if not REPO_ID.fullmatch(repo_id) or "--" in repo_id or ".." in repo_id:
+        raise BadInput(f"--repo-id: expected [NAMESPACE/]NAME (letters, digits, - _ .; as the "
+                       f"Hugging Face Hub takes it), got {repo_id!r}")
     if root.exists() or root.is_symlink():
         raise BadInput(f"{root}: already exists; choose another --root (nothing was overwritten)")
     if not root.parent.is_dir():
