@@ -55,6 +55,12 @@ def rig_limits(rig: Rig) -> JointLimits:
     return JointLimits(np.radians(lows), np.radians(highs))
 
 
+def rig_geometry(rig: Rig) -> tuple[Intrinsics, CameraMount, JointLimits]:
+    """The camera's intrinsics, its mount and the joints' limits, as the rig file gives
+    them: what placing the object and judging a place take."""
+    return rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
+
+
 def gripper_stroke_rad(rig: Rig) -> tuple[float, float]:
     """The gripper joint's (closed, open) angles (rad), from its step range."""
     g = servo_params(rig.arm)[5]

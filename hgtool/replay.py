@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from hgtool.errors import BadInput, RunFault
-from hgtool.geometry import rig_intrinsics, rig_limits, rig_mount
+from hgtool.geometry import rig_geometry
 from hgtool.guidance.mapping import make_mapping
 from hgtool.learn.dataset import TOPICS as DATASET_TOPICS
 from hgtool.learn.dataset import Trial, camera_geometry, load_trials, trials_in
@@ -159,7 +159,7 @@ def draw_new_places(rig: Rig, taken: Sequence[Sequence[float]], count: int,
     """``count`` places from where the object starts in view, none within 2 cm of a place
     in ``taken`` (x, y: the training places), or, where that leaves too few, none within
     :func:`new_place_gap_m`."""
-    intr, mount, limits = rig_intrinsics(rig), rig_mount(rig), rig_limits(rig)
+    intr, mount, limits = rig_geometry(rig)
     one = rig.model_copy(update={"trials": rig.trials.model_copy(
         update={"places": rig.trials.places[:1]})})
     fresh: list[PlaceCfg] = []
@@ -353,8 +353,7 @@ def dry_run(policy: Policy | None, rig: Rig, out: Path, *, recording: Path | Non
         raise BadInput("--open-loop replays a recorded trial: give --recording and --trial")
     elif place is not None:
         spots, lengths = [PlaceCfg(x_m=place[0], y_m=place[1])], None
-        warn_if_impossible(spots[0], "--place", rig, rig_intrinsics(rig), rig_mount(rig),
-                           rig_limits(rig))
+        warn_if_impossible(spots[0], "--place", rig, *rig_geometry(rig))
     else:
         spots = draw_new_places(rig, trained_places(policy), places or 20, seed)
         lengths = [round(PLACES_SECONDS * rig.camera.fps)] * len(spots)

@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import cast
 
-from hgtool.geometry import rig_intrinsics, rig_limits, rig_mount
+from hgtool.geometry import rig_geometry
 from hgtool.learn.policy import Policy
 from hgtool.policy_controller import JOINTS, PolicyController, ReplayPresenter, pick_gates
 from hgtool.replay import ReplayResult, ReplayTrial, max_step_rad
@@ -54,8 +54,7 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
                          command=shlex.join(["hgtool", *sys.argv[1:]]), task=task)
     spot = PlaceCfg(x_m=place[0], y_m=place[1]) if place else rig.trials.places[0]
     if place and sim and camera is None:  # the simulated camera's object lies there
-        warn_if_impossible(spot, "--place", rig, rig_intrinsics(rig), rig_mount(rig),
-                           rig_limits(rig))
+        warn_if_impossible(spot, "--place", rig, *rig_geometry(rig))
     deadman = rig.joystick.deadman_button or None
     hooks = Hooks(
         controller=lambda s: PolicyController(policy, s.limits, deadman=deadman,

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from hgtool.geometry import rig_intrinsics, rig_limits, rig_mount
+from hgtool.geometry import rig_geometry
 from hgtool.log.memory import MemoryLog
 from hgtool.rig import Rig
 from hgtool.session import Hooks, RecordOptions, RecordResult, Session
@@ -63,7 +63,7 @@ def run_people(rig: Rig, guidance: GuidanceMode, seeds: Sequence[int], *, trials
             done(k + 1)
         return results
     # said here, once, rather than in every session's process
-    warn_of_rig_places(rig, places, rig_intrinsics(rig), rig_mount(rig), rig_limits(rig))
+    warn_of_rig_places(rig, places, *rig_geometry(rig))
     with ProcessPoolExecutor(jobs, mp_context=_context()) as pool:
         futures = [pool.submit(_one, rig, o, recorded) for o in opts]
         results = []
