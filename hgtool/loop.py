@@ -1,9 +1,12 @@
 """One tick of the real-time loop: frame → detect → guidance → force → joystick → arm → log.
 
 Paced by the camera: a tick starts when a frame arrives. Everything after that is the
-tick's *work*, timed per stage with ``perf_counter`` (wall time, also in virtual-time
-runs, since it is the computer's cost); waiting for the frame is not work. Logging only
-queues Python objects: encoding happens on the writer thread (see ``log.writer``).
+tick's *work*, timed per stage: with hardware by ``perf_counter`` (wall time); in virtual
+time by the loop thread's CPU time (``thread_time``), since the writer then works beside
+the loop and the time it holds the core or the interpreter's lock is not the loop's
+work. Waiting for the frame is not work. Logging only hands the messages over: encoding
+happens on the writer's thread (``log.writer``) or, in virtual time, in its process
+(``log.writer_process``).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from hgtool.clock import Clock
 from hgtool.drivers.base import Arm, ArmState, Camera, Frame, Haptics, JoystickState
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
 from hgtool.guidance.grasp_mapping import GraspMapping
+from hgtool.guidance.law import GuidanceLaw
 from hgtool.guidance.mapping import JointMapping, PlanarMapping, make_mapping
 from hgtool.guidance.vision import Detector, Target, paper_marks
 from hgtool.log.schemas import (
@@ -117,7 +121,7 @@ class Loop:
     def __init__(self, rig: Rig, camera: Camera, haptics: Haptics, arm: Arm, clock: Clock,
                  log: RunLog, intrinsics: Intrinsics, mount: CameraMount, limits: JointLimits,
                  gripper_rad: float, truth: Callable[[], Callable[[], dict[str, Any]]] | None = None,
-                 *, detector: Detector | None = None, guidance: DividedForceGuidance | None = None,
+                 *, detector: Detector | None = None, guidance: GuidanceLaw | None = None,
                  controller: Controller | None = None,
                  publish: Callable[[Tick], None] | None = None,
                  disturb: Callable[[float], np.ndarray] | None = None) -> None:
@@ -125,8 +129,8 @@ class Loop:
         self.log, self.intrinsics, self.mount, self.truth = log, intrinsics, mount, truth
         self.detector = detector or Detector.for_rig(rig, intrinsics, depth_hint=self._depth)
         self._q: np.ndarray | None = None  # the arm's last reported joints
-        self.guidance = guidance or DividedForceGuidance(rig.guidance, intrinsics.center,
-                                                         rig.vision.center_area_px)
+        self.guidance: GuidanceLaw = guidance or DividedForceGuidance(
+            rig.guidance, intrinsics.center, rig.vision.center_area_px)
         self.controller: Controller = controller or Teleop(make_mapping(rig.mapping, mount, limits))
         self.gripper_rad = gripper_rad
         self.guided = True  # guidance force on in this trial
