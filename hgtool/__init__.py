@@ -28,6 +28,7 @@ _API = {
     "Target": "hgtool.guidance.vision",
     "DividedForceGuidance": "hgtool.guidance.divided_force",
     "GuidanceForce": "hgtool.guidance.divided_force",
+    "GuidanceLaw": "hgtool.guidance.law",
     "P2OSArm": "hgtool.drivers.p2os",
     "SSC32Arm": "hgtool.drivers.ssc32",
     "FeetechArm": "hgtool.drivers.feetech",
@@ -62,6 +63,7 @@ __all__ = [
     "EvdevHaptics",
     "FeetechArm",
     "GuidanceForce",
+    "GuidanceLaw",
     "HgtoolError",
     "JoystickFault",
     "McapLog",
@@ -99,6 +101,7 @@ if TYPE_CHECKING:
         RunFault,
     )
     from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
+    from hgtool.guidance.law import GuidanceLaw
     from hgtool.guidance.vision import Detector, Target
     from hgtool.learn.policy import Policy, load_policy
     from hgtool.log.reader import Recording, read_recording

@@ -21,6 +21,7 @@ from hgtool.cli_options import (
     FoxgloveHostOpt,
     FoxgloveOpt,
     FoxglovePortOpt,
+    GuidanceLawOpt,
     JsonOpt,
     TaskOpt,
     ViewHostOpt,
@@ -121,6 +122,7 @@ def record(
         "degrees (slow noise) while the person drives, so that the recording teaches a "
         "learned policy how to correct (default 0: none).")] = 0.0,
     task: TaskOpt = "center",
+    guidance_law: GuidanceLawOpt = None,
     view: ViewOpt = None,
     view_port: ViewPortOpt = 8090,
     view_host: ViewHostOpt = "127.0.0.1",
@@ -151,6 +153,7 @@ def record(
         joystick = "browser"
     # a simulated run's writer process imports (0.2–0.3 s) while this one does
     with started_ahead(sim and not realtime and not foxglove) as writer:
+        from hgtool.guidance.law import LawFile
         from hgtool.session import RecordOptions, Session
 
         rig = task_rig(config, task)
@@ -162,7 +165,8 @@ def record(
                              baud=baud, faults=tuple(fault or ()), view=view,
                              view_port=view_port, command_noise_deg=command_noise, task=task,
                              view_host=view_host, foxglove_host=foxglove_host,
-                             foxglove_port=foxglove_port if foxglove else None, say=ui.say)
+                             foxglove_port=foxglove_port if foxglove else None, say=ui.say,
+                             guidance_law=LawFile.parse(guidance_law) if guidance_law else None)
         with ui.status_line() as status:
             result = Session(rig, opts, status=status, writer=writer).run()
     ui.print_record_summary(result)

@@ -18,6 +18,7 @@ from hgtool.cli_options import (
     MAX_TRIALS,
     ConfigOpt,
     EpochsOpt,
+    GuidanceLawOpt,
     HiddenOpt,
     HistoryOpt,
     JsonOpt,
@@ -49,6 +50,7 @@ def bench_centering(
         "guidance changed one way at a time (zero gains, reversed, 90° off, no minimum force, "
         "one gain pair, the literal coefficient rule) and with the person's channels cut, side "
         "by side (variants.md).")] = False,
+    guidance_law: GuidanceLawOpt = None,
     config: ConfigOpt = None,
     hard_scene: HardSceneOpt = None,
     as_json: JsonOpt = False,
@@ -63,16 +65,22 @@ def bench_centering(
     from hgtool.bench.centering import run_study
     from hgtool.bench.stats import PAPER
     from hgtool.bench.variants import run_variants, variants_markdown
+    from hgtool.guidance.law import LawFile
     from hgtool.rig import load_rig
 
     if variants and operator != "sim":
         raise BadInput("--variants: the variants are run with simulated people (--operator sim)")
+    if variants and guidance_law:
+        raise BadInput("--variants change the divided force's settings; they do not apply to "
+                       "--guidance-law (run the study once with each law instead)")
+    law = LawFile.parse(guidance_law) if guidance_law else None
     rig = load_rig(config)
     hard_rig = load_rig(hard_scene) if hard_scene is not None else None  # before the work
     rows = []
     with ui.status_line() as status:
         study = run_study(rig, out, operator=operator, trials=trials, places=places,
-                          seed=seed, people=people, status=status, say=ui.say)
+                          seed=seed, people=people, status=status, say=ui.say,
+                          guidance_law=law)
         if variants:
             rows = run_variants(rig, study.table["unguided"]["mean_ms"], people=study.people,
                                 seed=seed, trials=trials, places=places,
@@ -83,7 +91,7 @@ def bench_centering(
         if hard_rig is not None:  # the same people, seeds and places in the hard scene
             hard = run_study(hard_rig, out / "hard-scene", operator=operator,
                              trials=trials, places=places, seed=seed, people=people,
-                             status=status, say=ui.say)
+                             status=status, say=ui.say, guidance_law=law)
     tables.print_table_one(study)
     if rows:
         tables.print_variants(rows, study.table["unguided"])

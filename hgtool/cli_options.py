@@ -37,6 +37,11 @@ TaskOpt = Annotated[str, typer.Option(
     "lift it 5 cm for 1 s (an arm whose last joint rolls the jaws: without --config, the "
     "simulated SO-101).")]
 FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535, help=_PORT_HELP)]
+GuidanceLawOpt = Annotated[str | None, typer.Option(
+    "--guidance-law", metavar="FILE.py:NAME", help="Guide with a law of your own instead of "
+    "the rig's divided force: NAME in that file, called with the rig, gives it (reset(rest), "
+    "step(target, joy, dt, enabled); see hgtool.guidance.law and "
+    "examples/spring_guidance.py).")]
 FoxgloveHostOpt = Annotated[str, typer.Option("--foxglove-host", help=_HOST_HELP)]
 
 # the nets' options: train's and bench learning's

@@ -12,8 +12,6 @@ import contextlib
 import json
 import logging
 import math
-import shlex
-import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -27,17 +25,19 @@ from hgtool.drivers.base import HasLimits, HasServoStep, Powered
 from hgtool.errors import BadInput, HgtoolError
 from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
 from hgtool.guidance.grasp_mapping import GraspMapping
+from hgtool.guidance.law import make_law, provenance
 from hgtool.joints import servo_params, ticks_to_deg
 from hgtool.log import files
 from hgtool.log.writer import McapLog, RunLog
 from hgtool.log.writer_process import ProcessLog
 from hgtool.log.writer_start import WriterDidNotStart, WriterProcess
 from hgtool.loop import Disturbance, Loop, Teleop, Tick, percentile
+from hgtool.record_options import RecordOptions
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.sim.faults import Faults, SimDisk
 from hgtool.sim.world import SimWorld
 from hgtool.trial_runner import StatusFn, TrialResult, TrialRunner
-from hgtool.trials import GuidanceMode, plan_trials, resolve_places
+from hgtool.trials import plan_trials, resolve_places
 
 if TYPE_CHECKING:  # imported when used: the view and the Foxglove stream are optional
     from hgtool.log.foxglove_live import FoxgloveLive
@@ -45,38 +45,6 @@ if TYPE_CHECKING:  # imported when used: the view and the Foxglove stream are op
     from hgtool.view import LiveView
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class RecordOptions:
-    out: Path
-    trials: int = 20
-    places: int | None = None
-    guidance: GuidanceMode = "on"
-    seed: int = 0
-    realtime: bool = False
-    command: str = field(default_factory=lambda: shlex.join(["hgtool", *sys.argv[1:]]))
-    sim: bool = True  # simulate every device not named below (False: the rig file's devices)
-    camera: str | None = None  # overrides the rig file: device index, /dev/videoN or a file
-    joystick: str | None = None  # overrides the rig file: auto, /dev/input/eventN or browser
-    arm_port: str | None = None  # a real arm driver on this port (with sim: a pty simulator)
-    arm_protocol: str | None = None  # p2os, ssc32 or feetech (default: the rig file's)
-    baud: int | None = None
-    faults: tuple[str, ...] = ()
-    say: Callable[[str], None] | None = None  # how the session talks to a person
-    stop_after_s: float | None = None  # end the session after this much wall time (benchmarks)
-    speed: float = 1.0  # scales the real arm's joint speeds (replay runs slower)
-    ramp_deg_s: float | None = None  # move to the start pose no faster than this
-    view: bool | None = None  # the live view in the browser (None: on with any real device)
-    command_noise_deg: float = 0.0  # disturb the arm's commands during trials (see Disturbance)
-    view_host: str = "127.0.0.1"
-    view_port: int = 8090  # 0: any free port
-    foxglove_port: int | None = None  # stream the topics live to the Foxglove app (0: any port)
-    foxglove_host: str = "127.0.0.1"
-    task: str = "center"  # or "grasp": centre, then descend, align, close and lift
-    # in virtual time, write the recording from a process of its own (off where sessions
-    # already run side by side on every core: hgtool.bench.people)
-    writer_process: bool = True
 
 
 @dataclass
@@ -131,6 +99,8 @@ def log_metadata(rig: Rig, opts: RecordOptions,
     the arm's finest step per joint (``joint_step_rad``, where the arm tells it)."""
     metadata = {"version": __version__, "config": rig.to_toml(), "command": opts.command,
                 "seed": str(opts.seed)}
+    if opts.guidance_law is not None:
+        metadata["guidance_law"] = provenance(opts.guidance_law)
     if arm_step is not None:
         metadata["joint_step_rad"] = json.dumps([float(s) for s in arm_step])
     return metadata
@@ -253,6 +223,7 @@ class Session:
                 writer.close()  # the recording's is closed by then; one never used ends here
 
     def _run(self, wall0: float, writer: WriterProcess | None) -> RecordResult:
+        guidance = make_law(self.opts.guidance_law, self.rig)  # before anything is opened
         t0 = self._t0 = self.clock.now()
         # the simulated world, only where some device is simulated
         self.world = SimWorld(self.rig, self.opts.seed, t0) \
@@ -308,6 +279,7 @@ class Session:
                     self.intrinsics, self.mount, self.limits, self.gripper_rad,
                     truth=self.world.truth if self.world and self.sources["camera"] == "sim"
                     else None,
+                    guidance=guidance,
                     controller=self.hooks.controller(self) if self.hooks.controller else
                     Teleop(self.grasp_mapping()) if grasping is not None else None,
                     publish=publish if view is not None else None,

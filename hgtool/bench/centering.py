@@ -33,6 +33,7 @@ from hgtool.bench.stats import (
     table_one,
 )
 from hgtool.errors import BadInput, RunFault
+from hgtool.guidance.law import LawMaker
 from hgtool.log import files
 from hgtool.log.reader import read_recording
 from hgtool.log.series import trial_series
@@ -78,10 +79,12 @@ class StudyResult:
 
 def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, places: int = 5,
               seed: int = 0, people: int = 5, say: Callable[[str], None] | None = None,
-              status: Callable[[Any], None] | None = None) -> StudyResult:
+              status: Callable[[Any], None] | None = None,
+              guidance_law: LawMaker | None = None) -> StudyResult:
     """``people``: simulated people per condition (seeds seed, seed+1, …), whose trials are
     pooled: one simulated person's 10-trial means vary by ~5%, the model's expected times do
-    not. A study with a real person has one."""
+    not. A study with a real person has one. ``guidance_law``: the guided condition's law,
+    if not the rig's divided force (:mod:`hgtool.guidance.law`)."""
     if operator not in ("sim", "human", "browser"):
         raise BadInput(f"--operator: expected sim, human or browser, got {operator!r}")
     people = people if operator == "sim" else 1
@@ -108,14 +111,15 @@ def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, p
                     status(f"{name}: {k} of {people} simulated people done")
 
             runs = run_people(rig, guidance, [seed + p for p in range(people)], trials=trials,  # type: ignore[arg-type]
-                              places=places, outs=paths, command=command, done=progress)
+                              places=places, outs=paths, command=command, done=progress,
+                              guidance_law=guidance_law)
         else:
             # a person: at the rig file's devices, or at the live view's page on the
             # simulated rig (browser)
             browser = operator == "browser"
             opts = RecordOptions(out=paths[0], trials=trials, places=places, guidance=guidance,  # type: ignore[arg-type]
                                  seed=seed, sim=browser, joystick="browser" if browser else None,
-                                 say=say, command=command)
+                                 say=say, command=command, guidance_law=guidance_law)
             runs = [Session(rig, opts, status=status).run()]
         results[name], timeouts[name], recordings[name] = [], 0, paths
         for result in runs:

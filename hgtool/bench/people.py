@@ -17,6 +17,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from hgtool.geometry import rig_geometry
+from hgtool.guidance.law import LawMaker
 from hgtool.log.memory import MemoryLog
 from hgtool.rig import Rig
 from hgtool.session import Hooks, RecordOptions, RecordResult, Session
@@ -45,16 +46,20 @@ def default_jobs(sessions: int) -> int:
 def run_people(rig: Rig, guidance: GuidanceMode, seeds: Sequence[int], *, trials: int = 20,
                places: int | None = None, outs: Sequence[Path] | None = None,
                command: str = "hgtool bench", jobs: int | None = None,
-               done: Callable[[int], None] = lambda k: None) -> list[RecordResult]:
+               done: Callable[[int], None] = lambda k: None,
+               guidance_law: LawMaker | None = None) -> list[RecordResult]:
     """One session per seed, ``trials`` each, recorded to ``outs`` (one path per seed), or,
-    without ``outs``, not recorded at all. ``done(k)`` after the k-th session ends."""
+    without ``outs``, not recorded at all. ``done(k)`` after the k-th session ends.
+    ``guidance_law``: another law than the rig's (it must pickle: a :class:`LawFile`, or a
+    class or function defined at a module's top level)."""
     jobs = default_jobs(len(seeds)) if jobs is None else jobs
     recorded = outs is not None
     paths = list(outs) if outs is not None else [Path(f"person-{k + 1}.mcap")  # names only
                                                    for k in range(len(seeds))]
     # side by side the sessions already keep the cores busy: no writer process each
     opts = [RecordOptions(out=path, trials=trials, places=places, guidance=guidance,
-                          seed=seed, command=command, writer_process=jobs <= 1)
+                          seed=seed, command=command, writer_process=jobs <= 1,
+                          guidance_law=guidance_law)
             for path, seed in zip(paths, seeds, strict=True)]
     if jobs <= 1:
         results = []

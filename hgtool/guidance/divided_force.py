@@ -121,10 +121,11 @@ class GuidanceForce:
     enabled: bool
     fx: float
     fy: float
-    category: str
-    k: tuple[float, float]  # the coefficient used on each axis (k_pc or k_nc)
-    waypoint: tuple[float, float]
-    sigma: float
+    category: str  # one of CATEGORIES: how far the object is (see category())
+    # the divided force's own; another law (hgtool.guidance.law) may leave them
+    k: tuple[float, float] = (0.0, 0.0)  # the coefficient used on each axis (k_pc or k_nc)
+    waypoint: tuple[float, float] = (0.0, 0.0)
+    sigma: float = 0.0
 
     @property
     def magnitude(self) -> float:
