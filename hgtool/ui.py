@@ -318,6 +318,8 @@ def print_inspection(found: Inspection) -> None:
         state = "complete" if j["complete"] else "CUT SHORT (hgtool recover rescues it)"
     err.print(f"{j['file']}: {state}, {j['duration_s']:.1f} s; hgtool {j['version']}, seed "
               f"{j['seed']}; dropped frames {j['dropped_frames']}", markup=False)
+    if j["guidance_law"]:
+        err.print(f"  guided by {j['guidance_law']}", markup=False)
     for damage in j["damage"]:
         err.print(f"  skipped: {damage}", markup=False)
     if j["malformed_messages"]:

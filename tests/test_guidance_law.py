@@ -74,6 +74,9 @@ def test_the_spring_example_records_and_runs_a_study(tmp_path, capsys):
     assert rec.metadata["hgtool"]["guidance_law"] == f"{SPRING}:SpringGuidance (sha256 {digest})"
     pushes = [abs(m.data["fx"]) for m in rec.topic("/guidance/force") if m.data["fx"]]
     assert pushes and max(pushes) <= Rig().guidance.max_force
+    code, out, err = run_cli(["inspect", str(tmp_path / "s.mcap"), "--json"], capsys)
+    assert json.loads(out)["guidance_law"].startswith(f"{SPRING}:SpringGuidance (sha256 ")
+    assert "guided by" in err
     # two simulated people side by side: the law crosses to their processes as its name
     code, out, err = run_cli(["bench", "centering", "--operator", "sim", "--people", "2",
                               "--trials", "2", "--places", "1", "--guidance-law", law,

@@ -61,6 +61,8 @@ class Inspection:
             "file": str(self.path), "complete": self.complete, "duration_s": round(d, 3),
             "version": meta.get("version"), "seed": meta.get("seed"),
             "command": meta.get("command"),
+            # another law than the rig's divided force, if one guided it (hgtool.guidance.law)
+            "guidance_law": meta.get("guidance_law"),
             "topics": {name: {"schema": t.schema, "messages": t.count,
                               "rate_hz": round(t.count / d, 2) if d > 0 else None}
                        for name, t in sorted(self.topics.items())},
