@@ -98,11 +98,13 @@ def print_record_summary(result: RecordResult) -> None:
             table.add_row("mean", "", "on" if guided else "off",
                           f"{len(times)}/{len(runs)}", mean, *extra, style="bold")
     err.print(table)
+    # a session that ended before its first tick has no work to take a median of
+    work = "" if math.isnan(result.work_ms_p50) else \
+        f"; per-tick work p50 {result.work_ms_p50:.3f} ms, p99 {result.work_ms_p99:.3f} ms"
     err.print(
         f"{result.frames} frames, {result.duration_s:.1f} s of rig time in {result.wall_s:.1f} s; "
         f"dropped frames {result.dropped_frames}, dropped log messages "
-        f"{result.dropped_messages}; per-tick work p50 {result.work_ms_p50:.3f} ms, "
-        f"p99 {result.work_ms_p99:.3f} ms")
+        f"{result.dropped_messages}{work}")
 
 
 class level_progress:
