@@ -18,7 +18,7 @@ from hgtool.cli_options import (
     MAX_TRIALS,
     ConfigOpt,
     EpochsOpt,
-    GuidanceLawOpt,
+    GuidanceLawsOpt,
     HiddenOpt,
     HistoryOpt,
     JsonOpt,
@@ -48,9 +48,9 @@ def bench_centering(
     variants: Annotated[bool, typer.Option(
         "--variants", help="Simulated people only: also run the guided condition with the "
         "guidance changed one way at a time (zero gains, reversed, 90° off, no minimum force, "
-        "one gain pair, the literal coefficient rule) and with the person's channels cut, side "
-        "by side (variants.md).")] = False,
-    guidance_law: GuidanceLawOpt = None,
+        "one gain pair, the literal coefficient rule), with each --guidance-law, and with the "
+        "person's channels cut, side by side (variants.md).")] = False,
+    guidance_law: GuidanceLawsOpt = None,
     config: ConfigOpt = None,
     hard_scene: HardSceneOpt = None,
     as_json: JsonOpt = False,
@@ -70,10 +70,11 @@ def bench_centering(
 
     if variants and operator != "sim":
         raise BadInput("--variants: the variants are run with simulated people (--operator sim)")
-    if variants and guidance_law:
-        raise BadInput("--variants change the divided force's settings; they do not apply to "
-                       "--guidance-law (run the study once with each law instead)")
-    law = LawFile.parse(guidance_law) if guidance_law else None
+    laws = [LawFile.parse(spec) for spec in guidance_law or ()]
+    if len(laws) > 1 and not variants:
+        raise BadInput("--guidance-law: the study's guided condition takes one law; with "
+                       "--variants, each is a row beside the divided force's variants")
+    law = laws[0] if laws and not variants else None  # with --variants: rows, not the study
     rig = load_rig(config)
     hard_rig = load_rig(hard_scene) if hard_scene is not None else None  # before the work
     rows = []
@@ -84,7 +85,8 @@ def bench_centering(
         if variants:
             rows = run_variants(rig, study.table["unguided"]["mean_ms"], people=study.people,
                                 seed=seed, trials=trials, places=places,
-                                command=shlex.join(["hgtool", *sys.argv[1:]]), status=status)
+                                command=shlex.join(["hgtool", *sys.argv[1:]]), status=status,
+                                laws=laws)
             files.write_new(out / "variants.md",
                             variants_markdown(rows, study.table["unguided"], PAPER))
         hard = None

@@ -37,11 +37,14 @@ TaskOpt = Annotated[str, typer.Option(
     "lift it 5 cm for 1 s (an arm whose last joint rolls the jaws: without --config, the "
     "simulated SO-101).")]
 FoxglovePortOpt = Annotated[int, typer.Option("--foxglove-port", min=0, max=65535, help=_PORT_HELP)]
+_LAW_HELP = ("Guide with a law of your own instead of the rig's divided force: NAME in that "
+             "file, called with the rig, gives it (reset(rest), step(target, joy, dt, enabled); "
+             "see hgtool.guidance.law and examples/spring_guidance.py).")
 GuidanceLawOpt = Annotated[str | None, typer.Option(
-    "--guidance-law", metavar="FILE.py:NAME", help="Guide with a law of your own instead of "
-    "the rig's divided force: NAME in that file, called with the rig, gives it (reset(rest), "
-    "step(target, joy, dt, enabled); see hgtool.guidance.law and "
-    "examples/spring_guidance.py).")]
+    "--guidance-law", metavar="FILE.py:NAME", help=_LAW_HELP)]
+GuidanceLawsOpt = Annotated[list[str] | None, typer.Option(
+    "--guidance-law", metavar="FILE.py:NAME", help=f"{_LAW_HELP} With --variants, repeatable: "
+    "each law is a row beside the divided force's variants.")]
 FoxgloveHostOpt = Annotated[str, typer.Option("--foxglove-host", help=_HOST_HELP)]
 
 # the nets' options: train's and bench learning's

@@ -119,10 +119,23 @@ def test_a_broken_law_is_one_line_before_anything_runs(tmp_path, capsys, source,
     assert says in line and not out.exists()
 
 
-def test_variants_do_not_apply_to_a_law(tmp_path, capsys):
-    line = one_line_exit_2(["bench", "centering", "--variants", "--guidance-law",
-                            f"{SPRING}:SpringGuidance", "--out", str(tmp_path / "v")], capsys)
-    assert "--variants" in line and not (tmp_path / "v").exists()
+def test_with_variants_each_law_is_a_row_and_without_the_study_takes_one(tmp_path, capsys):
+    from hgtool.bench.variants import run_variants, variants
+
+    spring = LawFile.parse(f"{SPRING}:SpringGuidance")
+    rig = Rig()
+    chosen = [v for v in variants(rig, [spring, Silent]) if v.law is not None]
+    assert [v.name for v in chosen] == ["law spring_guidance.py:SpringGuidance",
+                                        f"law {Silent.__module__}.Silent"]
+    unguided = times(tmp_path, "off", guidance="off")
+    rows = run_variants(rig, sum(unguided) / len(unguided), people=1, seed=3, trials=4,
+                        places=None, command="test", chosen=chosen)
+    assert rows[0].mean_ms < rows[1].mean_ms  # the spring helps; silence is no force at all
+    assert rows[1].mean_ms == pytest.approx(sum(unguided) / len(unguided))
+    line = one_line_exit_2(["bench", "centering", "--guidance-law", f"{SPRING}:SpringGuidance",
+                            "--guidance-law", f"{SPRING}:SpringGuidance",
+                            "--out", str(tmp_path / "v")], capsys)
+    assert "takes one law" in line and not (tmp_path / "v").exists()
 
 
 @pytest.mark.parametrize(("step", "says"), [

@@ -5,7 +5,8 @@ What the study is for is telling a good guidance design from a bad one before pe
 run. Each variant is the rig's guidance with one thing changed; the simulated people are
 the same (the same seeds), so the rows differ only by what the force says. A force that
 says nothing (zero gains) must take as long as no force at all, and one that points the
-wrong way must take longer. Below them, ablations of the simulated person itself: the
+wrong way must take longer. Laws of one's own (``--guidance-law``, :mod:`hgtool.guidance.law`)
+are rows of the same table. Below them, ablations of the simulated person itself: the
 channels through which the force reaches them (it pushes the hand, and it is believed).
 """
 
@@ -14,11 +15,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from hgtool.bench.people import run_people
 from hgtool.bench.stats import faster_pct, mean_or_nan
 from hgtool.errors import RunFault
+from hgtool.guidance.law import LawMaker, describe
 from hgtool.rig import GainPair, Rig
 
 
@@ -28,6 +31,7 @@ class Variant:
     what: str  # the one thing changed, in a few words
     rig: Rig
     person: bool = False  # an ablation of the simulated person, not of the guidance
+    law: LawMaker | None = None  # another law than the rig's divided force
 
 
 def _guidance(rig: Rig, **update: Any) -> Rig:
@@ -38,7 +42,9 @@ def _person(rig: Rig, **update: Any) -> Rig:
     return rig.model_copy(update={"operator": rig.operator.model_copy(update=update)})
 
 
-def variants(rig: Rig) -> list[Variant]:
+def variants(rig: Rig, laws: Sequence[LawMaker] = ()) -> list[Variant]:
+    """The rig's guidance changed one way at a time, then each of ``laws``, then the
+    person's ablations."""
     g = rig.guidance
     zero = GainPair(k_pc=0.0, k_nc=0.0)
     return [
@@ -56,6 +62,8 @@ def variants(rig: Rig) -> list[Variant]:
             rig, far=g.near, too_close=g.near)),
         Variant("literal coefficient rule", "x_joy >= x_offset on the signed axes",
                 _guidance(rig, coefficient_rule="literal")),
+        *(Variant(f"law {Path(describe(law)).name}", f"--guidance-law {describe(law)}", rig,
+                  law=law) for law in laws),
         Variant("it moves no hand", "person: force_gain = 0: it is felt, and pushes nothing",
                 _person(rig, force_gain=0.0), person=True),
         Variant("not believed at first", "person: force_trust = 0: a newcomer ignores it",
@@ -89,14 +97,16 @@ class VariantRow:
 
 def run_variants(rig: Rig, unguided_mean_ms: float, *, people: int, seed: int, trials: int,
                  places: int, command: str, chosen: Sequence[Variant] | None = None,
-                 status: Callable[[str], None] | None = None) -> list[VariantRow]:
-    """The guided condition once per variant, with the study's simulated people."""
+                 status: Callable[[str], None] | None = None,
+                 laws: Sequence[LawMaker] = ()) -> list[VariantRow]:
+    """The guided condition once per variant (:func:`variants`, with ``laws``), with the
+    study's simulated people."""
     rows = []
-    for v in chosen if chosen is not None else variants(rig):
+    for v in chosen if chosen is not None else variants(rig, laws):
         if status is not None:
             status(f"variant: {v.name}")
         runs = run_people(v.rig, "on", [seed + p for p in range(people)], trials=trials,
-                          places=places, command=command)
+                          places=places, command=command, guidance_law=v.law)
         times: list[list[float]] = []
         timeouts = 0
         for result in runs:
