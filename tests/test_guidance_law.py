@@ -5,6 +5,7 @@ import hashlib
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import one_line_exit_2, run_cli
 
@@ -52,6 +53,19 @@ def test_the_rigs_own_law_given_as_a_law_changes_nothing_and_silence_is_unguided
     unguided = times(tmp_path, "off", guidance="off")
     assert unguided != divided  # the force helps this simulated person
     assert times(tmp_path, "silent", guidance_law=Silent) == unguided
+
+
+class Numpy(Silent):
+    """A law whose forces are numpy scalars, as maths in numpy gives them."""
+
+    def step(self, target, joy, dt, enabled=True) -> GuidanceForce:
+        return GuidanceForce(enabled, np.float32(0.25), np.int64(0), "far")
+
+
+def test_a_numpy_number_is_a_number(tmp_path):
+    times(tmp_path, "numpy", guidance_law=Numpy)
+    forces = [m.data for m in read_recording(tmp_path / "numpy.mcap").topic("/guidance/force")]
+    assert any(f["fx"] == 0.25 and f["fy"] == 0.0 for f in forces)
 
 
 def test_off_means_off_whatever_the_law_says(tmp_path):
@@ -142,6 +156,7 @@ def test_with_variants_each_law_is_a_row_and_without_the_study_takes_one(tmp_pat
     ("return GuidanceForce(enabled, 2.0, 0.0, 'far')", "a force of (2.0, 0.0)"),
     ("return GuidanceForce(enabled, float('nan'), 0.0, 'far')", "a force of (nan, 0.0)"),
     ("return GuidanceForce(enabled, 0.1, 0.0, 'close')", "category 'close'"),
+    ("return GuidanceForce(enabled, 'left', 0.0, 'far')", "a force of ('left', 0.0)"),
     ("return (0.1, 0.0)", "gave a tuple, not a GuidanceForce"),
     ("return {}[target]", "step failed: KeyError"),
 ])

@@ -174,15 +174,18 @@ class CheckedLaw:
         if not isinstance(force, GuidanceForce):
             raise RunFault(f"guidance law {self.name}: step gave a {type(force).__name__}, "
                            "not a GuidanceForce")
-        fx, fy = force.fx, force.fy
-        if not (isinstance(fx, (int, float)) and isinstance(fy, (int, float))
-                and math.isfinite(fx) and math.isfinite(fy)
-                and abs(fx) <= 1.0 and abs(fy) <= 1.0):
-            raise RunFault(f"guidance law {self.name}: a force of ({fx!r}, {fy!r}); each "
-                           "axis must be a number within -1..1")
+        try:  # a numpy scalar is a number too; the log and the device take plain floats
+            fx, fy = float(force.fx), float(force.fy)
+        except (TypeError, ValueError):
+            fx = fy = math.nan
+        if not (math.isfinite(fx) and math.isfinite(fy) and abs(fx) <= 1.0 and abs(fy) <= 1.0):
+            raise RunFault(f"guidance law {self.name}: a force of ({force.fx!r}, {force.fy!r}); "
+                           "each axis must be a number within -1..1")
         if force.category not in CATEGORIES:
             raise RunFault(f"guidance law {self.name}: category {force.category!r}; expected "
                            f"one of {', '.join(CATEGORIES)}")
         if not enabled and (fx or fy):  # off means off, whatever the law says
             return replace(force, enabled=False, fx=0.0, fy=0.0)
+        if type(force.fx) is not float or type(force.fy) is not float:
+            return replace(force, fx=fx, fy=fy)
         return force
