@@ -102,6 +102,17 @@ def test_the_spring_example_records_and_runs_a_study(tmp_path, capsys):
     assert meta["guidance_law"].startswith(f"{SPRING}:SpringGuidance")
 
 
+def test_the_recording_names_the_code_that_ran_not_the_file_as_it_is_later(tmp_path):
+    path = tmp_path / "spring.py"
+    source = SPRING.read_bytes()
+    path.write_bytes(source)
+    law = LawFile.parse(f"{path}:SpringGuidance")  # loaded here, once a process
+    path.write_text("# rewritten after the law was loaded\n")
+    hgtool.record(None, tmp_path / "s.mcap", trials=1, view=False, guidance_law=law)
+    meta = read_recording(tmp_path / "s.mcap").metadata["hgtool"]
+    assert meta["guidance_law"].endswith(f"(sha256 {hashlib.sha256(source).hexdigest()})")
+
+
 def test_a_script_passes_a_law_to_the_api(tmp_path):
     result = hgtool.record(None, tmp_path / "api.mcap", trials=2, seed=1, view=False,
                            guidance_law=LawFile.parse(f"{SPRING}:SpringGuidance"))
@@ -119,6 +130,7 @@ def write(tmp_path: Path, text: str) -> str:
     (None, "missing.py:Law", "no such file"),
     ("def broken(:\n", "Law", "cannot be loaded: SyntaxError"),
     ("raise RuntimeError('no')\n", "Law", "cannot be loaded: RuntimeError: no (law.py:1)"),
+    ("import sys\nsys.exit(3)\n", "Law", "cannot be loaded: SystemExit: 3 (law.py:2)"),
     ("x = 1\n", "Law", "has no Law"),
     ("Law = 3\n", "Law", "Law is not a class or function"),
     ("def Law(rig):\n    return 1 / 0\n", "Law", "making it for the rig failed: ZeroDivisionError"),

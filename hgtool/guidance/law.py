@@ -20,13 +20,13 @@ the recording complete).
 from __future__ import annotations
 
 import hashlib
-import importlib.util
 import math
 import sys
 import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from types import ModuleType
 from typing import Protocol
 
 from hgtool.errors import BadInput, RunFault
@@ -61,13 +61,14 @@ def describe(maker: LawMaker) -> str:
 
 def provenance(maker: LawMaker) -> str:
     """What a recording says of the law it was made with: its name, and a file's digest
-    (the code itself, should the file change later)."""
+    (of the code that ran, should the file change later)."""
     if isinstance(maker, LawFile):
-        return f"{describe(maker)} (sha256 {hashlib.sha256(maker.path.read_bytes()).hexdigest()})"
+        return f"{describe(maker)} (sha256 {maker.loaded()[1]})"
     return describe(maker)
 
 
-_LOADED: dict[Path, object] = {}  # a file's module, loaded once a process
+# a file's module and the SHA-256 of the source it ran, loaded once a process
+_LOADED: dict[Path, tuple[ModuleType, str]] = {}
 
 
 @dataclass(frozen=True)
@@ -89,14 +90,16 @@ class LawFile:
         law.maker()
         return law
 
+    def loaded(self) -> tuple[ModuleType, str]:
+        """The file's module and its source's digest (loaded at the first call)."""
+        if self.path not in _LOADED:
+            if not self.path.is_file():
+                raise BadInput(f"{self.path}: no such file (--guidance-law)")
+            _LOADED[self.path] = _load(self.path)
+        return _LOADED[self.path]
+
     def maker(self) -> LawMaker:
-        if not self.path.is_file():
-            raise BadInput(f"{self.path}: no such file (--guidance-law)")
-        module = _LOADED.get(self.path)
-        if module is None:
-            module = _load(self.path)
-            _LOADED[self.path] = module
-        maker = getattr(module, self.name, None)
+        maker = getattr(self.loaded()[0], self.name, None)
         if maker is None:
             raise BadInput(f"{self.path}: has no {self.name} (--guidance-law)")
         if not callable(maker):
@@ -108,19 +111,18 @@ class LawFile:
         return self.maker()(rig)
 
 
-def _load(path: Path) -> object:
+def _load(path: Path) -> tuple[ModuleType, str]:
+    source = path.read_bytes()
     name = f"hgtool_law_{hashlib.sha256(str(path).encode()).hexdigest()[:12]}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    if spec is None or spec.loader is None:
-        raise BadInput(f"{path}: not a Python file (--guidance-law)")
-    module = importlib.util.module_from_spec(spec)
+    module = ModuleType(name)
+    module.__file__ = str(path)
     sys.modules[name] = module  # dataclasses and pickling look their module up there
     try:
-        spec.loader.exec_module(module)
-    except Exception as exc:
+        exec(compile(source, str(path), "exec"), module.__dict__)
+    except (Exception, SystemExit) as exc:  # a file that calls exit() is one that fails
         del sys.modules[name]
         raise BadInput(f"{path}: cannot be loaded: {_where(exc)}") from None
-    return module
+    return module, hashlib.sha256(source).hexdigest()
 
 
 def _where(exc: BaseException) -> str:
