@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 
 from hgtool import GuidanceForce, Rig, Target
-from hgtool.geometry import rig_intrinsics
 from hgtool.guidance.divided_force import CamToJoy, category
 
 GAIN_PER_PX = 0.005  # 100 px from the centre: half the stick's force
@@ -39,7 +38,6 @@ class SpringGuidance:
         self.cfg, self.center_area_px = g, rig.vision.center_area_px
         self.to_stick = CamToJoy(1.0, (g.axis_signs[0], g.axis_signs[1]),
                                  math.radians(g.rotation_deg))
-        self.center = rig_intrinsics(rig).center
 
     def reset(self, rest: tuple[float, float] = (0.0, 0.0)) -> None:
         pass  # nothing carries over from one trial to the next
