@@ -116,8 +116,11 @@ from multiprocessing import resource_tracker
 log.drain()  # answered: the writer has mapped the ring and read from it
 assert log._frames.placed == 10
 def parent(pid):
-    with open(f"/proc/{pid}/stat") as f:
-        return int(f.read().rsplit(")", 1)[1].split()[1])
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return int(f.read().rsplit(")", 1)[1].split()[1])
+    except (FileNotFoundError, ProcessLookupError):  # it ended since the listing
+        return None
 children = [p for p in os.listdir("/proc") if p.isdigit() and parent(p) == log._proc.pid]
 log.close()
 assert children == [], children
