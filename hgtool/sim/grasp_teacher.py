@@ -35,7 +35,7 @@ import numpy as np
 
 from hgtool.arm_model import camera_poses, planar_pose
 from hgtool.drivers.base import deadzone
-from hgtool.geometry import gripper_stroke_rad, home_rad, rig_intrinsics, rig_limits, rig_mount
+from hgtool.geometry import gripper_stroke_rad, home_rad, rig_geometry
 from hgtool.guidance.grasp_mapping import GraspMapping, grasp_point_px, jaw_axis_yaws, twist_sign
 from hgtool.learn.dataset import Trial
 from hgtool.learn.evaluation import TrialError
@@ -54,8 +54,7 @@ class GraspTeacher:
 
     def __init__(self, rig: Rig) -> None:
         self.rig, g = rig, rig.grasp
-        self.mount, self.intrinsics = rig_mount(rig), rig_intrinsics(rig)
-        self.limits = rig_limits(rig)
+        self.intrinsics, self.mount, self.limits = rig_geometry(rig)
         self.table_z = rig.sim.table_z_m
         # the person's stick's arithmetic: its planar moves, its floor, the jaws' stroke
         self.mapping = GraspMapping(rig.mapping, g, self.mount, self.limits,

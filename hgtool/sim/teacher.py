@@ -67,7 +67,7 @@ class PersonTeacher:
         op = rig.operator
         self.push = op.force_gain / op.hand_stiffness  # stick per unit of force, hand at rest
         # the camera's height the mapping keeps (every trial starts at home)
-        home = planar_pose(home_rad(rig), rig_mount(rig))
+        home = planar_pose(home_rad(rig), self.mount)
         self.height = home.height
         self.height_scale = home.reach  # a yaw of one radian moves the camera this far
         self.object_z = rig.sim.table_z_m + OBJECT_THICKNESS_M  # the object's top (base frame)
