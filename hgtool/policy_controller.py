@@ -5,11 +5,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hgtool.arm_model import ArmKinematics, JointLimits, fingertip_height
+from hgtool.arm_model import (
+    ArmKinematics,
+    CameraMount,
+    JointLimits,
+    fingertip_height,
+    planar_ik,
+    planar_pose,
+)
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
 from hgtool.guidance.vision import Target
@@ -51,6 +59,13 @@ class PolicyController:
       the table, nor push a block along it).
     - ``reported``: the arm's last report (j1..j5 and the gripper, rad; the loop's, so no
       extra read of the arm), for a model that feels the jaws: it is fed the gripper's.
+    - ``plane``: (the camera's mount, the mapping's reach range, m): each pose is put back
+      on the plane the person's teleoperation mapping keeps, the camera looking straight
+      down from where the model put it, its reach within that range (the rig's ``[replay]
+      keep_camera_down``), and the model's history holds the pose sent, as the
+      demonstrations' held the commands. The nets' levels each see one joint's history,
+      not the others': where the arm is nearly straight (at the reach's end) their small
+      errors tilt the camera until the object leaves the view.
     """
 
     def __init__(self, policy: Policy, limits: JointLimits, *, deadman: str | None = None,
@@ -60,7 +75,8 @@ class PolicyController:
                  obj: Sequence[np.ndarray] | None = None, strict: bool = True,
                  gripper_rad: tuple[float, float] | None = None,
                  floor: tuple[ArmKinematics, float] | None = None,
-                 reported: Callable[[], Sequence[float] | None] | None = None) -> None:
+                 reported: Callable[[], Sequence[float] | None] | None = None,
+                 plane: tuple[CameraMount, tuple[float, float]] | None = None) -> None:
         jaws = policy.task == "grasp"
         if policy.joints != len(JOINTS) + jaws:
             raise BadInput(f"the model drives {policy.joints} joints "
@@ -76,6 +92,7 @@ class PolicyController:
         else:
             self.gripper_open = None
         self.policy, self.limits, self.max_step, self.floor = policy, limits, max_step_rad, floor
+        self.plane = plane if not jaws else None  # a pick's wrist turns: its poses are its own
         self.outbox: list[tuple[str, int, Any]] = []  # the loop logs these with the tick
         self.deadman, self.measured, self.lost_s, self.fps = deadman, measured, lost_s, fps
         self.margin, self.recorded, self.strict = margin_rad, obj, strict
@@ -148,8 +165,24 @@ class PolicyController:
             raise RunFault(f"model: {self.policy.joint_names[j]} would move "
                            f"{math.degrees(abs(nxt[j] - self.last_q[j])):.1f}° in one step at step "
                            f"{self.steps} (at most {math.degrees(self.max_step):.1f}°)")
-        self.last_q = self.above_floor(self.limits.clamp(nxt))
+        self.last_q = self.on_plane(self.above_floor(self.limits.clamp(nxt)))
         return self.last_q
+
+    def on_plane(self, q: np.ndarray) -> np.ndarray:
+        """``q`` put back on the mapping's plane (``plane``; the camera where ``q`` puts
+        it, looking straight down, its reach clipped to the range), with the model's history
+        told; ``q`` itself without a plane, or where no pose on it reaches there."""
+        if self.plane is None:
+            return q
+        mount, (near, far) = self.plane
+        pose = planar_pose(q, mount)
+        there = planar_ik(replace(pose, reach=min(max(pose.reach, near), far)), mount)
+        if there is None:
+            return q
+        out = self.limits.clamp(there)
+        for history, angle in zip(self.state, out, strict=True):
+            history[0] = float(angle)
+        return out
 
     def gripper_reported(self) -> float | None:
         """The gripper's position as the arm last reported it (None: unknown)."""
@@ -179,6 +212,14 @@ class PolicyController:
         out = self.last_q + lo * (q - self.last_q)
         out[5:] = q[5:]  # the jaws do as they were told
         return out
+
+
+def plane_gate(session: Session, rig: Rig) -> dict[str, Any]:
+    """A centring model's gate of the mapping's plane (``plane``), if the rig keeps the
+    camera down (``[replay] keep_camera_down``) and its mapping is the planar one."""
+    if not rig.replay.keep_camera_down or rig.mapping.mode != "planar":
+        return {}
+    return {"plane": (session.mount, (rig.mapping.reach_min_m, rig.mapping.reach_max_m))}
 
 
 def pick_gates(session: Session, rig: Rig) -> dict[str, Any]:

@@ -33,7 +33,7 @@ from hgtool.learn.policy import Policy
 from hgtool.log.memory import MemoryLog
 from hgtool.log.reader import Recording, read_recording
 from hgtool.log.series import trial_truth
-from hgtool.policy_controller import PolicyController, ReplayPresenter
+from hgtool.policy_controller import PolicyController, ReplayPresenter, plane_gate
 from hgtool.replay_peers import Peers
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import Hooks, RecordOptions, RecordResult, Session
@@ -190,7 +190,8 @@ def policy_controller(policy: Policy, rig: Rig,
                       obj: Sequence[np.ndarray] | None = None) -> ControllerFactory:
     """The model as a dry run's controller: a bad output fails its trial, not the run."""
     return lambda s: PolicyController(policy, s.limits, obj=obj, fps=rig.camera.fps,
-                                      max_step_rad=max_step_rad(rig), strict=False)
+                                      max_step_rad=max_step_rad(rig), strict=False,
+                                      **plane_gate(s, rig))
 
 
 def max_step_rad(rig: Rig) -> float:

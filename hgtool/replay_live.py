@@ -12,7 +12,13 @@ from typing import cast
 
 from hgtool.geometry import rig_geometry
 from hgtool.learn.policy import Policy
-from hgtool.policy_controller import JOINTS, PolicyController, ReplayPresenter, pick_gates
+from hgtool.policy_controller import (
+    JOINTS,
+    PolicyController,
+    ReplayPresenter,
+    pick_gates,
+    plane_gate,
+)
 from hgtool.replay import ReplayResult, ReplayTrial, max_step_rad
 from hgtool.rig import PlaceCfg, Rig
 from hgtool.session import Hooks, NotConfirmed, RecordOptions, Session
@@ -61,7 +67,8 @@ def live(policy: Policy, rig: Rig, out: Path, *, model: str = "model", speed: fl
                                               measured=lambda: s.arm.state().positions,
                                               lost_s=0.5, fps=rig.camera.fps,
                                               max_step_rad=max_step_rad(rig),
-                                              **(pick_gates(s, rig) if grasp else {})),
+                                              **(pick_gates(s, rig) if grasp
+                                                 else plane_gate(s, rig))),
         presenter=lambda s: ReplayPresenter(
             s.world if s.sources["camera"] == "sim" else None, say, deadman,
             s.world.operator if s.world and s.sources["joystick"] == "sim" else None),

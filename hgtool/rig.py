@@ -208,6 +208,10 @@ class ReplayCfg(Section):
     the fastest joint a person's full stick commands through the mapping (46°/s on the
     simulated rig's elbow), so that a sane model never meets it and a broken one cannot
     swing the arm."""
+    keep_camera_down: bool = True
+    """A centring model's poses are put back on the planar mapping's plane: the camera
+    looking straight down, its reach within ``[mapping] reach_min_m..reach_max_m``, as
+    the person's stick keeps it (see PolicyController's ``plane``)."""
 
 
 class Rig(Section):

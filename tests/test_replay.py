@@ -10,10 +10,11 @@ import pytest
 from test_learn import linear_net
 from test_p2os import fast_rig
 
+from hgtool.arm_model import PlanarPose, planar_ik, planar_pose
 from hgtool.drivers import p2os_protocol as p2
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import RunFault
-from hgtool.geometry import home_rad, rig_limits
+from hgtool.geometry import home_rad, rig_limits, rig_mount
 from hgtool.guidance.vision import NOT_FOUND, Target
 from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import load_trials
@@ -102,6 +103,42 @@ class TestController:
         c.reset(HOME)
         assert c.step(SEEN, JoystickState(), 1 / 30, 0)[0] == pytest.approx(self.limits.high[0])
         assert c.bad_outputs == 1
+
+    def test_the_plane_gate_keeps_the_camera_down_and_the_reach_in_range(self):
+        mount = rig_mount(Rig())
+        near, far = Rig().mapping.reach_min_m, Rig().mapping.reach_max_m
+        height = planar_pose(HOME, mount).height
+        at_far = planar_ik(PlanarPose(0.0, far, height), mount)
+        # a wrist that tilts the camera; a shoulder that pushes it out at the reach's end
+        for joint, bias, start in ((4, 3.0, HOME), (1, 1.0, at_far)):
+            free = PolicyController(stepping(bias, joint), self.limits)
+            gated = PolicyController(stepping(bias, joint), self.limits,
+                                     plane=(mount, (near, far)))
+            free.reset(start)
+            gated.reset(start)
+            for _ in range(5):
+                q_free = free.step(SEEN, JoystickState(), 1 / 30, 0)
+                q = gated.step(SEEN, JoystickState(), 1 / 30, 0)
+                assert math.degrees(q[1] + q[2] + q[4]) == pytest.approx(-90.0, abs=1e-6)
+                assert near - 1e-9 <= planar_pose(q, mount).reach <= far + 1e-9
+                assert [h[0] for h in gated.state] == pytest.approx(list(q))  # it knows
+            assert math.degrees(q_free[1] + q_free[2] + q_free[4]) > -88.0 or \
+                planar_pose(q_free, mount).reach > far + 0.005  # ungated, it would have strayed
+        gated = PolicyController(stepping(0.0), self.limits, plane=(mount, (near, far)))
+        on = planar_ik(PlanarPose(0.1, 0.33, height), mount)
+        gated.reset(on)
+        assert np.allclose(gated.step(SEEN, JoystickState(), 1 / 30, 0), on)  # on it: kept
+
+    def test_dry_runs_keep_the_camera_down_unless_the_rig_says_not(self):
+        from hgtool.replay import policy_controller
+
+        class Seat:
+            limits, mount = self.limits, rig_mount(Rig())
+
+        on = policy_controller(stepping(1.0), Rig())(Seat())
+        off = policy_controller(stepping(1.0), Rig.model_validate(
+            {"replay": {"keep_camera_down": False}}))(Seat())
+        assert on.plane is not None and off.plane is None
 
     def test_deadman_release_holds_where_the_arm_is(self):
         where = [list(HOME + 0.01)]
