@@ -78,6 +78,21 @@ def test_nearby_copies_stay_on_the_mapping_plane_and_see_the_object_from_there()
     assert copy.target is not None and copy.pushing is not None
 
 
+def test_a_guided_demonstrations_copies_carry_the_push_of_the_force_it_felt():
+    t = PersonTeacher(RIG)
+    felt = [(0.5, -0.3), (0.4, -0.2), (0.3, -0.1), (0.2, 0.0)]
+    plain = replace(trial([(60.0, 0.0)] * 4), object_place=(0.33, -0.04, 0.0))
+    guided = replace(plain, guided=True, force=np.array(felt))
+    (a,) = t.nearby([plain], 1, math.radians(2.0), np.random.default_rng(0))
+    (b,) = t.nearby([guided], 1, math.radians(2.0), np.random.default_rng(0))
+    assert np.array_equal(a.theta, b.theta) and np.array_equal(a.obj, b.obj)  # the same copy
+    assert a.pushing is not None and a.pushing.all()  # the object is off centre: a push
+    # labelled as the person would label a guided trial along that path with that force
+    along = t.label(replace(b, guided=True, force=np.array(felt), target=None, pushing=None))
+    assert np.array_equal(b.target, along.target)
+    assert not np.allclose(a.target, b.target)  # which the decision alone is not
+
+
 def test_trials_labelled_and_copied_in_one_batch_are_as_one_at_a_time_to_the_bit():
     t = PersonTeacher(RIG)
     rng = np.random.default_rng(4)

@@ -137,12 +137,7 @@ class PersonTeacher:
         steps = [t.steps for t in trials]
         theta = np.vstack([t.theta[:n] for t, n in zip(trials, steps, strict=True)])
         intents = self._intents(np.vstack([t.obj[:n] for t, n in zip(trials, steps, strict=True)]))
-        felt = [t.force[:n] if t.guided and t.force is not None else None
-                for t, n in zip(trials, steps, strict=True)]
-        forces = np.vstack([np.zeros((n, 2)) if f is None else f
-                            for f, n in zip(felt, steps, strict=True)])
-        mask = np.concatenate([np.full(n, f is not None) for f, n in zip(felt, steps, strict=True)])
-        target = self._moved(theta, self._pushed(intents, forces, mask))
+        target = self._moved(theta, self._pushed(intents, *_felt(trials, steps)))
         cuts = np.cumsum(steps)[:-1]
         return [replace(t, target=out, pushing=push) for t, out, push in
                 zip(trials, np.split(target, cuts), np.split(_pushes(intents), cuts), strict=True)]
@@ -181,9 +176,13 @@ class PersonTeacher:
         much at the camera's height, the camera still looking down), where the object is
         seen from there (the geometry the recording holds: where the object lay, the
         camera on the arm), labelled by the person: states a little off every path shown,
-        and what a person does there. A copy from which the object leaves the view is left
-        out. All copies are computed in one batch, row by row (the same numbers as one
-        copy at a time)."""
+        and what a person does there. A guided demonstration's copies are pushed by the
+        force it felt at the same step: labelled with the decision alone, the copies (most
+        of a net's samples) taught a pace a quarter slower than the person's far from the
+        centre (docs/learning.md); the force the rig's law gives along each copy taught
+        the same as this one. A copy from which the object leaves the view is left out.
+        All copies are computed in one batch, row by row (the same numbers as one copy at
+        a time)."""
         placed = [t for t in trials if t.object_place is not None]
         if not placed or copies < 1:
             return []
@@ -211,11 +210,23 @@ class PersonTeacher:
         if not kept:
             return []
         intents = self._intents(np.vstack([seen[:-1] for _, _, seen in kept]))
-        labels = self._moved(np.vstack([q[:-1] for _, q, _ in kept]), self._pushed(intents, None))
+        felt = _felt([t for t, _, _ in kept], [len(q) - 1 for _, q, _ in kept])
+        labels = self._moved(np.vstack([q[:-1] for _, q, _ in kept]), self._pushed(intents, *felt))
         at = np.cumsum([len(q) - 1 for _, q, _ in kept])[:-1]
         return [replace(t, obj=seen, theta=q, force=None, target=label, pushing=push)
                 for (t, q, seen), label, push in
                 zip(kept, np.split(labels, at), np.split(_pushes(intents), at), strict=True)]
+
+
+def _felt(trials: Sequence[Trial], steps: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The force felt at each of the first ``steps`` states of every trial, stacked (T, 2;
+    zero in an unguided trial), and where one was felt at all (T,)."""
+    felt = [t.force[:n] if t.guided and t.force is not None else None
+            for t, n in zip(trials, steps, strict=True)]
+    forces = np.vstack([np.zeros((n, 2)) if f is None else f
+                        for f, n in zip(felt, steps, strict=True)])
+    return forces, np.concatenate([np.full(n, f is not None)
+                                   for f, n in zip(felt, steps, strict=True)])
 
 
 def _pushes(intents: np.ndarray) -> np.ndarray:
