@@ -12,6 +12,7 @@ from conftest import one_line_exit_2, run_cli
 import hgtool
 from hgtool.guidance.divided_force import DividedForceGuidance, GuidanceForce
 from hgtool.guidance.law import CheckedLaw, LawFile
+from hgtool.learn.dataset import load_trials
 from hgtool.log.reader import read_recording
 from hgtool.rig import Rig
 from hgtool.session import RecordOptions, Session
@@ -117,6 +118,9 @@ def test_a_script_passes_a_law_to_the_api(tmp_path):
     result = hgtool.record(None, tmp_path / "api.mcap", trials=2, seed=1, view=False,
                            guidance_law=LawFile.parse(f"{SPRING}:SpringGuidance"))
     assert result.fault is None and all(t.centered for t in result.trials)
+    # its trials say so to the teacher, which then cannot run the law along its copies
+    trials, _ = load_trials([tmp_path / "api.mcap"])
+    assert trials and all(t.guidance_law and "SpringGuidance" in t.guidance_law for t in trials)
 
 
 def write(tmp_path: Path, text: str) -> str:

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -200,7 +201,11 @@ def test_the_learned_arm_keeps_the_camera_looking_down(sim_trials):
 
 def test_short_training_learns_the_task(sim_trials, tmp_path):
     path, _ = sim_trials
-    report = train_model([path], SMALL, tmp_path / "m.safetensors", ask=simulated_person)
+    # the shipped nets' size: with 16 units on 15 trials one held-out replay of three runs
+    # off in about one of six training seeds (measured with both ways of labelling the
+    # moved copies), which says more of a net that small than of the learning
+    cfg = replace(SMALL, hidden=TrainConfig().hidden)
+    report = train_model([path], cfg, tmp_path / "m.safetensors", ask=simulated_person)
     errs = report.to_json()
     # one-step errors of a fraction of a degree
     assert all(e["val"] < 0.3 for e in errs["joint_error_deg"].values())

@@ -10,7 +10,9 @@ import pytest
 from hgtool.arm_model import PlanarPose, planar_ik, planar_pose
 from hgtool.drivers.base import JoystickState
 from hgtool.geometry import home_rad, rig_limits, rig_mount
+from hgtool.guidance.divided_force import DividedForceGuidance
 from hgtool.guidance.mapping import PlanarMapping
+from hgtool.guidance.vision import Target
 from hgtool.learn.dataset import Trial
 from hgtool.learn.policy import Hold, Policy
 from hgtool.rig import Rig
@@ -78,19 +80,46 @@ def test_nearby_copies_stay_on_the_mapping_plane_and_see_the_object_from_there()
     assert copy.target is not None and copy.pushing is not None
 
 
-def test_a_guided_demonstrations_copies_carry_the_push_of_the_force_it_felt():
+def test_a_guided_demonstrations_copies_carry_the_push_of_the_force():
     t = PersonTeacher(RIG)
-    felt = [(0.5, -0.3), (0.4, -0.2), (0.3, -0.1), (0.2, 0.0)]
     plain = replace(trial([(60.0, 0.0)] * 4), object_place=(0.33, -0.04, 0.0))
-    guided = replace(plain, guided=True, force=np.array(felt))
+    guided = replace(plain, guided=True, force=np.array([(0.5, -0.3)] * 4))
     (a,) = t.nearby([plain], 1, math.radians(2.0), np.random.default_rng(0))
     (b,) = t.nearby([guided], 1, math.radians(2.0), np.random.default_rng(0))
     assert np.array_equal(a.theta, b.theta) and np.array_equal(a.obj, b.obj)  # the same copy
     assert a.pushing is not None and a.pushing.all()  # the object is off centre: a push
-    # labelled as the person would label a guided trial along that path with that force
-    along = t.label(replace(b, guided=True, force=np.array(felt), target=None, pushing=None))
-    assert np.array_equal(b.target, along.target)
-    assert not np.allclose(a.target, b.target)  # which the decision alone is not
+    assert not np.allclose(a.target, b.target)  # the decision alone is not the answer
+
+
+def test_the_force_along_a_copy_is_the_rigs_law_run_over_its_views():
+    t = PersonTeacher(RIG)
+    q = np.repeat(HOME[None], 4, axis=0)
+    # the demonstration felt a push to the right; a copy that sees the object on the left
+    # is pushed to the left, as the person there would be, not as the demonstration was
+    demo = trial([(60.0, 0.0)] * 4, guided=True, force=[(0.5, 0.0)] * 4)
+    pushes = {}
+    for u in (60.0, -60.0):
+        seen = np.array([(u, 0.0)] * 4)
+        forces, felt = t._felt_along([(demo, q, seen)], t._intents(seen[:-1]))
+        assert felt.all() and forces.shape == (3, 2)
+        pushes[u] = forces
+    assert np.allclose(pushes[-60.0][:, 0], -pushes[60.0][:, 0]) and pushes[60.0][0, 0] != 0
+    by_hand = DividedForceGuidance.for_rig(RIG)
+    by_hand.reset((0.0, 0.0))
+    side = t.side_m * t.intrinsics.f / (planar_pose(HOME, MOUNT).height - t.object_z)
+    cx, cy = t.intrinsics.center
+    for k, (jx, jy) in enumerate(t._intents(np.array([(60.0, 0.0)] * 3)).tolist()):
+        f = by_hand.step(Target(True, cx + 60.0, cy, 60.0, 0.0, side, side, side * side),
+                         (jx, jy), 1.0 / RIG.camera.fps)
+        assert (f.fx, f.fy) == pytest.approx(tuple(pushes[60.0][k]))
+    # another law guided it: not the rig's to run, the force that trial felt
+    other = replace(demo, guidance_law="spring.py:Spring")
+    forces, felt = t._felt_along([(other, q, np.array([(-60.0, 0.0)] * 4))],
+                                 t._intents(np.array([(-60.0, 0.0)] * 3)))
+    assert felt.all() and np.array_equal(forces, np.array([(0.5, 0.0)] * 3))
+    forces, felt = t._felt_along([(trial([(60.0, 0.0)] * 4), q, np.array([(60.0, 0.0)] * 4))],
+                                 t._intents(np.array([(60.0, 0.0)] * 3)))
+    assert not felt.any()  # unguided: nothing felt
 
 
 def test_trials_labelled_and_copied_in_one_batch_are_as_one_at_a_time_to_the_bit():

@@ -73,6 +73,8 @@ class Trial:
     # (rad, ``/arm/state``): what the hand feels, the jaws stopped by a block they grip or
     # shut on nothing (the command says neither)
     gripper_reported: np.ndarray | None = None
+    # another law than the rig's divided force guided it (``--guidance-law``: its provenance)
+    guidance_law: str | None = None
 
     @property
     def steps(self) -> int:
@@ -268,6 +270,9 @@ def trials_in(rec: Recording, include_failed: bool = False) -> tuple[list[Trial]
     if rig is not None:
         arm = arm_kinematics(rig.arm)
         got = [replace(t, arm=arm, table_z=rig.sim.table_z_m) for t in got]
+    law = rec.metadata.get("hgtool", {}).get("guidance_law")
+    if law:
+        got = [replace(t, guidance_law=law) for t in got]
     return got, rig
 
 

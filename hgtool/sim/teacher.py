@@ -31,6 +31,7 @@ the lower levels of the hierarchy, whose inputs hold no other joint's angle.)
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -44,7 +45,9 @@ from hgtool.arm_model import (
 )
 from hgtool.drivers.base import JoystickState
 from hgtool.geometry import home_rad, rig_intrinsics, rig_limits, rig_mount
+from hgtool.guidance.divided_force import DividedForceGuidance
 from hgtool.guidance.mapping import make_mapping
+from hgtool.guidance.vision import Target
 from hgtool.learn.dataset import Trial
 from hgtool.learn.evaluation import TrialError
 from hgtool.learn.policy import Policy
@@ -71,6 +74,9 @@ class PersonTeacher:
         self.height = home.height
         self.height_scale = home.reach  # a yaw of one radian moves the camera this far
         self.object_z = rig.sim.table_z_m + OBJECT_THICKNESS_M  # the object's top (base frame)
+        self.law = DividedForceGuidance.for_rig(rig)  # what the person feels off the paths
+        size = rig.vision.object_size_mm
+        self.side_m = math.sqrt(size[0] * size[1]) / 1000  # as the detector's √area sees it
 
     def stick(self, offset_px: np.ndarray, force: np.ndarray | None) -> JoystickState:
         """What the person would hold: their decision, plus the push of the force felt."""
@@ -169,6 +175,36 @@ class PersonTeacher:
         """None: rounds of DAgger made the centring policy worse (see the module's docs)."""
         return []
 
+    def _felt_along(self, copies: Sequence[tuple[Trial, np.ndarray, np.ndarray]],
+                    intents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The force the person would feel at each state of ``copies`` ((trial, poses,
+        views) each; stacked, T × 2) and where one is felt at all (T,), ``intents`` (T, 2)
+        their decisions there: in a guided trial's copy, the rig's divided force run along
+        it from the stick at rest, the decision as the stick and the object's size from the
+        camera's height; in the copy of a trial another law guided, the force that trial
+        felt at the same step (that law is not the rig's to run)."""
+        cx, cy = self.intrinsics.center
+        at, forces, felt = 0, [], []
+        for trial, q, seen in copies:
+            n = len(q) - 1
+            out = np.zeros((n, 2))
+            if trial.guided and trial.guidance_law is not None and trial.force is not None:
+                out = trial.force[:n].astype(float)
+            elif trial.guided:
+                sides = self.side_m * self.intrinsics.f / np.maximum(
+                    planar_poses(q[:n], self.mount)[2] - self.object_z, 1e-3)
+                self.law.reset((0.0, 0.0))
+                for k, ((u, v), side, (jx, jy)) in enumerate(
+                        zip(seen[:n].tolist(), sides.tolist(), intents[at:at + n].tolist(),
+                            strict=True)):
+                    force = self.law.step(Target(True, cx + u, cy + v, u, v, side, side,
+                                                 side * side), (jx, jy), self.dt)
+                    out[k] = force.fx, force.fy
+            forces.append(out)
+            felt.append(np.full(n, trial.guided))
+            at += n
+        return np.vstack(forces), np.concatenate(felt)
+
     def nearby(self, trials: Sequence[Trial], copies: int, sigma_rad: float,
                rng: np.random.Generator) -> list[Trial]:
         """``copies`` of each trial with its path moved a little within the mapping's plane
@@ -177,10 +213,12 @@ class PersonTeacher:
         seen from there (the geometry the recording holds: where the object lay, the
         camera on the arm), labelled by the person: states a little off every path shown,
         and what a person does there. A guided demonstration's copies are pushed by the
-        force it felt at the same step: labelled with the decision alone, the copies (most
-        of a net's samples) taught a pace a quarter slower than the person's far from the
-        centre (docs/learning.md); the force the rig's law gives along each copy taught
-        the same as this one. A copy from which the object leaves the view is left out.
+        force the person would feel along them (:meth:`_felt_along`): labelled with the
+        decision alone, the copies (most of a net's samples) taught a pace a quarter
+        slower than the person's far from the centre; with the force the demonstration
+        felt at the same step, a copy past the object was pushed back the way the
+        demonstration came (docs/learning.md). A copy from which the object leaves the
+        view is left out.
         All copies are computed in one batch, row by row (the same numbers as one copy at
         a time)."""
         placed = [t for t in trials if t.object_place is not None]
@@ -210,7 +248,7 @@ class PersonTeacher:
         if not kept:
             return []
         intents = self._intents(np.vstack([seen[:-1] for _, _, seen in kept]))
-        felt = _felt([t for t, _, _ in kept], [len(q) - 1 for _, q, _ in kept])
+        felt = self._felt_along(kept, intents)
         labels = self._moved(np.vstack([q[:-1] for _, q, _ in kept]), self._pushed(intents, *felt))
         at = np.cumsum([len(q) - 1 for _, q, _ in kept])[:-1]
         return [replace(t, obj=seen, theta=q, force=None, target=label, pushing=push)
