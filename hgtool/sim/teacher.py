@@ -188,8 +188,9 @@ class PersonTeacher:
         for trial, q, seen in copies:
             n = len(q) - 1
             out = np.zeros((n, 2))
-            if trial.guided and trial.guidance_law is not None and trial.force is not None:
-                out = trial.force[:n].astype(float)
+            if trial.guided and trial.guidance_law is not None:
+                if trial.force is not None:  # (a recording without /guidance/force: none)
+                    out = trial.force[:n].astype(float)
             elif trial.guided:
                 sides = self.side_m * self.intrinsics.f / np.maximum(
                     planar_poses(q[:n], self.mount)[2] - self.object_z, 1e-3)
