@@ -5,21 +5,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hgtool.arm_model import (
-    ArmKinematics,
-    CameraMount,
-    JointLimits,
-    fingertip_height,
-    planar_ik,
-    planar_pose,
-)
+from hgtool.arm_model import ArmKinematics, JointLimits, fingertip_height
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import BadInput, RunFault
+from hgtool.guidance.mapping import PlanarMapping
 from hgtool.guidance.vision import Target
 from hgtool.learn.policy import Policy
 from hgtool.log.schemas import joint_states
@@ -59,10 +52,10 @@ class PolicyController:
       the table, nor push a block along it).
     - ``reported``: the arm's last report (j1..j5 and the gripper, rad; the loop's, so no
       extra read of the arm), for a model that feels the jaws: it is fed the gripper's.
-    - ``plane``: (the camera's mount, the mapping's reach range, m): each pose is put back
-      on the plane the person's teleoperation mapping keeps, the camera looking straight
-      down from where the model put it, its reach within that range (the rig's ``[replay]
-      keep_camera_down``), and the model's history holds the pose sent, as the
+    - ``plane``: the person's planar teleoperation mapping: each pose is put back on the
+      plane it keeps (:meth:`PlanarMapping.on_plane`), the camera looking straight down
+      from where the model put it, its reach within the mapping's range (the rig's
+      ``[replay] keep_camera_down``), and the model's history holds the pose sent, as the
       demonstrations' held the commands. The nets' levels each see one joint's history,
       not the others': where the arm is nearly straight (at the reach's end) their small
       errors tilt the camera until the object leaves the view.
@@ -76,7 +69,7 @@ class PolicyController:
                  gripper_rad: tuple[float, float] | None = None,
                  floor: tuple[ArmKinematics, float] | None = None,
                  reported: Callable[[], Sequence[float] | None] | None = None,
-                 plane: tuple[CameraMount, tuple[float, float]] | None = None) -> None:
+                 plane: PlanarMapping | None = None) -> None:
         jaws = policy.task == "grasp"
         if policy.joints != len(JOINTS) + jaws:
             raise BadInput(f"the model drives {policy.joints} joints "
@@ -172,11 +165,7 @@ class PolicyController:
         """``q`` put back on the mapping's plane (``plane``; the camera where ``q`` puts
         it, looking straight down, its reach clipped to the range), with the model's history
         told; ``q`` itself without a plane, or where no pose on it reaches there."""
-        if self.plane is None:
-            return q
-        mount, (near, far) = self.plane
-        pose = planar_pose(q, mount)
-        there = planar_ik(replace(pose, reach=min(max(pose.reach, near), far)), mount)
+        there = None if self.plane is None else self.plane.on_plane(q)
         if there is None:
             return q
         out = self.limits.clamp(there)
@@ -219,7 +208,7 @@ def plane_gate(session: Session, rig: Rig) -> dict[str, Any]:
     camera down (``[replay] keep_camera_down``) and its mapping is the planar one."""
     if not rig.replay.keep_camera_down or rig.mapping.mode != "planar":
         return {}
-    return {"plane": (session.mount, (rig.mapping.reach_min_m, rig.mapping.reach_max_m))}
+    return {"plane": PlanarMapping(rig.mapping, session.mount, session.limits)}
 
 
 def pick_gates(session: Session, rig: Rig) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from hgtool.drivers import p2os_protocol as p2
 from hgtool.drivers.base import JoystickState
 from hgtool.errors import RunFault
 from hgtool.geometry import home_rad, rig_limits, rig_mount
+from hgtool.guidance.mapping import PlanarMapping
 from hgtool.guidance.vision import NOT_FOUND, Target
 from hgtool.learn.config import TrainConfig
 from hgtool.learn.dataset import load_trials
@@ -109,11 +110,11 @@ class TestController:
         near, far = Rig().mapping.reach_min_m, Rig().mapping.reach_max_m
         height = planar_pose(HOME, mount).height
         at_far = planar_ik(PlanarPose(0.0, far, height), mount)
+        plane = PlanarMapping(Rig().mapping, mount, self.limits)
         # a wrist that tilts the camera; a shoulder that pushes it out at the reach's end
         for joint, bias, start in ((4, 3.0, HOME), (1, 1.0, at_far)):
             free = PolicyController(stepping(bias, joint), self.limits)
-            gated = PolicyController(stepping(bias, joint), self.limits,
-                                     plane=(mount, (near, far)))
+            gated = PolicyController(stepping(bias, joint), self.limits, plane=plane)
             free.reset(start)
             gated.reset(start)
             for _ in range(5):
@@ -124,7 +125,7 @@ class TestController:
                 assert [h[0] for h in gated.state] == pytest.approx(list(q))  # it knows
             assert math.degrees(q_free[1] + q_free[2] + q_free[4]) > -88.0 or \
                 planar_pose(q_free, mount).reach > far + 0.005  # ungated, it would have strayed
-        gated = PolicyController(stepping(0.0), self.limits, plane=(mount, (near, far)))
+        gated = PolicyController(stepping(0.0), self.limits, plane=plane)
         on = planar_ik(PlanarPose(0.1, 0.33, height), mount)
         gated.reset(on)
         assert np.allclose(gated.step(SEEN, JoystickState(), 1 / 30, 0), on)  # on it: kept

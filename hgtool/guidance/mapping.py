@@ -53,8 +53,7 @@ class PlanarMapping:
             return self.q
         yaw = self.pose.yaw - dx * math.radians(cfg.yaw_rate_deg_s) * dt
         yaw = min(max(yaw, self.limits.low[0]), self.limits.high[0])
-        reach = min(max(self.pose.reach + dy * cfg.reach_rate_m_s * dt, cfg.reach_min_m),
-                    cfg.reach_max_m)
+        reach = self.in_range(self.pose.reach + dy * cfg.reach_rate_m_s * dt)
         # take the whole move if it is allowed, else whichever single axis is
         for pose in (PlanarPose(yaw, reach, self.pose.height),
                      PlanarPose(yaw, self.pose.reach, self.pose.height),
@@ -64,6 +63,17 @@ class PlanarMapping:
                 self.pose, self.q = pose, q
                 break
         return self.q
+
+    def in_range(self, reach: float) -> float:
+        """``reach`` (m) clipped to the mapping's ``reach_min_m..reach_max_m``."""
+        return min(max(reach, self.cfg.reach_min_m), self.cfg.reach_max_m)
+
+    def on_plane(self, q: np.ndarray) -> np.ndarray | None:
+        """Pose ``q`` put on the mapping's plane: the camera where ``q`` puts it, looking
+        straight down, its reach in range (None where no pose there reaches; joint limits
+        are the caller's to hold)."""
+        here = planar_pose(q, self.mount)
+        return planar_ik(PlanarPose(here.yaw, self.in_range(here.reach), here.height), self.mount)
 
     def move(self, q: np.ndarray, js: JoystickState, dt: float,
              height: float | None = None) -> np.ndarray:
