@@ -94,13 +94,14 @@ def test_a_guided_demonstrations_copies_carry_the_push_of_the_force():
 def test_the_force_along_a_copy_is_the_rigs_law_run_over_its_views():
     t = PersonTeacher(RIG)
     q = np.repeat(HOME[None], 4, axis=0)
+    z = np.full(4, planar_pose(HOME, MOUNT).height)  # the camera's height along it
     # the demonstration felt a push to the right; a copy that sees the object on the left
     # is pushed to the left, as the person there would be, not as the demonstration was
     demo = trial([(60.0, 0.0)] * 4, guided=True, force=[(0.5, 0.0)] * 4)
     pushes = {}
     for u in (60.0, -60.0):
         seen = np.array([(u, 0.0)] * 4)
-        forces, felt = t._felt_along([(demo, q, seen)], t._intents(seen[:-1]))
+        forces, felt = t._felt_along([(demo, q, seen, z)], t._intents(seen[:-1]))
         assert felt.all() and forces.shape == (3, 2)
         pushes[u] = forces
     assert np.allclose(pushes[-60.0][:, 0], -pushes[60.0][:, 0]) and pushes[60.0][0, 0] != 0
@@ -114,10 +115,10 @@ def test_the_force_along_a_copy_is_the_rigs_law_run_over_its_views():
         assert (f.fx, f.fy) == pytest.approx(tuple(pushes[60.0][k]))
     # another law guided it: not the rig's to run, the force that trial felt
     other = replace(demo, guidance_law="spring.py:Spring")
-    forces, felt = t._felt_along([(other, q, np.array([(-60.0, 0.0)] * 4))],
+    forces, felt = t._felt_along([(other, q, np.array([(-60.0, 0.0)] * 4), z)],
                                  t._intents(np.array([(-60.0, 0.0)] * 3)))
     assert felt.all() and np.array_equal(forces, np.array([(0.5, 0.0)] * 3))
-    forces, felt = t._felt_along([(trial([(60.0, 0.0)] * 4), q, np.array([(60.0, 0.0)] * 4))],
+    forces, felt = t._felt_along([(trial([(60.0, 0.0)] * 4), q, np.array([(60.0, 0.0)] * 4), z)],
                                  t._intents(np.array([(60.0, 0.0)] * 3)))
     assert not felt.any()  # unguided: nothing felt
 

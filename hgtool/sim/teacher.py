@@ -175,36 +175,25 @@ class PersonTeacher:
         """None: rounds of DAgger made the centring policy worse (see the module's docs)."""
         return []
 
-    def _felt_along(self, copies: Sequence[tuple[Trial, np.ndarray, np.ndarray]],
+    def _felt_along(self, copies: Sequence[tuple[Trial, np.ndarray, np.ndarray, np.ndarray]],
                     intents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The force the person would feel at each state of ``copies`` ((trial, poses,
-        views) each; stacked, T × 2) and where one is felt at all (T,), ``intents`` (T, 2)
-        their decisions there: in a guided trial's copy, the rig's divided force run along
-        it from the stick at rest, the decision as the stick and the object's size from the
-        camera's height; in the copy of a trial another law guided, the force that trial
-        felt at the same step (that law is not the rig's to run)."""
-        cx, cy = self.intrinsics.center
-        at, forces, felt = 0, [], []
-        for trial, q, seen in copies:
-            n = len(q) - 1
-            out = np.zeros((n, 2))
-            if trial.guided and trial.guidance_law is not None:
-                if trial.force is not None:  # (a recording without /guidance/force: none)
-                    out = trial.force[:n].astype(float)
-            elif trial.guided:
-                sides = self.side_m * self.intrinsics.f / np.maximum(
-                    planar_poses(q[:n], self.mount)[2] - self.object_z, 1e-3)
-                self.law.reset((0.0, 0.0))
-                for k, ((u, v), side, (jx, jy)) in enumerate(
-                        zip(seen[:n].tolist(), sides.tolist(), intents[at:at + n].tolist(),
-                            strict=True)):
-                    force = self.law.step(Target(True, cx + u, cy + v, u, v, side, side,
-                                                 side * side), (jx, jy), self.dt)
-                    out[k] = force.fx, force.fy
-            forces.append(out)
-            felt.append(np.full(n, trial.guided))
+        views, the camera's heights) each; stacked, T × 2) and where one is felt at all
+        (T,), ``intents`` (T, 2) their decisions there: in a guided trial's copy, the rig's
+        divided force run along it (:func:`law_along`); in the copy of a trial another law
+        guided, the force that trial felt at the same step (that law is not the rig's to
+        run)."""
+        steps = [len(q) - 1 for _, q, _, _ in copies]
+        forces, felt = _felt([t for t, _, _, _ in copies], steps)
+        at = 0
+        for (trial, _, seen, height), n in zip(copies, steps, strict=True):
+            if trial.guided and trial.guidance_law is None:  # its size from the camera's height
+                sides = self.side_m * self.intrinsics.f / np.maximum(height[:n] - self.object_z, 1e-3)
+                forces[at:at + n] = law_along(self.law, self.intrinsics.center, seen[:n], sides,
+                                              intents[at:at + n], self.dt)
+                felt[at:at + n] = True
             at += n
-        return np.vstack(forces), np.concatenate(felt)
+        return forces, felt
 
     def nearby(self, trials: Sequence[Trial], copies: int, sigma_rad: float,
                rng: np.random.Generator) -> list[Trial]:
@@ -241,20 +230,38 @@ class PersonTeacher:
         points = np.repeat([[*placed[i].object_place[:2], self.object_z]  # type: ignore[index]
                             for i, _, _ in copy_of],
                            sizes, axis=0)
-        obj = offsets_in_view(points, self.intrinsics, camera_poses(theta_a, self.mount))
+        poses = camera_poses(theta_a, self.mount)
+        obj = offsets_in_view(points, self.intrinsics, poses)
         cuts = np.cumsum(sizes)[:-1]
-        kept = [(placed[i], q, seen) for (i, _, _), q, seen in
-                zip(copy_of, np.split(theta_a, cuts), np.split(obj, cuts), strict=True)
+        kept = [(placed[i], q, seen, z) for (i, _, _), q, seen, z in
+                zip(copy_of, np.split(theta_a, cuts), np.split(obj, cuts),
+                    np.split(poses[:, 2, 3], cuts), strict=True)
                 if not np.isnan(seen).any()]
         if not kept:
             return []
-        intents = self._intents(np.vstack([seen[:-1] for _, _, seen in kept]))
+        intents = self._intents(np.vstack([seen[:-1] for _, _, seen, _ in kept]))
         felt = self._felt_along(kept, intents)
-        labels = self._moved(np.vstack([q[:-1] for _, q, _ in kept]), self._pushed(intents, *felt))
-        at = np.cumsum([len(q) - 1 for _, q, _ in kept])[:-1]
+        labels = self._moved(np.vstack([q[:-1] for _, q, _, _ in kept]), self._pushed(intents, *felt))
+        at = np.cumsum([len(q) - 1 for _, q, _, _ in kept])[:-1]
         return [replace(t, obj=seen, theta=q, force=None, target=label, pushing=push)
-                for (t, q, seen), label, push in
+                for (t, q, seen, _), label, push in
                 zip(kept, np.split(labels, at), np.split(_pushes(intents), at), strict=True)]
+
+
+def law_along(law: DividedForceGuidance, center: tuple[float, float], seen: np.ndarray,
+              sides: np.ndarray, sticks: np.ndarray, dt: float) -> np.ndarray:
+    """``law`` run along one path from the stick at rest (T, 2 forces): the object seen at
+    ``seen`` (T, 2, px from the image's ``center``), ``sides`` (T,) px across, the stick at
+    ``sticks`` (T, 2), a frame every ``dt`` s."""
+    cx, cy = center
+    out = np.zeros((len(seen), 2))
+    law.reset((0.0, 0.0))
+    for k, ((u, v), side, (jx, jy)) in enumerate(
+            zip(seen.tolist(), sides.tolist(), sticks.tolist(), strict=True)):
+        force = law.step(Target(True, cx + u, cy + v, u, v, side, side, side * side),
+                         (jx, jy), dt)
+        out[k] = force.fx, force.fy
+    return out
 
 
 def _felt(trials: Sequence[Trial], steps: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
