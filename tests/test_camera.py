@@ -178,6 +178,29 @@ def test_a_view_drawn_on_the_fixed_table_is_the_full_frame_drawing_to_the_bit():
     assert drawn > 100 and cut > 20 and empty > 10, (drawn, cut, empty)
 
 
+def test_a_pose_that_cannot_change_keeps_its_outlines_and_one_that_can_does_not():
+    """A frame from the last frame's read-only pose reuses its outlines (the arm had not
+    stepped): the same image as drawing them anew. A writeable pose changed in place, or
+    the object placed anew, is drawn from what it is now."""
+    from hgtool.pinhole import Intrinsics
+    from hgtool.sim.camera import Renderer, SceneObject
+
+    intr = Intrinsics.from_fov(320, 240, 54.0)
+    red = SceneObject(0.30, 0.02, 0.4, (0.04, 0.04), 0.01)
+    kept, fresh = (Renderer(intr, (120, 120, 120), (30, 30, 220), 3.0, seed=4)
+                   for _ in range(2))
+    pose, _ = view_from_above(np.random.default_rng(3))
+    pose.flags.writeable = False
+    for _ in range(3):  # the same pose, frame after frame (the noise differs)
+        assert np.array_equal(kept.render(red, pose), fresh.render(red, pose.copy()))
+    moved = pose.copy()  # writeable
+    for _ in range(2):  # both draw every frame: their noise stays in step
+        assert np.array_equal(kept.render(red, moved), fresh.render(red, moved.copy()))
+        moved[0, 3] += 0.02  # in place: not a pose whose outlines may be kept
+    other = SceneObject(0.31, 0.0, 0.0, (0.04, 0.04), 0.01)
+    assert np.array_equal(kept.render(other, pose), fresh.render(other, pose.copy()))
+
+
 @pytest.mark.parametrize("std", [3.0, 300.0])
 def test_the_noise_banks_are_the_draws_of_one_call_split_into_their_signs(std):
     """The renderer draws its noise a frame at a time: the same numbers as one call for

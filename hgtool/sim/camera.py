@@ -97,16 +97,7 @@ class Renderer:
         self.table = np.clip(np.array(table_bgr, np.float32) * shade, 0, 255).astype(np.uint8)
         rng = np.random.default_rng(seed)
         self.rng = rng
-        # cv2.add/subtract saturate on uint8: keep the positive and negative parts apart;
-        # drawn a frame at a time (the same draws as all at once), so that what is cast
-        # is still in the cache: 0.03 s less of set-up than a bank's arrays at once
-        self.noise_pos = np.empty((_NOISE_BANK, h, w, 3), np.uint8)
-        self.noise_neg = np.empty((_NOISE_BANK, h, w, 3), np.uint8)
-        part = np.empty((h, w, 3))
-        for k in range(_NOISE_BANK):
-            noise = rng.normal(0.0, noise_std, size=(h, w, 3))
-            self.noise_pos[k] = np.clip(noise, 0, 255, out=part)
-            self.noise_neg[k] = np.clip(np.negative(noise, out=noise), 0, 255, out=part)
+        self.noise_pos, self.noise_neg = noise_bank(rng, (h, w, 3), noise_std)
         self.with_noise = noise_std > 0
         self.scene, self.table_bgr = scene, np.array(table_bgr, np.float32)
         self.texture: np.ndarray | None = None
@@ -128,6 +119,9 @@ class Renderer:
             bank.flags.writeable = False
             self.noisy_table = bank
         self._basis: tuple[np.ndarray, FrameBasis] | None = None  # the last frame's
+        # the last frame's outlines of the objects on the table, and what they were drawn
+        # from: a read-only pose and the object (the distractors stay where they are)
+        self._outlines: tuple[np.ndarray, SceneObject, list[Polygon]] | None = None
 
     def _table(self, camera_pose: np.ndarray) -> np.ndarray:
         """The table as the camera sees it: its texture through the plane's homography."""
@@ -212,12 +206,7 @@ class Renderer:
         """The view from ``camera_pose`` at time ``t``; ``solids``: boxes in front of the
         table (8 corners each, base frame: the gripper's fingers), drawn dark over it all;
         ``tip``: where the fingertips are (base frame), for the arm's shadow."""
-        # the object lies on top of the distractors; the fingers cover everything
-        flat: list[Polygon] = []
-        for other, bgr in (*self.scene.distractors, (obj, self.object_bgr)):
-            pts = self._polygon(other, camera_pose)
-            if pts is not None:
-                flat.append((pts, bgr))
+        flat = self._flat(obj, camera_pose)
         jaws: list[Polygon] = []
         for box in solids:
             pts = self._jaw(box, camera_pose)
@@ -238,6 +227,21 @@ class Renderer:
             cv2.add(image, self.noise_pos[k], dst=image)
             cv2.subtract(image, self.noise_neg[k], dst=image)
         return image
+
+    def _flat(self, obj: SceneObject, camera_pose: np.ndarray) -> list[Polygon]:
+        """The outlines of what lies on the table, the object on top of the distractors; a
+        pose that cannot change (read-only) and is the last frame's sees the same ones."""
+        last = self._outlines
+        if last is not None and last[0] is camera_pose and last[1] is obj:
+            return last[2]
+        flat: list[Polygon] = []
+        for other, bgr in (*self.scene.distractors, (obj, self.object_bgr)):
+            pts = self._polygon(other, camera_pose)
+            if pts is not None:
+                flat.append((pts, bgr))
+        if not camera_pose.flags.writeable:
+            self._outlines = (camera_pose, obj, flat)
+        return flat
 
     def basis(self, image: np.ndarray) -> FrameBasis | None:
         """What ``image``, the last frame rendered, was made from, if it was drawn on the
@@ -278,6 +282,22 @@ class Renderer:
         cv2.subtract(patch, self.noise_neg[k][y0:y1, x0:x1], dst=patch)
         image[y0:y1, x0:x1] = patch
         return image, (x0, y0, x1, y1)
+
+
+def noise_bank(rng: np.random.Generator, shape: tuple[int, int, int], std: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """``_NOISE_BANK`` frames of Gaussian sensor noise (``std`` grey levels), as their
+    positive and negative parts (cv2.add and subtract saturate on uint8). Drawn a frame at
+    a time (the same draws as all at once), so that what is cast is still in the cache:
+    0.03 s less of set-up than a bank's arrays at once."""
+    pos = np.empty((_NOISE_BANK, *shape), np.uint8)
+    neg = np.empty((_NOISE_BANK, *shape), np.uint8)
+    part = np.empty(shape)
+    for k in range(_NOISE_BANK):
+        noise = rng.normal(0.0, std, size=shape)
+        pos[k] = np.clip(noise, 0, 255, out=part)
+        neg[k] = np.clip(np.negative(noise, out=noise), 0, 255, out=part)
+    return pos, neg
 
 
 _FIXED_LIMIT = (1 << 30) >> _SHIFT  # cv2's fixed-point coordinates must not overflow

@@ -106,9 +106,14 @@ class SimWorld:
         """The camera image at time ``t``; the person sees the same view."""
         self.advance_to(t)
         q = self.joints_rad()
-        pose = camera_pose(q[:5], self.mount)
-        seen = self.object_offset_px(pose)
-        self._view = (tuple(q.tolist()), self.object, pose, seen)
+        angles, view = tuple(q.tolist()), self._view
+        if view is not None and view[0] == angles and view[1] is self.object:
+            pose, seen = view[2], view[3]  # the arm has not stepped (a third of the frames)
+        else:
+            pose = camera_pose(q[:5], self.mount)
+            pose.flags.writeable = False  # the renderer keeps its outlines while it is this
+            seen = self.object_offset_px(pose)
+            self._view = (angles, self.object, pose, seen)
         self.operator.see(t, seen)
         if self.grasp is not None:
             self.grasp.look(t, pose, seen)
