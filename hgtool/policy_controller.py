@@ -55,10 +55,14 @@ class PolicyController:
     - ``plane``: the person's planar teleoperation mapping: each pose is put back on the
       plane it keeps (:meth:`PlanarMapping.on_plane`), the camera looking straight down
       from where the model put it, its reach within the mapping's range (the rig's
-      ``[replay] keep_camera_down``), and the model's history holds the pose sent, as the
-      demonstrations' held the commands. The nets' levels each see one joint's history,
+      ``[replay] keep_camera_down``). The nets' levels each see one joint's history,
       not the others': where the arm is nearly straight (at the reach's end) their small
-      errors tilt the camera until the object leaves the view.
+      errors tilt the camera until the object leaves the view. A model taught by the
+      person is told the pose sent, in its history: it learnt to answer the poses the arm
+      stood at (the demonstrations' and their moved copies'). One taught the recorded
+      commands (the paper's way) keeps its own output there: it learnt to continue a
+      sequence of commands, and reads the gate's small, steady corrections as motion
+      (docs/learning.md, "What the gate costs the models taught by the commands").
     """
 
     def __init__(self, policy: Policy, limits: JointLimits, *, deadman: str | None = None,
@@ -86,6 +90,7 @@ class PolicyController:
             self.gripper_open = None
         self.policy, self.limits, self.max_step, self.floor = policy, limits, max_step_rad, floor
         self.plane = plane if not jaws else None  # a pick's wrist turns: its poses are its own
+        self.tells_history = policy.header.get("teacher") != "commands"  # see ``plane``
         self.outbox: list[tuple[str, int, Any]] = []  # the loop logs these with the tick
         self.deadman, self.measured, self.lost_s, self.fps = deadman, measured, lost_s, fps
         self.margin, self.recorded, self.strict = margin_rad, obj, strict
@@ -163,14 +168,16 @@ class PolicyController:
 
     def on_plane(self, q: np.ndarray) -> np.ndarray:
         """``q`` put back on the mapping's plane (``plane``; the camera where ``q`` puts
-        it, looking straight down, its reach clipped to the range), with the model's history
-        told; ``q`` itself without a plane, or where no pose on it reaches there."""
+        it, looking straight down, its reach clipped to the range), with the history of a
+        model taught by the person told; ``q`` itself without a plane, or where no pose on
+        it reaches there."""
         there = None if self.plane is None else self.plane.on_plane(q)
         if there is None:
             return q
         out = self.limits.clamp(there)
-        for history, angle in zip(self.state, out, strict=True):
-            history[0] = float(angle)
+        if self.tells_history:
+            for history, angle in zip(self.state, out, strict=True):
+                history[0] = float(angle)
         return out
 
     def gripper_reported(self) -> float | None:

@@ -130,6 +130,28 @@ class TestController:
         gated.reset(on)
         assert np.allclose(gated.step(SEEN, JoystickState(), 1 / 30, 0), on)  # on it: kept
 
+    def test_a_model_taught_the_commands_keeps_its_own_output_in_its_history(self):
+        """The gate puts every model's pose on the plane; only a model taught by the person
+        is told so in its history. One taught the commands keeps what it said there (read
+        as motion, the gate's corrections would push it on)."""
+        mount = rig_mount(Rig())
+        plane = PlanarMapping(Rig().mapping, mount, self.limits)
+        taught = stepping(3.0, 4)  # a wrist that tilts the camera
+        taught.header = {"teacher": "commands"}
+        person = stepping(3.0, 4)
+        person.header = {"teacher": "person"}
+        gated, told = (PolicyController(p, self.limits, plane=plane) for p in (taught, person))
+        gated.reset(HOME)
+        told.reset(HOME)
+        for k in range(1, 4):
+            q, q_told = (c.step(SEEN, JoystickState(), 1 / 30, 0) for c in (gated, told))
+            for sent in (q, q_told):  # both gated: the camera looks down
+                assert math.degrees(sent[1] + sent[2] + sent[4]) == pytest.approx(-90.0, abs=1e-6)
+            assert [h[0] for h in told.state] == pytest.approx(list(q_told))
+            # its own wrist: three degrees a step from home, as it said, not as it was sent
+            assert math.degrees(gated.state[4][0] - HOME[4]) == pytest.approx(3.0 * k)
+            assert gated.state[4][0] != pytest.approx(q[4])
+
     def test_dry_runs_keep_the_camera_down_unless_the_rig_says_not(self):
         from hgtool.replay import policy_controller
 

@@ -118,6 +118,12 @@ def learn(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig,
     return Learned(policy, epochs, dagger)
 
 
+def taught_by(teacher: Teacher | None) -> str:
+    """What a model's header says taught it: the person (a teacher asked), or the
+    recorded commands."""
+    return "person" if teacher is not None else "commands"
+
+
 # DAgger's drives at the training places go in this many sessions, each a share of the
 # places and seeded alike, side by side on the workers (a drive is a third of a pick's
 # training): what they give does not depend on how they ran
@@ -266,6 +272,8 @@ def teach(train: Sequence[Trial], val: Sequence[Trial], cfg: TrainConfig, rig: R
     teacher = choose_teacher(cfg, rig, [*train, *val], ask)
     t0 = time.perf_counter()
     policy, epochs, dagger = learn(train, val, cfg, progress, teacher, workers)
+    # who taught it decides what its replay tells its history (PolicyController's plane)
+    policy.header["teacher"] = taught_by(teacher)
     return Taught(policy, epochs, teacher, time.perf_counter() - t0, dagger)
 
 
@@ -280,7 +288,7 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
     report = Report(cfg.arch, cfg.history, len(train), len(val),
                     joint_errors(policy, taught.shown(train, cfg), taught.shown(val, cfg)), final,
                     taught.seconds, str(out) if out else None, taught.epochs,
-                    Yardsticks.of(val, trials), mode, "person" if teacher is not None else "commands",
+                    Yardsticks.of(val, trials), mode, taught_by(teacher),
                     taught.dagger)
     if out is not None:
         policy.header = {
@@ -294,7 +302,7 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
             "train_places": sorted({(round(t.object_place[0], 4), round(t.object_place[1], 4))
                                     for t in train if t.object_place is not None}),
             "camera": camera_geometry(rig),
-            "teacher": "person" if teacher is not None else "commands",
+            "teacher": taught_by(teacher),
             # no timings: the same data and seed give the same file, byte for byte
             "metrics": {k: v for k, v in report.to_json().items() if k not in ("model", "train_seconds")},
             "inputs": "level n: [P_O^C(t) (px from the image centre, u right, v down), "
