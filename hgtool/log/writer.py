@@ -29,6 +29,7 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 
 from hgtool.errors import RunFault
 from hgtool.log.guarded_file import GuardedFile
+from hgtool.log.handoff import Handoff
 from hgtool.log.jpeg import Basis, JpegEncoder
 from hgtool.log.schemas import SCHEMAS, TOPICS, log_message, stamp
 from hgtool.log.sink import McapSink
@@ -142,7 +143,7 @@ class McapLog:
             self._file.close()
             path.unlink(missing_ok=True)
             raise
-        self._queue: queue.Queue[Any] = queue.Queue(maxsize=max_queue)
+        self._queue: Handoff[Any] = Handoff(max_queue)
         self._blocking = blocking
         self._flush_s = flush_s
         self.dropped = 0
@@ -183,12 +184,7 @@ class McapLog:
             if not self._closed:
                 self._write(batch)
             return
-        if self._blocking:
-            self._queue.put(batch)
-            return
-        try:
-            self._queue.put_nowait(batch)
-        except queue.Full:
+        if not self._queue.put(batch, block=self._blocking):
             self.dropped += len(batch)
 
     @property
@@ -216,13 +212,13 @@ class McapLog:
             except queue.Empty:
                 batch = None
             if batch is _STOP:
-                self._queue.task_done()
+                self._queue.done()
                 return
             try:
                 self._write(batch)
             finally:
                 if batch is not None:
-                    self._queue.task_done()
+                    self._queue.done()
 
     def _write(self, batch: list[Item] | None) -> None:
         """One tick's messages into the file (None: none came for half a flush period),
