@@ -227,16 +227,7 @@ class McapLog:
             return  # the thread keeps draining, so that the loop never blocks on a dead writer
         try:
             if batch is not None:
-                t0 = time.perf_counter_ns()
-                encoded = self._encode(batch)
-                t1 = time.perf_counter_ns()
-                log_to = self._loggers
-                for topic, t_ns, data in encoded:
-                    log_to[topic](data, t_ns)
-                self.written += len(encoded)
-                self.encode_us.append((t1 - t0) / 1e3)
-                self.write_us.append((time.perf_counter_ns() - t1) / 1e3)
-                self._mirror(encoded)
+                self._log(batch)
             if self._blocking:
                 if batch:
                     t_log = batch[0][1]
@@ -253,25 +244,42 @@ class McapLog:
             self._error, self._broken = exc, True
             log.error("recording failed: %s", exc)
 
-    def _encode(self, batch: list[Item]) -> list[tuple[str, int, bytes]]:
-        """The batch's messages as bytes. One that cannot be encoded (a NaN from a bad
-        input, say) is left out, a ``/log`` error says which, and the session is told to
-        stop: the rest of the batch and of the run is still written."""
-        out = []
+    def _log(self, batch: list[Item]) -> None:
+        """The batch's messages into the file, each encoded first unless it is bytes
+        already, and on to the mirror; the time spent encoding and the rest, for the
+        writer's figures."""
+        clock = time.perf_counter_ns
+        t0 = clock()
+        encode_ns = 0
+        log_to = self._loggers
+        sent: list[tuple[str, int, bytes]] | None = [] if self.mirror is not None else None
         for topic, t_ns, payload in batch:
-            if isinstance(payload, bytes):
-                out.append((topic, t_ns, payload))
-                continue
-            try:
-                out.append((topic, t_ns, encode(t_ns, payload, self._jpeg)))
-            except (ValueError, TypeError, OverflowError) as exc:
-                self.bad_messages += 1
-                why = f"a {topic} message could not be recorded ({exc}); the session stops"
-                log.error("recording: %s", why)
-                out.append(("/log", t_ns, encode(t_ns, log_message(t_ns, "error", why), self._jpeg)))
-                if self._error is None:
-                    self._error = RunFault(f"recording: {why}")
-        return out
+            if not isinstance(payload, bytes):
+                t1 = clock()
+                topic, payload = self._encode(topic, t_ns, payload)
+                encode_ns += clock() - t1
+            log_to[topic](payload, t_ns)
+            if sent is not None:
+                sent.append((topic, t_ns, payload))
+        self.written += len(batch)
+        self.encode_us.append(encode_ns / 1e3)
+        self.write_us.append((clock() - t0 - encode_ns) / 1e3)
+        if sent is not None:
+            self._mirror(sent)
+
+    def _encode(self, topic: str, t_ns: int, payload: Encodable) -> tuple[str, bytes]:
+        """A message as bytes. One that cannot be encoded (a NaN from a bad input, say) is
+        left out, a ``/log`` error says which, and the session is told to stop: the rest of
+        the batch and of the run is still written."""
+        try:
+            return topic, encode(t_ns, payload, self._jpeg)
+        except (ValueError, TypeError, OverflowError) as exc:
+            self.bad_messages += 1
+            why = f"a {topic} message could not be recorded ({exc}); the session stops"
+            log.error("recording: %s", why)
+            if self._error is None:
+                self._error = RunFault(f"recording: {why}")
+            return "/log", encode(t_ns, log_message(t_ns, "error", why), self._jpeg)
 
     def _mirror(self, encoded: list[tuple[str, int, bytes]]) -> None:
         """Pass the batch on to the mirror; one that fails is dropped, the file goes on."""
