@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from hgtool import __version__, ui
+from hgtool.cli_help import reflow_help, untyped_flags
 from hgtool.cli_options import (
     BAUDS,
     MAX_PLACES,
@@ -352,7 +353,8 @@ bench = typer.Typer(help="Measure: the centring study, the loop, arm drivers, le
 app.add_typer(bench, name="bench")
 from hgtool import cli_bench, cli_bench_speed, cli_learn, cli_tools  # noqa: E402, F401
 
-ui.reflow_help(app)  # the commands' paragraphs wrap to the terminal
+reflow_help(app)  # the commands' paragraphs wrap to the terminal
+untyped_flags()  # --json, not --json <bool>
 
 
 def _click_error(name: str) -> type[Exception]:

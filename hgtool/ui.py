@@ -6,7 +6,6 @@ import json
 import math
 import statistics
 from collections.abc import Callable
-from inspect import cleandoc
 from typing import TYPE_CHECKING, Any
 
 from rich.console import Console
@@ -16,7 +15,6 @@ from rich.table import Table
 from rich.text import Text
 
 if TYPE_CHECKING:  # only for the annotations: the commands import what they run
-    import typer
 
     from hgtool.learn.report import Report
     from hgtool.log.inspection import Inspection
@@ -359,16 +357,3 @@ def print_inspection(found: Inspection) -> None:
                       *((_f(tr.get("time_to_lift_ms"), 0),) if picks else ()))
         err.print(t)
 
-
-def reflow_help(group: typer.Typer) -> None:
-    """Each command's help from its docstring, with each paragraph on one line: typer's
-    rich mode keeps a docstring's line breaks, which leaves ragged lines in a terminal
-    narrower than the source (a paragraph marked ``\\b`` keeps its lines, as in click)."""
-    for info in group.registered_commands:
-        doc = info.callback.__doc__ if info.callback is not None else None
-        if info.help is None and doc:
-            info.help = "\n\n".join(p if p.startswith("\b") else " ".join(p.split())
-                                    for p in cleandoc(doc).split("\n\n"))
-    for sub in group.registered_groups:
-        if sub.typer_instance is not None:
-            reflow_help(sub.typer_instance)

@@ -8,6 +8,7 @@ import re
 from typing import Any
 
 import pytest
+import typer.core
 import typer.main
 from typer.testing import CliRunner
 
@@ -75,3 +76,19 @@ def test_a_help_paragraph_wraps_to_the_terminal():
     first = next(i for i, x in enumerate(lines) if x.startswith("The wrist"))
     last = next(i for i, x in enumerate(lines) if "hgtool[lerobot]" in x)
     assert last > first and all(len(x) > 60 for x in lines[first:last]), lines[first:last + 1]
+
+
+@pytest.mark.parametrize("path", COMMANDS, ids=" ".join)
+def test_a_flag_shows_no_type_as_if_it_took_a_value(path):
+    """typer 0.29 would print ``--json <bool>``; a flag shows no type, an option that
+    takes a value keeps its own."""
+    out = CliRunner().invoke(app, [*path, "--help"], env={"COLUMNS": "200"}).output
+    assert "<bool>" not in out, f"hgtool {' '.join(path)} --help"
+
+
+def test_options_that_take_a_value_still_show_their_type():
+    if not hasattr(typer.core.TyperOption, "display_type_rich"):
+        pytest.skip("this typer shows no types in its help")
+    out = CliRunner().invoke(app, ["record", "--help"], env={"COLUMNS": "200"}).output
+    assert "<int range>" in out and "<file>" in out
+    assert "--json " in out and "--help " in out
