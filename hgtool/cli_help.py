@@ -23,10 +23,11 @@ def reflow_help(group: typer.Typer) -> None:
 
 
 def untyped_flags() -> None:
-    """Show a flag with no type beside it. typer 0.29 prints every option's type in the
-    help, and a flag's as ``<bool>`` (``--json <bool>``, ``--help <bool>``), which reads
-    as if it took a value; click, and typer before 0.29, show nothing there. Options that
-    take a value keep theirs (``--trials <int>``). Applied to typer's option class, so
+    """Show a flag, or a counted option (``-vv``), with no type beside it. typer 0.29
+    prints every option's type in the help, and a flag's as ``<bool>`` (``--json
+    <bool>``, ``--help <bool>``; ``--verbose <int>``), which reads as if it took a value;
+    click, and typer before 0.29, show nothing there. Options that take a value keep
+    theirs (``--trials <int>``). Applied to typer's option class, so
     that typer's own flags (``--help``) read the same; a typer without the column is left
     as it is."""
     from typer.core import TyperOption
@@ -36,7 +37,7 @@ def untyped_flags() -> None:
         return
 
     def display_type_rich(self: Any, ctx: Any) -> str | None:
-        return None if self.is_flag and not self.count else shown(self, ctx)
+        return None if self.is_flag or self.count else shown(self, ctx)
 
     display_type_rich.untyped_flags = True  # type: ignore[attr-defined]
     TyperOption.display_type_rich = display_type_rich  # type: ignore[method-assign]

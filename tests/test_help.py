@@ -92,3 +92,5 @@ def test_options_that_take_a_value_still_show_their_type():
     out = CliRunner().invoke(app, ["record", "--help"], env={"COLUMNS": "200"}).output
     assert "<int range>" in out and "<file>" in out
     assert "--json " in out and "--help " in out
+    top = " ".join(CliRunner().invoke(app, ["--help"], env={"COLUMNS": "200"}).output.split())
+    assert "-v More diagnostics" in top  # a counted option (-vv) takes no value either
