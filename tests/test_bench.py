@@ -215,3 +215,28 @@ def test_bench_writer_writes_the_same_ticks_both_ways_and_gives_their_ratio(tmp_
     assert sizes["McapLog"] == sizes["foxglove-sdk"] > 0
     cpu = result["cpu_s"]
     assert result["mcaplog_over_foxglove"] == pytest.approx(cpu["McapLog"] / cpu["foxglove-sdk"])
+
+
+def test_the_guidance_effects_table_fits_80_columns(monkeypatch):
+    """Each row on one line, nothing cut, at a terminal's 80 columns."""
+    import io
+    from types import SimpleNamespace as NS
+
+    from rich.console import Console
+
+    import hgtool.bench.tables as tables
+
+    def row(guidance, teacher, mode):
+        j = {"success_rate": 0.7, "reached_rate": 1.0, "time_to_center_ms": {"median": 1233.3}}
+        return NS(guidance=guidance, teacher=teacher, to_json=lambda: j, final_pct=14.58,
+                  final_mode=mode, train_seconds=10.0)
+
+    out = io.StringIO()
+    monkeypatch.setattr(tables, "err", Console(file=out, width=80))
+    rows = [row(g, t, m) for g in ("guided", "unguided")
+            for t, m in (("person", "closed loop"), ("commands", "open loop"))]
+    tables.print_guidance_effect(rows, rows[0])
+    lines = out.getvalue().splitlines()
+    assert "…" not in out.getvalue()
+    assert sum("14.58 o" in line for line in lines) == 2  # a row each, on one line
+    assert sum("14.58 c" in line for line in lines) == 2

@@ -17,6 +17,11 @@ if TYPE_CHECKING:  # only for the annotations
     from hgtool.bench.variants import VariantRow
 
 
+def _judged(mode: str) -> str:
+    """How an end error was judged, as a table marks it: closed loop " c", open loop " o"."""
+    return {"closed loop": " c", "open loop": " o"}.get(mode, "")
+
+
 def _held(o: Any) -> tuple[str, str]:
     """An Outcomes as (held %, median time to centre ms), for a table."""
     if o is None:
@@ -60,8 +65,8 @@ def print_learning_bench(comparison: Comparison, trials: int, folds: int,
 
     for r in results:
         j = r.to_json()
-        mode = {"closed loop": " c", "open loop": " o"}.get(j["final_error_mode"], "")
-        table.add_row(r.name + mode, *errors(j), *_held(r.places), _f(j["train_seconds"], 1))
+        table.add_row(r.name + _judged(j["final_error_mode"]), *errors(j), *_held(r.places),
+                      _f(j["train_seconds"], 1))
     if comparison.baseline is not None:
         table.add_row("the visual servo (no learning)", "", "", "", *_held(comparison.baseline), "",
                       style="bold")
@@ -78,14 +83,16 @@ def print_guidance_effect(rows: Sequence[EffectRow], baseline: Any) -> None:
                   "places, the idle start cut in both)", title_justify="left",
                   box=box.SIMPLE_HEAD, caption="held / reached: at new places, 5 s each, by "
                   "truth; ms: median time to centre; end error: median over the held-out "
-                  "trials (closed or open loop as each model is judged)", caption_justify="left")
-    for col in ("demonstrations", "taught by", "held %", "reached %", "ms", "end error %", "train s"):
-        table.add_column(col, justify="left" if col in ("demonstrations", "taught by") else "right")
+                  "trials, closed loop (c) or open loop (o), as each model is judged",
+                  caption_justify="left")
+    # short headers: the table fits 80 columns
+    for col in ("demos", "taught by", "held\n%", "reached\n%", "ms", "end error\n%", "train\ns"):
+        table.add_column(col, justify="left" if col in ("demos", "taught by") else "right")
     for r in rows:
         j = r.to_json()
         table.add_row(r.guidance, r.teacher, f"{100 * j['success_rate']:.0f}",
                       f"{100 * j['reached_rate']:.0f}", _f(j["time_to_center_ms"]["median"], 0),
-                      f"{_f(r.final_pct)} ({r.final_mode})", _f(r.train_seconds, 1))
+                      _f(r.final_pct) + _judged(r.final_mode), _f(r.train_seconds, 1))
     b = baseline.to_json()
     table.add_row("—", "the visual servo", f"{100 * b['success_rate']:.0f}",
                   f"{100 * b['reached_rate']:.0f}", _f(b["time_to_center_ms"]["median"], 0), "",
