@@ -240,3 +240,24 @@ def test_the_guidance_effects_table_fits_80_columns(monkeypatch):
     assert "…" not in out.getvalue()
     assert sum("14.58 o" in line for line in lines) == 2  # a row each, on one line
     assert sum("14.58 c" in line for line in lines) == 2
+
+
+def test_table_one_fits_80_columns_and_says_its_timeouts_in_words(monkeypatch):
+    import io
+    from types import SimpleNamespace as NS
+
+    from rich.console import Console
+
+    import hgtool.bench.tables as tables
+
+    row = {"first10_ms": 1561.3, "last10_ms": 1477.3, "mean_ms": 1519.3}
+    study = NS(table={"guided": row, "unguided": row,
+                      "faster_pct": {"first10": 51.2, "last10": 37.0, "total": 45.2}},
+               test=NS(name="Welch's t", statistic=-25.7, p_value=4e-78),
+               timeouts={"guided": 3, "unguided": 0}, out="centering")
+    out = io.StringIO()
+    monkeypatch.setattr(tables, "err", Console(file=out, width=80))
+    tables.print_table_one(study)
+    text = out.getvalue()
+    assert any("first half" in line for line in text.splitlines())  # on one line
+    assert "timeouts: guided 3, unguided 0;" in " ".join(text.split())

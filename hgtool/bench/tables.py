@@ -165,8 +165,8 @@ def print_table_one(study: StudyResult) -> None:
     t = study.table
     table = Table(title="Average time to centre (Table I): this run vs the paper",
                   title_justify="left")
-    for col in ("trials", "guided", "unguided", "faster", "paper guided", "paper unguided",
-                "paper faster"):
+    table.add_column("trials", justify="right", no_wrap=True)  # the row's label on one line
+    for col in ("guided", "unguided", "faster", "paper guided", "paper unguided", "paper faster"):
         table.add_column(col, justify="right")
     for label, k, f in (("first half", "first10_ms", "first10"), ("second half", "last10_ms", "last10"),
                         ("all", "mean_ms", "total")):
@@ -175,8 +175,9 @@ def print_table_one(study: StudyResult) -> None:
                       f"{PAPER['unguided'][k]:.0f}", f"{PAPER_FASTER_PCT[f]:.0f}%")
     err.print(table)
     test = study.test
+    timeouts = ", ".join(f"{k} {v}" for k, v in study.timeouts.items()) or "none"
     err.print(f"{test.name}: t = {test.statistic:.2f}, p = {test.p_value:.3g}; timeouts: "
-              f"{study.timeouts}; outputs in {study.out}/")
+              f"{timeouts}; outputs in {study.out}/")
 
 
 def print_variants(rows: Sequence[VariantRow], unguided: dict[str, float]) -> None:
