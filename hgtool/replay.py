@@ -280,7 +280,8 @@ def replay_at(rig: Rig, spots: list[PlaceCfg], lengths: list[int] | None, out: P
         lt = learned.get(i)
         learned_path = ee_path(lt) if lt else None
         v = verdicts.get(i) or Judgement(r.centered, r.centered, r.time_ms)
-        rt = ReplayTrial(f"place {spots[i].x_m:.3f}, {spots[i].y_m:.3f}", v.held,
+        where = spots[i]  # with the yaw: two new places can lie a millimetre apart
+        rt = ReplayTrial(f"place {where.x_m:.3f}, {where.y_m:.3f}, {where.yaw_deg:.0f}°", v.held,
                          v.time_to_center_ms, lt.steps if lt else 0,
                          learned_xy=learned_path[:, :2] if learned_path is not None else None,
                          reached=v.reached)

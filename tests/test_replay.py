@@ -272,8 +272,10 @@ def test_open_loop_and_new_places(model_and_recording, tmp_path):
     spots = dry_run(policy, Rig(), tmp_path / "p.mcap", places=2, steps=20)
     assert len(spots.trials) == 2
     trained = policy.header["train_places"]
-    assert all(all(math.hypot(float(t.label.split()[1][:-1]) - x, float(t.label.split()[2]) - y) > 0.02
-                   for x, y in trained) for t in spots.trials)
+    at = [tuple(float(v) for v in t.label.removeprefix("place ").rstrip("°").split(", "))
+          for t in spots.trials]
+    assert all(len(a) == 3 for a in at)  # x, y and the yaw
+    assert all(all(math.hypot(a[0] - x, a[1] - y) > 0.02 for x, y in trained) for a in at)
     j = spots.to_json()
     assert j["train_places"] == len(trained) > 0
     # the person and the hand-written baseline at the same places, judged alike
