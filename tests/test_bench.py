@@ -261,3 +261,23 @@ def test_table_one_fits_80_columns_and_says_its_timeouts_in_words(monkeypatch):
     text = out.getvalue()
     assert any("first half" in line for line in text.splitlines())  # on one line
     assert "timeouts: guided 3, unguided 0;" in " ".join(text.split())
+
+
+def test_the_variants_table_keeps_a_laws_name_whole_at_80_columns(monkeypatch):
+    import io
+    from types import SimpleNamespace as NS
+
+    from rich.console import Console
+
+    import hgtool.bench.tables as tables
+
+    law = "law spring_guidance.py:SpringGuidance"
+    rows = [NS(name=n, first_ms=1561.0, last_ms=1477.0, mean_ms=1519.0, faster_pct=45.2,
+               timeouts=0, person=p)
+            for n, p in (("literal coefficient rule", False), (law, False), ("it moves no hand", True))]
+    out = io.StringIO()
+    monkeypatch.setattr(tables, "err", Console(file=out, width=80))
+    tables.print_variants(rows, {"first10_ms": 3202.0, "last10_ms": 2344.0, "mean_ms": 2773.0})
+    lines = out.getvalue().splitlines()
+    assert any(law in line and "1519" in line for line in lines)
+    assert any("literal coefficient rule" in line for line in lines)

@@ -186,8 +186,10 @@ def print_variants(rows: Sequence[VariantRow], unguided: dict[str, float]) -> No
                   caption="faster: of the whole mean, against the unguided people; below the "
                   "line, the simulated person with one of the force's ways in cut",
                   caption_justify="left")
-    for col in ("variant", "first half", "second half", "all", "faster", "timeouts"):
-        table.add_column(col, justify="left" if col == "variant" else "right")
+    # room for a law's FILE:NAME at 80 columns; a longer one folds rather than end in "…"
+    table.add_column("variant", overflow="fold", min_width=37)
+    for col in ("first\nhalf", "second\nhalf", "all", "faster", "time-\nouts"):
+        table.add_column(col, justify="right")
     table.add_row("no force (unguided)", _f(unguided["first10_ms"], 0),
                   _f(unguided["last10_ms"], 0), _f(unguided["mean_ms"], 0), "", "")
     for r, after in zip(rows, [*rows[1:], None], strict=True):
