@@ -284,3 +284,27 @@ def test_a_simulated_so101_records_through_the_driver_inside_every_servos_own_li
     assert rec.complete
     names = [t["child_frame_id"] for t in rec.topic("/tf")[0].data["transforms"]]
     assert names == [*rig.arm.kinematics.links, "camera"]  # the SO-101's frames on /tf
+
+
+def test_a_broadcast_ping_is_answered_by_every_servo_on_the_bus(chain):
+    """The one broadcast a servo answers (what LeRobot's broadcast_ping relies on): a status
+    packet from each id, and no error."""
+    import termios
+    import tty
+
+    fd = os.open(chain.path, os.O_RDWR | os.O_NOCTTY)
+    try:
+        tty.setraw(fd)
+        termios.tcflush(fd, termios.TCIOFLUSH)
+        os.write(fd, ft.packet(ft.BROADCAST, ft.PING))
+        reader, got = ft.PacketReader(), []
+        deadline = time.monotonic() + 5
+        while len(got) < len(chain.regs) and time.monotonic() < deadline:
+            os.set_blocking(fd, False)
+            try:
+                got += list(reader.feed(os.read(fd, 256)))
+            except BlockingIOError:
+                time.sleep(0.01)
+    finally:
+        os.close(fd)
+    assert [(servo, error) for servo, error, _ in got] == [(s, 0) for s in sorted(chain.regs)]

@@ -73,6 +73,9 @@ class FeetechController(PtyController):
                     target = params[k]
                     if target in self.regs:
                         self._write(target, address, params[k + 1:k + 1 + size])
+            elif instruction == ft.PING and servo == ft.BROADCAST:
+                for target in sorted(self.regs):  # each servo answers a broadcast ping
+                    self.port.write(ft.packet(target, 0))
             elif instruction == ft.SYNC_READ and servo == ft.BROADCAST:
                 address, size = params[0], params[1]
                 for target in params[2:]:
