@@ -18,7 +18,6 @@ from hgtool.cli_options import (
     MAX_SEED,
     MAX_TRIALS,
     ConfigOpt,
-    ForceOpt,
     FoxgloveHostOpt,
     FoxgloveOpt,
     FoxglovePortOpt,
@@ -280,77 +279,12 @@ def devices(as_json: JsonOpt = False) -> None:
         ui.print_json(found)
 
 
-@app.command()
-def inspect(
-    recording: Annotated[Path, typer.Argument(help="An MCAP recording.", show_default=False)],
-    as_json: JsonOpt = False,
-) -> None:
-    """Topics, rates, duration, version and seed, trials, dropped frames; complete or cut short."""
-    from hgtool.log.inspection import inspect as look
-
-    found = look(recording)
-    ui.print_inspection(found)
-    if as_json:
-        ui.print_json(found.to_json())
-
-
-@app.command()
-def recover(
-    recording: Annotated[Path, typer.Argument(help="A recording cut short by a crash.",
-                                              show_default=False)],
-    out: Annotated[Path | None, typer.Option(
-        "--out", "-o", help="The complete file to write. Default: NAME-recovered.mcap beside it.",
-        dir_okay=False)] = None,
-    force: Annotated[bool, typer.Option("--force", help="Replace OUT if it exists.")] = False,
-    as_json: JsonOpt = False,
-) -> None:
-    """Rewrite a recording cut short into a complete, indexed MCAP.
-
-    Every message of its complete chunks is kept."""
-    from hgtool.log.inspection import recover as rescue
-
-    out = out or recording.with_name(f"{recording.stem}-recovered.mcap")
-    result = rescue(recording, out, force)
-    j = result.to_json()
-    err.print(f"{out}: {j['messages']} messages recovered, {j['duration_s']:.1f} s of recording")
-    if as_json:
-        ui.print_json(j)
-
-
-@app.command()
-def plot(
-    recording: Annotated[Path, typer.Argument(help="An MCAP recording.", show_default=False)],
-    out: Annotated[Path | None, typer.Option(
-        "--out", "-o", help="PNG to write. Default: NAME.png (NAME-trialN.png) beside it.",
-        dir_okay=False)] = None,
-    trial: Annotated[int | None, typer.Option("--trial", min=0, help="Only this trial.")] = None,
-    force: ForceOpt = False,
-) -> None:
-    """Distance from the centre against time and the end-effector path, per trial."""
-    from hgtool.bench.figures import plot_recording
-    from hgtool.log.reader import check_mcap, read_recording
-    from hgtool.log.series import trial_series
-
-    check_mcap(recording)
-    out = out or recording.with_name(recording.stem + ("" if trial is None else f"-trial{trial}")
-                                     + ".png")
-    files.check_new(out, force)
-    series = trial_series(read_recording(recording, topics=["/trial", "/vision/target",
-                                                            "/arm/state"]))
-    if trial is not None:
-        series = [s for s in series if s.trial == trial]
-    if not series:
-        raise BadInput(f"{recording}: no {'trial ' + str(trial) if trial is not None else 'trials'}"
-                       " to plot")
-    plot_recording(series, out, f"{recording.name}" + (f", trial {trial}" if trial is not None else ""),
-                   force)
-    err.print(f"{out}: {len(series)} trial(s)")
-
-
 # the other commands register themselves on ``app`` (or ``bench``) when imported
 bench = typer.Typer(help="Measure: the centring study, the loop, arm drivers, learning.",
                     no_args_is_help=True)
 app.add_typer(bench, name="bench")
+# first: the help lists commands as they register, a recording's tools before train's
+import hgtool.cli_recordings  # noqa: E402, F401
 from hgtool import cli_bench, cli_bench_speed, cli_learn, cli_tools  # noqa: E402, F401
 
 reflow_help(app)  # the commands' paragraphs wrap to the terminal

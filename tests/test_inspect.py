@@ -113,7 +113,8 @@ def test_bad_input_is_one_line(tmp_path, capsys, content, message):
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(content)
     assert message in one_line_exit_2(["inspect", str(bad)], capsys)
-    one_line_exit_2(["plot", str(bad), "-o", str(tmp_path / "x.png")], capsys)
+    # plot says the same of it as inspect
+    assert message in one_line_exit_2(["plot", str(bad), "-o", str(tmp_path / "x.png")], capsys)
 
 
 def test_not_hgtools_topics(tmp_path, capsys):

@@ -71,6 +71,12 @@ class Inspection:
         }
 
 
+def no_messages(path: Path, complete: bool) -> BadInput:
+    """What every command says of a recording with no messages at all."""
+    return BadInput(f"{path}: an MCAP file with no messages" +
+                    ("" if complete else " (cut short before its first chunk)"))
+
+
 def inspect(path: Path) -> Inspection:
     seen: dict[str, list[int]] = {}  # topic → [count, first, last log time]
     timing: list[bytes] = []  # the first and the latest /loop/timing, undecoded
@@ -92,8 +98,7 @@ def inspect(path: Path) -> Inspection:
               for name, (n, first, last) in seen.items()}
     complete = rec.complete
     if not topics:
-        raise BadInput(f"{path}: an MCAP file with no messages" +
-                       ("" if complete else " (cut short before its first chunk)"))
+        raise no_messages(path, complete)
     if not set(topics) & set(TOPICS):
         raise BadInput(f"{path}: not an hgtool recording (none of its topics: "
                        f"{', '.join(sorted(topics)[:4])}…)")
