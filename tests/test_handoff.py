@@ -5,23 +5,12 @@ writer with hardware, which drops what does not fit and never makes the loop wai
 import queue
 import threading
 
-import numpy as np
 import pytest
+from test_writer_process import META, ticks  # the writer's tests' ticks: a frame, a dict, a builder
 
 from hgtool.log.handoff import Handoff
 from hgtool.log.inspection import inspect
-from hgtool.log.writer import Image, McapLog
-
-
-def ticks(n: int) -> list[list[tuple[str, int, object]]]:
-    """``n`` ticks of a frame and a joystick message each."""
-    rng = np.random.default_rng(0)
-    t0 = 1_700_000_000 * 10**9
-    return [[("/camera/image", t0 + i * 33_333_333,
-              Image(rng.integers(0, 256, (48, 64, 3), dtype=np.uint8))),
-             ("/joystick/state", t0 + i * 33_333_333,
-              {"x": 0.0, "y": 0.0, "twist": 0.0, "throttle": 0.0, "buttons": []})]
-            for i in range(n)]
+from hgtool.log.writer import McapLog
 
 
 def test_what_does_not_fit_is_refused_without_block_and_fits_once_one_is_done():
@@ -94,8 +83,8 @@ def test_with_hardware_the_writer_drops_what_does_not_fit_and_never_waits(tmp_pa
         entered.set()
         go.wait()
 
-    batches = ticks(8)
-    log = McapLog(tmp_path / "r.mcap", {"hgtool": "test"}, blocking=False, max_queue=3)
+    batches = list(ticks(8))
+    log = McapLog(tmp_path / "r.mcap", META, blocking=False, max_queue=3)
     log.mirror = stalled
     log.put(batches[0])
     assert entered.wait(5)  # the writer holds the first batch
