@@ -3,11 +3,13 @@ bench commands."""
 
 import json
 import math
+from types import SimpleNamespace as NS
 
 import pytest
 from conftest import one_line_exit_2, run_cli
 
 from hgtool.bench import calibrate as cal
+from hgtool.bench import tables
 from hgtool.bench.stats import compare, faster_pct, spread, table_one, table_row
 from hgtool.rig import Rig
 from hgtool.rig_file import RIGS
@@ -217,67 +219,52 @@ def test_bench_writer_writes_the_same_ticks_both_ways_and_gives_their_ratio(tmp_
     assert result["mcaplog_over_foxglove"] == pytest.approx(cpu["McapLog"] / cpu["foxglove-sdk"])
 
 
-def test_the_guidance_effects_table_fits_80_columns(monkeypatch):
-    """Each row on one line, nothing cut, at a terminal's 80 columns."""
+@pytest.fixture
+def at_80_columns(monkeypatch):
+    """What the bench tables print, on a terminal 80 columns wide."""
     import io
-    from types import SimpleNamespace as NS
 
     from rich.console import Console
 
-    import hgtool.bench.tables as tables
+    out = io.StringIO()
+    monkeypatch.setattr(tables, "err", Console(file=out, width=80))
+    return out
 
+
+def test_the_guidance_effects_table_fits_80_columns(at_80_columns):
+    """Each row on one line, nothing cut, at a terminal's 80 columns."""
     def row(guidance, teacher, mode):
         j = {"success_rate": 0.7, "reached_rate": 1.0, "time_to_center_ms": {"median": 1233.3}}
         return NS(guidance=guidance, teacher=teacher, to_json=lambda: j, final_pct=14.58,
                   final_mode=mode, train_seconds=10.0)
 
-    out = io.StringIO()
-    monkeypatch.setattr(tables, "err", Console(file=out, width=80))
     rows = [row(g, t, m) for g in ("guided", "unguided")
             for t, m in (("person", "closed loop"), ("commands", "open loop"))]
     tables.print_guidance_effect(rows, rows[0])
-    lines = out.getvalue().splitlines()
-    assert "…" not in out.getvalue()
+    lines = at_80_columns.getvalue().splitlines()
+    assert "…" not in at_80_columns.getvalue()
     assert sum("14.58 o" in line for line in lines) == 2  # a row each, on one line
     assert sum("14.58 c" in line for line in lines) == 2
 
 
-def test_table_one_fits_80_columns_and_says_its_timeouts_in_words(monkeypatch):
-    import io
-    from types import SimpleNamespace as NS
-
-    from rich.console import Console
-
-    import hgtool.bench.tables as tables
-
+def test_table_one_fits_80_columns_and_says_its_timeouts_in_words(at_80_columns):
     row = {"first10_ms": 1561.3, "last10_ms": 1477.3, "mean_ms": 1519.3}
     study = NS(table={"guided": row, "unguided": row,
                       "faster_pct": {"first10": 51.2, "last10": 37.0, "total": 45.2}},
                test=NS(name="Welch's t", statistic=-25.7, p_value=4e-78),
                timeouts={"guided": 3, "unguided": 0}, out="centering")
-    out = io.StringIO()
-    monkeypatch.setattr(tables, "err", Console(file=out, width=80))
     tables.print_table_one(study)
-    text = out.getvalue()
+    text = at_80_columns.getvalue()
     assert any("first half" in line for line in text.splitlines())  # on one line
     assert "timeouts: guided 3, unguided 0;" in " ".join(text.split())
 
 
-def test_the_variants_table_keeps_a_laws_name_whole_at_80_columns(monkeypatch):
-    import io
-    from types import SimpleNamespace as NS
-
-    from rich.console import Console
-
-    import hgtool.bench.tables as tables
-
+def test_the_variants_table_keeps_a_laws_name_whole_at_80_columns(at_80_columns):
     law = "law spring_guidance.py:SpringGuidance"
     rows = [NS(name=n, first_ms=1561.0, last_ms=1477.0, mean_ms=1519.0, faster_pct=45.2,
                timeouts=0, person=p)
             for n, p in (("literal coefficient rule", False), (law, False), ("it moves no hand", True))]
-    out = io.StringIO()
-    monkeypatch.setattr(tables, "err", Console(file=out, width=80))
     tables.print_variants(rows, {"first10_ms": 3202.0, "last10_ms": 2344.0, "mean_ms": 2773.0})
-    lines = out.getvalue().splitlines()
+    lines = at_80_columns.getvalue().splitlines()
     assert any(law in line and "1519" in line for line in lines)
     assert any("literal coefficient rule" in line for line in lines)
