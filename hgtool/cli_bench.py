@@ -130,14 +130,21 @@ def bench_calibrate(
     for decision, rate, rows in fit.steps:
         err.print(f"decision {decision:.3f} s, practice rate {rate:.4f}: unguided "
                   f"{rows.first:.0f} / {rows.last:.0f} ms")
-    err.print(f"fitted: decision_s = {fit.operator.decision_s}, practice_rate = "
-              f"{fit.operator.practice_rate} (over {seeds} simulated people)")
+    found = (f"decision_s = {fit.operator.decision_s}, practice_rate = "
+             f"{fit.operator.practice_rate} (over {seeds} simulated people)")
+    if fit.fitted:
+        err.print(f"fitted: {found}")
+    else:
+        err.print(f"[bold]no fit:[/] no decision time and practice rate on this rig bring the "
+                  f"unguided row within 5 % of the paper's; the nearest, {fit.off_pct:.0f} % "
+                  f"off, is {found}. Its arm or its person is too slow or too quick for "
+                  "the paper's times: see docs/operator-model.md")
     err.print(f"unguided {fit.unguided.first:.0f} / {fit.unguided.last:.0f} ms "
               f"(paper {TARGET[0]:.0f} / {TARGET[1]:.0f}); guided, predicted: "
               f"{guided.first:.0f} / {guided.last:.0f} ms (paper "
               f"{PAPER['guided']['first10_ms']:.0f} / {PAPER['guided']['last10_ms']:.0f})")
     if as_json:
-        ui.print_json({"decision_s": fit.operator.decision_s,
+        ui.print_json({"fitted": fit.fitted, "decision_s": fit.operator.decision_s,
                        "practice_rate": fit.operator.practice_rate, "seeds": seeds,
                        "unguided_ms": [fit.unguided.first, fit.unguided.last],
                        "guided_predicted_ms": [guided.first, guided.last],

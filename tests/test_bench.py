@@ -87,6 +87,28 @@ def test_calibration_finds_the_parameters_that_give_the_papers_unguided_row(monk
         start.model_dump(exclude={"decision_s", "practice_rate"})
 
 
+def test_calibration_out_of_reach_says_no_fit_and_keeps_the_nearest_point(monkeypatch, capsys):
+    # a stand-in for an arm too slow for the paper: even deciding at once, the unguided
+    # first ten take 3600 ms; the fit's steps overshoot past the floor, and the report must
+    # give the nearest point measured, called no fit, not the last one called fitted
+    def rows(rig, guidance, seeds, jobs=None, places=None):
+        d, r = rig.operator.decision_s, rig.operator.practice_rate
+        first = 3600 + 900 * d - 4000 * r
+        return cal.Rows(first, 0.77 * first)
+
+    monkeypatch.setattr(cal, "measure", rows)
+    fit = cal.calibrate(Rig(), range(2))
+    assert not fit.fitted
+    off = [cal.Fit(fit.operator, r, []).off_pct for *_, r in fit.steps]
+    assert fit.off_pct == pytest.approx(min(off))
+    assert fit.unguided == rows(Rig().model_copy(update={"operator": fit.operator}), "off", [])
+
+    code, stdout, err = run_cli(["bench", "calibrate", "--seeds", "2", "--json"], capsys)
+    assert code == 0, err
+    assert json.loads(stdout)["fitted"] is False
+    assert "no fit:" in err and "fitted:" not in err
+
+
 def test_bench_centering_short_run(tmp_path, capsys):
     out = tmp_path / "study"
     code, stdout, err = run_cli(["bench", "centering", "--trials", "4", "--places", "2",

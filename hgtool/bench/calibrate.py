@@ -9,7 +9,9 @@ force reaches the person only through what it tells them.
 
 The times are measured on simulated sessions averaged over several people (seeds); the
 fit takes Newton steps with a Jacobian from finite differences (the two rows are smooth
-but not linear in the parameters), and stops within ``tolerance`` of the paper.
+but not linear in the parameters), and stops within ``tolerance`` of the paper. Where
+the paper's row is out of reach (an arm too slow for its times, say), the nearest point
+measured is returned and :attr:`Fit.fitted` says that it is no fit.
 """
 
 from __future__ import annotations
@@ -54,6 +56,23 @@ class Fit:
     unguided: Rows
     steps: list[tuple[float, float, Rows]]  # (decision_s, practice_rate, the rows they gave)
 
+    @property
+    def fitted(self) -> bool:
+        """Whether the unguided row is within #13's 5 % of the paper's: on a rig whose arm is
+        too slow (or too quick) for the paper's times no decision time gets there, and the
+        nearest point is then no fit."""
+        return within(self.unguided, TARGET, 5.0)
+
+    @property
+    def off_pct(self) -> float:
+        """How far the unguided row is from the paper's, the worse half (%)."""
+        return _off_pct(self.unguided)
+
+
+def _off_pct(rows: Rows) -> float:
+    worst = max(abs(v - t) / t for v, t in zip((rows.first, rows.last), TARGET, strict=True))
+    return math.inf if math.isnan(worst) else 100.0 * worst
+
 
 def _with(op: OperatorCfg, values: Sequence[float] | np.ndarray) -> OperatorCfg:
     update = {}
@@ -72,10 +91,12 @@ def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 4, tolerance: fl
     op = rig.operator
     target = np.array(TARGET)
     steps: list[tuple[float, float, Rows]] = []
+    tried: list[tuple[OperatorCfg, Rows]] = []
 
     def rows_of(o: OperatorCfg) -> np.ndarray:
         r = measure(rig.model_copy(update={"operator": o}), "off", seeds, jobs=jobs)
         steps.append((o.decision_s, o.practice_rate, r))
+        tried.append((o, r))
         return np.array([r.first, r.last])
 
     h = np.array([0.3 * max(op.decision_s, 0.5), 0.4 * max(op.practice_rate, 0.02)])
@@ -107,6 +128,11 @@ def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 4, tolerance: fl
         rows_of(op)
         rows = steps[-1][2]
     assert rows is not None
+    # the nearest point measured: where the paper's row is out of reach the steps go on
+    # past it, and the last is not the best
+    nearest, nearest_rows = min(tried, key=lambda t: _off_pct(t[1]))
+    if _off_pct(nearest_rows) < _off_pct(rows):
+        op, rows = nearest, nearest_rows
     return Fit(op, rows, steps)
 
 
