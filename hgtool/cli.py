@@ -308,7 +308,8 @@ def main() -> None:
     usage_error, click_exception = _click_error("UsageError"), _click_error("ClickException")
     try:
         with signals.installed():
-            code = app(standalone_mode=False)
+            # named hgtool however started (click would say "python -m pytest" in tests)
+            code = app(standalone_mode=False, prog_name="hgtool")
     except HgtoolError as exc:
         err.print(f"hgtool: error: {exc}", markup=False, highlight=False, soft_wrap=True)
         sys.exit(exc.exit_code)
