@@ -177,8 +177,8 @@ def replay(
     recording: Annotated[Path | None, typer.Option(
         "--recording", help="Replay this recording's trial(s) from their start state and "
         "compare (with --trial N or --held-out).")] = None,
-    trial: Annotated[int | None, typer.Option("--trial", min=0, help="The trial's number in the recording.")
-                     ] = None,
+    trial: Annotated[int | None, typer.Option(
+        "--trial", min=1, help="The trial's number, from 1, as inspect lists them.")] = None,
     held_out: Annotated[bool, typer.Option(
         "--held-out", help="Every trial of --recording that the model held out in training.")] = False,
     place: Annotated[str | None, typer.Option("--place", help="The object at X,Y (m, base frame).")
@@ -294,7 +294,8 @@ def replay(
         if foxglove or view:
             raise BadInput(f"{'--foxglove' if foxglove else '--view'} watches a live replay; a "
                            "dry run is recorded to --out: open that in Foxglove")
-        result = run_dry(policy, rig, out, recording=recording, trial=trial, held_out=held_out,
+        result = run_dry(policy, rig, out, recording=recording,
+                         trial=None if trial is None else trial - 1, held_out=held_out,
                          place=_xy(place, "--place"), places=places, steps=steps, seed=seed,
                          open_loop=open_loop, controller=controller)
     else:

@@ -57,7 +57,8 @@ def plot(
     out: Annotated[Path | None, typer.Option(
         "--out", "-o", help="PNG to write. Default: NAME.png (NAME-trialN.png) beside it.",
         dir_okay=False)] = None,
-    trial: Annotated[int | None, typer.Option("--trial", min=0, help="Only this trial.")] = None,
+    trial: Annotated[int | None, typer.Option(
+        "--trial", min=1, help="Only this trial (numbered from 1, as inspect lists them).")] = None,
     force: ForceOpt = False,
 ) -> None:
     """Distance from the centre against time and the end-effector path, per trial."""
@@ -75,7 +76,7 @@ def plot(
         raise no_messages(recording, rec.complete)
     series = trial_series(rec)
     if trial is not None:
-        series = [s for s in series if s.trial == trial]
+        series = [s for s in series if s.trial + 1 == trial]  # the recording counts from 0
     if not series:
         raise BadInput(f"{recording}: no {'trial ' + str(trial) if trial is not None else 'trials'}"
                        " to plot")

@@ -288,7 +288,7 @@ def replay_at(rig: Rig, spots: list[PlaceCfg], lengths: list[int] | None, out: P
         if taught and learned_path is not None:
             tt = taught[i]
             taught_path = ee_path(tt)
-            rt.label = f"trial {tt.index}"
+            rt.label = f"trial {tt.index + 1}"
             rt.final_mm, rt.final_pct, _ = final_error(learned_path[-1], taught_path)
             rt.taught_xy = taught_path[:, :2]
         trials.append(rt)
@@ -333,7 +333,8 @@ def dry_run(policy: Policy | None, rig: Rig, out: Path, *, recording: Path | Non
     """Replay on the simulated rig; see the module's docs for the modes. ``controller``:
     the model, or the hand-written visual servo in its place; ``baseline``: at new places,
     also run the visual servo there (and, always, the simulated person). ``policy`` may be
-    None with the visual servo alone."""
+    None with the visual servo alone. ``trial``: the recording's own index, from 0 (the
+    CLI's ``--trial N``, numbered as ``inspect`` lists them, is N − 1)."""
     if controller not in CONTROLLERS:
         raise BadInput(f"--controller: expected one of {', '.join(CONTROLLERS)}, got {controller!r}")
     taught: list[Trial] = []
@@ -343,7 +344,7 @@ def dry_run(policy: Policy | None, rig: Rig, out: Path, *, recording: Path | Non
         taught = held_out_trials(policy, recorded) if held_out and policy is not None else \
             [t for t in recorded if t.index == trial]
         if not taught:
-            what = "held-out trials of this model" if held_out else f"trial {trial}"
+            what = "held-out trials of this model" if held_out else f"trial {(trial or 0) + 1}"
             raise BadInput(f"{recording}: no {what}")
         if any(t.object_place is None for t in taught):
             raise BadInput(f"{recording}: no /sim/truth: a dry run needs a simulated recording "

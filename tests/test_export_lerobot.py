@@ -186,7 +186,7 @@ def test_a_frame_that_is_no_jpeg_is_named_and_nothing_is_left(recording, tmp_pat
     real, n = lerobot._jpeg, iter(range(10**6))
     monkeypatch.setattr(lerobot, "_jpeg", lambda m, where: real(m, where) if next(n) < good
                         else b"\xff\xd8 not a jpeg")
-    with pytest.raises(BadInput, match=r"r\.mcap: trial 0: a /camera/image message is not a JPEG"):
+    with pytest.raises(BadInput, match=r"r\.mcap: trial 1: a /camera/image message is not a JPEG"):
         lerobot.export([recording], tmp_path / "ds")
     assert list(tmp_path.iterdir()) == []  # neither the dataset nor its private folder
     assert "Svt" not in capfd.readouterr().err
@@ -207,7 +207,7 @@ def test_frames_of_another_size_are_refused_by_episode():
     episodes = [Episode("a.mcap", 0, [small, small]), Episode("b.mcap", 4, [jpeg(64, 48)])]
     frames = _frames(episodes, _decoded(small, "a.mcap"), ChannelHistogram())
     assert [f.shape for f in (next(frames), next(frames))] == [(24, 32, 3)] * 2
-    with pytest.raises(BadInput, match=r"b\.mcap: trial 4: a frame of 64×48 px, the first of 32×24"):
+    with pytest.raises(BadInput, match=r"b\.mcap: trial 5: a frame of 64×48 px, the first of 32×24"):
         next(frames)
 
 

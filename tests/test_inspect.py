@@ -97,6 +97,14 @@ def test_plot(recording, tmp_path, capsys):
     err = one_line_exit_2(["plot", str(recording), "--trial", "9", "-o", str(out), "--force"],
                           capsys)
     assert "no trial 9" in err
+    # numbered as inspect's table numbers them: the third of three is 3, and there is no 0
+    code, _, err = run_cli(["plot", str(recording), "--trial", "3", "-o", str(out), "--force"],
+                           capsys)
+    assert code == 0, err
+    assert "no trial 4" in one_line_exit_2(
+        ["plot", str(recording), "--trial", "4", "-o", str(out), "--force"], capsys)
+    assert "'--trial'" in one_line_exit_2(
+        ["plot", str(recording), "--trial", "0", "-o", str(out), "--force"], capsys)
     mine = tmp_path / "demo.mcap"  # without -o: beside it, by its name
     mine.write_bytes(recording.read_bytes())
     code, _, err = run_cli(["plot", str(mine), "--trial", "1"], capsys)

@@ -94,7 +94,7 @@ def plot_recording(series: Sequence[TrialSeries], path: Path, title: str,
     fig.suptitle(title)
     cmap = plt.get_cmap("tab10")
     for s in series:
-        label = f"trial {s.trial} ({'guided' if s.guided else 'unguided'}, {s.outcome})"
+        label = f"trial {s.trial + 1} ({'guided' if s.guided else 'unguided'}, {s.outcome})"
         left.plot(s.t_s, s.distance_px, color=cmap(s.trial % 10), lw=1, label=label)
         if len(s.ee_xy):
             right.plot(s.ee_xy[:, 1] * 1000, s.ee_xy[:, 0] * 1000, color=cmap(s.trial % 10), lw=1)

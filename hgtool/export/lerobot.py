@@ -81,7 +81,7 @@ class Episode:
     task: str = DEFAULT_TASK  # what the episode does, in words (LeRobot's task)
 
     def where(self) -> str:
-        return f"{self.source}: trial {self.trial}"
+        return f"{self.source}: trial {self.trial + 1}"
 
 
 def _jpeg(m: Message, where: str) -> bytes:

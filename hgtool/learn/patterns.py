@@ -57,7 +57,7 @@ def seen_inputs(trial: Trial) -> np.ndarray:
     if trial.task != "grasp":
         return trial.obj
     if trial.gripper_reported is None:
-        raise ValueError(f"{trial.source}: trial {trial.index}: a grasp trial without the "
+        raise ValueError(f"{trial.source}: trial {trial.index + 1}: a grasp trial without the "
                          "gripper's reports")
     tips = fingertip_heights(trial.theta, trial.arm, trial.table_z)
     return pick_inputs(trial.obj, trial.theta, tips, trial.gripper_reported)
