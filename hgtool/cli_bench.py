@@ -137,8 +137,8 @@ def bench_calibrate(
     else:
         err.print(f"[bold]no fit:[/] no decision time and practice rate on this rig bring the "
                   f"unguided row within 5 % of the paper's; the nearest, {fit.off_pct:.0f} % "
-                  f"off, is {found}. Its arm or its person is too slow or too quick for "
-                  "the paper's times: see docs/operator-model.md")
+                  f"off, is {found}. This rig's arm, or the person on it, is too slow or too "
+                  "quick for the paper's times: see docs/operator-model.md")
     err.print(f"unguided {fit.unguided.first:.0f} / {fit.unguided.last:.0f} ms "
               f"(paper {TARGET[0]:.0f} / {TARGET[1]:.0f}); guided, predicted: "
               f"{guided.first:.0f} / {guided.last:.0f} ms (paper "

@@ -58,9 +58,9 @@ class Fit:
 
     @property
     def fitted(self) -> bool:
-        """Whether the unguided row is within #13's 5 % of the paper's: on a rig whose arm is
-        too slow (or too quick) for the paper's times no decision time gets there, and the
-        nearest point is then no fit."""
+        """Whether the unguided row is within 5 % of the paper's (what the centring study
+        holds it to): on a rig whose arm is too slow (or too quick) for the paper's times
+        no decision time gets there, and the nearest point is then no fit."""
         return within(self.unguided, TARGET, 5.0)
 
     @property
