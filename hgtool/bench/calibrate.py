@@ -90,12 +90,10 @@ def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 4, tolerance: fl
     and moves to where that fit meets the paper; the steps shrink by half each time."""
     op = rig.operator
     target = np.array(TARGET)
-    steps: list[tuple[float, float, Rows]] = []
-    tried: list[tuple[OperatorCfg, Rows]] = []
+    tried: list[tuple[OperatorCfg, Rows]] = []  # every point measured, in order
 
     def rows_of(o: OperatorCfg) -> np.ndarray:
         r = measure(rig.model_copy(update={"operator": o}), "off", seeds, jobs=jobs)
-        steps.append((o.decision_s, o.practice_rate, r))
         tried.append((o, r))
         return np.array([r.first, r.last])
 
@@ -105,7 +103,7 @@ def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 4, tolerance: fl
         x = np.array([op.decision_s, op.practice_rate])
         progress(f"step {i + 1}: decision {x[0]:.3f} s, practice rate {x[1]:.4f}")
         y = rows_of(op)
-        rows = steps[-1][2]  # what ``op`` gives
+        rows = tried[-1][1]  # what ``op`` gives
         if np.all(np.abs(target - y) <= tolerance * target):
             break
         xs, ys = [x], [y]
@@ -114,7 +112,7 @@ def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 4, tolerance: fl
                 probe = x.copy()
                 probe[j] += sign * h[j]
                 ys.append(rows_of(_with(op, probe)))
-                xs.append(np.array([steps[-1][0], steps[-1][1]]))
+                xs.append(np.array([tried[-1][0].decision_s, tried[-1][0].practice_rate]))
         a = np.hstack([np.array(xs), np.ones((len(xs), 1))])
         coef, *_ = np.linalg.lstsq(a, np.array(ys), rcond=None)  # rows ≈ [x, 1] · coef
         try:
@@ -126,14 +124,14 @@ def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 4, tolerance: fl
         h = h / 2
     else:
         rows_of(op)
-        rows = steps[-1][2]
+        rows = tried[-1][1]
     assert rows is not None
     # the nearest point measured: where the paper's row is out of reach the steps go on
     # past it, and the last is not the best
     nearest, nearest_rows = min(tried, key=lambda t: _off_pct(t[1]))
     if _off_pct(nearest_rows) < _off_pct(rows):
         op, rows = nearest, nearest_rows
-    return Fit(op, rows, steps)
+    return Fit(op, rows, [(o.decision_s, o.practice_rate, r) for o, r in tried])
 
 
 def within(rows: Rows, target: tuple[float, float], pct: float) -> bool:
