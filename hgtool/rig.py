@@ -90,7 +90,9 @@ class GainPair(Section):
 
 class GuidanceCfg(Section):
     sigma: float = Field(0.5, gt=0, lt=1)
-    """The approach ratio σ; the paper used 0.5."""
+    """The approach ratio σ; the paper used 0.5. Read as the paper writes the equations
+    (pixels from the image's corner), any other value moves the force's balance point off
+    the image centre (hgtool warns when it leaves '□'): see divided_force.balance_offset."""
     scale_per_px: float = Field(0.01, gt=0, le=1)
     """T_Cam→Joy's scale: force (fraction of the device's maximum) per pixel."""
     axis_signs: list[Sign] = Field(default_factory=lambda: [1.0, -1.0], min_length=2, max_length=2)

@@ -18,6 +18,7 @@ import numpy as np
 
 from hgtool.arm_model import CameraMount, JointLimits, PlanarPose, camera_pose, planar_ik
 from hgtool.errors import BadInput
+from hgtool.guidance.divided_force import sigma_problem
 from hgtool.guidance.vision import Target
 from hgtool.pinhole import Intrinsics, backproject_to_plane, offset_in_view, to_camera
 from hgtool.rig import PlaceCfg, Rig
@@ -52,7 +53,7 @@ def resolve_places(rig: Rig, count: int | None, seed: int, intrinsics: Intrinsic
     the whole of it; otherwise they are independent uniform draws (for testing).
     """
     places = list(rig.trials.places)
-    warn_of_rig_places(rig, count, intrinsics, mount, limits)
+    warn_of_rig(rig, count, intrinsics, mount, limits)
     if count is None:
         return places
     if count < 1:
@@ -135,10 +136,16 @@ def _unreachable(p: np.ndarray, rig: Rig, height: float, mount: CameraMount,
     return None
 
 
-def warn_of_rig_places(rig: Rig, count: int | None, intrinsics: Intrinsics, mount: CameraMount,
-                       limits: JointLimits) -> None:
-    """:func:`warn_if_impossible` for the rig file's first ``count`` places (all for None):
-    the places drawn beyond them are possible by construction."""
+def warn_of_rig(rig: Rig, count: int | None, intrinsics: Intrinsics, mount: CameraMount,
+                limits: JointLimits) -> None:
+    """What in the rig file makes trials fail, said once (a warning): a σ that moves the
+    divided force's balance point off the centre, and :func:`warn_if_impossible` for the
+    first ``count`` places (all for None; the places drawn beyond them are possible by
+    construction)."""
+    problem = sigma_problem(rig)
+    if problem is not None and problem not in _WARNED:
+        _WARNED.add(problem)
+        log.warning("%s", problem)
     for i, place in enumerate(rig.trials.places[:count]):
         warn_if_impossible(place, f"[trials] places[{i}]", rig, intrinsics, mount, limits)
 

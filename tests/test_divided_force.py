@@ -15,9 +15,11 @@ from hypothesis import strategies as st
 from hgtool.guidance.divided_force import (
     CamToJoy,
     DividedForceGuidance,
+    balance_offset,
     category,
     divided_force_axis,
     shape_force,
+    sigma_problem,
 )
 from hgtool.guidance.vision import NOT_FOUND, Target
 from hgtool.rig import GuidanceCfg
@@ -179,3 +181,35 @@ class TestCoefficientRule:
         assert fb.fy == pytest.approx(fa.fy, abs=1e-9)
         assert fb.k == fa.k and fb.category == fa.category
         assert b.waypoint == pytest.approx((-a.waypoint[0], a.waypoint[1]), abs=1e-12)
+
+
+class TestSigma:
+    @pytest.mark.parametrize("sigma", [0.2, 0.35, 0.5, 0.65, 0.8])
+    def test_the_force_balances_where_balance_offset_says(self, sigma):
+        du, dv = balance_offset(sigma, (160.0, 120.0))
+        for o, c in ((160 + du, 160.0), (120 + dv, 120.0)):
+            for joy in (-0.5, 0.5):  # either branch
+                assert divided_force_axis(o, c, joy, 0.0, sigma, 1.2, -1.6) == pytest.approx(0.0, abs=1e-9)
+        assert (du == 0.0 and dv == 0.0) == (sigma == 0.5)  # at the centre only at ½
+
+    def test_only_the_papers_sigma_balances_at_the_centre(self):
+        from hgtool.rig import Rig
+
+        assert sigma_problem(Rig()) is None
+        rig = Rig().model_copy(update={"guidance": GuidanceCfg(sigma=0.35)})
+        # 0.35 / 0.65 · 160 = 86 px: 74 px left of the centre; 0.35 / 0.65 · 120: 55 px above
+        assert "74 px left of and 55 px above" in sigma_problem(rig)
+        near = Rig().model_copy(update={"guidance": GuidanceCfg(sigma=0.505)})
+        assert sigma_problem(near) is None  # 3.2 px and 2.4 px off: inside '□'
+
+    def test_a_session_with_such_a_sigma_says_so_once(self, tmp_path, caplog):
+        from hgtool.rig import Rig
+        from hgtool.session import RecordOptions, Session
+
+        rig = Rig().model_copy(update={"guidance": GuidanceCfg(sigma=0.3)})
+        with caplog.at_level("WARNING", logger="hgtool.trials"):
+            for k in range(2):
+                Session(rig, RecordOptions(out=tmp_path / f"{k}.mcap", trials=1, seed=1,
+                                           command="hgtool test")).run()
+        said = [r.getMessage() for r in caplog.records if "sigma = 0.3" in r.getMessage()]
+        assert len(said) == 1 and "away from centring" in said[0]

@@ -21,7 +21,7 @@ from hgtool.guidance.law import LawMaker
 from hgtool.log.memory import MemoryLog
 from hgtool.rig import Rig
 from hgtool.session import Hooks, RecordOptions, RecordResult, Session
-from hgtool.trials import GuidanceMode, warn_of_rig_places
+from hgtool.trials import GuidanceMode, warn_of_rig
 
 
 def _one(rig: Rig, opts: RecordOptions, recorded: bool) -> RecordResult:
@@ -68,7 +68,7 @@ def run_people(rig: Rig, guidance: GuidanceMode, seeds: Sequence[int], *, trials
             done(k + 1)
         return results
     # said here, once, rather than in every session's process
-    warn_of_rig_places(rig, places, *rig_geometry(rig))
+    warn_of_rig(rig, places, *rig_geometry(rig))
     with ProcessPoolExecutor(jobs, mp_context=_context()) as pool:
         futures = [pool.submit(_one, rig, o, recorded) for o in opts]
         results = []

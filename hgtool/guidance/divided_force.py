@@ -55,6 +55,28 @@ from hgtool.rig import GainPair, GuidanceCfg, Rig
 CATEGORIES = ("far", "near", "too_close", "centered", "none")
 
 
+def balance_offset(sigma: float, center: tuple[float, float]) -> tuple[float, float]:
+    """Where the equations balance, as an offset from the image centre (px, u right, v
+    down): (1 − σ)·x_o = σ·x_center, so x_o = σ/(1 − σ)·x_center, an offset of
+    x_center·(2σ − 1)/(1 − σ) per axis. Zero only at σ = ½, the paper's value; the paper's
+    "centered ... this force is effectively set to zero" holds there alone."""
+    k = (2.0 * sigma - 1.0) / (1.0 - sigma)
+    return (center[0] * k, center[1] * k)
+
+
+def sigma_problem(rig: Rig) -> str | None:
+    """Why the rig's σ would have the divided force pull the stick away from centring (its
+    balance point outside the centre area '□'), or None."""
+    du, dv = balance_offset(rig.guidance.sigma, rig_intrinsics(rig).center)
+    if max(abs(du), abs(dv)) <= rig.vision.center_area_px:
+        return None
+    return (f"[guidance] sigma = {rig.guidance.sigma:g}: the paper's equations (in pixels from "
+            f"the image's corner) then balance the force {abs(du):.0f} px "
+            f"{'right' if du > 0 else 'left'} of and {abs(dv):.0f} px "
+            f"{'below' if dv > 0 else 'above'} the image centre, outside '□', so it pulls "
+            "the stick away from centring; only 0.5, the paper's value, balances it there")
+
+
 def beyond(joy: float, offset: float, approach: float = 1.0) -> bool:
     """Whether the stick is at or beyond the waypoint along ``approach`` (its sign: the
     direction in which the stick must go toward the object on this axis; +1 is the
