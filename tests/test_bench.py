@@ -101,6 +101,8 @@ def test_calibration_out_of_reach_says_no_fit_and_keeps_the_nearest_point(monkey
     assert not fit.fitted
     off = [cal.Fit(fit.operator, r, []).off_pct for *_, r in fit.steps]
     assert fit.off_pct == pytest.approx(min(off))
+    # a half with no centred trial is no nearer for the other half being right
+    assert cal.Fit(fit.operator, cal.Rows(3165.0, math.nan), []).off_pct == math.inf
     assert fit.unguided == rows(Rig().model_copy(update={"operator": fit.operator}), "off", [])
 
     code, stdout, err = run_cli(["bench", "calibrate", "--seeds", "2", "--json"], capsys)

@@ -69,9 +69,11 @@ class Fit:
         return _off_pct(self.unguided)
 
 
-def _off_pct(rows: Rows) -> float:
-    worst = max(abs(v - t) / t for v, t in zip((rows.first, rows.last), TARGET, strict=True))
-    return math.inf if math.isnan(worst) else 100.0 * worst
+def _off_pct(rows: Rows, target: tuple[float, float] = TARGET) -> float:
+    """How far ``rows`` are from ``target``, the worse half (%; infinite for a half with no
+    centred trial)."""
+    gaps = [abs(v - t) / t for v, t in zip((rows.first, rows.last), target, strict=True)]
+    return math.inf if any(math.isnan(g) for g in gaps) else 100.0 * max(gaps)  # max skips a NaN
 
 
 def _with(op: OperatorCfg, values: Sequence[float] | np.ndarray) -> OperatorCfg:
@@ -104,7 +106,7 @@ def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 4, tolerance: fl
         progress(f"step {i + 1}: decision {x[0]:.3f} s, practice rate {x[1]:.4f}")
         y = rows_of(op)
         rows = tried[-1][1]  # what ``op`` gives
-        if np.all(np.abs(target - y) <= tolerance * target):
+        if within(rows, TARGET, 100.0 * tolerance):
             break
         xs, ys = [x], [y]
         for j in range(2):
@@ -135,5 +137,4 @@ def calibrate(rig: Rig, seeds: Sequence[int], iterations: int = 4, tolerance: fl
 
 
 def within(rows: Rows, target: tuple[float, float], pct: float) -> bool:
-    return all(not math.isnan(v) and abs(v - t) <= pct / 100 * t
-               for v, t in zip((rows.first, rows.last), target, strict=True))
+    return _off_pct(rows, target) <= pct
