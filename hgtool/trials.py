@@ -142,10 +142,9 @@ def warn_of_rig(rig: Rig, count: int | None, intrinsics: Intrinsics, mount: Came
     divided force's balance point off the centre, and :func:`warn_if_impossible` for the
     first ``count`` places (all for None; the places drawn beyond them are possible by
     construction)."""
-    problem = sigma_problem(rig)
-    if problem is not None and problem not in _WARNED:
-        _WARNED.add(problem)
-        log.warning("%s", problem)
+    problem = sigma_problem(rig, intrinsics.center)
+    if problem is not None:
+        _warn_once(problem)
     for i, place in enumerate(rig.trials.places[:count]):
         warn_if_impossible(place, f"[trials] places[{i}]", rig, intrinsics, mount, limits)
 
@@ -155,10 +154,17 @@ def warn_if_impossible(place: PlaceCfg, what: str, rig: Rig, intrinsics: Intrins
     """Say so (a warning) where :func:`place_problem` finds the place impossible: its
     trials can only time out."""
     problem = place_problem(place, rig, intrinsics, mount, limits)
-    said = f"{what} ({place.x_m:.3f}, {place.y_m:.3f} m): {problem}"
-    if problem is not None and said not in _WARNED:  # once: a study runs many sessions
+    if problem is not None:
+        _warn_once(f"{what} ({place.x_m:.3f}, {place.y_m:.3f} m): {problem}; nobody can centre "
+                   "the object there")
+
+
+def _warn_once(said: str) -> None:
+    """A warning, once a process: a study runs many sessions (and its workers, forked after
+    the parent has said it, inherit what was said)."""
+    if said not in _WARNED:
         _WARNED.add(said)
-        log.warning("%s; nobody can centre the object there", said)
+        log.warning("%s", said)
 
 
 _WARNED: set[str] = set()

@@ -195,12 +195,12 @@ class TestSigma:
     def test_only_the_papers_sigma_balances_at_the_centre(self):
         from hgtool.rig import Rig
 
-        assert sigma_problem(Rig()) is None
+        assert sigma_problem(Rig(), (160.0, 120.0)) is None
         rig = Rig().model_copy(update={"guidance": GuidanceCfg(sigma=0.35)})
         # 0.35 / 0.65 · 160 = 86 px: 74 px left of the centre; 0.35 / 0.65 · 120: 55 px above
-        assert "74 px left of and 55 px above" in sigma_problem(rig)
+        assert "74 px left of and 55 px above" in sigma_problem(rig, (160.0, 120.0))
         near = Rig().model_copy(update={"guidance": GuidanceCfg(sigma=0.505)})
-        assert sigma_problem(near) is None  # 3.2 px and 2.4 px off: inside '□'
+        assert sigma_problem(near, (160.0, 120.0)) is None  # 3.2 px and 2.4 px off: inside '□'
 
     def test_a_session_with_such_a_sigma_says_so_once(self, tmp_path, caplog):
         from hgtool.rig import Rig

@@ -64,10 +64,10 @@ def balance_offset(sigma: float, center: tuple[float, float]) -> tuple[float, fl
     return (center[0] * k, center[1] * k)
 
 
-def sigma_problem(rig: Rig) -> str | None:
+def sigma_problem(rig: Rig, image_center: tuple[float, float]) -> str | None:
     """Why the rig's σ would have the divided force pull the stick away from centring (its
-    balance point outside the centre area '□'), or None."""
-    du, dv = balance_offset(rig.guidance.sigma, rig_intrinsics(rig).center)
+    balance point outside the centre area '□' about ``image_center``), or None."""
+    du, dv = balance_offset(rig.guidance.sigma, image_center)
     if max(abs(du), abs(dv)) <= rig.vision.center_area_px:
         return None
     return (f"[guidance] sigma = {rig.guidance.sigma:g}: the paper's equations (in pixels from "
