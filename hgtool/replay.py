@@ -344,7 +344,8 @@ def dry_run(policy: Policy | None, rig: Rig, out: Path, *, recording: Path | Non
         taught = held_out_trials(policy, recorded) if held_out and policy is not None else \
             [t for t in recorded if t.index == trial]
         if not taught:
-            what = "held-out trials of this model" if held_out else f"trial {(trial or 0) + 1}"
+            what = ("held-out trials of this model" if held_out else
+                    "trial named (give trial or held_out)" if trial is None else f"trial {trial + 1}")
             raise BadInput(f"{recording}: no {what}")
         if any(t.object_place is None for t in taught):
             raise BadInput(f"{recording}: no /sim/truth: a dry run needs a simulated recording "

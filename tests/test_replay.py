@@ -198,6 +198,20 @@ def model_and_recording(tmp_path_factory):
     return model, rec
 
 
+def test_a_recorded_trial_that_is_not_there_is_named_as_inspect_counts(model_and_recording,
+                                                                       tmp_path):
+    from hgtool.errors import BadInput
+    from hgtool.learn.policy import load_policy
+
+    model, rec = model_and_recording
+    policy = load_policy(model)
+    count = len(load_trials([rec], include_failed=True)[0])
+    with pytest.raises(BadInput, match=rf"no trial {count + 1}$"):  # index {count}, from 0
+        dry_run(policy, Rig(), tmp_path / "a.mcap", recording=rec, trial=count)
+    with pytest.raises(BadInput, match="no trial named"):  # not "no trial 1"
+        dry_run(policy, Rig(), tmp_path / "b.mcap", recording=rec)
+
+
 def test_dry_run_of_a_recorded_trial(model_and_recording, tmp_path):
     from hgtool.bench.figures import figure_replay
     from hgtool.learn.policy import load_policy
