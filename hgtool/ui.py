@@ -15,7 +15,6 @@ from rich.table import Table
 from rich.text import Text
 
 if TYPE_CHECKING:  # only for the annotations: the commands import what they run
-
     from hgtool.learn.report import Report
     from hgtool.log.inspection import Inspection
     from hgtool.replay import ReplayResult
