@@ -53,7 +53,9 @@ def bench_loop_cmd(
 
 @bench.command("arm")
 def bench_arm_cmd(
-    protocol: Annotated[str, typer.Option(help="p2os or ssc32.")] = "p2os",
+    protocol: Annotated[str, typer.Option(
+        help="p2os, ssc32 or feetech (without --config, feetech runs on the shipped so101 "
+             "rig).")] = "p2os",
     count: Annotated[int, typer.Option(min=10, help="Round trips and ticks to time.")] = 500,
     config: ConfigOpt = None,
     as_json: JsonOpt = False,
@@ -62,10 +64,12 @@ def bench_arm_cmd(
     from hgtool.bench.arm import bench_arm
     from hgtool.rig import load_rig
 
-    if protocol not in ("p2os", "ssc32"):
-        raise BadInput(f"--protocol: expected p2os or ssc32, got {protocol!r}")
+    if protocol not in ("p2os", "ssc32", "feetech"):
+        raise BadInput(f"--protocol: expected p2os, ssc32 or feetech, got {protocol!r}")
+    # a Feetech chain's joints are steps about a centre: the SO-101's rig file says which
+    rig = load_rig(config if config is not None or protocol != "feetech" else "so101")
     with err.status("measuring") as status:
-        result = bench_arm(protocol, count, load_rig(config), progress=status.update)
+        result = bench_arm(protocol, count, rig, progress=status.update)
     tables.print_arm_bench(result)
     if as_json:
         ui.print_json(result)

@@ -228,7 +228,7 @@ def test_latency_round_trip(controller):
         arm.close()
 
 
-@pytest.mark.parametrize("protocol", ["p2os", "ssc32"])
+@pytest.mark.parametrize("protocol", ["p2os", "ssc32", "feetech"])
 def test_bench_arm_command(protocol, capsys):
     import json
 
@@ -238,7 +238,7 @@ def test_bench_arm_command(protocol, capsys):
                              capsys)
     assert code == 0, err
     data = json.loads(out)
-    assert data["round_trip_ms"]["p50"] > 0
+    assert data["protocol"] == protocol and data["round_trip_ms"]["p50"] > 0
     assert set(data["arm_stage_ms"]) == {"driver", "in_process"}
 
 

@@ -3,14 +3,16 @@
 
 Over a pseudo-terminal there is no baud rate: these are the software's costs. On a real
 9600-baud line, each P2OS command (9 bytes) takes ~9 ms to send and an ARMpac (14 bytes)
-~15 ms to arrive, on top.
+~15 ms to arrive, on top; on a Feetech bus at 1,000,000 baud a tick's sync read (14 bytes
+out, six 8-byte replies) takes 0.62 ms of line time and a sync write of new goals (26
+bytes) 0.26 ms, plus each servo's return delay.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from hgtool.bench.stats import summary_ms
@@ -21,9 +23,10 @@ from hgtool.sim.pty_arm import P2OSController, SSC32Controller
 from hgtool.sim.world import SimWorld
 
 
-def arm_stage(arm: Any, count: int, pause_s: float) -> list[float]:
-    """Time ``command`` + ``state`` as the loop calls them, along a slow sweep of joint 1."""
-    home = [math.radians(d) for d in (0.0, 15.8339, -69.1349, 0.0, -36.699)] + [0.5]
+def arm_stage(arm: Any, count: int, pause_s: float, home_deg: Sequence[float]) -> list[float]:
+    """Time ``command`` + ``state`` as the loop calls them, along a slow sweep of joint 1
+    about the rig's home."""
+    home = [math.radians(d) for d in home_deg] + [0.5]
     times = []
     for k in range(count):
         q = list(home)
@@ -46,6 +49,12 @@ def bench_arm(protocol: str, count: int, rig: Rig,
 
         sim: Any = P2OSController(fast, init_s=0.05).start()
         arm: Any = P2OSArm(sim.path, fast.arm, power=True).connect()
+    elif protocol == "feetech":
+        from hgtool.drivers.feetech import FeetechArm
+        from hgtool.sim.pty_feetech import FeetechController
+
+        sim = FeetechController(fast).start()
+        arm = FeetechArm(sim.path, fast.arm, power=True).connect()
     else:
         from hgtool.drivers.ssc32 import SSC32Arm
 
@@ -55,14 +64,14 @@ def bench_arm(protocol: str, count: int, rig: Rig,
         progress("round trips")
         pings = [arm.ping() for _ in range(count)]
         progress("arm stage through the driver")
-        driver = arm_stage(arm, count, 0.002)
+        driver = arm_stage(arm, count, 0.002, rig.arm.home_deg)
     finally:
         arm.close()
         sim.stop()
     clock = WallClock()
     world = SimWorld(rig, 0, clock.now())
     progress("arm stage in-process")
-    inproc = arm_stage(SimArm(world, clock), count, 0.002)
+    inproc = arm_stage(SimArm(world, clock), count, 0.002, rig.arm.home_deg)
     d, i = summary_ms(driver, 1000.0), summary_ms(inproc, 1000.0)
     return {"protocol": protocol, "count": count, "round_trip_ms": summary_ms(pings, 1000.0),
             "arm_stage_ms": {"driver": d, "in_process": i},

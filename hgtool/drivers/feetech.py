@@ -208,6 +208,13 @@ class FeetechArm(SerialLink):
                                                                         strict=True)),
                         self.powered)
 
+    def ping(self) -> float:
+        """Round trip of one PING to the first servo (seconds), for benchmarks."""
+        self._check()
+        t0 = time.perf_counter()
+        self._ask(ft.packet(self.ids[0], ft.PING), 1)
+        return time.perf_counter() - t0
+
     def hold(self) -> None:
         if self.powered and self._present:
             self._write_goals(self._present)
