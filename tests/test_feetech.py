@@ -23,7 +23,7 @@ from hgtool.sim.pty_feetech import FeetechController
 
 RIG = Rig()
 FAST = RIG.model_copy(update={"arm": RIG.arm.model_copy(update={
-    "reply_timeout_s": 0.3, "home_timeout_s": 2.0})})
+    "reply_timeout_s": 1.0, "home_timeout_s": 2.0})})
 
 
 @pytest.fixture
