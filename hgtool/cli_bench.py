@@ -78,17 +78,19 @@ def bench_centering(
     rig = load_rig(config)
     hard_rig = load_rig(hard_scene) if hard_scene is not None else None  # before the work
     rows = []
+    unguided: dict[str, float] = {}
     with ui.status_line() as status:
         study = run_study(rig, out, operator=operator, trials=trials, places=places,
                           seed=seed, people=people, status=status, say=ui.say,
                           guidance_law=law)
+        unguided = {**study.table["unguided"], "overshoot_ms": study.overshoot["unguided"]["mean_ms"]}
         if variants:
             rows = run_variants(rig, study.table["unguided"]["mean_ms"], people=study.people,
                                 seed=seed, trials=trials, places=places,
                                 command=shlex.join(["hgtool", *sys.argv[1:]]), status=status,
                                 laws=laws)
             files.write_new(out / "variants.md",
-                            variants_markdown(rows, study.table["unguided"], PAPER))
+                            variants_markdown(rows, unguided, PAPER))
         hard = None
         if hard_rig is not None:  # the same people, seeds and places in the hard scene
             hard = run_study(hard_rig, out / "hard-scene", operator=operator,
@@ -96,7 +98,7 @@ def bench_centering(
                              status=status, say=ui.say, guidance_law=law)
     tables.print_table_one(study)
     if rows:
-        tables.print_variants(rows, study.table["unguided"])
+        tables.print_variants(rows, unguided)
     if hard is not None:
         ui.err.print(f"the same study in the hard scene ({hard_scene}):")
         tables.print_table_one(hard)

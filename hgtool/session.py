@@ -75,6 +75,7 @@ class RecordResult:
             "trials": [
                 {"index": t.index, "place": t.place, "guidance": t.guidance,
                  "centered": t.centered, "time_ms": _round(t.time_ms, 1),
+                 "reach_ms": _round(t.reach_ms, 1),
                  **({} if t.lifted is None else
                     {"lifted": t.lifted, "time_to_lift_ms": _round(t.time_to_lift_ms, 1)})}
                 for t in self.trials

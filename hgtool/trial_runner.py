@@ -36,6 +36,7 @@ class TrialResult:
     outcome: str
     lifted: bool | None = None  # --task grasp: picked up and held (None: a centring task)
     time_to_lift_ms: float = math.nan
+    reach_ms: float = math.nan  # to the first frame in '□', for a centred trial (≤ time_ms)
 
 
 @dataclass(frozen=True)
@@ -209,7 +210,8 @@ class TrialRunner:
         self.event(tick.frame.t_ns, spec, outcome, elapsed)
         self.results.append(TrialResult(spec.index, spec.place, spec.guided, centered, time_ms,
                                         outcome, None if self.grasp is None else
-                                        outcome == "lifted", lift_ms))
+                                        outcome == "lifted", lift_ms,
+                                        clock.time_to_reach_ms if centered else math.nan))
         loop.hold(self.home)
 
     def centre(self, clock: TrialJudge, tick: Tick) -> tuple[Tick, str, float]:

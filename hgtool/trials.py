@@ -197,14 +197,17 @@ class TrialJudge:
         self.stop_when_centered = stop_when_centered
         self.t_start = 0.0
         self.stay_start: float | None = None
+        self.first_in: float | None = None  # the first frame in '□', however short the stay
 
     def start(self, t: float) -> None:
-        self.t_start, self.stay_start = t, None
+        self.t_start, self.stay_start, self.first_in = t, None, None
 
     def update(self, t: float, target: Target) -> Outcome | None:
         if target.inside(self.center_area_px):
             if self.stay_start is None:
                 self.stay_start = t
+            if self.first_in is None:
+                self.first_in = t
         else:
             self.stay_start = None
         held = self.held(t)
@@ -224,6 +227,13 @@ class TrialJudge:
     @property
     def time_to_center_ms(self) -> float:
         return math.nan if self.stay_start is None else (self.stay_start - self.t_start) * 1000.0
+
+    @property
+    def time_to_reach_ms(self) -> float:
+        """From the first frame to the first frame in '□' (NaN: never in it). Up to the
+        time to centre; what lies between is time lost after the object first got there:
+        overshooting, or drifting out of '□' again."""
+        return math.nan if self.first_in is None else (self.first_in - self.t_start) * 1000.0
 
 
 @dataclass(frozen=True)

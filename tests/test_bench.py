@@ -5,6 +5,7 @@ import json
 import math
 from types import SimpleNamespace as NS
 
+import numpy as np
 import pytest
 from conftest import one_line_exit_2, run_cli
 
@@ -126,7 +127,14 @@ def test_bench_centering_short_run(tmp_path, capsys):
         assert (out / name).stat().st_size > 0, name
     assert (out / "figure7.png").read_bytes()[:4] == b"\x89PNG"
     rows = (out / "trials.csv").read_text().splitlines()
-    assert rows[0] == "condition,person,trial,place,guidance,centered,time_ms" and len(rows) == 17
+    assert rows[0] == "condition,person,trial,place,guidance,centered,time_ms,reach_ms" \
+        and len(rows) == 17
+    # the object reaches '□' before (or as) it stays there; the overshoot is what lies between
+    times = [(float(r.split(",")[6]), float(r.split(",")[7])) for r in rows[1:]]
+    assert all(0 < reach <= t for t, reach in times)
+    guided = [t - reach for (t, reach), r in zip(times, rows[1:], strict=True)
+              if r.startswith("guided")]
+    assert data["overshoot_ms"]["guided"]["mean_ms"] == pytest.approx(np.mean(guided), abs=0.1)
     assert "| First 2 trials |" in (out / "table1.md").read_text()
     # never overwrites an earlier study
     err = one_line_exit_2(["bench", "centering", "--trials", "4", "--out", str(out)], capsys)
@@ -276,19 +284,26 @@ def test_table_one_fits_80_columns_and_says_its_timeouts_in_words(at_80_columns)
     study = NS(table={"guided": row, "unguided": row,
                       "faster_pct": {"first10": 51.2, "last10": 37.0, "total": 45.2}},
                test=NS(name="Welch's t", statistic=-25.7, p_value=4e-78),
-               timeouts={"guided": 3, "unguided": 0}, out="centering")
+               timeouts={"guided": 3, "unguided": 0}, out="centering",
+               overshoot={c: {"first10_ms": 247.0, "last10_ms": 311.7, "mean_ms": 279.3}
+                          for c in ("guided", "unguided")})
     tables.print_table_one(study)
     text = at_80_columns.getvalue()
     assert any("first half" in line for line in text.splitlines())  # on one line
-    assert "timeouts: guided 3, unguided 0;" in " ".join(text.split())
+    words = " ".join(text.split())
+    assert "timeouts: guided 3, unguided 0;" in words
+    assert "first / second half: guided 247 / 312 ms, unguided 247 / 312 ms" in words
 
 
 def test_the_variants_table_keeps_a_laws_name_whole_at_80_columns(at_80_columns):
     law = "law spring_guidance.py:SpringGuidance"
-    rows = [NS(name=n, first_ms=1561.0, last_ms=1477.0, mean_ms=1519.0, faster_pct=45.2,
-               timeouts=0, person=p)
+    rows = [NS(name=n, first_ms=1561.0, last_ms=1477.0, mean_ms=1519.0, faster_pct=-97.2,
+               timeouts=200, person=p, overshoot_ms=1279.4)
             for n, p in (("literal coefficient rule", False), (law, False), ("it moves no hand", True))]
-    tables.print_variants(rows, {"first10_ms": 3202.0, "last10_ms": 2344.0, "mean_ms": 2773.0})
+    tables.print_variants(rows, {"first10_ms": 3202.0, "last10_ms": 2344.0, "mean_ms": 2773.0,
+                                 "overshoot_ms": 165.0})
     lines = at_80_columns.getvalue().splitlines()
-    assert any(law in line and "1519" in line for line in lines)
+    # the widest numbers each column takes, on the law's one line
+    assert any(law in line and "1519" in line and "-97%" in line and "1279" in line
+               and line.rstrip().endswith("200") for line in lines)
     assert any("literal coefficient rule" in line for line in lines)

@@ -165,7 +165,8 @@ def test_cli_json(tmp_path, capsys):
     assert set(data) >= {"out", "frames", "dropped_frames", "duration_s", "trials"}
     assert data["out"] == str(out) and data["dropped_frames"] == 0
     assert [set(t) for t in data["trials"]] == [{"index", "place", "guidance", "centered",
-                                                "time_ms"}] * 2
+                                                "time_ms", "reach_ms"}] * 2
+    assert all(t["reach_ms"] <= t["time_ms"] for t in data["trials"] if t["centered"])
     assert "per-tick work p50" in err  # the summary goes to stderr
 
 

@@ -34,6 +34,10 @@ def test_time_to_centre_is_the_start_of_the_final_stay():
         assert clock.update(t, tg) is None
     assert clock.update(101.1, at(1, 1)) == "centered"
     assert clock.time_to_center_ms == pytest.approx(1000.0)
+    # it first got there at 100.5: the half second after is the overshoot
+    assert clock.time_to_reach_ms == pytest.approx(500.0)
+    clock.start(200.0)
+    assert math.isnan(clock.time_to_reach_ms)
 
 
 def test_losing_the_object_breaks_the_stay_and_timeout_ends():

@@ -31,6 +31,7 @@ from hgtool.bench.stats import (
     compare,
     spread,
     table_one,
+    table_row,
 )
 from hgtool.errors import BadInput, RunFault
 from hgtool.guidance.law import LawMaker
@@ -54,6 +55,8 @@ class StudyResult:
     timeouts: dict[str, int] = field(default_factory=dict)
     people: int = 1
     recordings: dict[str, list[Path]] = field(default_factory=dict)
+    # per condition, table_row's halves and mean of each centred trial's overshoot_ms
+    overshoot: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
         def r(x: float) -> float | None:
@@ -68,6 +71,8 @@ class StudyResult:
             "trials": sum(len(t) for t in self.trials.values()),
             "people": self.people,
             "timeouts": self.timeouts,
+            "overshoot_ms": {c: {k: r(v) for k, v in row.items()}
+                             for c, row in self.overshoot.items()},
             "per_place": {c: {str(p + 1): {"n": s.n, "mean_ms": r(s.mean), "std_ms": r(s.std),
                                            "ci95_ms": [r(s.ci95[0]), r(s.ci95[1])]}
                               for p, s in places.items()}
@@ -125,21 +130,22 @@ def run_study(rig: Rig, out: Path, *, operator: str = "sim", trials: int = 20, p
         for result in runs:
             if result.fault:
                 raise RunFault(f"{name} condition: {result.fault}")
-            results[name] += [Trial(t.index, t.place, t.guidance, t.time_ms) for t in result.trials]
+            results[name] += [Trial.of(t) for t in result.trials]
             timeouts[name] += sum(1 for t in result.trials if not t.centered)
 
-    def halves(ts: list[Trial]) -> tuple[list[float], list[float]]:
-        first = [t.time_ms for t in ts if t.index < trials // 2]
-        return first, [t.time_ms for t in ts if t.index >= trials // 2]
+    def pooled(ts: list[Trial], of: Callable[[Trial], float] = lambda t: t.time_ms) -> list[float]:
+        """In trial order: every person's first half, then every person's second half."""
+        return [of(t) for t in ts if t.index < trials // 2] + \
+            [of(t) for t in ts if t.index >= trials // 2]
 
-    (g1, g2), (u1, u2) = halves(results["guided"]), halves(results["unguided"])
-    # pooled in trial order: every person's first half, then every person's second half
-    g, u = g1 + g2, u1 + u2
+    g, u = pooled(results["guided"]), pooled(results["unguided"])
     per_place = {name: {p: spread([t.time_ms for t in ts if t.place == p])
                         for p in sorted({t.place for t in ts})}
                  for name, ts in results.items()}
+    overshoot = {name: table_row(pooled(ts, lambda t: t.overshoot_ms))
+                 for name, ts in results.items()}
     study = StudyResult(out, results, table_one(g, u), per_place, compare(g, u), timeouts, people,
-                        recordings)
+                        recordings, overshoot)
     write_outputs(study)
     return study
 
@@ -149,13 +155,14 @@ def write_outputs(study: StudyResult) -> None:
     files.write_new(out / "table1.md", table_markdown(study))
     with io.StringIO(newline="") as f:
         w = csv.writer(f)
-        w.writerow(["condition", "person", "trial", "place", "guidance", "centered", "time_ms"])
+        w.writerow(["condition", "person", "trial", "place", "guidance", "centered", "time_ms",
+                    "reach_ms"])
         for name, ts in study.trials.items():
             per = len(ts) // study.people
             for i, t in enumerate(ts):
                 w.writerow([name, i // per + 1, t.index + 1, t.place + 1, "on" if t.guided else "off",
                             not math.isnan(t.time_ms),
-                            "" if math.isnan(t.time_ms) else f"{t.time_ms:.1f}"])
+                            *("" if math.isnan(x) else f"{x:.1f}" for x in (t.time_ms, t.reach_ms))])
         files.write_new(out / "trials.csv", f.getvalue())
     files.write_new(out / "summary.json", json.dumps(study.to_json(), indent=2) + "\n")
     # the figures show one person's trials, like the paper's typical graphs
@@ -172,6 +179,17 @@ def _ms(x: float) -> str:
 
 def _pct(x: float) -> str:
     return "—" if math.isnan(x) else f"{x:.0f}% faster" if x >= 0 else f"{-x:.0f}% slower"
+
+
+def overshoot_line(study: StudyResult) -> str:
+    """How much of each condition's time came after the object first reached '□'."""
+    o = study.overshoot
+
+    def pair(c: str) -> str:
+        return f"{_ms(o[c]['first10_ms']).removesuffix(' ms')} / {_ms(o[c]['last10_ms'])}"
+
+    return (f"Overshoot (of each time, the part after the object first reached '□'), first / "
+            f"second half: guided {pair('guided')}, unguided {pair('unguided')}")
 
 
 def table_markdown(study: StudyResult) -> str:
@@ -193,8 +211,8 @@ def table_markdown(study: StudyResult) -> str:
     lines += ["", f"{n} trials per person; {who}.", "",
               f"{study.test.name}: t = {study.test.statistic:.2f}, p = {study.test.p_value:.3g}"
               f" (centred trials; timeouts: guided {study.timeouts.get('guided', 0)}, "
-              f"unguided {study.timeouts.get('unguided', 0)}).", "",
-              "## Per place (mean ± std, 95% interval of the mean)", "",
+              f"unguided {study.timeouts.get('unguided', 0)}).", "", overshoot_line(study) + ".",
+              "", "## Per place (mean ± std, 95% interval of the mean)", "",
               "| Place | With guidance | Without guidance |", "|---|---|---|"]
     places = sorted(set(study.per_place["guided"]) | set(study.per_place["unguided"]))
     for p in places:

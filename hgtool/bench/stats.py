@@ -12,9 +12,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import stats
+
+if TYPE_CHECKING:  # only for the annotations
+    from hgtool.trial_runner import TrialResult
 
 PAPER = {"guided": {"first10_ms": 2124.0, "last10_ms": 1793.0, "mean_ms": 1956.0},
          "unguided": {"first10_ms": 3165.0, "last10_ms": 2383.0, "mean_ms": 2774.0}}
@@ -27,6 +31,18 @@ class Trial:
     place: int
     guided: bool
     time_ms: float  # NaN: did not centre
+    reach_ms: float = math.nan  # to the first frame in '□' (≤ time_ms)
+
+    @classmethod
+    def of(cls, result: TrialResult) -> Trial:
+        """A session's trial, as the study counts it."""
+        return cls(result.index, result.place, result.guidance, result.time_ms, result.reach_ms)
+
+    @property
+    def overshoot_ms(self) -> float:
+        """Of the time to centre, what came after the object first reached '□': the time
+        lost to overshooting it, or drifting out again (NaN: did not centre)."""
+        return self.time_ms - self.reach_ms
 
 
 def summary_ms(values: Sequence[float], to_ms: float) -> dict[str, float]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -160,6 +161,7 @@ def print_arm_bench(r: dict[str, Any]) -> None:
 
 
 def print_table_one(study: StudyResult) -> None:
+    from hgtool.bench.centering import overshoot_line
     from hgtool.bench.stats import PAPER, PAPER_FASTER_PCT
 
     t = study.table
@@ -174,6 +176,7 @@ def print_table_one(study: StudyResult) -> None:
                       f"{_f(t['faster_pct'][f], 0)}%", f"{PAPER['guided'][k]:.0f}",
                       f"{PAPER['unguided'][k]:.0f}", f"{PAPER_FASTER_PCT[f]:.0f}%")
     err.print(table)
+    err.print(overshoot_line(study), highlight=False)
     test = study.test
     timeouts = ", ".join(f"{k} {v}" for k, v in study.timeouts.items()) or "none"
     err.print(f"{test.name}: t = {test.statistic:.2f}, p = {test.p_value:.3g}; timeouts: "
@@ -182,19 +185,23 @@ def print_table_one(study: StudyResult) -> None:
 
 def print_variants(rows: Sequence[VariantRow], unguided: dict[str, float]) -> None:
     table = Table(title="guidance designs, side by side (the same simulated people)",
-                  title_justify="left", box=box.SIMPLE_HEAD,
-                  caption="faster: of the whole mean, against the unguided people; below the "
-                  "line, the simulated person with one of the force's ways in cut",
+                  title_justify="left", box=box.SIMPLE_HEAD, collapse_padding=True,
+                  pad_edge=False,
+                  caption="faster: of the whole mean, against the unguided people; overshoot: "
+                  "of each time, the part after the object first reached '□' (mean, ms); below "
+                  "the line, the simulated person with one of the force's ways in cut",
                   caption_justify="left")
-    # room for a law's FILE:NAME at 80 columns; a longer one folds rather than end in "…"
+    # room for a law's FILE:NAME beside six numbers at 80 columns (padding collapsed); a
+    # longer one folds rather than end in "…"
     table.add_column("variant", overflow="fold", min_width=37)
-    for col in ("first\nhalf", "second\nhalf", "all", "faster", "time-\nouts"):
+    for col in ("first\nhalf", "last\nhalf", "all", "faster", "over-\nshoot", "time-\nouts"):
         table.add_column(col, justify="right")
     table.add_row("no force (unguided)", _f(unguided["first10_ms"], 0),
-                  _f(unguided["last10_ms"], 0), _f(unguided["mean_ms"], 0), "", "")
+                  _f(unguided["last10_ms"], 0), _f(unguided["mean_ms"], 0), "",
+                  _f(unguided.get("overshoot_ms", math.nan), 0), "")
     for r, after in zip(rows, [*rows[1:], None], strict=True):
         table.add_row(r.name, _f(r.first_ms, 0), _f(r.last_ms, 0), _f(r.mean_ms, 0),
-                      f"{_f(r.faster_pct, 0)}%", str(r.timeouts),
+                      f"{_f(r.faster_pct, 0)}%", _f(r.overshoot_ms, 0), str(r.timeouts),
                       end_section=after is not None and after.person and not r.person)
     err.print(table)
 

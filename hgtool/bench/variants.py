@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from hgtool.bench.people import run_people
-from hgtool.bench.stats import faster_pct, mean_or_nan
+from hgtool.bench.stats import Trial, faster_pct, mean_or_nan
 from hgtool.errors import RunFault
 from hgtool.guidance.law import LawMaker, describe
 from hgtool.rig import GainPair, Rig
@@ -84,6 +84,7 @@ class VariantRow:
     mean_ms: float
     faster_pct: float  # of the whole mean, against the unguided people
     timeouts: int
+    overshoot_ms: float = math.nan  # the mean of the centred trials' Trial.overshoot_ms
 
     def to_json(self) -> dict[str, Any]:
         def r(x: float) -> float | None:
@@ -92,7 +93,7 @@ class VariantRow:
         return {"name": self.name, "what": self.what, "person_ablation": self.person,
                 "first10_ms": r(self.first_ms), "last10_ms": r(self.last_ms),
                 "mean_ms": r(self.mean_ms), "faster_pct": r(self.faster_pct),
-                "timeouts": self.timeouts}
+                "timeouts": self.timeouts, "overshoot_ms": r(self.overshoot_ms)}
 
 
 def run_variants(rig: Rig, unguided_mean_ms: float, *, people: int, seed: int, trials: int,
@@ -108,18 +109,21 @@ def run_variants(rig: Rig, unguided_mean_ms: float, *, people: int, seed: int, t
         runs = run_people(v.rig, "on", [seed + p for p in range(people)], trials=trials,
                           places=places, command=command, guidance_law=v.law)
         times: list[list[float]] = []
+        overshoot: list[float] = []
         timeouts = 0
         for result in runs:
             if result.fault:
                 raise RunFault(f"variant {v.name}: {result.fault}")
             times.append([t.time_ms for t in result.trials])
+            overshoot += [Trial.of(t).overshoot_ms for t in result.trials]
             timeouts += sum(1 for t in result.trials if not t.centered)
         half = trials // 2
         first = [x for ts in times for x in ts[:half]]
         last = [x for ts in times for x in ts[half:]]
         mean = mean_or_nan(first + last)
         rows.append(VariantRow(v.name, v.what, v.person, mean_or_nan(first), mean_or_nan(last),
-                               mean, faster_pct(mean, unguided_mean_ms), timeouts))
+                               mean, faster_pct(mean, unguided_mean_ms), timeouts,
+                               mean_or_nan(overshoot)))
     return rows
 
 
@@ -130,17 +134,19 @@ def variants_markdown(rows: Sequence[VariantRow], unguided: dict[str, float],
 
     lines = ["# Guidance designs, side by side", "",
              "The guided condition of the centring study with one thing changed at a time; the "
-             "same simulated people throughout. Faster: of the whole mean, against no force.",
+             "same simulated people throughout. Faster: of the whole mean, against no force. "
+             "Overshoot: of each time, the part after the object first reached '□' (mean).",
              "", "| variant | what changes | first 10 (ms) | last 10 (ms) | all (ms) | faster "
-             "than unguided | timeouts |", "|---|---|---|---|---|---|---|",
+             "than unguided | overshoot (ms) | timeouts |", "|---|---|---|---|---|---|---|---|",
              f"| no force (unguided) | — | {ms(unguided['first10_ms'])} | "
-             f"{ms(unguided['last10_ms'])} | {ms(unguided['mean_ms'])} | — | — |"]
+             f"{ms(unguided['last10_ms'])} | {ms(unguided['mean_ms'])} | — | "
+             f"{ms(unguided.get('overshoot_ms', math.nan))} | — |"]
     for r in rows:
         pct = "—" if math.isnan(r.faster_pct) else f"{r.faster_pct:+.0f}%"
         lines.append(f"| {r.name} | {r.what} | {ms(r.first_ms)} | {ms(r.last_ms)} | "
-                     f"{ms(r.mean_ms)} | {pct} | {r.timeouts} |")
+                     f"{ms(r.mean_ms)} | {pct} | {ms(r.overshoot_ms)} | {r.timeouts} |")
     p = paper
     lines += [f"| the paper, guided | — | {p['guided']['first10_ms']:.0f} | "
               f"{p['guided']['last10_ms']:.0f} | {p['guided']['mean_ms']:.0f} | "
-              f"{faster_pct(p['guided']['mean_ms'], p['unguided']['mean_ms']):+.0f}% | — |"]
+              f"{faster_pct(p['guided']['mean_ms'], p['unguided']['mean_ms']):+.0f}% | — | — |"]
     return "\n".join(lines) + "\n"
