@@ -560,3 +560,15 @@ def test_the_fork_server_ends_with_the_process_that_started_it():
         while alive() and time.monotonic() < gone_by:
             time.sleep(0.01)
         assert not alive()
+
+
+def test_training_with_no_held_out_trial_says_so(sim_trials, caplog):
+    """--val-fraction 0 (or one trial) leaves the report's held-out columns blank: a
+    warning says why, and what to do."""
+    path, _ = sim_trials
+    with caplog.at_level(logging.WARNING, logger="hgtool.learn.train"):
+        report = train_model([path], replace(SMALL, val_fraction=0.0, epochs=10,
+                                             rollout_epochs=2, workers=1), None)
+    assert report.trials_val == 0
+    (warning,) = [r.getMessage() for r in caplog.records if "held-out" in r.getMessage()]
+    assert warning.startswith("no held-out trial (--val-fraction 0): nothing measures")

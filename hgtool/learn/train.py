@@ -13,6 +13,7 @@ recorded object positions (open loop, as the paper extracted it from its network
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import time
 from collections.abc import Sequence
@@ -43,6 +44,8 @@ from hgtool.learn.teacher import Teacher, TeacherFactory
 from hgtool.learn.workers import Workers, worker_count
 from hgtool.log import files
 from hgtool.rig import Rig
+
+log = logging.getLogger(__name__)
 
 GRASP_DAGGER_ROUNDS = 3
 GRASP_SETTLE_STEPS = 60  # a lifted object held 2 s more (dataset.settled)
@@ -281,6 +284,10 @@ def train_on(trials: Sequence[Trial], sources: Sequence[Source], cfg: TrainConfi
              out: Path | None, progress: Progress = Progress(),
              ask: TeacherFactory | None = None, workers: Workers | None = None) -> Report:
     train, val = split_trials(trials, cfg.val_fraction, cfg.seed)
+    if not val:  # the report's held-out columns would be blank, and say nothing of why
+        log.warning("no held-out trial (%s): nothing measures how the model does on trials it "
+                    "did not learn from", "--val-fraction 0" if cfg.val_fraction == 0 else
+                    f"{len(trials)} trial: record more")
     rig = recorded_rig(trials, sources)
     taught = teach(train, val, cfg, rig, progress, ask, workers)
     policy, teacher = taught.policy, taught.teacher
