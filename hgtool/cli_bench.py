@@ -78,7 +78,6 @@ def bench_centering(
     rig = load_rig(config)
     hard_rig = load_rig(hard_scene) if hard_scene is not None else None  # before the work
     rows = []
-    unguided: dict[str, float] = {}
     with ui.status_line() as status:
         study = run_study(rig, out, operator=operator, trials=trials, places=places,
                           seed=seed, people=people, status=status, say=ui.say,

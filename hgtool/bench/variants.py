@@ -114,8 +114,9 @@ def run_variants(rig: Rig, unguided_mean_ms: float, *, people: int, seed: int, t
         for result in runs:
             if result.fault:
                 raise RunFault(f"variant {v.name}: {result.fault}")
-            times.append([t.time_ms for t in result.trials])
-            overshoot += [Trial.of(t).overshoot_ms for t in result.trials]
+            trials_of = [Trial.of(t) for t in result.trials]
+            times.append([t.time_ms for t in trials_of])
+            overshoot += [t.overshoot_ms for t in trials_of]
             timeouts += sum(1 for t in result.trials if not t.centered)
         half = trials // 2
         first = [x for ts in times for x in ts[:half]]
