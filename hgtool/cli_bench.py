@@ -84,7 +84,7 @@ def bench_centering(
                           guidance_law=law)
         unguided = {**study.table["unguided"], "overshoot_ms": study.overshoot["unguided"]["mean_ms"]}
         if variants:
-            rows = run_variants(rig, study.table["unguided"]["mean_ms"], people=study.people,
+            rows = run_variants(rig, unguided["mean_ms"], people=study.people,
                                 seed=seed, trials=trials, places=places,
                                 command=shlex.join(["hgtool", *sys.argv[1:]]), status=status,
                                 laws=laws)

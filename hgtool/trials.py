@@ -226,14 +226,14 @@ class TrialJudge:
 
     @property
     def time_to_center_ms(self) -> float:
-        return math.nan if self.stay_start is None else (self.stay_start - self.t_start) * 1000.0
+        return math.nan if self.stay_start is None else self.elapsed_ms(self.stay_start)
 
     @property
     def time_to_reach_ms(self) -> float:
         """From the first frame to the first frame in '□' (NaN: never in it). Up to the
         time to centre; what lies between is time lost after the object first got there:
         overshooting, or drifting out of '□' again."""
-        return math.nan if self.first_in is None else (self.first_in - self.t_start) * 1000.0
+        return math.nan if self.first_in is None else self.elapsed_ms(self.first_in)
 
 
 @dataclass(frozen=True)

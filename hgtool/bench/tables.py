@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -184,6 +183,7 @@ def print_table_one(study: StudyResult) -> None:
 
 
 def print_variants(rows: Sequence[VariantRow], unguided: dict[str, float]) -> None:
+    """The variants beside ``unguided`` (its table row and its ``overshoot_ms`` mean)."""
     table = Table(title="guidance designs, side by side (the same simulated people)",
                   title_justify="left", box=box.SIMPLE_HEAD, collapse_padding=True,
                   pad_edge=False,
@@ -198,7 +198,7 @@ def print_variants(rows: Sequence[VariantRow], unguided: dict[str, float]) -> No
         table.add_column(col, justify="right")
     table.add_row("no force (unguided)", _f(unguided["first10_ms"], 0),
                   _f(unguided["last10_ms"], 0), _f(unguided["mean_ms"], 0), "",
-                  _f(unguided.get("overshoot_ms", math.nan), 0), "")
+                  _f(unguided["overshoot_ms"], 0), "")
     for r, after in zip(rows, [*rows[1:], None], strict=True):
         table.add_row(r.name, _f(r.first_ms, 0), _f(r.last_ms, 0), _f(r.mean_ms, 0),
                       f"{_f(r.faster_pct, 0)}%", _f(r.overshoot_ms, 0), str(r.timeouts),

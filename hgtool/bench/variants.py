@@ -130,6 +130,9 @@ def run_variants(rig: Rig, unguided_mean_ms: float, *, people: int, seed: int, t
 
 def variants_markdown(rows: Sequence[VariantRow], unguided: dict[str, float],
                       paper: dict[str, dict[str, float]]) -> str:
+    """``variants.md``: the rows beside ``unguided`` (its table row and its ``overshoot_ms``
+    mean) and the paper's guided row."""
+
     def ms(x: float) -> str:
         return "—" if math.isnan(x) else f"{x:.0f}"
 
@@ -141,7 +144,7 @@ def variants_markdown(rows: Sequence[VariantRow], unguided: dict[str, float],
              "than unguided | overshoot (ms) | timeouts |", "|---|---|---|---|---|---|---|---|",
              f"| no force (unguided) | — | {ms(unguided['first10_ms'])} | "
              f"{ms(unguided['last10_ms'])} | {ms(unguided['mean_ms'])} | — | "
-             f"{ms(unguided.get('overshoot_ms', math.nan))} | — |"]
+             f"{ms(unguided['overshoot_ms'])} | — |"]
     for r in rows:
         pct = "—" if math.isnan(r.faster_pct) else f"{r.faster_pct:+.0f}%"
         lines.append(f"| {r.name} | {r.what} | {ms(r.first_ms)} | {ms(r.last_ms)} | "
